@@ -1,0 +1,352 @@
+"""IiwaReachEnv: the torque-controlled KUKA LBR iiwa 14 reaching for goals at deadlines."""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from iiwa_env.robot import IIWA14, RobotModel, RobotSpec
+from iiwa_env.sim import MAX_JOINT_SPEED_RADPS, BulletSim
+from iiwa_env.task import ReachTask, goal_distance_scalar
+
+PHYSICS_HZ = 1000
+REPORT_GOALS_M = ((0.7, 0.2, 0.7), (0.3, 0.5, 0.9))
+REPORT_DEADLINES_S = (5.0, 10.0)
+OBS_MODES = ("flat", "goal_dict")
+RENDER_MODES = ("human", "rgb_array")
+
+
+class IiwaReachEnv(gym.Env):
+    """
+    ## Description
+
+    A KUKA LBR iiwa 14 R820 (7 revolute joints, fixed base) simulated in PyBullet at 1 kHz, driven
+    only by joint torques. From the zero configuration (arm straight up) the end effector (origin of
+    `lbr_iiwa_link_7`) must be at goal 1 when the clock reads deadline 1, at goal 2 at deadline 2,
+    and so on. The defaults are the task of the ROB-GY 6003 project 2 report: goal 1
+    [0.7, 0.2, 0.7] m at t = 5 s, goal 2 [0.3, 0.5, 0.9] m at t = 10 s.
+
+    Physics: gravity -9.81 m/s^2, inertia from the URDF, no joint or link damping, no friction, no
+    contacts (no ground, no self-collision). PyBullet's URDF joint limits stop the joints at the
+    datasheet ranges. Kinematics and dynamics for the observation, the reward and the optional
+    gravity compensation come from Pinocchio on the same URDF (`iiwa_env.robot.RobotModel`).
+
+    ## Action Space
+
+    `Box(-1, 1, (7,), float32)`: joint torques as fractions of the datasheet peak torques
+    [320, 320, 176, 176, 110, 40, 40] N m. Values outside [-1, 1] are clipped, and
+    `info["torque_clipped"]` flags the joints. The action is held (zero-order hold) for the
+    `1000 / control_freq` physics steps of one env step and re-sent at each of them. With
+    `gravity_compensation=True`, Pinocchio's g(q) at each physics step is added to it and the sum
+    is clipped to the torque limits.
+
+    ## Observation Space
+
+    `obs_mode="flat"`: `Box((25,), float32)`, in this order
+
+    | index | content | unit |
+    |-------|---------|------|
+    | 0-6   | joint positions q | rad |
+    | 7-13  | joint velocities dq | rad/s |
+    | 14-16 | end-effector position p_world_ee | m |
+    | 17-19 | active goal position | m |
+    | 20-22 | active goal minus end-effector position | m |
+    | 23    | time left to the active goal's deadline | s |
+    | 24    | index of the active goal (0 for goal 1) | - |
+
+    `obs_mode="goal_dict"`: a `Dict` with `observation` (q, dq, p_world_ee, time left, goal index:
+    19 values), `achieved_goal` (p_world_ee, 3) and `desired_goal` (active goal, 3), and a batched
+    `env.compute_reward(achieved_goal, desired_goal, info)`, as Hindsight Experience Replay expects
+    (it exists only in this mode, since SB3 takes its presence to mean a goal-conditioned env).
+
+    Goal i is active from deadline i-1 up to deadline i; after the last deadline the episode ends.
+
+    ## Rewards
+
+    `reward_type="dense"` (default): `-distance - effort_weight * mean((tau / tau_max)^2)`, with
+    distance [m] between the end effector after the step and the goal active during the step.
+    `info["reward_distance"]` and `info["reward_effort"]` hold the two terms and sum to the reward.
+    `reward_type="sparse"`: `-1` while the distance exceeds `success_tolerance`, else 0
+    (`info["reward_sparse"]`).
+
+    ## Starting State
+
+    q = 0 plus uniform noise in [-init_qpos_noise, init_qpos_noise] rad on each joint (kept within
+    the joint limits), dq = 0. Goals are the fixed ones, or with `goal_sampling="random"` drawn at
+    each reset from the env's generator: end-effector positions of uniform random in-limit
+    configurations that lie 0.45-0.81 m from the shoulder, above it, at least 0.2 m from the base's
+    axis, and within 90 degrees of the previous goal seen from the shoulder (so the straight line
+    between goals clears the arm). `reset(seed=s)` reproduces them.
+
+    ## Episode End
+
+    Never `terminated`. `truncated=True` at the last deadline (10 s, so 10000 steps at 1 kHz for
+    the defaults). The env counts its own steps, so the end is right for any `deadlines` and
+    `control_freq`; the registered ids also carry the default horizon as `max_episode_steps`
+    (pass `max_episode_steps=...` to `gym.make` when your deadlines end after 10 s).
+
+    ## Info
+
+    Every step: `distance` [m], `goal_index`, `ee_pos` [m], `tau` (torques applied at the last
+    physics step, N m), `torque_clipped` (bool per joint), `deadline_errors` (end-effector error
+    at each deadline passed so far [m]), the reward terms, `time_s` (time after the step). On the
+    last step also `is_success`: True iff every deadline error <= `success_tolerance`.
+    `reset` returns `goals` (n_goals, 3) [m], `deadlines` [s] and `time_s` = 0.
+
+    ## Arguments
+
+    | argument | default | meaning |
+    |----------|---------|---------|
+    | `goals` | report's two goals | (n_goals, 3) positions [m]; a fixed goal out of reach is a `ValueError` |
+    | `deadlines` | (5.0, 10.0) | one per goal, strictly increasing [s] |
+    | `goal_sampling` | "fixed" | "fixed" or "random" |
+    | `control_freq` | 1000 | env steps per second [Hz]; must divide 1000 |
+    | `gravity_compensation` | False | add Pinocchio's g(q) to the policy's torques |
+    | `reward_type` | "dense" | "dense" or "sparse" |
+    | `effort_weight` | 0.0 | weight of the dense reward's effort term |
+    | `obs_mode` | "flat" | "flat" or "goal_dict" |
+    | `success_tolerance` | 0.01 | largest deadline error counted as success [m] |
+    | `init_qpos_noise` | 0.0 | half-width of the uniform noise on the start q [rad] |
+    | `render_mode` | None | None, "rgb_array" (headless TinyRenderer) or "human" (PyBullet GUI) |
+    | `render_width`, `render_height` | 480, 360 | frame size of "rgb_array" [px] |
+    | `robot` | `IIWA14` | the `RobotSpec` of the arm |
+
+    ## Version History
+
+    * v0: initial release.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 30}
+
+    def __init__(
+        self,
+        goals: Any = REPORT_GOALS_M,
+        deadlines: Any = REPORT_DEADLINES_S,
+        goal_sampling: str = "fixed",
+        control_freq: int = 1000,
+        gravity_compensation: bool = False,
+        reward_type: str = "dense",
+        effort_weight: float = 0.0,
+        obs_mode: str = "flat",
+        success_tolerance: float = 0.01,
+        init_qpos_noise: float = 0.0,
+        render_mode: str | None = None,
+        render_width: int = 480,
+        render_height: int = 360,
+        robot: RobotSpec = IIWA14,
+    ) -> None:
+        if isinstance(control_freq, bool) or not isinstance(control_freq, (int, np.integer)):
+            raise ValueError(f"control_freq must be an integer number of Hz, got {control_freq!r}")
+        if control_freq <= 0 or PHYSICS_HZ % control_freq != 0:
+            raise ValueError(f"control_freq must be a positive divisor of {PHYSICS_HZ} Hz, got {control_freq}")
+        if obs_mode not in OBS_MODES:
+            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
+        if render_mode is not None and render_mode not in RENDER_MODES:
+            raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
+        if not (np.isfinite(init_qpos_noise) and init_qpos_noise >= 0.0):
+            raise ValueError(f"init_qpos_noise must be >= 0 rad, got {init_qpos_noise!r}")
+        if not isinstance(gravity_compensation, (bool, np.bool_)):
+            raise ValueError(f"gravity_compensation must be True or False, got {gravity_compensation!r}")
+        if int(render_width) <= 0 or int(render_height) <= 0:
+            raise ValueError(f"render size must be positive, got {render_width}x{render_height}")
+
+        self.spec_robot = robot
+        self.model = RobotModel(robot)
+        self.substeps = PHYSICS_HZ // int(control_freq)
+        self.task = ReachTask(
+            self.model,
+            goals=goals,
+            deadlines=deadlines,
+            goal_sampling=goal_sampling,
+            success_tolerance=success_tolerance,
+            reward_type=reward_type,
+            effort_weight=effort_weight,
+            control_dt_s=self.dt,
+        )
+        self.gravity_compensation = bool(gravity_compensation)
+        self.obs_mode = obs_mode
+        self.init_qpos_noise = float(init_qpos_noise)
+        self.render_mode = render_mode
+        self.render_width, self.render_height = int(render_width), int(render_height)
+        self.metadata = {**self.metadata, "render_fps": int(control_freq)}
+
+        n = robot.n_joints
+        self._tau_max_nm = np.asarray(robot.torque_limits)
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
+        self.observation_space = self._make_observation_space()
+
+        if obs_mode == "goal_dict":
+            # Only goal-dict envs have compute_reward: SB3 takes its presence to mean a goal env.
+            self.compute_reward = self.task.compute_reward
+        self.sim = BulletSim(robot, time_step_s=1.0 / PHYSICS_HZ, gui=render_mode == "human")
+        self._n_joints = n
+        self._dt = self.dt
+        self._horizon_steps = self.task.horizon_steps
+        self._set_state(np.zeros(n), np.zeros(n), step=0)
+        self._step_count: int | None = None  # None until the first reset
+        self._deadline_errors = np.zeros(0)
+
+    # ----------------------------------------------------------------------------------- spaces
+    @property
+    def dt(self) -> float:
+        """Control period [s]: one env step."""
+        return self.substeps / PHYSICS_HZ
+
+    @property
+    def max_episode_steps(self) -> int:
+        """Env steps per episode: the last deadline in control steps."""
+        return self.task.horizon_steps
+
+    def _make_observation_space(self) -> spaces.Space:
+        n = self.spec_robot.n_joints
+        q_bound = np.full(n, 2.0 * np.pi)
+        dq_bound = np.full(n, MAX_JOINT_SPEED_RADPS)
+        p_bound = np.full(3, 4.0)
+        time_bound = float(self.task.deadlines[-1])
+        index_bound = float(self.task.n_goals - 1)
+        robot_low = np.concatenate([-q_bound, -dq_bound, -p_bound])
+        robot_high = np.concatenate([q_bound, dq_bound, p_bound])
+        clock_low, clock_high = np.zeros(2), np.array([time_bound, index_bound])
+        if self.obs_mode == "flat":
+            low = np.concatenate([robot_low, -p_bound, -2 * p_bound, clock_low])
+            high = np.concatenate([robot_high, p_bound, 2 * p_bound, clock_high])
+            return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        goal_box = spaces.Box(-p_bound.astype(np.float32), p_bound.astype(np.float32), dtype=np.float32)
+        return spaces.Dict(
+            {
+                "observation": spaces.Box(
+                    np.concatenate([robot_low, clock_low]).astype(np.float32),
+                    np.concatenate([robot_high, clock_high]).astype(np.float32),
+                    dtype=np.float32,
+                ),
+                "achieved_goal": goal_box,
+                "desired_goal": goal_box,
+            }
+        )
+
+    # ------------------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        """Start an episode: q = 0 (+ noise), dq = 0, goals fixed or drawn from the env's generator."""
+        super().reset(seed=seed)
+        self.sim.client_id  # noqa: B018 - raises a clear error when the env is closed
+        lower, upper = self.spec_robot.position_limits
+        n = self.spec_robot.n_joints
+        noise = self.np_random.uniform(-self.init_qpos_noise, self.init_qpos_noise, size=n)
+        q0 = np.clip(noise, lower, upper) if self.init_qpos_noise > 0.0 else np.zeros(n)
+        dq0 = np.zeros(n)
+        self.sim.reset_state(q0, dq0)
+        goals = self.task.reset(self.np_random, self.model.fk(q0))
+        self._set_state(*self.sim.joint_state(), step=0)
+        self._deadline_errors = np.zeros(0)
+        if self.render_mode is not None:
+            self.sim.show_goals(goals)
+        info = {"goals": goals.copy(), "deadlines": self.task.deadlines.copy(), "time_s": 0.0}
+        return self._observation(), info
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
+        """Apply the torque action for one control period; see the class docstring."""
+        if self._step_count is None or not self.sim.is_open:
+            closed = not self.sim.is_open
+            raise RuntimeError("step() called on a closed IiwaReachEnv" if closed else "call reset() before step()")
+        a = self._validated_action(action)
+        a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
+        torque_clipped = a != a_clipped
+        tau_nm = a_clipped * self._tau_max_nm
+        goal_index = self._goal_index
+
+        if self.gravity_compensation:
+            tau_nm, torque_clipped = self._step_with_gravity_compensation(tau_nm, torque_clipped)
+        else:
+            for _ in range(self.substeps):
+                self.sim.step(tau_nm)
+
+        self._set_state(*self.sim.joint_state(), step=self._step_count + 1)
+        # Distance between the float32 positions the observation shows, so that compute_reward on
+        # observations reproduces the reward exactly (rounding: < 1e-7 m).
+        distance_m = goal_distance_scalar(self._p_world_ee_f32, self.task.goals_f32[goal_index])
+        terms = self.task.reward_terms(distance_m, tau_nm / self._tau_max_nm)
+        if self._step_count == self.task.deadline_steps[goal_index]:
+            self._deadline_errors = np.append(self._deadline_errors, distance_m)
+        truncated = self._step_count >= self._horizon_steps
+
+        info: dict[str, Any] = {
+            "distance": distance_m,
+            "goal_index": goal_index,
+            "ee_pos": self._p_world_ee,  # fresh arrays every step: no copies needed
+            "tau": tau_nm,
+            "torque_clipped": torque_clipped,
+            "deadline_errors": self._deadline_errors,
+            "time_s": self._step_count * self._dt,
+            **terms,
+        }
+        if truncated:
+            info["is_success"] = self.task.is_success(self._deadline_errors)
+        return self._observation(), float(sum(terms.values())), False, truncated, info
+
+    def _step_with_gravity_compensation(
+        self, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Physics steps with g(q) added at each; returns the last applied torques and clip flags."""
+        q = self._q
+        tau_nm = tau_policy_nm
+        for substep in range(self.substeps):
+            if substep > 0:
+                q, _ = self.sim.joint_state()
+            tau_total = tau_policy_nm + self.model.gravity(q)
+            tau_nm = np.minimum(np.maximum(tau_total, -self._tau_max_nm), self._tau_max_nm)
+            torque_clipped |= tau_nm != tau_total
+            self.sim.step(tau_nm)
+        return tau_nm, torque_clipped
+
+    def render(self) -> np.ndarray | None:
+        """An RGB frame (height, width, 3) uint8 for "rgb_array"; the GUI draws itself for "human"."""
+        if self.render_mode == "rgb_array":
+            return self.sim.render_rgb(self.render_width, self.render_height)
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array' to make()")
+        return None
+
+    def close(self) -> None:
+        """Disconnect the physics server; safe to call more than once."""
+        if hasattr(self, "sim"):
+            self.sim.close()
+
+    # ------------------------------------------------------------------------------ helpers
+    def _validated_action(self, action: Any) -> np.ndarray:
+        try:
+            a = np.asarray(action, dtype=np.float64)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"action must be an array of {self.action_space.shape[0]} numbers: {error}") from None
+        if a.shape != (self._n_joints,):
+            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
+        if not math.isfinite(a.dot(a)) and not np.all(np.isfinite(a)):  # dot: a cheap NaN/inf probe
+            bad = np.flatnonzero(~np.isfinite(a)).tolist()
+            raise ValueError(f"action holds NaN or inf at joints {bad}; the simulation was not stepped")
+        return a
+
+    def _set_state(self, q: np.ndarray, dq: np.ndarray, step: int) -> None:
+        """Store the state after a reset or step, and the flat observation derived from it."""
+        self._q, self._dq, self._step_count = q, dq, step
+        p_world_ee = self._p_world_ee = self.model.fk(q)
+        goal_index = self._goal_index = self.task.goal_index(step)
+        goal = self.task.goals[goal_index]
+        clock = (self.task.time_left_s(step, goal_index), float(goal_index))
+        self._obs_flat = np.concatenate([q, dq, p_world_ee, goal, goal - p_world_ee, clock], dtype=np.float32)
+        n = self._n_joints
+        self._p_world_ee_f32 = self._obs_flat[2 * n : 2 * n + 3]
+
+    def _observation(self) -> Any:
+        """The observation of the stored state: a fresh array (or dict of arrays) every call."""
+        obs = self._obs_flat
+        if self.obs_mode == "flat":
+            return obs.copy()
+        n = self._n_joints
+        return {
+            "observation": np.concatenate([obs[: 2 * n + 3], obs[2 * n + 9 :]]),
+            "achieved_goal": obs[2 * n : 2 * n + 3].copy(),
+            "desired_goal": obs[2 * n + 3 : 2 * n + 6].copy(),
+        }

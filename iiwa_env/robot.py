@@ -1,0 +1,150 @@
+"""Robot description and its Pinocchio model.
+
+`RobotSpec` says which URDF to load, which frame is the end effector and what the datasheet limits
+are. `RobotModel` is Pinocchio on that same URDF: the one kinematic and dynamic model that the env,
+the task and the controllers share. PyBullet loads the same file in `iiwa_env.sim`.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+import pybullet_data
+
+
+def _frozen(values: object) -> np.ndarray:
+    """A read-only float64 copy, so that a spec shared by many envs cannot be edited by one."""
+    array = np.array(values, dtype=np.float64)
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class RobotSpec:
+    """What the simulator and the model need to know of one serial arm.
+
+    Attributes:
+        name: human-readable name.
+        urdf_path: absolute path of the URDF that both PyBullet and Pinocchio load.
+        ee_frame: name of the URDF link whose origin is the end effector.
+        torque_limits: peak joint torques [N m], shape (n,).
+        velocity_limits: joint speed limits [rad/s], shape (n,).
+        position_limits: (lower, upper) joint ranges [rad], shape (2, n).
+    """
+
+    name: str
+    urdf_path: str
+    ee_frame: str
+    torque_limits: np.ndarray = field(repr=False)
+    velocity_limits: np.ndarray = field(repr=False)
+    position_limits: np.ndarray = field(repr=False)
+
+    def __post_init__(self) -> None:
+        for attr in ("torque_limits", "velocity_limits", "position_limits"):
+            object.__setattr__(self, attr, _frozen(getattr(self, attr)))
+        n = self.torque_limits.shape[0]
+        if self.torque_limits.shape != (n,) or self.velocity_limits.shape != (n,):
+            raise ValueError("torque_limits and velocity_limits must both have shape (n_joints,)")
+        if self.position_limits.shape != (2, n):
+            raise ValueError(f"position_limits must have shape (2, {n}), got {self.position_limits.shape}")
+        if np.any(self.position_limits[0] >= self.position_limits[1]):
+            raise ValueError("position_limits: every lower limit must be below its upper limit")
+        if not os.path.isfile(self.urdf_path):
+            raise ValueError(f"urdf_path does not exist: {self.urdf_path}")
+
+    @property
+    def n_joints(self) -> int:
+        """Number of actuated joints."""
+        return int(self.torque_limits.shape[0])
+
+
+def _deg(values: list[float]) -> np.ndarray:
+    return np.deg2rad(np.asarray(values, dtype=np.float64))
+
+
+_IIWA14_RANGE_DEG = [170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0]
+
+IIWA14 = RobotSpec(
+    name="KUKA LBR iiwa 14 R820",
+    urdf_path=os.path.join(pybullet_data.getDataPath(), "kuka_iiwa", "model.urdf"),
+    ee_frame="lbr_iiwa_link_7",
+    # KUKA LBR iiwa 14 R820 datasheet; the URDF's 300 N m and 10 rad/s are placeholders.
+    torque_limits=[320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0],
+    velocity_limits=_deg([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0]),
+    position_limits=np.stack([-_deg(_IIWA14_RANGE_DEG), _deg(_IIWA14_RANGE_DEG)]),
+)
+"""The KUKA LBR iiwa 14 R820 on pybullet_data's `kuka_iiwa/model.urdf`, with datasheet limits."""
+
+
+class RobotModel:
+    """Pinocchio kinematics and dynamics of a `RobotSpec`'s URDF (fixed base, world frame = base).
+
+    All positions are in metres in the world frame, torques in N m, joint quantities in rad, rad/s,
+    rad/s^2. The Jacobian is the linear part of the end-effector frame Jacobian expressed in axes
+    aligned with the world frame (`LOCAL_WORLD_ALIGNED`), so `p_dot = J(q) @ dq`.
+
+    Each instance owns its Pinocchio data, so one model per thread or env.
+    """
+
+    def __init__(self, spec: RobotSpec) -> None:
+        self.spec = spec
+        self.model = pin.buildModelFromUrdf(spec.urdf_path)
+        self.data = self.model.createData()
+        if self.model.nq != spec.n_joints or self.model.nv != spec.n_joints:
+            raise ValueError(
+                f"{spec.urdf_path} has nq={self.model.nq}, nv={self.model.nv}; "
+                f"the spec says {spec.n_joints} revolute joints"
+            )
+        if not self.model.existFrame(spec.ee_frame):
+            raise ValueError(f"frame {spec.ee_frame!r} is not in {spec.urdf_path}")
+        self.ee_frame_id = self.model.getFrameId(spec.ee_frame)
+
+    @property
+    def n_joints(self) -> int:
+        """Number of joints (nq = nv for this arm)."""
+        return self.spec.n_joints
+
+    def fk(self, q: np.ndarray) -> np.ndarray:
+        """End-effector position p_world_ee [m], shape (3,), at joint positions q [rad]."""
+        pin.forwardKinematics(self.model, self.data, q)
+        return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation.copy()
+
+    def jacobian(self, q: np.ndarray) -> np.ndarray:
+        """Linear end-effector Jacobian, world-aligned, shape (3, n) [m/rad]."""
+        jac = pin.computeFrameJacobian(
+            self.model, self.data, q, self.ee_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return jac[:3].copy()
+
+    def fk_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`fk(q)` and `jacobian(q)` from one kinematics pass."""
+        jac = pin.computeFrameJacobian(
+            self.model, self.data, q, self.ee_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        p_world_ee = pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation
+        return p_world_ee.copy(), jac[:3].copy()
+
+    def gravity(self, q: np.ndarray) -> np.ndarray:
+        """Gravity torques g(q) [N m] = rnea(q, 0, 0), shape (n,)."""
+        return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+    def rnea(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+        """Inverse dynamics M(q) ddq + C(q, dq) dq + g(q) [N m], shape (n,)."""
+        return pin.rnea(self.model, self.data, q, dq, ddq).copy()
+
+    def aba(self, q: np.ndarray, dq: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Forward dynamics: joint accelerations [rad/s^2] under torques tau [N m]."""
+        return pin.aba(self.model, self.data, q, dq, tau).copy()
+
+    def mass_matrix(self, q: np.ndarray) -> np.ndarray:
+        """Joint-space inertia matrix M(q) [kg m^2], symmetric, shape (n, n)."""
+        mass = pin.crba(self.model, self.data, q)
+        return np.triu(mass) + np.triu(mass, 1).T
+
+    def joint_origin(self, q: np.ndarray, joint: int) -> np.ndarray:
+        """World position [m] of the origin of joint `joint` (0-based) at q; e.g. the shoulder."""
+        pin.forwardKinematics(self.model, self.data, q)
+        return self.data.oMi[joint + 1].translation.copy()

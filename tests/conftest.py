@@ -1,0 +1,29 @@
+"""Shared fixtures: one Pinocchio model and fresh envs, closed after each test."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import pytest
+
+import iiwa_env
+from iiwa_env.robot import IIWA14, RobotModel
+
+
+@pytest.fixture(scope="session")
+def model() -> RobotModel:
+    return RobotModel(IIWA14)
+
+
+@pytest.fixture
+def make_env():
+    """`make_env(**kwargs)` -> unwrapped IiwaReachEnv; every env made is closed at teardown."""
+    envs = []
+
+    def _make(**kwargs) -> iiwa_env.IiwaReachEnv:
+        env = gym.make("IiwaReach-v0", **kwargs)
+        envs.append(env)
+        return env.unwrapped
+
+    yield _make
+    for env in envs:
+        env.close()

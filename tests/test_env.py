@@ -1,0 +1,306 @@
+"""IiwaReach-v0 through Gymnasium: API checkers, seeding, spaces, reward, success, rendering, bad input."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.utils.env_checker import check_env
+from gymnasium.utils.passive_env_checker import env_render_passive_checker
+
+import iiwa_env
+from iiwa_env.env import REPORT_GOALS_M
+
+OBS_MODES = ("flat", "goal_dict")
+
+
+@pytest.mark.parametrize("env_id", iiwa_env.ENV_IDS)
+@pytest.mark.parametrize("obs_mode", OBS_MODES)
+def test_gymnasium_check_env(env_id, obs_mode):
+    env = gym.make(env_id, obs_mode=obs_mode)
+    # The render check would open every declared mode, "human" included, which needs a display;
+    # rendering is tested below instead.
+    check_env(env.unwrapped, skip_render_check=True)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", iiwa_env.ENV_IDS)
+@pytest.mark.parametrize("obs_mode", OBS_MODES)
+@pytest.mark.parametrize("reward_type", ["dense", "sparse"])
+def test_sb3_check_env(env_id, obs_mode, reward_type):
+    sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
+    env = gym.make(env_id, obs_mode=obs_mode, reward_type=reward_type, effort_weight=0.01)
+    sb3_checker.check_env(env.unwrapped, warn=True)
+    env.close()
+
+
+def test_registered_defaults_are_the_report_task(make_env):
+    env = make_env()
+    obs, info = env.reset(seed=0)
+    np.testing.assert_allclose(info["goals"], REPORT_GOALS_M)
+    np.testing.assert_allclose(info["deadlines"], [5.0, 10.0])
+    assert env.dt == 0.001 and env.max_episode_steps == 10_000
+    assert gym.spec("IiwaReach-v0").max_episode_steps == 10_000
+    assert env.action_space == gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
+    assert obs.shape == (25,) and obs.dtype == np.float32
+    np.testing.assert_array_equal(obs[:14], 0.0)
+    np.testing.assert_allclose(obs[14:17], [0.0, 0.0, 1.261], atol=1e-6)
+    np.testing.assert_allclose(obs[17:20], REPORT_GOALS_M[0], atol=1e-6)
+    np.testing.assert_allclose(obs[20:23], np.subtract(REPORT_GOALS_M[0], [0, 0, 1.261]), atol=1e-6)
+    assert obs[23] == pytest.approx(5.0) and obs[24] == 0.0
+
+
+def run_actions(env, actions, seed):
+    obs, _ = env.reset(seed=seed)
+    trace = [obs]
+    rewards = []
+    for action in actions:
+        obs, reward, *_ = env.step(action)
+        trace.append(obs)
+        rewards.append(reward)
+    return np.array(trace), np.array(rewards)
+
+
+def test_same_seed_same_actions_bit_identical(make_env):
+    actions = np.random.default_rng(0).uniform(-0.3, 0.3, (300, 7)).astype(np.float32)
+    kwargs = {"goal_sampling": "random", "init_qpos_noise": 0.1}
+    obs_a, rew_a = run_actions(make_env(**kwargs), actions, seed=42)
+    obs_b, rew_b = run_actions(make_env(**kwargs), actions, seed=42)
+    np.testing.assert_array_equal(obs_a, obs_b)
+    np.testing.assert_array_equal(rew_a, rew_b)
+    obs_c, _ = run_actions(make_env(**kwargs), actions, seed=43)
+    assert not np.array_equal(obs_a, obs_c)
+
+
+def test_random_goals_differ_by_seed_are_reproducible_and_reachable(make_env, model):
+    env = make_env(goal_sampling="random")
+    goals = [env.reset(seed=s)[1]["goals"] for s in range(20)]
+    again = [env.reset(seed=s)[1]["goals"] for s in range(20)]
+    np.testing.assert_array_equal(goals, again)
+    assert len({g.tobytes() for g in goals}) == 20
+    shoulder = env.task.workspace.p_world_shoulder
+    for pair in goals:
+        assert pair.shape == (2, 3)
+        radius = np.linalg.norm(pair - shoulder, axis=1)
+        assert np.all(radius <= env.task.workspace.max_reach_m)
+
+
+def test_init_qpos_noise_bounds_start_state(make_env):
+    env = make_env(init_qpos_noise=0.2)
+    obs, _ = env.reset(seed=1)
+    assert 0 < np.max(np.abs(obs[:7])) <= 0.2
+    np.testing.assert_array_equal(obs[7:14], 0.0)
+
+
+def test_dense_reward_terms_sum_to_reward_and_match_distance(make_env):
+    env = make_env(effort_weight=0.5)
+    env.reset(seed=0)
+    action = np.full(7, 0.3, dtype=np.float32)
+    _, reward, terminated, truncated, info = env.step(action)
+    assert not terminated and not truncated
+    assert reward == info["reward_distance"] + info["reward_effort"]
+    assert info["reward_distance"] == -info["distance"]
+    assert info["reward_effort"] == pytest.approx(-0.5 * 0.09)
+    np.testing.assert_allclose(info["distance"], np.linalg.norm(info["ee_pos"] - REPORT_GOALS_M[0]), atol=1e-6)
+    np.testing.assert_allclose(info["tau"], 0.3 * iiwa_env.IIWA14.torque_limits)
+
+
+def test_sparse_reward_is_minus_one_outside_tolerance(make_env):
+    env = make_env(reward_type="sparse")
+    env.reset(seed=0)
+    _, reward, _, _, info = env.step(np.zeros(7, dtype=np.float32))
+    assert reward == -1.0 and info["reward_sparse"] == -1.0
+
+
+def test_goal_dict_compute_reward_is_batched_and_reproduces_step_reward(make_env):
+    env = make_env(obs_mode="goal_dict", effort_weight=0.2)
+    obs, _ = env.reset(seed=0)
+    achieved, desired, infos, rewards = [], [], [], []
+    for _ in range(5):
+        previous_goal = obs["desired_goal"]
+        obs, reward, _, _, info = env.step(env.action_space.sample())
+        achieved.append(obs["achieved_goal"])
+        desired.append(previous_goal)
+        infos.append(info)
+        rewards.append(reward)
+    batch = env.compute_reward(np.array(achieved), np.array(desired), infos)
+    assert batch.shape == (5,)
+    np.testing.assert_array_equal(batch, rewards)
+    assert not hasattr(make_env(), "compute_reward")
+
+
+def test_clipped_actions_are_flagged_and_saturate(make_env):
+    env = make_env()
+    env.reset(seed=0)
+    action = np.array([2.0, -3.0, 0.5, 0.0, 0.0, 0.0, 1.0], dtype=np.float32)
+    *_, info = env.step(action)
+    np.testing.assert_array_equal(info["torque_clipped"], [True, True, False, False, False, False, False])
+    np.testing.assert_allclose(info["tau"][:3], [320.0, -320.0, 88.0])
+
+
+def test_gravity_compensation_option_holds_the_arm(make_env):
+    env = make_env(gravity_compensation=True, init_qpos_noise=0.5)
+    obs0, _ = env.reset(seed=3)
+    for _ in range(2000):
+        obs, *_ = env.step(np.zeros(7, dtype=np.float32))
+    np.testing.assert_allclose(obs[:7], obs0[:7], atol=1e-6)
+    fallen = make_env(init_qpos_noise=0.5)
+    fallen.reset(seed=3)
+    for _ in range(200):
+        obs, *_ = fallen.step(np.zeros(7, dtype=np.float32))
+    assert np.max(np.abs(obs[:7] - obs0[:7])) > 1e-2
+
+
+def test_control_freq_holds_action_over_substeps(make_env):
+    env = make_env(control_freq=100, deadlines=[0.5, 1.0])
+    assert env.dt == 0.01 and env.max_episode_steps == 100
+    obs, _ = env.reset(seed=0)
+    assert obs[23] == pytest.approx(0.5)
+    _, _, _, _, info = env.step(np.zeros(7, dtype=np.float32))
+    assert info["time_s"] == pytest.approx(0.01)
+
+
+def hold_still_episode(env):
+    """Gravity compensation and zero action: the arm stays at q = 0, a hand-made trajectory."""
+    env.reset(seed=0)
+    truncated, steps = False, 0
+    while not truncated:
+        _, _, terminated, truncated, info = env.step(np.zeros(7, dtype=np.float32))
+        assert not terminated
+        steps += 1
+        if not truncated:
+            assert "is_success" not in info
+    return steps, info
+
+
+def test_is_success_on_hand_made_trajectories(make_env):
+    p_start = np.array([0.0, 0.0, 1.261])
+    reached = make_env(goals=[p_start, p_start - [0, 0, 0.005]], deadlines=[0.2, 0.4], gravity_compensation=True)
+    steps, info = hold_still_episode(reached)
+    assert steps == 400
+    np.testing.assert_allclose(info["deadline_errors"], [0.0, 0.005], atol=1e-6)
+    assert info["is_success"] is True
+    missed = make_env(goals=[p_start, p_start - [0, 0, 0.02]], deadlines=[0.2, 0.4], gravity_compensation=True)
+    _, info = hold_still_episode(missed)
+    np.testing.assert_allclose(info["deadline_errors"], [0.0, 0.02], atol=1e-6)
+    assert info["is_success"] is False
+
+
+def test_active_goal_switches_after_first_deadline(make_env):
+    env = make_env(deadlines=[0.003, 0.006])
+    env.reset(seed=0)
+    indices, obs_goal = [], []
+    for _ in range(6):
+        obs, _, _, _, info = env.step(np.zeros(7, dtype=np.float32))
+        indices.append(info["goal_index"])
+        obs_goal.append(obs[24])
+    assert indices == [0, 0, 0, 1, 1, 1]
+    assert obs_goal == [0, 0, 1, 1, 1, 1]
+    assert len(info["deadline_errors"]) == 2
+
+
+def test_rgb_render_is_a_non_blank_frame_with_goals(make_env):
+    env = make_env(render_mode="rgb_array", render_width=160, render_height=120)
+    env.reset(seed=0)
+    env_render_passive_checker(env)
+    frame = env.render()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    assert frame.std() > 10
+    red, green, blue = (frame[..., c].astype(int) for c in range(3))
+    pink = (red > 1.5 * green) & (blue > 1.3 * green) & (red > blue)  # goal 1's marker, shaded
+    yellow = (red > 2 * blue + 50) & (green > 2 * blue + 50)  # goal 2's marker
+    assert pink.sum() > 5 and yellow.sum() > 3
+    assert env.sim.count_bodies() == 3
+    env.reset(seed=1)
+    assert env.sim.count_bodies() == 3  # markers are reused, not re-created
+
+
+def test_human_render_without_display_is_a_clear_error(monkeypatch):
+    monkeypatch.delenv("DISPLAY", raising=False)
+    with pytest.raises(RuntimeError, match="display"):
+        gym.make("IiwaReach-v0", render_mode="human")
+
+
+@pytest.mark.parametrize(
+    ("action", "message"),
+    [
+        (np.zeros(6), "shape"),
+        (np.zeros((7, 1)), "shape"),
+        (np.array([0, 0, np.nan, 0, 0, 0, 0]), "NaN or inf"),
+        (np.array([0, 0, 0, np.inf, 0, 0, 0]), "NaN or inf"),
+        ("not an action", "array"),
+    ],
+)
+def test_bad_action_is_a_value_error_and_leaves_state_untouched(make_env, action, message):
+    env = make_env()
+    env.reset(seed=0)
+    env.step(np.full(7, 0.2, dtype=np.float32))
+    q_before, dq_before = env.sim.joint_state()
+    with pytest.raises(ValueError, match=message):
+        env.step(action)
+    q_after, dq_after = env.sim.joint_state()
+    np.testing.assert_array_equal(q_before, q_after)
+    np.testing.assert_array_equal(dq_before, dq_after)
+    obs, *_ = env.step(np.zeros(7, dtype=np.float32))  # still usable
+    assert np.all(np.isfinite(obs))
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"goals": [[2.0, 0.0, 0.5], [0.3, 0.5, 0.9]]}, "out of reach"),
+        ({"control_freq": 300}, "divisor"),
+        ({"control_freq": 0}, "divisor"),
+        ({"control_freq": 100.5}, "integer"),
+        ({"deadlines": [5.0, 5.0]}, "strictly increasing"),
+        ({"deadlines": [5.0]}, "one entry per goal"),
+        ({"goals": [[0.5, 0.0]]}, "shape"),
+        ({"obs_mode": "pixels"}, "obs_mode"),
+        ({"reward_type": "shaped"}, "reward_type"),
+        ({"goal_sampling": "grid"}, "goal_sampling"),
+        ({"success_tolerance": -1.0}, "success_tolerance"),
+        ({"init_qpos_noise": float("nan")}, "init_qpos_noise"),
+        ({"render_mode": "ascii"}, "render_mode"),
+    ],
+)
+def test_invalid_kwargs_are_value_errors_at_construction(kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        iiwa_env.IiwaReachEnv(**kwargs)
+
+
+def test_step_before_reset_and_after_close_are_clear_errors():
+    env = gym.make("IiwaReach-v0", disable_env_checker=True).unwrapped
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step(np.zeros(7, dtype=np.float32))
+    env.reset(seed=0)
+    env.close()
+    with pytest.raises(RuntimeError, match="closed"):
+        env.step(np.zeros(7, dtype=np.float32))
+    with pytest.raises(RuntimeError, match="closed"):
+        env.reset()
+    env.close()  # twice: no error
+
+
+def test_full_episode_truncates_never_terminates(make_env):
+    env = make_env(control_freq=100)
+    env.reset(seed=0)
+    for step in range(1, 1001):
+        _, _, terminated, truncated, info = env.step(np.zeros(7, dtype=np.float32))
+        assert not terminated
+        assert truncated == (step == 1000)
+    assert info["is_success"] is False
+    assert len(info["deadline_errors"]) == 2
+
+
+def test_sixteen_envs_in_one_process_do_not_disturb_each_other(make_env):
+    actions = np.random.default_rng(5).uniform(-0.2, 0.2, (100, 7)).astype(np.float32)
+    envs = [make_env() for _ in range(16)]
+    for env in envs:
+        env.reset(seed=7)
+    for action in actions:
+        for k, env in enumerate(envs):
+            env.step(action if k % 2 == 0 else -action)
+    reference, _ = run_actions(make_env(), actions, seed=7)
+    np.testing.assert_array_equal(envs[0]._observation(), reference[-1])
+    np.testing.assert_array_equal(envs[2]._observation(), reference[-1])
+    assert not np.array_equal(envs[1]._observation(), reference[-1])

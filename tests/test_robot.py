@@ -1,0 +1,79 @@
+"""RobotSpec limits and the Pinocchio model against finite differences and against PyBullet."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from iiwa_env.robot import IIWA14, RobotModel, RobotSpec
+from iiwa_env.sim import BulletSim
+
+
+def random_states(n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    lower, upper = IIWA14.position_limits
+    for _ in range(n):
+        yield rng.uniform(lower, upper), rng.normal(0.0, 1.0, 7), rng.normal(0.0, 3.0, 7)
+
+
+def test_spec_holds_datasheet_limits_read_only():
+    assert IIWA14.n_joints == 7
+    np.testing.assert_allclose(IIWA14.torque_limits, [320, 320, 176, 176, 110, 40, 40])
+    np.testing.assert_allclose(np.rad2deg(IIWA14.velocity_limits), [85, 85, 100, 75, 130, 135, 135])
+    np.testing.assert_allclose(np.rad2deg(IIWA14.position_limits[1]), [170, 120, 170, 120, 170, 120, 175])
+    np.testing.assert_allclose(IIWA14.position_limits[0], -IIWA14.position_limits[1])
+    with pytest.raises(ValueError, match="read-only"):
+        IIWA14.torque_limits[0] = 1.0
+
+
+def test_spec_rejects_inconsistent_limits():
+    with pytest.raises(ValueError, match="position_limits"):
+        RobotSpec("x", IIWA14.urdf_path, "lbr_iiwa_link_7", [1.0] * 7, [1.0] * 7, [[0.0] * 7, [0.0] * 7])
+    with pytest.raises(ValueError, match="urdf_path"):
+        RobotSpec("x", "/nonexistent.urdf", "l", [1.0], [1.0], [[-1.0], [1.0]])
+
+
+def test_model_rejects_unknown_frame():
+    spec = RobotSpec(
+        "x", IIWA14.urdf_path, "no_such_link", IIWA14.torque_limits, IIWA14.velocity_limits, IIWA14.position_limits
+    )
+    with pytest.raises(ValueError, match="no_such_link"):
+        RobotModel(spec)
+
+
+def test_fk_at_zero_is_the_straight_up_arm(model):
+    np.testing.assert_allclose(model.fk(np.zeros(7)), [0.0, 0.0, 1.261], atol=1e-9)
+
+
+def test_jacobian_matches_finite_differences_of_fk(model):
+    eps = 1e-6
+    for q, _, _ in random_states(20):
+        numeric = np.column_stack([(model.fk(q + eps * e) - model.fk(q - eps * e)) / (2 * eps) for e in np.eye(7)])
+        np.testing.assert_allclose(model.jacobian(q), numeric, atol=1e-8)
+        p, jac = model.fk_and_jacobian(q)
+        np.testing.assert_array_equal(p, model.fk(q))
+        np.testing.assert_array_equal(jac, model.jacobian(q))
+
+
+def test_mass_matrix_is_symmetric_positive_and_matches_rnea(model):
+    for q, _, _ in random_states(10):
+        mass = model.mass_matrix(q)
+        np.testing.assert_array_equal(mass, mass.T)
+        assert np.all(np.linalg.eigvalsh(mass) > 0)
+        for k, e in enumerate(np.eye(7)):
+            column = model.rnea(q, np.zeros(7), e) - model.gravity(q)
+            np.testing.assert_allclose(mass[:, k], column, atol=1e-10)
+
+
+def test_pinocchio_matches_pybullet_on_the_simulated_body(model):
+    """Independent sources: Pinocchio's RNEA and FK against PyBullet's on the env's own body."""
+    sim = BulletSim(IIWA14)
+    try:
+        for q, dq, ddq in random_states(50, seed=1):
+            sim.reset_state(q, dq)
+            np.testing.assert_allclose(model.rnea(q, dq, ddq), sim.inverse_dynamics(q, dq, ddq), atol=1e-9)
+            np.testing.assert_allclose(model.gravity(q), sim.inverse_dynamics(q, 0 * q, 0 * q), atol=1e-9)
+            # PyBullet reports link frames through float32 internals: ~1e-7 m.
+            np.testing.assert_allclose(model.fk(q), sim.ee_position(), atol=1e-6)
+    finally:
+        sim.close()
