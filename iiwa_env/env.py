@@ -197,6 +197,16 @@ class IiwaReachEnv(gym.Env):
         return self.substeps / PHYSICS_HZ
 
     @property
+    def qpos(self) -> np.ndarray:
+        """Joint positions after the last reset or step [rad], float64 (the observation is float32)."""
+        return self._q.copy()
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """Joint velocities after the last reset or step [rad/s], float64."""
+        return self._dq.copy()
+
+    @property
     def max_episode_steps(self) -> int:
         """Env steps per episode: the last deadline in control steps."""
         return self.task.horizon_steps

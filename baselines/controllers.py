@@ -1,0 +1,94 @@
+"""The report's three torque controllers, as pure functions of a model, a state and a reference.
+
+Every function returns joint torques [N m], shape (n,). None keeps state between calls; gains are
+arguments. All three include gravity compensation g(q) = rnea(q, 0, 0), so at zero error and zero
+velocity each returns exactly g(q).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from iiwa_env.robot import RobotModel
+
+
+def damped_pinv(jac: np.ndarray, damping: float) -> np.ndarray:
+    """Tikhonov-regularised pseudo-inverse J^T (J J^T + damping^2 I)^-1, shape (n, m)."""
+    jjt = jac @ jac.T
+    jjt[np.diag_indices_from(jjt)] += damping * damping
+    return np.linalg.solve(jjt, jac).T
+
+
+def joint_pd(
+    model: RobotModel,
+    q: np.ndarray,
+    dq: np.ndarray,
+    q_des: np.ndarray,
+    dq_des: np.ndarray,
+    kp: np.ndarray,
+    kd: np.ndarray,
+) -> np.ndarray:
+    """Joint PD with gravity compensation: g(q) + kp (q_des - q) + kd (dq_des - dq).
+
+    Args:
+        q, dq: joint positions [rad] and velocities [rad/s].
+        q_des, dq_des: reference positions [rad] and velocities [rad/s].
+        kp: stiffness per joint [N m/rad]; kd: damping per joint [N m s/rad].
+    """
+    return model.gravity(q) + kp * (q_des - q) + kd * (dq_des - dq)
+
+
+def resolved_rate(
+    model: RobotModel,
+    q: np.ndarray,
+    dq: np.ndarray,
+    p_des: np.ndarray,
+    pdot_des: np.ndarray,
+    task_gain: float,
+    kd: np.ndarray,
+    damping: float,
+    dq_max: np.ndarray | None = None,
+) -> np.ndarray:
+    """Resolved-rate control: end-effector error mapped to desired joint velocities.
+
+    dq_des = J^+ (task_gain (p_des - p) + pdot_des) with a Tikhonov-damped J^+, tracked by
+    g(q) + kd (dq_des - dq) (joint-space P gains zero, as in the report).
+
+    Args:
+        p_des, pdot_des: end-effector reference [m] and [m/s] in the world frame.
+        task_gain: end-effector position gain [1/s].
+        kd: joint velocity gain per joint [N m s/rad].
+        damping: Tikhonov damping of the pseudo-inverse [m].
+        dq_max: joint speed limits [rad/s]; dq_des is scaled down (direction kept) so that no
+            joint is asked to go faster. None: no scaling.
+    """
+    p, jac = model.fk_and_jacobian(q)
+    dq_des = damped_pinv(jac, damping) @ (task_gain * (p_des - p) + pdot_des)
+    if dq_max is not None:
+        ratio = float(np.max(np.abs(dq_des) / dq_max))
+        if ratio > 1.0:
+            dq_des = dq_des / ratio
+    return model.gravity(q) + kd * (dq_des - dq)
+
+
+def cartesian_impedance(
+    model: RobotModel,
+    q: np.ndarray,
+    dq: np.ndarray,
+    p_des: np.ndarray,
+    pdot_des: np.ndarray,
+    stiffness: np.ndarray,
+    damping: np.ndarray,
+    joint_damping: float | np.ndarray,
+) -> np.ndarray:
+    """Cartesian impedance with gravity compensation.
+
+    tau = J^T (K (p_des - p) + D (pdot_des - J dq)) + g(q) - joint_damping dq
+
+    Args:
+        stiffness: K, (3,) [N/m] (diagonal); damping: D, (3,) [N s/m] (diagonal).
+        joint_damping: joint-space damping [N m s/rad], scalar or per joint (the report's 0.1).
+    """
+    p, jac = model.fk_and_jacobian(q)
+    force = stiffness * (p_des - p) + damping * (pdot_des - jac @ dq)
+    return jac.T @ force + model.gravity(q) - joint_damping * dq

@@ -1,0 +1,264 @@
+"""Run any policy on IiwaReach for episodes and score it: one evaluator for scripted and learned.
+
+A policy is anything callable as `policy(obs) -> action`; if it has `reset(obs, info)` it is
+called at each reset. Stable-Baselines3 models plug in through `SB3Policy` (or any object with
+`predict`, which `as_policy` wraps).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+
+class SB3Policy:
+    """Adapter from an object with `predict(obs, deterministic=True)` (an SB3 model) to a policy."""
+
+    def __init__(self, model: Any, deterministic: bool = True, name: str | None = None) -> None:
+        self.model = model
+        self.deterministic = deterministic
+        self.name = name or type(model).__name__.lower()
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        action, _ = self.model.predict(obs, deterministic=self.deterministic)
+        return action
+
+
+def as_policy(policy: Any) -> Callable[[Any], np.ndarray]:
+    """`policy` itself if callable, `SB3Policy(policy)` if it only has `predict`."""
+    if callable(policy) and not hasattr(policy, "predict"):
+        return policy
+    if hasattr(policy, "predict"):
+        return SB3Policy(policy)
+    raise TypeError(f"a policy must be callable as policy(obs) or have predict(); got {type(policy).__name__}")
+
+
+@dataclass
+class EpisodeTrace:
+    """Time series of one episode, for plots: times [s] and per-step arrays after each step."""
+
+    t_s: np.ndarray
+    q: np.ndarray
+    dq: np.ndarray
+    p_world_ee: np.ndarray
+    v_world_ee: np.ndarray
+    q_des: np.ndarray | None
+    dq_des: np.ndarray | None
+    p_des: np.ndarray | None
+    v_des: np.ndarray | None
+    deadlines_s: np.ndarray
+    goals: np.ndarray
+
+
+@dataclass
+class EpisodeResult:
+    """Scores of one episode.
+
+    Attributes:
+        policy: policy name; seed: the reset seed.
+        deadline_errors_m: end-effector error at each deadline [m].
+        success: every deadline error <= the env's success tolerance.
+        rms_tracking_error_m: RMS distance between end effector and the policy's reference
+            (NaN for policies without one).
+        peak_tau_fraction: max |tau| / tau_max per joint.
+        effort: integral of |tau|^2 dt [N^2 m^2 s].
+        clipped_fraction: fraction of steps with a torque at or beyond its limit.
+        peak_speed_fraction: max |dq| / dq_max per joint.
+        wall_time_s: wall time of the episode [s]; sim_time_s: simulated time [s].
+        median_compute_us: median policy time per step [us].
+    """
+
+    policy: str
+    seed: int | None
+    deadline_errors_m: list[float]
+    success: bool
+    rms_tracking_error_m: float
+    peak_tau_fraction: list[float]
+    effort: float
+    clipped_fraction: float
+    peak_speed_fraction: list[float]
+    wall_time_s: float
+    sim_time_s: float
+    median_compute_us: float
+    trace: EpisodeTrace | None = field(default=None, repr=False)
+
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready scores (without the trace)."""
+        out = asdict(self)
+        out.pop("trace")
+        return out
+
+
+def run_episode(
+    env: Any, policy: Any, seed: int | None = None, record: bool = False, name: str | None = None
+) -> EpisodeResult:
+    """Run one episode of `policy` on `env` (a Gymnasium IiwaReach env) and score it.
+
+    Args:
+        env: the env, wrapped or not; its `unwrapped` gives the robot's model and limits.
+        policy: a callable policy, a scripted policy with `reset`, or an SB3 model.
+        seed: reset seed.
+        record: keep the time series in `result.trace` (for plots).
+        name: name in the result (default: `policy.name` or the class name).
+    """
+    act = as_policy(policy)
+    base = env.unwrapped
+    spec = base.spec_robot
+    model = base.model
+    tau_max, dq_max = np.asarray(spec.torque_limits), np.asarray(spec.velocity_limits)
+    label = name or getattr(policy, "name", type(policy).__name__)
+
+    obs, info = env.reset(seed=seed)
+    if hasattr(act, "reset"):
+        act.reset(obs, info)
+    reference_ee = getattr(act, "reference_ee", None)
+    reference_joints = getattr(act, "reference_joints", None)
+
+    compute_s: list[float] = []
+    rows: dict[str, list] = {k: [] for k in ("t", "q", "dq", "p", "v", "tau", "sat", "p_des", "q_des", "dq_des")}
+    wall_start = time.perf_counter()
+    done = False
+    while not done:
+        t0 = time.perf_counter()
+        action = act(obs)
+        compute_s.append(time.perf_counter() - t0)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        q, dq = base.qpos, base.qvel
+        tau = info["tau"]
+        rows["t"].append(info["time_s"])
+        rows["q"].append(q)
+        rows["dq"].append(dq)
+        rows["p"].append(info["ee_pos"])
+        rows["tau"].append(tau)
+        rows["sat"].append(bool(np.any(info["torque_clipped"]) or np.any(np.abs(tau) >= tau_max * (1 - 1e-9))))
+        p_des = reference_ee(info["time_s"]) if reference_ee is not None else None
+        rows["p_des"].append(p_des)
+        if record:
+            rows["v"].append(model.jacobian(q) @ dq)
+            joints_des = reference_joints(info["time_s"]) if reference_joints is not None else None
+            rows["q_des"].append(None if joints_des is None else joints_des[0])
+            rows["dq_des"].append(None if joints_des is None else joints_des[1])
+    wall_time_s = time.perf_counter() - wall_start
+
+    dt = base.dt
+    taus = np.array(rows["tau"])
+    dqs = np.array(rows["dq"])
+    p = np.array(rows["p"])
+    has_ref = rows["p_des"][0] is not None
+    p_des = np.array(rows["p_des"]) if has_ref else None
+    rms = float(np.sqrt(np.mean(np.sum((p - p_des) ** 2, axis=1)))) if has_ref else float("nan")
+    deadline_errors = [float(e) for e in info["deadline_errors"]]
+    trace = None
+    if record:
+        has_joint_ref = rows["q_des"][0] is not None
+        trace = EpisodeTrace(
+            t_s=np.array(rows["t"]),
+            q=np.array(rows["q"]),
+            dq=dqs,
+            p_world_ee=p,
+            v_world_ee=np.array(rows["v"]),
+            q_des=np.array(rows["q_des"]) if has_joint_ref else None,
+            dq_des=np.array(rows["dq_des"]) if has_joint_ref else None,
+            p_des=p_des,
+            v_des=np.gradient(p_des, dt, axis=0) if has_ref else None,
+            deadlines_s=base.task.deadlines.copy(),
+            goals=base.task.goals.copy(),
+        )
+    return EpisodeResult(
+        policy=label,
+        seed=seed,
+        deadline_errors_m=deadline_errors,
+        success=bool(info.get("is_success", False)),
+        rms_tracking_error_m=rms,
+        peak_tau_fraction=(np.max(np.abs(taus), axis=0) / tau_max).tolist(),
+        effort=float(np.sum(taus**2) * dt),
+        clipped_fraction=float(np.mean(rows["sat"])),
+        peak_speed_fraction=(np.max(np.abs(dqs), axis=0) / dq_max).tolist(),
+        wall_time_s=wall_time_s,
+        sim_time_s=float(len(taus) * dt),
+        median_compute_us=float(np.median(compute_s) * 1e6),
+        trace=trace,
+    )
+
+
+def evaluate(
+    make_env: Callable[[], Any],
+    policies: dict[str, Callable[[Any], Any]],
+    seeds: Iterable[int | None],
+    progress: Callable[[Iterable], Iterable] | None = None,
+) -> list[EpisodeResult]:
+    """Run every policy for every seed; `policies` maps names to `factory(env) -> policy`.
+
+    One env is made per policy (closed at the end); `progress` wraps the loop (e.g. tqdm).
+    """
+    seeds = list(seeds)
+    jobs = [(name, seed) for name in policies for seed in seeds]
+    iterator = progress(jobs) if progress else jobs
+    envs: dict[str, Any] = {}
+    built: dict[str, Any] = {}
+    results = []
+    try:
+        for name, seed in iterator:
+            if name not in envs:
+                envs[name] = make_env()
+                built[name] = policies[name](envs[name])
+            results.append(run_episode(envs[name], built[name], seed=seed, name=name))
+    finally:
+        for env in envs.values():
+            env.close()
+    return results
+
+
+def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
+    """One row per policy: mean and max deadline errors [mm], success rate, effort, saturation,
+    peak speed fraction, compute time, real-time factor."""
+    rows = []
+    for name in dict.fromkeys(r.policy for r in results):
+        mine = [r for r in results if r.policy == name]
+        errors_mm = np.array([r.deadline_errors_m for r in mine]) * 1e3
+        rows.append(
+            {
+                "policy": name,
+                "episodes": len(mine),
+                "success_rate": float(np.mean([r.success for r in mine])),
+                **{f"goal{i + 1}_error_mm_mean": float(errors_mm[:, i].mean()) for i in range(errors_mm.shape[1])},
+                **{f"goal{i + 1}_error_mm_max": float(errors_mm[:, i].max()) for i in range(errors_mm.shape[1])},
+                "rms_tracking_mm": float(np.mean([r.rms_tracking_error_m for r in mine]) * 1e3),
+                "effort": float(np.mean([r.effort for r in mine])),
+                "clipped_fraction": float(np.mean([r.clipped_fraction for r in mine])),
+                "peak_tau_fraction": float(np.max([r.peak_tau_fraction for r in mine])),
+                "peak_speed_fraction": float(np.max([r.peak_speed_fraction for r in mine])),
+                "compute_us": float(np.median([r.median_compute_us for r in mine])),
+                "real_time_factor": float(sum(r.sim_time_s for r in mine) / sum(r.wall_time_s for r in mine)),
+            }
+        )
+    return rows
+
+
+def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
+    """The summary rows as a Markdown table."""
+    header = (
+        "| policy | episodes | success | goal 1 error mm (mean / max) | goal 2 error mm (mean / max) | "
+        "RMS tracking mm | effort N²m²s | clipped steps | peak tau / limit | peak speed / limit | "
+        "compute us/step | real-time factor |"
+    )
+    lines = [f"**{title}**", ""] if title else []
+    lines += [header, "|" + "---|" * 12]
+    for r in rows:
+        goal_cells = [
+            f"{r.get(f'goal{i}_error_mm_mean', float('nan')):.3f} / {r.get(f'goal{i}_error_mm_max', float('nan')):.3f}"
+            for i in (1, 2)
+        ]
+        lines.append(
+            f"| {r['policy']} | {r['episodes']} | {100 * r['success_rate']:.0f} % | "
+            f"{goal_cells[0]} | {goal_cells[1]} | "
+            f"{r['rms_tracking_mm']:.2f} | {r['effort']:.0f} | {100 * r['clipped_fraction']:.2f} % | "
+            f"{r['peak_tau_fraction']:.2f} | {r['peak_speed_fraction']:.2f} | {r['compute_us']:.0f} | "
+            f"{r['real_time_factor']:.1f} |"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,187 @@
+"""Position inverse kinematics: damped least squares, joint limits, null-space posture, restarts.
+
+`solve_ik` either reaches the target to `tol` or says it did not (`converged=False`) with the
+closest configuration it found; it never raises for an unreachable target.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from iiwa_env.robot import RobotModel
+from iiwa_env.task import Workspace
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """Outcome of `solve_ik`.
+
+    Attributes:
+        q: joint positions [rad], within the joint limits.
+        error: distance from fk(q) to the target [m].
+        converged: True iff error <= tol.
+        iterations: Newton iterations over all restarts.
+        restarts: random restarts used.
+    """
+
+    q: np.ndarray
+    error: float
+    converged: bool
+    iterations: int
+    restarts: int
+
+
+def _dls_step(jac: np.ndarray, err: np.ndarray, damping: float) -> np.ndarray:
+    """dq = J^T (J J^T + damping I)^-1 err, the Tikhonov-damped least-squares step."""
+    jjt = jac @ jac.T
+    jjt[np.diag_indices_from(jjt)] += damping
+    return jac.T @ np.linalg.solve(jjt, err)
+
+
+def _null_space_projector(jac: np.ndarray, rank_tol: float = 1e-6) -> np.ndarray:
+    """I - J^# J with the exact (undamped, rank-truncated) pseudo-inverse J^#."""
+    return np.eye(jac.shape[1]) - np.linalg.pinv(jac, rcond=rank_tol) @ jac
+
+
+def solve_ik(
+    model: RobotModel,
+    p_target: np.ndarray,
+    q_init: np.ndarray | None = None,
+    q_null: np.ndarray | None = None,
+    tol: float = 1e-6,
+    max_iters: int = 100,
+    max_restarts: int = 20,
+    null_gain: float = 0.5,
+    max_step_rad: float = 0.5,
+    seed: int = 0,
+) -> IKResult:
+    """Joint positions that put the end effector at p_target [m] (world frame).
+
+    Each iteration takes a damped least-squares step with the error-dependent damping
+    lambda = |e|^2 + 1e-9 (Levenberg-Marquardt in Sugihara's form: robust far away, quadratic
+    convergence near the solution), limited to `max_step_rad` per joint and clipped to the joint
+    limits. With `q_null`, the step also moves along the exact null space of J towards q_null
+    (gain `null_gain`), the report's posture term; the position error still reaches `tol`.
+    When progress stalls (a joint pinned at a limit, a local minimum) the solver restarts from a
+    random in-limit configuration drawn from `seed`; a target beyond the arm's reach sphere is
+    answered without restarts.
+
+    Args:
+        model: the arm's Pinocchio model.
+        p_target: (3,) target position [m].
+        q_init: start configuration [rad] (default zeros).
+        q_null: preferred posture [rad] for the null-space term, or None.
+        tol: position tolerance [m].
+        max_iters: iterations per attempt.
+        max_restarts: random restarts at most.
+        null_gain: gain of the null-space posture term [1/iteration].
+        max_step_rad: largest joint change per iteration [rad].
+        seed: seed of the restart generator, so results are reproducible.
+
+    Returns:
+        An `IKResult`; `converged=False` with the best configuration found when the target
+        cannot be reached.
+    """
+    p_target = np.asarray(p_target, dtype=np.float64)
+    if p_target.shape != (3,) or not np.all(np.isfinite(p_target)):
+        raise ValueError(f"p_target must be a finite (3,) position in metres, got {p_target!r}")
+    n = model.n_joints
+    lower, upper = model.spec.position_limits
+    q = np.zeros(n) if q_init is None else np.clip(np.asarray(q_init, dtype=np.float64), lower, upper)
+    if q.shape != (n,):
+        raise ValueError(f"q_init must have shape ({n},), got {q.shape}")
+    if q_null is not None:
+        q_null = np.asarray(q_null, dtype=np.float64)
+        if q_null.shape != (n,):
+            raise ValueError(f"q_null must have shape ({n},), got {q_null.shape}")
+    in_reach = Workspace.of(model).within_reach(p_target)
+    rng = np.random.default_rng(seed)
+
+    best_q, best_error = q.copy(), np.inf
+    iterations = 0
+    restarts = 0
+    while True:
+        q, error, used = _reach(model, p_target, q, tol, max_iters, max_step_rad, lower, upper)
+        iterations += used
+        if error < best_error:
+            best_q, best_error = q, error
+        if best_error <= tol or not in_reach or restarts >= max_restarts:
+            break
+        restarts += 1
+        q = rng.uniform(lower, upper)
+    if q_null is not None and best_error <= tol:
+        best_q, best_error, used = _improve_posture(
+            model, p_target, best_q, q_null, tol, max_iters, null_gain, max_step_rad, lower, upper
+        )
+        iterations += used
+    return IKResult(best_q, float(best_error), bool(best_error <= tol), iterations, restarts)
+
+
+def _reach(
+    model: RobotModel,
+    p_target: np.ndarray,
+    q: np.ndarray,
+    tol: float,
+    max_iters: int,
+    max_step_rad: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+) -> tuple[np.ndarray, float, int]:
+    """Damped Newton iterations from q until within tol or stalled; returns (q, error [m], iterations)."""
+    errors: list[float] = []
+    for iteration in range(1, max_iters + 1):
+        p, jac = model.fk_and_jacobian(q)
+        err = p_target - p
+        error = float(np.sqrt(err @ err))
+        errors.append(error)
+        if error <= tol:
+            return q, error, iteration
+        if len(errors) > 10 and error > 0.9 * errors[-11]:
+            return q, error, iteration  # stalled (a joint pinned at a limit, a local minimum)
+        q = _limited_step(q, _dls_step(jac, err, damping=error * error + 1e-9), max_step_rad, lower, upper)
+    return q, float(np.linalg.norm(p_target - model.fk(q))), max_iters
+
+
+def _improve_posture(
+    model: RobotModel,
+    p_target: np.ndarray,
+    q: np.ndarray,
+    q_null: np.ndarray,
+    tol: float,
+    max_iters: int,
+    null_gain: float,
+    max_step_rad: float,
+    lower: np.ndarray,
+    upper: np.ndarray,
+    posture_tol_rad: float = 1e-5,
+) -> tuple[np.ndarray, float, int]:
+    """From a solution q, move along the null space towards q_null while keeping the position.
+
+    Each step is the position correction plus (I - J^# J) null_gain (q_null - q). Returns the
+    last configuration within tol (at worst the q it started from), its error and iterations.
+    """
+    best_q, best_error = q, float(np.linalg.norm(p_target - model.fk(q)))
+    for iteration in range(1, max_iters + 1):
+        p, jac = model.fk_and_jacobian(q)
+        err = p_target - p
+        error = float(np.sqrt(err @ err))
+        posture_step = _null_space_projector(jac) @ (null_gain * (q_null - q))
+        if error <= tol:
+            best_q, best_error = q, error
+            if np.max(np.abs(posture_step)) < posture_tol_rad:
+                return best_q, best_error, iteration
+        dq = _dls_step(jac, err, damping=error * error + 1e-9) + posture_step
+        q = _limited_step(q, dq, max_step_rad, lower, upper)
+    return best_q, best_error, max_iters
+
+
+def _limited_step(
+    q: np.ndarray, dq: np.ndarray, max_step_rad: float, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
+    """q + dq, scaled so no joint moves more than max_step_rad, clipped to the joint limits."""
+    largest = float(np.max(np.abs(dq)))
+    if largest > max_step_rad:
+        dq = dq * (max_step_rad / largest)
+    return np.clip(q + dq, lower, upper)

@@ -1,0 +1,228 @@
+"""Scripted policies: plan once at reset from the env's task, call a controller at every step.
+
+A policy is a callable `policy(obs) -> action` with actions in [-1, 1]^n (torques over the
+datasheet limits), plus `reset(obs, info)` to plan. The time of an observation comes from the
+observation itself (deadline of the active goal minus the time left to it), so a policy holds no
+clock of its own and works under any wrapper that keeps the observation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from baselines import controllers
+from baselines.ik import solve_ik
+from baselines.trajectory import WaypointPlan
+from iiwa_env.robot import RobotModel
+
+REPORT_NULL_POSTURE = (1.0, 1.0, -1.0, -1.0, 1.0, 1.0, 1.0)
+"""The report's null-space posture q_null [rad] (7 values; the report's text lists 6 by a typo)."""
+
+
+@dataclass(frozen=True)
+class JointPDGains:
+    """Gains of `joint_pd_ik`: stiffness kp [N m/rad] and damping kd [N m s/rad] per joint.
+
+    kd is 0.3 / (dt max M^-1_ii), the largest inverse inertia of each joint over the workspace
+    (at the straight-up q = 0, where joints 1, 3, 5, 7 are coaxial and light), so that the
+    spectral radius of dt M^-1 kd stays below 0.6 everywhere: stable at 1 kHz with margin. Higher
+    damping on the wrist diverges from q = 0 (measured). kp gives tens of rad/s of bandwidth.
+    """
+
+    kp: np.ndarray = field(default_factory=lambda: np.array([600.0, 1500.0, 200.0, 500.0, 30.0, 30.0, 3.0]))
+    kd: np.ndarray = field(default_factory=lambda: np.array([15.0, 250.0, 5.0, 40.0, 2.0, 2.3, 0.27]))
+
+
+@dataclass(frozen=True)
+class ResolvedRateGains:
+    """Gains of `resolved_rate`: end-effector gain [1/s], joint velocity gains [N m s/rad], the
+    pseudo-inverse's Tikhonov damping [m], and the fraction of the joint speed limits that the
+    desired joint velocities are scaled to stay within.
+
+    kd is 0.3 / (dt max M^-1_ii) over the workspace (max at the straight-up q = 0, where joints
+    1, 3, 5, 7 are coaxial), so the velocity loop stays stable at 1 kHz everywhere."""
+
+    task_gain: float = 20.0
+    kd: np.ndarray = field(default_factory=lambda: np.array([15.0, 250.0, 5.0, 40.0, 2.0, 2.3, 0.27]))
+    damping: float = 0.01
+    speed_fraction: float = 0.8
+
+
+@dataclass(frozen=True)
+class ImpedanceGains:
+    """Gains of `impedance`: stiffness K [N/m] and damping D [N s/m] per axis, and the report's
+    joint damping [N m s/rad]."""
+
+    stiffness: np.ndarray = field(default_factory=lambda: np.full(3, 3000.0))
+    damping: np.ndarray = field(default_factory=lambda: np.full(3, 300.0))
+    joint_damping: float | np.ndarray = 0.1
+
+
+class ScriptedPolicy:
+    """Base of the scripted policies: reads the env's model and limits, splits observations.
+
+    Args:
+        env: an `IiwaReachEnv`, wrapped or not.
+    """
+
+    name = "scripted"
+
+    def __init__(self, env: Any) -> None:
+        base = env.unwrapped
+        self.model: RobotModel = base.model
+        self.n_joints = self.model.n_joints
+        self.tau_max_nm = np.asarray(base.spec_robot.torque_limits)
+        self.dq_max = np.asarray(base.spec_robot.velocity_limits)
+        self.env_adds_gravity = bool(base.gravity_compensation)
+        self.obs_mode = base.obs_mode
+        self.deadlines_s: np.ndarray | None = None
+
+    def split(self, obs: Any) -> tuple[np.ndarray, np.ndarray, float]:
+        """(q [rad], dq [rad/s], t [s]) of an observation; t = active deadline - time left."""
+        flat = obs["observation"] if self.obs_mode == "goal_dict" else obs
+        n = self.n_joints
+        q = np.asarray(flat[:n], dtype=np.float64)
+        dq = np.asarray(flat[n : 2 * n], dtype=np.float64)
+        if self.deadlines_s is None:
+            raise RuntimeError(f"{self.name}: call reset(obs, info) before the first action")
+        goal_index = round(float(flat[-1]))
+        t_s = float(self.deadlines_s[goal_index]) - float(flat[-2])
+        return q, dq, t_s
+
+    def reset(self, obs: Any, info: dict) -> None:
+        """Plan the episode from the reset observation and info (`goals`, `deadlines`)."""
+        self.deadlines_s = np.asarray(info["deadlines"], dtype=np.float64)
+        q, _, _ = self.split(obs)
+        self.plan(q, np.asarray(info["goals"], dtype=np.float64), self.deadlines_s)
+
+    def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
+        raise NotImplementedError
+
+    def reference_ee(self, t_s: float) -> np.ndarray | None:
+        """Reference end-effector position [m] at t_s, where the policy has one."""
+        return None
+
+    def reference_joints(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
+        """Reference joint positions [rad] and velocities [rad/s] at t_s, where the policy has one."""
+        return None
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        q, dq, t_s = self.split(obs)
+        tau_nm = self.torques(q, dq, t_s)
+        if self.env_adds_gravity:
+            tau_nm = tau_nm - self.model.gravity(q)
+        return np.clip(tau_nm / self.tau_max_nm, -1.0, 1.0).astype(np.float32)
+
+
+class JointPDOnIK(ScriptedPolicy):
+    """PD on inverse kinematics: null-space IK of each goal, quintic joint trajectories between.
+
+    Raises `ValueError` at reset when a goal has no IK solution (out of reach).
+    """
+
+    name = "joint_pd_ik"
+
+    def __init__(self, env: Any, gains: JointPDGains | None = None, q_null: Any = REPORT_NULL_POSTURE) -> None:
+        super().__init__(env)
+        self.gains = gains or JointPDGains()
+        self.q_null = np.asarray(q_null, dtype=np.float64)
+        self.joint_plan: WaypointPlan | None = None
+
+    def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
+        waypoints = [q0]
+        for i, goal in enumerate(goals):
+            result = solve_ik(self.model, goal, q_init=waypoints[-1], q_null=self.q_null)
+            if not result.converged:
+                raise ValueError(
+                    f"{self.name}: goal {i} {goal.tolist()} is unreachable: the closest IK solution "
+                    f"is {result.error:.4f} m away"
+                )
+            waypoints.append(result.q)
+        self.joint_plan = WaypointPlan(np.concatenate([[0.0], deadlines_s]), np.array(waypoints))
+
+    def reference_joints(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        q_des, dq_des, _ = self.joint_plan.sample(t_s)
+        return q_des, dq_des
+
+    def reference_ee(self, t_s: float) -> np.ndarray:
+        return self.model.fk(self.joint_plan.sample(t_s)[0])
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
+        q_des, dq_des, _ = self.joint_plan.sample(t_s)
+        return controllers.joint_pd(self.model, q, dq, q_des, dq_des, self.gains.kp, self.gains.kd)
+
+
+class CartesianPolicy(ScriptedPolicy):
+    """Base of the end-effector policies: a quintic in Cartesian space through the goals."""
+
+    def __init__(self, env: Any) -> None:
+        super().__init__(env)
+        self.ee_plan: WaypointPlan | None = None
+
+    def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
+        points = np.vstack([self.model.fk(q0), goals])
+        self.ee_plan = WaypointPlan(np.concatenate([[0.0], deadlines_s]), points)
+
+    def reference_ee(self, t_s: float) -> np.ndarray:
+        return self.ee_plan.sample(t_s)[0]
+
+
+class ResolvedRate(CartesianPolicy):
+    """Resolved-rate end-effector control along the Cartesian quintic."""
+
+    name = "resolved_rate"
+
+    def __init__(self, env: Any, gains: ResolvedRateGains | None = None) -> None:
+        super().__init__(env)
+        self.gains = gains or ResolvedRateGains()
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
+        p_des, pdot_des, _ = self.ee_plan.sample(t_s)
+        g = self.gains
+        return controllers.resolved_rate(
+            self.model, q, dq, p_des, pdot_des, g.task_gain, g.kd, g.damping, g.speed_fraction * self.dq_max
+        )
+
+
+class Impedance(CartesianPolicy):
+    """Cartesian impedance control with RNEA gravity compensation along the Cartesian quintic."""
+
+    name = "impedance"
+
+    def __init__(self, env: Any, gains: ImpedanceGains | None = None) -> None:
+        super().__init__(env)
+        self.gains = gains or ImpedanceGains()
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
+        p_des, pdot_des, _ = self.ee_plan.sample(t_s)
+        g = self.gains
+        return controllers.cartesian_impedance(
+            self.model, q, dq, p_des, pdot_des, g.stiffness, g.damping, g.joint_damping
+        )
+
+
+POLICIES: dict[str, tuple[type[ScriptedPolicy], type]] = {
+    "joint_pd_ik": (JointPDOnIK, JointPDGains),
+    "resolved_rate": (ResolvedRate, ResolvedRateGains),
+    "impedance": (Impedance, ImpedanceGains),
+}
+
+
+def make_policy(name: str, env: Any, **gains: Any) -> ScriptedPolicy:
+    """A scripted policy by name ("joint_pd_ik", "resolved_rate", "impedance"), with optional
+    gains overriding the defaults of its gains class (e.g. `kp=[...]`, `stiffness=[...]`)."""
+    if name not in POLICIES:
+        raise ValueError(f"unknown policy {name!r}; known policies: {', '.join(POLICIES)}")
+    policy_cls, gains_cls = POLICIES[name]
+    known = set(gains_cls.__dataclass_fields__)
+    unknown = set(gains) - known
+    if unknown:
+        raise ValueError(f"{name}: unknown gains {sorted(unknown)}; known gains: {sorted(known)}")
+    converted = {k: np.asarray(v, dtype=np.float64) if np.ndim(v) else float(v) for k, v in gains.items()}
+    return policy_cls(env, gains=gains_cls(**converted))

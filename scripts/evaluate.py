@@ -1,0 +1,126 @@
+"""Evaluate the analytic baselines on IiwaReach-v0: the report's goals, then seeded random goals.
+
+    python scripts/evaluate.py                       # all three baselines, 50 random-goal episodes
+    python scripts/evaluate.py --policies impedance --episodes 10 --out results/impedance
+
+Prints a Markdown table per goal set and writes results.json, results.csv and the report's figures
+(desired vs actual joint and end-effector positions and velocities) to --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+from tqdm import tqdm
+
+import iiwa_env  # noqa: F401  (registers the env ids)
+from baselines import POLICIES, make_policy
+from baselines.evaluate import evaluate, markdown_table, run_episode, summarize
+from baselines.plots import plot_episode
+
+
+def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--policies", nargs="+", default=list(POLICIES), help=f"any of {', '.join(POLICIES)}")
+    parser.add_argument("--episodes", type=int, default=50, help="random-goal episodes per policy (0: none)")
+    parser.add_argument("--seed", type=int, default=0, help="first seed of the random-goal episodes")
+    parser.add_argument("--env-id", default="IiwaReach-v0")
+    parser.add_argument("--env-kwargs", default="{}", help="JSON dict of env keyword arguments")
+    parser.add_argument("--out", default="results", help="output folder")
+    parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    return parser.parse_args(argv)
+
+
+def fail(message: str) -> None:
+    """One clear line on stderr and exit status 2, instead of a traceback."""
+    print(f"evaluate.py: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    unknown = [p for p in args.policies if p not in POLICIES]
+    if unknown:
+        fail(f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
+    if args.episodes < 0:
+        fail("--episodes must be >= 0")
+    try:
+        env_kwargs = json.loads(args.env_kwargs)
+    except json.JSONDecodeError as error:
+        fail(f"--env-kwargs is not valid JSON: {error}")
+    if not isinstance(env_kwargs, dict):
+        fail("--env-kwargs must be a JSON object, e.g. '{\"control_freq\": 1000}'")
+    try:
+        gym.make(args.env_id, **env_kwargs).close()
+    except (ValueError, TypeError, gym.error.Error) as error:
+        fail(f"cannot make {args.env_id} with {env_kwargs}: {error}")
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    factories = {name: (lambda env, name=name: make_policy(name, env)) for name in args.policies}
+    fixed_kwargs = {**env_kwargs, "goal_sampling": env_kwargs.get("goal_sampling", "fixed")}
+    random_kwargs = {**env_kwargs, "goal_sampling": "random"}
+
+    report = {}
+    fixed = evaluate(
+        lambda: gym.make(args.env_id, **fixed_kwargs),
+        factories,
+        seeds=[args.seed],
+        progress=lambda jobs: tqdm(jobs, desc="report goals", file=sys.stderr),
+    )
+    report["report_goals"] = fixed
+    if args.episodes:
+        seeds = range(args.seed, args.seed + args.episodes)
+        report["random_goals"] = evaluate(
+            lambda: gym.make(args.env_id, **random_kwargs),
+            factories,
+            seeds=seeds,
+            progress=lambda jobs: tqdm(jobs, desc="random goals", file=sys.stderr),
+        )
+
+    titles = {
+        "report_goals": f"{args.env_id}, the report's goals",
+        "random_goals": f"{args.env_id}, "
+        f"{args.episodes} seeded random-goal episodes (seeds {args.seed}..{args.seed + args.episodes - 1})",
+    }
+    summaries = {key: summarize(results) for key, results in report.items()}
+    for key, rows in summaries.items():
+        print(markdown_table(rows, title=titles[key]))
+        print()
+
+    (out / "results.json").write_text(
+        json.dumps(
+            {
+                "env_id": args.env_id,
+                "env_kwargs": env_kwargs,
+                "summary": summaries,
+                "episodes": {key: [r.to_dict() for r in results] for key, results in report.items()},
+            },
+            indent=1,
+        )
+    )
+    with (out / "results.csv").open("w", newline="") as handle:
+        fields = ["goals", *summaries["report_goals"][0].keys()]
+        writer = csv.DictWriter(handle, fieldnames=fields)
+        writer.writeheader()
+        for key, rows in summaries.items():
+            for row in rows:
+                writer.writerow({"goals": key, **row})
+
+    if not args.no_plots:
+        for name in args.policies:
+            env = gym.make(args.env_id, **fixed_kwargs)
+            result = run_episode(env, make_policy(name, env), seed=args.seed, record=True)
+            env.close()
+            plot_episode(result.trace, out / "figures", name)
+    print(f"wrote {out / 'results.json'}, {out / 'results.csv'}" + ("" if args.no_plots else f", {out / 'figures'}/"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,193 @@
+"""Trajectories, IK, controllers and scripted policies, checked against independent references."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+from baselines import controllers, make_policy
+from baselines.ik import solve_ik
+from baselines.policies import REPORT_NULL_POSTURE
+from baselines.trajectory import WaypointPlan, quintic
+from iiwa_env.robot import IIWA14
+
+REPORT_UNREACHABLE = [
+    [0.38339707, -0.95646426, 1.01716708],
+    [-0.15173455, 0.26826613, 1.31846463],
+    [-0.79793568, 0.42569676, 1.29349058],
+    [-0.48681569, -0.75169487, 0.7639032],
+]
+
+
+def test_quintic_boundary_conditions_and_velocity_against_finite_difference():
+    x0, x1, duration = np.array([0.0, 1.0]), np.array([2.0, -1.0]), 5.0
+    for t, (p_ref, v_ref, a_ref) in [(0.0, (x0, 0, 0)), (duration, (x1, 0, 0))]:
+        p, v, a = quintic(t, duration, x0, x1)
+        np.testing.assert_allclose(p, p_ref)
+        np.testing.assert_allclose(v, v_ref, atol=1e-12)
+        np.testing.assert_allclose(a, a_ref, atol=1e-12)
+    np.testing.assert_allclose(quintic(duration / 2, duration, x0, x1)[0], (x0 + x1) / 2)
+    eps = 1e-6
+    for t in np.linspace(0.1, 4.9, 13):
+        p_plus, v_plus, _ = quintic(t + eps, duration, x0, x1)
+        p_minus, v_minus, _ = quintic(t - eps, duration, x0, x1)
+        _, v, a = quintic(t, duration, x0, x1)
+        np.testing.assert_allclose(v, (p_plus - p_minus) / (2 * eps), atol=1e-7)
+        np.testing.assert_allclose(a, (v_plus - v_minus) / (2 * eps), atol=1e-6)
+
+
+def test_waypoint_plan_passes_through_points_at_times_and_holds_after():
+    plan = WaypointPlan(np.array([0.0, 5.0, 10.0]), np.array([[0, 0, 0], [1, 2, 3], [3, 2, 1.0]]))
+    for t, point in [(0.0, [0, 0, 0]), (5.0, [1, 2, 3]), (10.0, [3, 2, 1]), (12.0, [3, 2, 1])]:
+        p, v, _ = plan.sample(t)
+        np.testing.assert_allclose(p, point)
+        np.testing.assert_allclose(v, 0.0, atol=1e-12)
+    with pytest.raises(ValueError, match="increasing"):
+        WaypointPlan(np.array([0.0, 5.0, 5.0]), np.zeros((3, 2)))
+
+
+def test_ik_reaches_random_reachable_targets_within_limits(model):
+    rng = np.random.default_rng(11)
+    lower, upper = IIWA14.position_limits
+    for _ in range(200):
+        target = model.fk(rng.uniform(lower, upper))
+        result = solve_ik(model, target)
+        assert result.converged, result
+        assert result.error <= 1e-6
+        assert np.linalg.norm(model.fk(result.q) - target) <= 1e-6  # independent of the solver's own figure
+        assert np.all(result.q >= lower) and np.all(result.q <= upper)
+
+
+def test_ik_null_space_posture_is_closer_and_as_exact(model):
+    rng = np.random.default_rng(12)
+    lower, upper = IIWA14.position_limits
+    q_null = np.array(REPORT_NULL_POSTURE)
+    plain, posture = [], []
+    for _ in range(60):
+        target = model.fk(rng.uniform(lower, upper))
+        a, b = solve_ik(model, target), solve_ik(model, target, q_null=q_null)
+        assert a.converged and b.converged
+        assert np.linalg.norm(model.fk(b.q) - target) <= 1e-6
+        plain.append(np.linalg.norm(a.q - q_null))
+        posture.append(np.linalg.norm(b.q - q_null))
+    assert np.mean(posture) < 0.9 * np.mean(plain)
+
+
+@pytest.mark.parametrize("target", REPORT_UNREACHABLE)
+def test_ik_reports_the_reports_unreachable_targets(model, target):
+    result = solve_ik(model, np.array(target))
+    assert not result.converged
+    assert result.error > 0.05
+    assert result.restarts == 0  # answered without random restarts
+    np.testing.assert_allclose(result.error, np.linalg.norm(model.fk(result.q) - target), atol=1e-12)
+
+
+def test_ik_bad_target_is_a_value_error(model):
+    with pytest.raises(ValueError, match="p_target"):
+        solve_ik(model, np.array([0.1, np.nan, 0.5]))
+    with pytest.raises(ValueError, match="p_target"):
+        solve_ik(model, np.zeros(2))
+
+
+def test_each_controller_returns_gravity_at_zero_error_and_velocity(model):
+    rng = np.random.default_rng(2)
+    lower, upper = IIWA14.position_limits
+    zero = np.zeros(7)
+    for _ in range(10):
+        q = rng.uniform(lower, upper)
+        p = model.fk(q)
+        g = model.gravity(q)
+        kp, kd = np.full(7, 100.0), np.full(7, 10.0)
+        np.testing.assert_allclose(controllers.joint_pd(model, q, zero, q, zero, kp, kd), g, atol=1e-12)
+        np.testing.assert_allclose(
+            controllers.resolved_rate(model, q, zero, p, np.zeros(3), 20.0, kd, 0.01, IIWA14.velocity_limits),
+            g,
+            atol=1e-9,
+        )
+        np.testing.assert_allclose(
+            controllers.cartesian_impedance(model, q, zero, p, np.zeros(3), np.full(3, 1e3), np.full(3, 50.0), 0.1),
+            g,
+            atol=1e-9,
+        )
+
+
+def test_impedance_force_maps_through_jacobian_transpose(model):
+    q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
+    p, jac = model.fk(q), model.jacobian(q)
+    offset = np.array([0.01, -0.02, 0.005])
+    tau = controllers.cartesian_impedance(
+        model, q, np.zeros(7), p + offset, np.zeros(3), np.full(3, 1000.0), np.zeros(3), 0.0
+    )
+    np.testing.assert_allclose(tau - model.gravity(q), jac.T @ (1000.0 * offset), atol=1e-9)
+
+
+def test_resolved_rate_speed_cap_keeps_direction(model):
+    q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
+    kd = np.ones(7)
+    far = model.fk(q) + np.array([0.5, 0.0, 0.0])
+    uncapped = controllers.resolved_rate(model, q, np.zeros(7), far, np.zeros(3), 20.0, kd, 0.01) - model.gravity(q)
+    capped = controllers.resolved_rate(model, q, np.zeros(7), far, np.zeros(3), 20.0, kd, 0.01, np.full(7, 0.1))
+    capped -= model.gravity(q)
+    assert np.max(np.abs(capped)) == pytest.approx(0.1)
+    np.testing.assert_allclose(capped / np.linalg.norm(capped), uncapped / np.linalg.norm(uncapped), atol=1e-12)
+
+
+@pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])
+def test_each_policy_reaches_the_report_goals_within_1_mm(name):
+    env = gym.make("IiwaReach-v0")
+    policy = make_policy(name, env)
+    obs, info = env.reset(seed=0)
+    policy.reset(obs, info)
+    done = False
+    clipped = False
+    while not done:
+        action = policy(obs)
+        assert action.shape == (7,) and np.all(np.abs(action) <= 1.0)
+        obs, _, terminated, truncated, info = env.step(action)
+        clipped |= bool(np.any(np.abs(info["tau"]) >= IIWA14.torque_limits))
+        done = terminated or truncated
+    env.close()
+    assert info["is_success"]
+    assert np.all(info["deadline_errors"] <= 1e-3), info["deadline_errors"]
+    assert not clipped
+
+
+def test_policy_respects_background_gravity_compensation():
+    """With the env adding g(q), the policy subtracts it: the applied torques are the same."""
+    torques = {}
+    for compensate in (False, True):
+        env = gym.make("IiwaReach-v0", gravity_compensation=compensate)
+        policy = make_policy("joint_pd_ik", env)
+        obs, info = env.reset(seed=0)
+        policy.reset(obs, info)
+        for _ in range(50):
+            obs, *_, info = env.step(policy(obs))
+        torques[compensate] = info["tau"]
+        env.close()
+    np.testing.assert_allclose(torques[True], torques[False], atol=1e-3)
+
+
+def test_unknown_policy_and_gain_and_unreachable_goal_are_clear_errors():
+    env = gym.make("IiwaReach-v0")
+    with pytest.raises(ValueError, match="known policies: joint_pd_ik, resolved_rate, impedance"):
+        make_policy("lqr", env)
+    with pytest.raises(ValueError, match="unknown gains"):
+        make_policy("impedance", env, kp=[1.0] * 7)
+    env.close()
+    # Inside the reach sphere's bound but not reachable: the base column, straight below the shoulder.
+    env = gym.make("IiwaReach-v0", goals=[[0.0, 0.0, 0.0], [0.3, 0.5, 0.9]])
+    policy = make_policy("joint_pd_ik", env)
+    obs, info = env.reset(seed=0)
+    with pytest.raises(ValueError, match=r"goal 0 .* unreachable"):
+        policy.reset(obs, info)
+    env.close()
+
+
+def test_policy_before_reset_is_a_clear_error():
+    env = gym.make("IiwaReach-v0")
+    policy = make_policy("impedance", env)
+    obs, _ = env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="reset"):
+        policy(obs)
+    env.close()
