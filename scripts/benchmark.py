@@ -21,6 +21,7 @@ import pybullet
 
 import iiwa_env  # noqa: F401
 from baselines import make_policy
+from baselines.evaluate import run_episode
 from baselines.ik import solve_ik
 from iiwa_env.robot import IIWA14, RobotModel
 from iiwa_env.sim import BulletSim
@@ -72,26 +73,17 @@ def env_rate(n: int, repeats: int, **kwargs) -> float:
 
 
 def policy_figures(repeats: int) -> dict[str, dict[str, float]]:
+    """Per scripted policy: median compute time per step and wall time of a whole 10 s episode."""
     out = {}
     for name in ("joint_pd_ik", "resolved_rate", "impedance"):
-        walls, computes = [], []
-        for _ in range(repeats):
-            env = gym.make("IiwaReach-v0")
-            policy = make_policy(name, env)
-            obs, info = env.reset(seed=0)
-            policy.reset(obs, info)
-            per_step = []
-            start = time.perf_counter()
-            done = False
-            while not done:
-                t0 = time.perf_counter()
-                action = policy(obs)
-                per_step.append(time.perf_counter() - t0)
-                obs, _, _, done, _ = env.step(action)
-            walls.append(time.perf_counter() - start)
-            computes.append(statistics.median(per_step))
-            env.close()
-        out[name] = {"compute_us": 1e6 * statistics.median(computes), "episode_wall_s": statistics.median(walls)}
+        env = gym.make("IiwaReach-v0")
+        policy = make_policy(name, env)
+        results = [run_episode(env, policy, seed=0) for _ in range(repeats)]
+        env.close()
+        out[name] = {
+            "compute_us": statistics.median(r.median_compute_us for r in results),
+            "episode_wall_s": statistics.median(r.wall_time_s for r in results),
+        }
     return out
 
 
