@@ -66,11 +66,14 @@ class ScriptedPolicy:
 
     Args:
         env: an `IiwaReachEnv`, wrapped or not.
+        gains: an instance of the subclass's `gains_cls` (default: its defaults).
     """
 
     name = "scripted"
+    gains_cls: type = object
 
-    def __init__(self, env: Any) -> None:
+    def __init__(self, env: Any, gains: Any = None) -> None:
+        self.gains = gains if gains is not None else self.gains_cls()
         base = env.unwrapped
         self.model: RobotModel = base.model
         self.n_joints = self.model.n_joints
@@ -127,10 +130,10 @@ class JointPDOnIK(ScriptedPolicy):
     """
 
     name = "joint_pd_ik"
+    gains_cls = JointPDGains
 
     def __init__(self, env: Any, gains: JointPDGains | None = None, q_null: Any = REPORT_NULL_POSTURE) -> None:
-        super().__init__(env)
-        self.gains = gains or JointPDGains()
+        super().__init__(env, gains)
         self.q_null = np.asarray(q_null, dtype=np.float64)
         self.joint_plan: WaypointPlan | None = None
 
@@ -161,8 +164,8 @@ class JointPDOnIK(ScriptedPolicy):
 class CartesianPolicy(ScriptedPolicy):
     """Base of the end-effector policies: a quintic in Cartesian space through the goals."""
 
-    def __init__(self, env: Any) -> None:
-        super().__init__(env)
+    def __init__(self, env: Any, gains: Any = None) -> None:
+        super().__init__(env, gains)
         self.ee_plan: WaypointPlan | None = None
 
     def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
@@ -177,10 +180,7 @@ class ResolvedRate(CartesianPolicy):
     """Resolved-rate end-effector control along the Cartesian quintic."""
 
     name = "resolved_rate"
-
-    def __init__(self, env: Any, gains: ResolvedRateGains | None = None) -> None:
-        super().__init__(env)
-        self.gains = gains or ResolvedRateGains()
+    gains_cls = ResolvedRateGains
 
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
         p_des, pdot_des, _ = self.ee_plan.sample(t_s)
@@ -194,10 +194,7 @@ class Impedance(CartesianPolicy):
     """Cartesian impedance control with RNEA gravity compensation along the Cartesian quintic."""
 
     name = "impedance"
-
-    def __init__(self, env: Any, gains: ImpedanceGains | None = None) -> None:
-        super().__init__(env)
-        self.gains = gains or ImpedanceGains()
+    gains_cls = ImpedanceGains
 
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
         p_des, pdot_des, _ = self.ee_plan.sample(t_s)
@@ -207,11 +204,7 @@ class Impedance(CartesianPolicy):
         )
 
 
-POLICIES: dict[str, tuple[type[ScriptedPolicy], type]] = {
-    "joint_pd_ik": (JointPDOnIK, JointPDGains),
-    "resolved_rate": (ResolvedRate, ResolvedRateGains),
-    "impedance": (Impedance, ImpedanceGains),
-}
+POLICIES: dict[str, type[ScriptedPolicy]] = {cls.name: cls for cls in (JointPDOnIK, ResolvedRate, Impedance)}
 
 
 def make_policy(name: str, env: Any, **gains: Any) -> ScriptedPolicy:
@@ -219,7 +212,8 @@ def make_policy(name: str, env: Any, **gains: Any) -> ScriptedPolicy:
     gains overriding the defaults of its gains class (e.g. `kp=[...]`, `stiffness=[...]`)."""
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}; known policies: {', '.join(POLICIES)}")
-    policy_cls, gains_cls = POLICIES[name]
+    policy_cls = POLICIES[name]
+    gains_cls = policy_cls.gains_cls
     known = set(gains_cls.__dataclass_fields__)
     unknown = set(gains) - known
     if unknown:
