@@ -80,15 +80,28 @@ def cartesian_impedance(
     stiffness: np.ndarray,
     damping: np.ndarray,
     joint_damping: float | np.ndarray,
+    dq_soft_limit: np.ndarray | None = None,
+    speed_gain: np.ndarray | None = None,
 ) -> np.ndarray:
     """Cartesian impedance with gravity compensation.
 
-    tau = J^T (K (p_des - p) + D (pdot_des - J dq)) + g(q) - joint_damping dq
+    tau = J^T (K (p_des - p) + D (pdot_des - J dq)) + g(q) - joint_damping dq - tau_speed,
+
+    where tau_speed = speed_gain (|dq| - dq_soft_limit)_+ sign(dq) brakes only the joints that
+    run faster than dq_soft_limit (zero below it, and zero when either argument is None: the
+    report's controller).
 
     Args:
         stiffness: K, (3,) [N/m] (diagonal); damping: D, (3,) [N s/m] (diagonal).
         joint_damping: joint-space damping [N m s/rad], scalar or per joint (the report's 0.1).
+        dq_soft_limit: joint speeds [rad/s] above which the speed brake acts.
+        speed_gain: brake gain per joint [N m s/rad].
     """
     p, jac = model.fk_and_jacobian(q)
     force = stiffness * (p_des - p) + damping * (pdot_des - jac @ dq)
-    return jac.T @ force + model.gravity(q) - joint_damping * dq
+    tau = jac.T @ force + model.gravity(q) - joint_damping * dq
+    if dq_soft_limit is not None and speed_gain is not None:
+        excess = np.abs(dq) - dq_soft_limit
+        if np.any(excess > 0.0):
+            tau -= speed_gain * np.maximum(excess, 0.0) * np.sign(dq)
+    return tau

@@ -53,12 +53,20 @@ class ResolvedRateGains:
 
 @dataclass(frozen=True)
 class ImpedanceGains:
-    """Gains of `impedance`: stiffness K [N/m] and damping D [N s/m] per axis, and the report's
-    joint damping [N m s/rad]."""
+    """Gains of `impedance`: stiffness K [N/m] and damping D [N s/m] per axis, the report's joint
+    damping [N m s/rad], and a joint speed brake: above speed_fraction of a joint's speed limit,
+    a torque speed_gain * excess [N m s/rad] opposes the motion (speed_gain = 0 gives the report's
+    controller). Without the brake the wrist (joint 6, 0.009 kg m^2) takes the end effector's
+    first motion out of the singular straight-up start and ran at 1.4x its speed limit on the
+    report's goals, 3.5x on random goals; speed_gain is twice the stable joint-velocity gain of
+    `ResolvedRateGains.kd` (6x for joint 6, still under its 1 kHz bound) and acts only above the
+    threshold."""
 
     stiffness: np.ndarray = field(default_factory=lambda: np.full(3, 3000.0))
     damping: np.ndarray = field(default_factory=lambda: np.full(3, 300.0))
     joint_damping: float | np.ndarray = 0.1
+    speed_fraction: float = 0.5
+    speed_gain: np.ndarray = field(default_factory=lambda: np.array([30.0, 500.0, 10.0, 80.0, 4.0, 8.0, 0.54]))
 
 
 class ScriptedPolicy:
@@ -200,7 +208,16 @@ class Impedance(CartesianPolicy):
         p_des, pdot_des, _ = self.ee_plan.sample(t_s)
         g = self.gains
         return controllers.cartesian_impedance(
-            self.model, q, dq, p_des, pdot_des, g.stiffness, g.damping, g.joint_damping
+            self.model,
+            q,
+            dq,
+            p_des,
+            pdot_des,
+            g.stiffness,
+            g.damping,
+            g.joint_damping,
+            g.speed_fraction * self.dq_max,
+            g.speed_gain,
         )
 
 

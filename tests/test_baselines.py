@@ -122,6 +122,17 @@ def test_impedance_force_maps_through_jacobian_transpose(model):
     np.testing.assert_allclose(tau - model.gravity(q), jac.T @ (1000.0 * offset), atol=1e-9)
 
 
+def test_impedance_speed_brake_acts_only_above_its_threshold(model):
+    q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
+    p = model.fk(q)
+    args = (np.full(3, 1e3), np.zeros(3), 0.0)
+    limit, gain = np.full(7, 1.0), np.full(7, 5.0)
+    dq = np.array([0.5, -2.0, 0.0, 0.0, 1.5, 0.0, -0.9])
+    plain = controllers.cartesian_impedance(model, q, dq, p, np.zeros(3), *args)
+    braked = controllers.cartesian_impedance(model, q, dq, p, np.zeros(3), *args, limit, gain)
+    np.testing.assert_allclose(braked - plain, [0.0, 5.0, 0.0, 0.0, -2.5, 0.0, 0.0], atol=1e-12)
+
+
 def test_resolved_rate_speed_cap_keeps_direction(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
     kd = np.ones(7)
@@ -141,16 +152,19 @@ def test_each_policy_reaches_the_report_goals_within_1_mm(name):
     policy.reset(obs, info)
     done = False
     clipped = False
+    peak_speed = np.zeros(7)
     while not done:
         action = policy(obs)
         assert action.shape == (7,) and np.all(np.abs(action) <= 1.0)
         obs, _, terminated, truncated, info = env.step(action)
         clipped |= bool(np.any(np.abs(info["tau"]) >= IIWA14.torque_limits))
+        peak_speed = np.maximum(peak_speed, np.abs(env.unwrapped.qvel))
         done = terminated or truncated
     env.close()
     assert info["is_success"]
     assert np.all(info["deadline_errors"] <= 1e-3), info["deadline_errors"]
     assert not clipped
+    assert np.all(peak_speed <= IIWA14.velocity_limits), peak_speed / IIWA14.velocity_limits
 
 
 def test_policy_respects_background_gravity_compensation():
