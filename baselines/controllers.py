@@ -9,14 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from baselines.linalg import damped_least_squares
 from iiwa_env.robot import RobotModel
-
-
-def damped_pinv(jac: np.ndarray, damping: float) -> np.ndarray:
-    """Tikhonov-regularised pseudo-inverse J^T (J J^T + damping^2 I)^-1, shape (n, m)."""
-    jjt = jac @ jac.T
-    jjt[np.diag_indices_from(jjt)] += damping * damping
-    return np.linalg.solve(jjt, jac).T
 
 
 def joint_pd(
@@ -63,7 +57,7 @@ def resolved_rate(
             joint is asked to go faster. None: no scaling.
     """
     p, jac = model.fk_and_jacobian(q)
-    dq_des = damped_pinv(jac, damping) @ (task_gain * (p_des - p) + pdot_des)
+    dq_des = damped_least_squares(jac, task_gain * (p_des - p) + pdot_des, damping * damping)
     if dq_max is not None:
         ratio = float(np.max(np.abs(dq_des) / dq_max))
         if ratio > 1.0:

@@ -10,6 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from baselines.linalg import damped_least_squares, null_space_projector
 from iiwa_env.robot import RobotModel
 from iiwa_env.task import Workspace
 
@@ -31,18 +32,6 @@ class IKResult:
     converged: bool
     iterations: int
     restarts: int
-
-
-def _dls_step(jac: np.ndarray, err: np.ndarray, damping: float) -> np.ndarray:
-    """dq = J^T (J J^T + damping I)^-1 err, the Tikhonov-damped least-squares step."""
-    jjt = jac @ jac.T
-    jjt[np.diag_indices_from(jjt)] += damping
-    return jac.T @ np.linalg.solve(jjt, err)
-
-
-def _null_space_projector(jac: np.ndarray, rank_tol: float = 1e-6) -> np.ndarray:
-    """I - J^# J with the exact (undamped, rank-truncated) pseudo-inverse J^#."""
-    return np.eye(jac.shape[1]) - np.linalg.pinv(jac, rcond=rank_tol) @ jac
 
 
 def solve_ik(
@@ -140,7 +129,7 @@ def _reach(
             return q, error, iteration
         if len(errors) > 10 and error > 0.9 * errors[-11]:
             return q, error, iteration  # stalled (a joint pinned at a limit, a local minimum)
-        q = _limited_step(q, _dls_step(jac, err, damping=error * error + 1e-9), max_step_rad, lower, upper)
+        q = _limited_step(q, damped_least_squares(jac, err, error * error + 1e-9), max_step_rad, lower, upper)
     return q, float(np.linalg.norm(p_target - model.fk(q))), max_iters
 
 
@@ -167,12 +156,12 @@ def _improve_posture(
         p, jac = model.fk_and_jacobian(q)
         err = p_target - p
         error = float(np.sqrt(err @ err))
-        posture_step = _null_space_projector(jac) @ (null_gain * (q_null - q))
+        posture_step = null_space_projector(jac) @ (null_gain * (q_null - q))
         if error <= tol:
             best_q, best_error = q, error
             if np.max(np.abs(posture_step)) < posture_tol_rad:
                 return best_q, best_error, iteration
-        dq = _dls_step(jac, err, damping=error * error + 1e-9) + posture_step
+        dq = damped_least_squares(jac, err, error * error + 1e-9) + posture_step
         q = _limited_step(q, dq, max_step_rad, lower, upper)
     return best_q, best_error, max_iters
 

@@ -12,7 +12,8 @@ import numpy as np
 
 
 def quintic(t_s: float, duration_s: float, x0: np.ndarray, x1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Position, velocity and acceleration at time t_s of the rest-to-rest quintic from x0 to x1.
+    """Position, velocity and acceleration at time t_s of the rest-to-rest quintic from x0 to x1
+    (float arrays of one shape).
 
     With s = t / T: x = x0 + (10 s^3 - 15 s^4 + 6 s^5)(x1 - x0), so velocity and acceleration are
     zero at both ends. Before 0 the motion is at x0, after T at x1 (both at rest).
@@ -20,7 +21,7 @@ def quintic(t_s: float, duration_s: float, x0: np.ndarray, x1: np.ndarray) -> tu
     if duration_s <= 0.0:
         raise ValueError(f"duration_s must be positive, got {duration_s}")
     s = min(max(t_s / duration_s, 0.0), 1.0)
-    delta = np.asarray(x1, dtype=np.float64) - np.asarray(x0, dtype=np.float64)
+    delta = x1 - x0
     blend = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
     blend_rate = 30.0 * s**2 * (1.0 - s) ** 2 / duration_s
     blend_accel = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / duration_s**2
@@ -47,9 +48,10 @@ class WaypointPlan:
             raise ValueError(f"times_s must be strictly increasing, got {times.tolist()}")
         object.__setattr__(self, "times_s", times)
         object.__setattr__(self, "points", points)
+        object.__setattr__(self, "_times_list", times.tolist())  # for bisect, once
 
     def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference position, velocity and acceleration at time t_s [s]."""
-        k = min(max(bisect.bisect_right(self.times_s.tolist(), t_s) - 1, 0), len(self.times_s) - 2)
+        k = min(max(bisect.bisect_right(self._times_list, t_s) - 1, 0), len(self.times_s) - 2)
         t0, t1 = self.times_s[k], self.times_s[k + 1]
         return quintic(t_s - t0, t1 - t0, self.points[k], self.points[k + 1])

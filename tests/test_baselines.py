@@ -8,6 +8,7 @@ import pytest
 
 from baselines import controllers, make_policy
 from baselines.ik import solve_ik
+from baselines.linalg import damped_least_squares, null_space_projector
 from baselines.policies import REPORT_NULL_POSTURE
 from baselines.trajectory import WaypointPlan, quintic
 from iiwa_env.robot import IIWA14
@@ -35,6 +36,16 @@ def test_quintic_boundary_conditions_and_velocity_against_finite_difference():
         _, v, a = quintic(t, duration, x0, x1)
         np.testing.assert_allclose(v, (p_plus - p_minus) / (2 * eps), atol=1e-7)
         np.testing.assert_allclose(a, (v_plus - v_minus) / (2 * eps), atol=1e-6)
+
+
+def test_damped_least_squares_matches_pinv_and_projector_annihilates_j(model):
+    q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
+    jac = model.jacobian(q)
+    v = np.array([0.1, -0.2, 0.3])
+    np.testing.assert_allclose(damped_least_squares(jac, v, 0.0), np.linalg.pinv(jac) @ v, atol=1e-10)
+    damped = damped_least_squares(jac, v, 0.01)
+    np.testing.assert_allclose(damped, jac.T @ np.linalg.inv(jac @ jac.T + 0.01 * np.eye(3)) @ v, atol=1e-12)
+    np.testing.assert_allclose(jac @ null_space_projector(jac), 0.0, atol=1e-12)
 
 
 def test_waypoint_plan_passes_through_points_at_times_and_holds_after():
