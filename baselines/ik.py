@@ -40,7 +40,8 @@ def solve_ik(
     q_init: np.ndarray | None = None,
     q_null: np.ndarray | None = None,
     tol: float = 1e-6,
-    max_iters: int = 100,
+    max_iters: int = 30,
+    posture_iters: int = 100,
     max_restarts: int = 20,
     null_gain: float = 0.5,
     max_step_rad: float = 0.5,
@@ -63,7 +64,8 @@ def solve_ik(
         q_init: start configuration [rad] (default zeros).
         q_null: preferred posture [rad] for the null-space term, or None.
         tol: position tolerance [m].
-        max_iters: iterations per attempt.
+        max_iters: iterations per attempt before a restart (a converging attempt needs about 10).
+        posture_iters: iterations of the null-space posture phase at most.
         max_restarts: random restarts at most.
         null_gain: gain of the null-space posture term [1/iteration].
         max_step_rad: largest joint change per iteration [rad].
@@ -102,7 +104,7 @@ def solve_ik(
         q = rng.uniform(lower, upper)
     if q_null is not None and best_error <= tol:
         best_q, best_error, used = _improve_posture(
-            model, p_target, best_q, q_null, tol, max_iters, null_gain, max_step_rad, lower, upper
+            model, p_target, best_q, q_null, tol, posture_iters, null_gain, max_step_rad, lower, upper
         )
         iterations += used
     return IKResult(best_q, float(best_error), bool(best_error <= tol), iterations, restarts)
@@ -173,4 +175,4 @@ def _limited_step(
     largest = float(np.max(np.abs(dq)))
     if largest > max_step_rad:
         dq = dq * (max_step_rad / largest)
-    return np.clip(q + dq, lower, upper)
+    return np.minimum(np.maximum(q + dq, lower), upper)

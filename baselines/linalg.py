@@ -16,5 +16,12 @@ def damped_least_squares(jac: np.ndarray, v: np.ndarray, damping_sq: float) -> n
 
 
 def null_space_projector(jac: np.ndarray, rank_tol: float = 1e-6) -> np.ndarray:
-    """I - J^# J with the exact (undamped, rank-truncated) pseudo-inverse J^#."""
+    """I - J^# J with the exact (undamped) pseudo-inverse J^#.
+
+    For a well-conditioned J (det(J J^T) > rank_tol^2) J^# = J^T (J J^T)^-1 from one small solve;
+    otherwise the rank-truncated SVD pseudo-inverse.
+    """
+    jjt = jac @ jac.T
+    if np.linalg.det(jjt) > rank_tol * rank_tol:
+        return np.eye(jac.shape[1]) - jac.T @ np.linalg.solve(jjt, jac)
     return np.eye(jac.shape[1]) - np.linalg.pinv(jac, rcond=rank_tol) @ jac
