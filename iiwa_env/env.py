@@ -186,7 +186,8 @@ class IiwaReachEnv(gym.Env):
         self._n_joints = n
         self._dt = self.dt
         self._horizon_steps = self.task.horizon_steps
-        self._set_state(np.zeros(n), np.zeros(n), step=0)
+        self._goal_switch_step = 0
+        self._set_state([0.0] * n, [0.0] * n, step=0)
         self._step_count: int | None = None  # None until the first reset
         self._deadline_errors = np.zeros(0)
 
@@ -204,7 +205,7 @@ class IiwaReachEnv(gym.Env):
     @property
     def qvel(self) -> np.ndarray:
         """Joint velocities after the last reset or step [rad/s], float64."""
-        return self._dq.copy()
+        return np.array(self._dq_list)
 
     @property
     def max_episode_steps(self) -> int:
@@ -250,7 +251,7 @@ class IiwaReachEnv(gym.Env):
         dq0 = np.zeros(n)
         self.sim.reset_state(q0, dq0)
         goals = self.task.reset(self.np_random, self.model.fk(q0))
-        self._set_state(*self.sim.joint_state(), step=0)
+        self._set_state(*self.sim.joint_state_lists(), step=0)
         self._deadline_errors = np.zeros(0)
         if self.render_mode is not None:
             self.sim.show_goals(goals)
@@ -266,20 +267,22 @@ class IiwaReachEnv(gym.Env):
         a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
         torque_clipped = a != a_clipped
         tau_nm = a_clipped * self._tau_max_nm
+        tau_normalised = a_clipped
         goal_index = self._goal_index
 
         if self.gravity_compensation:
             tau_nm, torque_clipped = self._step_with_gravity_compensation(tau_nm, torque_clipped)
+            tau_normalised = tau_nm / self._tau_max_nm
         else:
             for _ in range(self.substeps):
                 self.sim.step(tau_nm)
 
-        self._set_state(*self.sim.joint_state(), step=self._step_count + 1)
+        self._set_state(*self.sim.joint_state_lists(), step=self._step_count + 1)
         # Distance between the float32 positions the observation shows, so that compute_reward on
         # observations reproduces the reward exactly (rounding: < 1e-7 m).
-        distance_m = goal_distance_scalar(self._p_world_ee_f32, self.task.goals_f32[goal_index])
-        terms = self.task.reward_terms(distance_m, tau_nm / self._tau_max_nm)
-        if self._step_count == self.task.deadline_steps[goal_index]:
+        distance_m = goal_distance_scalar(self._p_world_ee_f32.tolist(), self.task.goals_f32_list[goal_index])
+        terms = self.task.reward_terms(distance_m, tau_normalised)
+        if self._step_count == self.task.deadline_steps_list[goal_index]:
             self._deadline_errors = np.append(self._deadline_errors, distance_m)
         truncated = self._step_count >= self._horizon_steps
 
@@ -295,7 +298,8 @@ class IiwaReachEnv(gym.Env):
         }
         if truncated:
             info["is_success"] = self.task.is_success(self._deadline_errors)
-        return self._observation(), float(sum(terms.values())), False, truncated, info
+        reward = sum(terms.values())
+        return self._observation(), reward, False, truncated, info
 
     def _step_with_gravity_compensation(
         self, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray
@@ -305,7 +309,7 @@ class IiwaReachEnv(gym.Env):
         tau_nm = tau_policy_nm
         for substep in range(self.substeps):
             if substep > 0:
-                q, _ = self.sim.joint_state()
+                q = np.array(self.sim.joint_state_lists()[0])
             tau_total = tau_policy_nm + self.model.gravity(q)
             tau_nm = np.minimum(np.maximum(tau_total, -self._tau_max_nm), self._tau_max_nm)
             torque_clipped |= tau_nm != tau_total
@@ -338,14 +342,23 @@ class IiwaReachEnv(gym.Env):
             raise ValueError(f"action holds NaN or inf at joints {bad}; the simulation was not stepped")
         return a
 
-    def _set_state(self, q: np.ndarray, dq: np.ndarray, step: int) -> None:
-        """Store the state after a reset or step, and the flat observation derived from it."""
-        self._q, self._dq, self._step_count = q, dq, step
-        p_world_ee = self._p_world_ee = self.model.fk(q)
-        goal_index = self._goal_index = self.task.goal_index(step)
-        goal = self.task.goals[goal_index]
-        clock = (self.task.time_left_s(step, goal_index), float(goal_index))
-        self._obs_flat = np.concatenate([q, dq, p_world_ee, goal, goal - p_world_ee, clock], dtype=np.float32)
+    def _set_state(self, q: list[float], dq: list[float], step: int) -> None:
+        """Store the state after a reset or step, and the flat observation derived from it.
+
+        Takes the joint state as Python lists and builds the float32 observation in one array
+        call: on 7-vectors, numpy's per-call overhead is most of the cost of a step.
+        """
+        self._q, self._dq_list, self._step_count = np.array(q), dq, step
+        p_world_ee = self._p_world_ee = self.model.fk(self._q)
+        if step == 0 or step >= self._goal_switch_step:  # the active goal changes only at deadlines
+            self._goal_index = self.task.goal_index(step)
+            self._goal_switch_step = self.task.deadline_steps_list[self._goal_index]
+        goal_index = self._goal_index
+        ex, ey, ez = ee = p_world_ee.tolist()
+        gx, gy, gz = goal = self.task.goals_list[goal_index]
+        time_left_s = self.task.time_left_s(step, goal_index)
+        obs = q + dq + ee + goal + [gx - ex, gy - ey, gz - ez, time_left_s, float(goal_index)]
+        self._obs_flat = np.array(obs, dtype=np.float32)
         n = self._n_joints
         self._p_world_ee_f32 = self._obs_flat[2 * n : 2 * n + 3]
 

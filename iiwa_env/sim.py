@@ -130,8 +130,13 @@ class BulletSim:
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions q [rad] and velocities dq [rad/s], shape (n,) each."""
+        q, dq = self.joint_state_lists()
+        return np.array(q), np.array(dq)
+
+    def joint_state_lists(self) -> tuple[list[float], list[float]]:
+        """`joint_state` as Python lists, for callers that build their own arrays."""
         states = pybullet.getJointStates(self.robot_id, self.joint_indices, physicsClientId=self.client_id)
-        return np.array([s[0] for s in states]), np.array([s[1] for s in states])
+        return [s[0] for s in states], [s[1] for s in states]
 
     def ee_position(self) -> np.ndarray:
         """PyBullet's own world position of the end-effector link frame [m] (for cross-checks)."""

@@ -160,9 +160,11 @@ class ReachTask:
         self.effort_weight = float(effort_weight)
         self.goals = self.fixed_goals.copy()
         self.goals_f32 = self.goals.astype(np.float32)
+        self.goals_f32_list = self.goals_f32.tolist()  # exact float32 values as Python floats
+        self.goals_list = self.goals.tolist()
         self.control_dt_s = float(control_dt_s)
         self.deadline_steps = np.ceil(self.deadlines / self.control_dt_s - 1e-9).astype(np.int64)
-        self._deadline_steps_list = self.deadline_steps.tolist()
+        self.deadline_steps_list = self.deadline_steps.tolist()
         if np.any(np.diff(self.deadline_steps) <= 0):
             raise ValueError(
                 f"deadlines {self.deadlines.tolist()} fall in the same control step of {self.control_dt_s} s"
@@ -185,6 +187,8 @@ class ReachTask:
         else:
             self.goals = self.sample_goals(rng, p_world_start)
         self.goals_f32 = self.goals.astype(np.float32)
+        self.goals_f32_list = self.goals_f32.tolist()  # exact float32 values as Python floats
+        self.goals_list = self.goals.tolist()
         return self.goals
 
     def sample_goals(self, rng: np.random.Generator, p_world_start: np.ndarray) -> np.ndarray:
@@ -206,11 +210,11 @@ class ReachTask:
     def goal_index(self, step: int) -> int:
         """Index of the goal active during control step `step` (from time step*dt to (step+1)*dt):
         the first goal whose deadline is later than the step's start; the last goal afterwards."""
-        return min(bisect.bisect_right(self._deadline_steps_list, step), self.n_goals - 1)
+        return min(bisect.bisect_right(self.deadline_steps_list, step), self.n_goals - 1)
 
     def time_left_s(self, step: int, goal_index: int) -> float:
         """Time from the start of control step `step` to goal `goal_index`'s deadline [s] (>= 0)."""
-        return max(0.0, (self._deadline_steps_list[goal_index] - step) * self.control_dt_s)
+        return max(0.0, (self.deadline_steps_list[goal_index] - step) * self.control_dt_s)
 
     def is_success(self, deadline_errors_m: Sequence[float]) -> bool:
         """True iff every goal's error at its deadline [m] is within the tolerance."""
@@ -225,10 +229,10 @@ class ReachTask:
         """
         if self.reward_type == "sparse":
             return {"reward_sparse": -float(distance_m > self.success_tolerance)}
-        return {
-            "reward_distance": -float(distance_m),
-            "reward_effort": -self.effort_weight * float(tau_normalised.dot(tau_normalised)) / tau_normalised.size,
-        }
+        effort = 0.0
+        if self.effort_weight:
+            effort = -self.effort_weight * float(tau_normalised.dot(tau_normalised)) / tau_normalised.size
+        return {"reward_distance": -float(distance_m), "reward_effort": effort}
 
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Mapping | Sequence | None
@@ -255,10 +259,11 @@ def goal_distance(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.nda
     return np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1] + diff[..., 2] * diff[..., 2])
 
 
-def goal_distance_scalar(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> float:
-    """`goal_distance` of one pair of (3,) points [m], to the same bits, without numpy overhead."""
-    ax, ay, az = achieved_goal.tolist()
-    dx, dy, dz = desired_goal.tolist()  # float32 values become exact Python floats
+def goal_distance_scalar(achieved_goal: Sequence[float], desired_goal: Sequence[float]) -> float:
+    """`goal_distance` of one pair of 3-sequences [m] (e.g. float32 values as Python floats), to
+    the same bits, without numpy overhead."""
+    ax, ay, az = achieved_goal
+    dx, dy, dz = desired_goal
     ex, ey, ez = ax - dx, ay - dy, az - dz
     return math.sqrt(ex * ex + ey * ey + ez * ez)
 

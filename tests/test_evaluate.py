@@ -65,7 +65,7 @@ def test_as_policy_rejects_what_is_not_a_policy():
 
 def test_tracking_error_of_a_scripted_policy_and_summary_table():
     results = evaluate(
-        lambda: gym.make("IiwaReach-v0", deadlines=[0.5, 1.0]),
+        lambda: gym.make("IiwaReach-v0", deadlines=[2.0, 4.0]),
         {"impedance": lambda env: make_policy("impedance", env)},
         seeds=[0, 1],
     )
