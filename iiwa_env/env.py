@@ -182,7 +182,14 @@ class IiwaReachEnv(gym.Env):
         if obs_mode == "goal_dict":
             # Only goal-dict envs have compute_reward: SB3 takes its presence to mean a goal env.
             self.compute_reward = self.task.compute_reward
-        self.sim = BulletSim(robot, time_step_s=1.0 / PHYSICS_HZ, gui=render_mode == "human")
+        # Without gravity compensation the action is held over the control period inside PyBullet;
+        # with it, g(q) changes at every physics step, so the env steps one at a time.
+        self.sim = BulletSim(
+            robot,
+            time_step_s=1.0 / PHYSICS_HZ,
+            gui=render_mode == "human",
+            steps_per_call=1 if self.gravity_compensation else self.substeps,
+        )
         self._n_joints = n
         self._dt = self.dt
         self._horizon_steps = self.task.horizon_steps
@@ -274,8 +281,7 @@ class IiwaReachEnv(gym.Env):
             tau_nm, torque_clipped = self._step_with_gravity_compensation(tau_nm, torque_clipped)
             tau_normalised = tau_nm / self._tau_max_nm
         else:
-            for _ in range(self.substeps):
-                self.sim.step(tau_nm)
+            self.sim.step(tau_nm)  # holds tau_nm for all substeps of the control period
 
         self._set_state(*self.sim.joint_state_lists(), step=self._step_count + 1)
         # Distance between the float32 positions the observation shows, so that compute_reward on

@@ -39,15 +39,18 @@ GOAL_COLOURS_RGBA = (
 
 
 class BulletSim:
-    """One arm in one PyBullet world stepped at `time_step_s`.
+    """One arm in one PyBullet world stepped at `time_step_s`, `steps_per_call` steps per `step`.
 
     Args:
         spec: the robot to load.
         time_step_s: physics step [s]; 0.001 for 1 kHz.
+        steps_per_call: physics steps that one `step` call advances with the same torque (a
+            zero-order hold done inside PyBullet through its numSubSteps, bit-identical to calling
+            `step` that many times with steps_per_call=1, and faster).
         gui: open PyBullet's GUI window instead of the headless DIRECT mode. Needs a display.
     """
 
-    def __init__(self, spec: RobotSpec, time_step_s: float = 1e-3, gui: bool = False) -> None:
+    def __init__(self, spec: RobotSpec, time_step_s: float = 1e-3, gui: bool = False, steps_per_call: int = 1) -> None:
         if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
             raise RuntimeError(
                 "render_mode='human' needs a display (PyBullet GUI), but DISPLAY is not set; "
@@ -61,7 +64,14 @@ class BulletSim:
         self._open = True
         cid = self._cid
         pybullet.setGravity(0.0, 0.0, GRAVITY_MPS2, physicsClientId=cid)
-        pybullet.setTimeStep(self.time_step_s, physicsClientId=cid)
+        if steps_per_call < 1:
+            raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
+        self.steps_per_call = int(steps_per_call)
+        pybullet.setPhysicsEngineParameter(
+            fixedTimeStep=self.time_step_s * self.steps_per_call,
+            numSubSteps=self.steps_per_call if self.steps_per_call > 1 else 0,
+            physicsClientId=cid,
+        )
         self.robot_id = pybullet.loadURDF(
             spec.urdf_path,
             basePosition=[0.0, 0.0, 0.0],
@@ -117,10 +127,10 @@ class BulletSim:
             pybullet.resetJointState(self.robot_id, j, float(qj), float(dqj), physicsClientId=cid)
 
     def step(self, tau: np.ndarray) -> None:
-        """Apply joint torques tau [N m] for one physics step, then step.
+        """Apply joint torques tau [N m] for `steps_per_call` physics steps.
 
-        A torque command in PyBullet lasts a single `stepSimulation`, so callers re-send it at
-        every physics step.
+        A torque command in PyBullet lasts a single `stepSimulation` (all of its internal
+        substeps), so callers re-send it at every call.
         """
         cid = self.client_id
         pybullet.setJointMotorControlArray(

@@ -151,6 +151,18 @@ def test_gravity_compensation_option_holds_the_arm(make_env):
     assert np.max(np.abs(obs[:7] - obs0[:7])) > 1e-2
 
 
+def test_control_freq_100hz_equals_ten_1khz_steps_with_the_same_action(make_env):
+    actions = np.random.default_rng(9).uniform(-0.2, 0.2, (30, 7)).astype(np.float32)
+    slow, fast = make_env(control_freq=100), make_env()
+    slow.reset(seed=0)
+    fast.reset(seed=0)
+    for action in actions:
+        obs_slow, *_ = slow.step(action)
+        for _ in range(10):
+            obs_fast, *_ = fast.step(action)
+        np.testing.assert_array_equal(obs_slow[:17], obs_fast[:17])
+
+
 def test_control_freq_holds_action_over_substeps(make_env):
     env = make_env(control_freq=100, deadlines=[0.5, 1.0])
     assert env.dt == 0.01 and env.max_episode_steps == 100

@@ -93,3 +93,22 @@ def test_no_hidden_damping_one_step_from_a_moving_state_matches_aba(sim, model):
         sim.step(np.zeros(7))
         _, dq1 = sim.joint_state()
         np.testing.assert_allclose((dq1 - dq0) / sim.time_step_s, model.aba(Q_BENT, dq0, np.zeros(7)), atol=1e-8)
+
+
+def test_held_steps_inside_pybullet_equal_explicit_steps():
+    """steps_per_call=10 (PyBullet's numSubSteps) must equal ten 1 ms steps with the same torque."""
+    tau = np.array([5.0, 10.0, 2.0, 3.0, 1.0, 0.5, 0.1])
+    explicit, held = BulletSim(IIWA14), BulletSim(IIWA14, steps_per_call=10)
+    try:
+        for world in (explicit, held):
+            world.reset_state(Q_BENT, np.zeros(7))
+        for _ in range(50):
+            for _ in range(10):
+                explicit.step(tau)
+            held.step(tau)
+        for a, b in zip(explicit.joint_state(), held.joint_state(), strict=True):
+            np.testing.assert_array_equal(a, b)
+        assert np.max(np.abs(explicit.joint_state()[0] - Q_BENT)) > 1e-2
+    finally:
+        explicit.close()
+        held.close()
