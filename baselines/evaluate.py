@@ -118,8 +118,10 @@ def run_episode(
     reference_ee = getattr(act, "reference_ee", None)
     reference_joints = getattr(act, "reference_joints", None)
 
+    # The loop only records; metrics and references are computed after it, so wall_time_s is the
+    # episode's own cost (policy + env), not the evaluator's.
     compute_s: list[float] = []
-    rows: dict[str, list] = {k: [] for k in ("t", "q", "dq", "p", "v", "tau", "sat", "p_des", "q_des", "dq_des")}
+    times, qs, dqs_list, ps, taus_list, clipped = [], [], [], [], [], []
     wall_start = time.perf_counter()
     done = False
     while not done:
@@ -128,44 +130,38 @@ def run_episode(
         compute_s.append(time.perf_counter() - t0)
         obs, _, terminated, truncated, info = env.step(action)
         done = terminated or truncated
-        q, dq = base.qpos, base.qvel
-        tau = info["tau"]
-        rows["t"].append(info["time_s"])
-        rows["q"].append(q)
-        rows["dq"].append(dq)
-        rows["p"].append(info["ee_pos"])
-        rows["tau"].append(tau)
-        rows["sat"].append(bool(np.any(info["torque_clipped"]) or np.any(np.abs(tau) >= tau_max * (1 - 1e-9))))
-        p_des = reference_ee(info["time_s"]) if reference_ee is not None else None
-        rows["p_des"].append(p_des)
-        if record:
-            rows["v"].append(model.jacobian(q) @ dq)
-            joints_des = reference_joints(info["time_s"]) if reference_joints is not None else None
-            rows["q_des"].append(None if joints_des is None else joints_des[0])
-            rows["dq_des"].append(None if joints_des is None else joints_des[1])
+        times.append(info["time_s"])
+        qs.append(base.qpos)
+        dqs_list.append(base.qvel)
+        ps.append(info["ee_pos"])
+        taus_list.append(info["tau"])
+        clipped.append(info["torque_clipped"])
     wall_time_s = time.perf_counter() - wall_start
 
     dt = base.dt
-    taus = np.array(rows["tau"])
-    dqs = np.array(rows["dq"])
-    p = np.array(rows["p"])
-    has_ref = rows["p_des"][0] is not None
-    p_des = np.array(rows["p_des"]) if has_ref else None
-    rms = float(np.sqrt(np.mean(np.sum((p - p_des) ** 2, axis=1)))) if has_ref else float("nan")
+    taus = np.array(taus_list)
+    dqs = np.array(dqs_list)
+    p = np.array(ps)
+    saturated = np.any(np.array(clipped), axis=1) | np.any(np.abs(taus) >= tau_max * (1 - 1e-9), axis=1)
+    p_des = np.array([reference_ee(t) for t in times]) if reference_ee is not None else None
+    rms = float(np.sqrt(np.mean(np.sum((p - p_des) ** 2, axis=1)))) if p_des is not None else float("nan")
     deadline_errors = [float(e) for e in info["deadline_errors"]]
     trace = None
     if record:
-        has_joint_ref = rows["q_des"][0] is not None
+        q = np.array(qs)
+        joint_refs = [reference_joints(t) for t in times] if reference_joints is not None else [None]
+        if joint_refs[0] is None:  # the policy has no joint-space reference
+            joint_refs = None
         trace = EpisodeTrace(
-            t_s=np.array(rows["t"]),
-            q=np.array(rows["q"]),
+            t_s=np.array(times),
+            q=q,
             dq=dqs,
             p_world_ee=p,
-            v_world_ee=np.array(rows["v"]),
-            q_des=np.array(rows["q_des"]) if has_joint_ref else None,
-            dq_des=np.array(rows["dq_des"]) if has_joint_ref else None,
+            v_world_ee=np.array([model.jacobian(qk) @ dqk for qk, dqk in zip(q, dqs, strict=True)]),
+            q_des=np.array([r[0] for r in joint_refs]) if joint_refs else None,
+            dq_des=np.array([r[1] for r in joint_refs]) if joint_refs else None,
             p_des=p_des,
-            v_des=np.gradient(p_des, dt, axis=0) if has_ref else None,
+            v_des=np.gradient(p_des, dt, axis=0) if p_des is not None else None,
             deadlines_s=base.task.deadlines.copy(),
             goals=base.task.goals.copy(),
         )
@@ -177,7 +173,7 @@ def run_episode(
         rms_tracking_error_m=rms,
         peak_tau_fraction=(np.max(np.abs(taus), axis=0) / tau_max).tolist(),
         effort=float(np.sum(taus**2) * dt),
-        clipped_fraction=float(np.mean(rows["sat"])),
+        clipped_fraction=float(np.mean(saturated)),
         peak_speed_fraction=(np.max(np.abs(dqs), axis=0) / dq_max).tolist(),
         wall_time_s=wall_time_s,
         sim_time_s=float(len(taus) * dt),

@@ -1,46 +1,55 @@
-"""Speed and accuracy figures of IiwaReach-v0 and its baselines, measured side by side in one run.
+"""Speed and accuracy of IiwaReach-v0 and its baselines, measured side by side in one process run.
 
-    python scripts/benchmark.py           # full run
-    python scripts/benchmark.py --quick   # a short run
+    python scripts/benchmark.py                 # full run (a few minutes)
+    python scripts/benchmark.py --quick         # a short run
+    python scripts/benchmark.py --json out.json --markdown docs/benchmarks.md
 
-Prints a Markdown table and writes JSON (--json). Figures are medians over --repeats.
+Every rate is the median over --repeats runs. Peers (panda-gym PandaReach-v3, Gymnasium-Robotics
+FetchReach-v4) and SB3's SubprocVecEnv are measured when installed (`pip install -e ".[bench]"`,
+and the `rl` extra for SB3).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import importlib.metadata
 import json
 import platform
 import statistics
 import sys
 import time
+from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 import pybullet
 
-import iiwa_env  # noqa: F401
-from baselines import make_policy
+import iiwa_env  # noqa: F401  (registers the env ids)
+from baselines import POLICIES, make_policy
 from baselines.evaluate import run_episode
 from baselines.ik import solve_ik
 from iiwa_env.robot import IIWA14, RobotModel
 from iiwa_env.sim import BulletSim
 
 REPORT_UNREACHABLE = [0.38339707, -0.95646426, 1.01716708]
+VEC_CONTROL_HZ = 100
 
 
-def rate(fn, n: int, repeats: int) -> float:
-    """Median calls per second of fn over `repeats` runs of n calls."""
+def median_rate(fn: Callable[[], None], calls: int, repeats: int) -> float:
+    """Median of calls / wall seconds over `repeats` runs of `calls` calls of fn."""
     rates = []
     for _ in range(repeats):
         start = time.perf_counter()
-        for _ in range(n):
+        for _ in range(calls):
             fn()
-        rates.append(n / (time.perf_counter() - start))
+        rates.append(calls / (time.perf_counter() - start))
     return statistics.median(rates)
 
 
-def bare_loops(n: int, repeats: int) -> dict[str, float]:
+def bare_loops(calls: int, repeats: int) -> dict[str, float]:
+    """The simulator's own limits on the env's body: stepSimulation alone, and a torque loop."""
     sim = BulletSim(IIWA14)
     cid, body, joints = sim.client_id, sim.robot_id, sim.joint_indices
     zeros = [0.0] * len(joints)
@@ -51,43 +60,99 @@ def bare_loops(n: int, repeats: int) -> dict[str, float]:
         pybullet.stepSimulation(physicsClientId=cid)
 
     out = {
-        "stepSimulation": rate(lambda: pybullet.stepSimulation(physicsClientId=cid), n, repeats),
-        "bare_torque_loop": rate(torque_loop, n, repeats),
+        "stepSimulation": median_rate(lambda: pybullet.stepSimulation(physicsClientId=cid), calls, repeats),
+        "bare_torque_loop": median_rate(torque_loop, calls, repeats),
     }
     sim.close()
     return out
 
 
-def env_rate(n: int, repeats: int, **kwargs) -> float:
-    env = gym.make("IiwaReach-v0", **kwargs).unwrapped
-    env.reset(seed=0)
-    action = np.zeros(7, dtype=np.float32)
+def stepper(env: gym.Env) -> Callable[[], None]:
+    """One zero-action step of env, resetting at the end of an episode."""
+    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
 
     def step() -> None:
-        if env.step(action)[3]:
+        _, _, terminated, truncated, _ = env.step(action)
+        if terminated or truncated:
             env.reset()
 
-    value = rate(step, n, repeats)
+    return step
+
+
+def env_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
+    """env.step at 1 kHz and 100 Hz, with and without gravity compensation, and resets per second."""
+    out = {}
+    for label, kwargs in [
+        ("1 kHz", {}),
+        ("1 kHz, gravity comp.", {"gravity_compensation": True}),
+        ("100 Hz", {"control_freq": 100}),
+        ("100 Hz, gravity comp.", {"control_freq": 100, "gravity_compensation": True}),
+    ]:
+        env = gym.make("IiwaReach-v0", **kwargs).unwrapped
+        env.reset(seed=0)
+        control_hz = kwargs.get("control_freq", 1000)
+        steps = median_rate(stepper(env), max(calls * control_hz // 1000, 200), repeats)
+        out[label] = {
+            "steps_per_s": steps,
+            "sim_s_per_s": steps / control_hz,
+            "physics_steps_per_s": steps * 1000 / control_hz,
+        }
+        env.close()
+    env = gym.make("IiwaReach-v0", goal_sampling="random").unwrapped
+    out["reset (random goals)"] = {"resets_per_s": median_rate(env.reset, 500, repeats)}
     env.close()
-    return value
+    return out
+
+
+def vector_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
+    """Vectorised envs at 100 Hz control: env steps per second summed over the workers."""
+    out = {}
+
+    def make() -> gym.Env:
+        return gym.make("IiwaReach-v0", control_freq=VEC_CONTROL_HZ)
+
+    makers: list[tuple[str, Callable[[int], object]]] = [
+        ("gymnasium SyncVectorEnv", lambda n: gym.vector.SyncVectorEnv([make] * n)),
+        ("gymnasium AsyncVectorEnv", lambda n: gym.vector.AsyncVectorEnv([make] * n)),
+    ]
+    try:
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+
+        makers.append(("SB3 SubprocVecEnv", lambda n: SubprocVecEnv([make] * n)))
+    except ImportError:
+        pass
+    vec_calls = max(calls // 20, 100)
+    for label, factory in makers:
+        for n_envs in (1, 2):
+            vec = factory(n_envs)
+            vec.reset(seed=0) if label.startswith("gymnasium") else vec.reset()
+            actions = np.zeros((n_envs, 7), dtype=np.float32)
+            per_call = median_rate(lambda vec=vec, actions=actions: vec.step(actions), vec_calls, repeats)
+            vec.close()
+            steps = per_call * n_envs
+            out[f"{label} x{n_envs}"] = {"steps_per_s": steps, "sim_s_per_s": steps / VEC_CONTROL_HZ}
+    return out
 
 
 def policy_figures(repeats: int) -> dict[str, dict[str, float]]:
     """Per scripted policy: median compute time per step and wall time of a whole 10 s episode."""
     out = {}
-    for name in ("joint_pd_ik", "resolved_rate", "impedance"):
+    for name in POLICIES:
         env = gym.make("IiwaReach-v0")
         policy = make_policy(name, env)
         results = [run_episode(env, policy, seed=0) for _ in range(repeats)]
         env.close()
+        wall = statistics.median(r.wall_time_s for r in results)
         out[name] = {
             "compute_us": statistics.median(r.median_compute_us for r in results),
-            "episode_wall_s": statistics.median(r.wall_time_s for r in results),
+            "episode_wall_s": wall,
+            "real_time_factor": 10.0 / wall,
         }
     return out
 
 
 def ik_figures(n_targets: int) -> dict[str, float]:
+    """IK from q = 0 on FK of uniform in-limit configurations, and one unreachable target."""
     model = RobotModel(IIWA14)
     rng = np.random.default_rng(0)
     lower, upper = IIWA14.position_limits
@@ -98,91 +163,139 @@ def ik_figures(n_targets: int) -> dict[str, float]:
         result = solve_ik(model, target)
         times.append(time.perf_counter() - start)
         errors.append(result.error)
-        in_limits = np.all(result.q >= lower) and np.all(result.q <= upper)
-        ok += bool(result.converged and in_limits)
+        ok += bool(result.converged and np.all(result.q >= lower) and np.all(result.q <= upper))
     start = time.perf_counter()
     unreachable = solve_ik(model, np.array(REPORT_UNREACHABLE))
-    unreachable_ms = 1e3 * (time.perf_counter() - start)
     return {
         "targets": n_targets,
         "success_rate": ok / n_targets,
         "median_ms": 1e3 * float(np.median(times)),
         "p99_ms": 1e3 * float(np.percentile(times, 99)),
         "median_error_m": float(np.median(errors)),
-        "unreachable_ms": unreachable_ms,
+        "unreachable_ms": 1e3 * (time.perf_counter() - start),
         "unreachable_converged": unreachable.converged,
     }
 
 
+def peer_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
+    """PandaReach-v3 and FetchReach-v4 with zero actions, when their packages are installed."""
+    out = {}
+    peers = [("PandaReach-v3", "panda_gym", None), ("FetchReach-v4", "gymnasium_robotics", "register_envs")]
+    for env_id, module_name, register in peers:
+        try:
+            module = __import__(module_name)
+            if register:
+                gym.register_envs(module)
+            env = gym.make(env_id)
+        except Exception as error:  # a missing or broken peer is reported, not fatal
+            out[env_id] = {"error": f"{type(error).__name__}: {error}"[:200]}
+            continue
+        env.reset(seed=0)
+        dt = float(getattr(env.unwrapped, "dt", None) or env.unwrapped.sim.dt)
+        steps = median_rate(stepper(env), max(calls // 20, 200), repeats)
+        out[env_id] = {"steps_per_s": steps, "sim_s_per_s": steps * dt, "control_dt_s": dt}
+        env.close()
+    return out
+
+
+def versions() -> dict[str, str]:
+    out = {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpus": str(len(__import__("os").sched_getaffinity(0))),
+    }
+    for dist in (
+        "pybullet",
+        "pin",
+        "gymnasium",
+        "numpy",
+        "stable-baselines3",
+        "panda-gym",
+        "gymnasium-robotics",
+        "mujoco",
+    ):
+        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+            out[dist] = importlib.metadata.version(dist)
+    return out
+
+
+def markdown(figures: dict) -> str:
+    """All figures as Markdown tables."""
+    bare = figures["bare"]["bare_torque_loop"]
+    lines = ["| what | steps/s | simulated s per wall s | physics steps / bare torque loop |", "|---|---|---|---|"]
+    lines.append(
+        f"| `stepSimulation` alone | {figures['bare']['stepSimulation']:,.0f} | "
+        f"{figures['bare']['stepSimulation'] / 1000:.1f} | {figures['bare']['stepSimulation'] / bare:.2f} |"
+    )
+    lines.append(f"| bare torque loop (read 7 states, send 7 torques, step) | {bare:,.0f} | {bare / 1000:.1f} | 1.00 |")
+    for label, fig in figures["env"].items():
+        if "steps_per_s" in fig:
+            lines.append(
+                f"| IiwaReach-v0 `env.step`, {label} | {fig['steps_per_s']:,.0f} | {fig['sim_s_per_s']:.1f} | "
+                f"{fig['physics_steps_per_s'] / bare:.2f} |"
+            )
+    for label, fig in figures["vector"].items():
+        lines.append(f"| {label}, {VEC_CONTROL_HZ} Hz | {fig['steps_per_s']:,.0f} | {fig['sim_s_per_s']:.1f} | |")
+    for label, fig in figures["peers"].items():
+        if "error" in fig:
+            lines.append(f"| {label} | not measured: {fig['error']} | | |")
+        else:
+            lines.append(
+                f"| {label} ({fig['control_dt_s'] * 1e3:.0f} ms per step) | {fig['steps_per_s']:,.0f} | "
+                f"{fig['sim_s_per_s']:.1f} | |"
+            )
+    resets = figures["env"]["reset (random goals)"]["resets_per_s"]
+    lines += ["", f"`reset` with random goals: {resets:,.0f} per second.", ""]
+    lines += ["| policy | compute us/step (median) | 10 s episode wall s | real-time factor |", "|---|---|---|---|"]
+    for name, fig in figures["policies"].items():
+        lines.append(
+            f"| {name} | {fig['compute_us']:.0f} | {fig['episode_wall_s']:.2f} | {fig['real_time_factor']:.1f} |"
+        )
+    ik = figures["ik"]
+    lines += [
+        "",
+        "| IK from q = 0 | value |",
+        "|---|---|",
+        f"| random reachable targets | {ik['targets']} |",
+        f"| converged to 1e-6 m, joints in limits | {100 * ik['success_rate']:.2f} % |",
+        f"| median / p99 solve time | {ik['median_ms']:.2f} ms / {ik['p99_ms']:.2f} ms |",
+        f"| median error | {ik['median_error_m']:.1e} m |",
+        f"| an unreachable target answered in | {ik['unreachable_ms']:.2f} ms "
+        f"(converged={ik['unreachable_converged']}) |",
+    ]
+    lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in figures["versions"].items())]
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--quick", action="store_true", help="fewer steps and targets")
+    parser.add_argument("--quick", action="store_true", help="fewer steps, repeats and IK targets")
     parser.add_argument("--repeats", type=int, default=5)
+    parser.add_argument("--ik-targets", type=int, default=2000)
     parser.add_argument("--json", default=None, help="write the figures to this JSON file")
+    parser.add_argument("--markdown", default=None, help="write the tables to this Markdown file")
     args = parser.parse_args(argv)
-    n = 2000 if args.quick else 20000
+    if args.repeats < 1 or args.ik_targets < 1:
+        print("benchmark.py: error: --repeats and --ik-targets must be >= 1", file=sys.stderr)
+        return 2
+    calls = 2000 if args.quick else 20000
     repeats = 3 if args.quick else args.repeats
 
-    bare = bare_loops(n, repeats)
-    env_1khz = env_rate(n, repeats)
-    env_1khz_gc = env_rate(n, repeats, gravity_compensation=True)
-    env_100hz = env_rate(n // 10, repeats, control_freq=100)
-    env_100hz_gc = env_rate(n // 10, repeats, control_freq=100, gravity_compensation=True)
-    policies = policy_figures(1 if args.quick else 3)
-    ik = ik_figures(200 if args.quick else 2000)
-
     figures = {
-        "machine": {
-            "python": platform.python_version(),
-            "pybullet": pybullet.__version__ if hasattr(pybullet, "__version__") else "3.2.x",
-            "platform": platform.platform(),
-        },
-        "bare": bare,
-        "env_steps_per_s": {
-            "1kHz": env_1khz,
-            "1kHz_gravity_comp": env_1khz_gc,
-            "100Hz": env_100hz,
-            "100Hz_gravity_comp": env_100hz_gc,
-        },
-        "policies": policies,
-        "ik": ik,
+        "versions": versions(),
+        "bare": bare_loops(calls, repeats),
+        "env": env_rates(calls, repeats),
+        "vector": vector_rates(calls, repeats),
+        "peers": peer_rates(calls, repeats),
+        "policies": policy_figures(1 if args.quick else 3),
+        "ik": ik_figures(200 if args.quick else args.ik_targets),
     }
-    lines = [
-        "| what | steps/s | simulated s per wall s | ratio to bare torque loop |",
-        "|---|---|---|---|",
-        f"| stepSimulation alone | {bare['stepSimulation']:,.0f} | {bare['stepSimulation'] / 1000:.1f} | "
-        f"{bare['stepSimulation'] / bare['bare_torque_loop']:.2f} |",
-        f"| bare torque loop (read 7 states, send 7 torques, step) | {bare['bare_torque_loop']:,.0f} | "
-        f"{bare['bare_torque_loop'] / 1000:.1f} | 1.00 |",
-    ]
-    for label, steps, control_hz in [
-        ("env.step, 1 kHz", env_1khz, 1000),
-        ("env.step, 1 kHz, gravity comp.", env_1khz_gc, 1000),
-        ("env.step, 100 Hz", env_100hz, 100),
-        ("env.step, 100 Hz, gravity comp.", env_100hz_gc, 100),
-    ]:
-        physics_steps = steps * 1000 / control_hz
-        lines.append(
-            f"| {label} | {steps:,.0f} | {steps / control_hz:.1f} | {physics_steps / bare['bare_torque_loop']:.2f} |"
-        )
-    lines += ["", "| policy | compute us/step (median) | 10 s episode wall s | real-time factor |", "|---|---|---|---|"]
-    for name, fig in policies.items():
-        lines.append(
-            f"| {name} | {fig['compute_us']:.0f} | {fig['episode_wall_s']:.2f} | {10 / fig['episode_wall_s']:.1f} |"
-        )
-    lines += ["", "| IK (from q = 0) | value |", "|---|---|"]
-    lines += [
-        f"| targets | {ik['targets']} |",
-        f"| converged to 1e-6 m, in limits | {100 * ik['success_rate']:.2f} % |",
-        f"| median solve | {ik['median_ms']:.2f} ms |",
-        f"| p99 solve | {ik['p99_ms']:.2f} ms |",
-        f"| median error | {ik['median_error_m']:.1e} m |",
-        f"| unreachable target answered in | {ik['unreachable_ms']:.2f} ms (converged={ik['unreachable_converged']}) |",
-    ]
-    print("\n".join(lines))
+    text = markdown(figures)
+    print(text)
     if args.json:
-        with open(args.json, "w") as handle:
-            json.dump(figures, handle, indent=1)
+        Path(args.json).write_text(json.dumps(figures, indent=1))
+    if args.markdown:
+        Path(args.markdown).write_text(text + "\n")
     return 0
 
 
