@@ -183,15 +183,18 @@ def run_episode(
 
 
 def evaluate(
-    make_env: Callable[[], Any],
+    make_env: Callable[..., Any],
     policies: dict[str, Callable[[Any], Any]],
     seeds: Iterable[int | None],
     progress: Callable[[Iterable], Iterable] | None = None,
+    env_overrides: dict[str, dict] | None = None,
 ) -> list[EpisodeResult]:
     """Run every policy for every seed; `policies` maps names to `factory(env) -> policy`.
 
-    One env is made per policy (closed at the end); `progress` wraps the loop (e.g. tqdm).
+    One env is made per policy, as `make_env(**env_overrides.get(name, {}))` (e.g. a goal-dict env
+    for an agent trained with HER), and closed at the end; `progress` wraps the loop (e.g. tqdm).
     """
+    env_overrides = env_overrides or {}
     seeds = list(seeds)
     jobs = [(name, seed) for name in policies for seed in seeds]
     iterator = progress(jobs) if progress else jobs
@@ -201,7 +204,7 @@ def evaluate(
     try:
         for name, seed in iterator:
             if name not in envs:
-                envs[name] = make_env()
+                envs[name] = make_env(**env_overrides.get(name, {}))
                 built[name] = policies[name](envs[name])
             results.append(run_episode(envs[name], built[name], seed=seed, name=name))
     finally:

@@ -85,7 +85,7 @@ class ScriptedPolicy:
         base = env.unwrapped
         self.model: RobotModel = base.model
         self.n_joints = self.model.n_joints
-        self.tau_max_nm = np.asarray(base.spec_robot.torque_limits)
+        self.tau_per_action_nm = base.torque_per_action_nm
         self.dq_max = np.asarray(base.spec_robot.velocity_limits)
         self.env_adds_gravity = bool(base.gravity_compensation)
         self.obs_mode = base.obs_mode
@@ -128,7 +128,7 @@ class ScriptedPolicy:
         tau_nm = self.torques(q, dq, t_s)
         if self.env_adds_gravity:
             tau_nm = tau_nm - self.model.gravity(q)
-        return np.clip(tau_nm / self.tau_max_nm, -1.0, 1.0).astype(np.float32)
+        return np.clip(tau_nm / self.tau_per_action_nm, -1.0, 1.0).astype(np.float32)
 
 
 class JointPDOnIK(ScriptedPolicy):

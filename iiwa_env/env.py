@@ -37,8 +37,8 @@ class IiwaReachEnv(gym.Env):
 
     ## Action Space
 
-    `Box(-1, 1, (7,), float32)`: joint torques as fractions of the datasheet peak torques
-    [320, 320, 176, 176, 110, 40, 40] N m. Values outside [-1, 1] are clipped, and
+    `Box(-1, 1, (7,), float32)`: joint torques as fractions of `action_scale` times the datasheet
+    peak torques [320, 320, 176, 176, 110, 40, 40] N m (`torque_per_action_nm`). Values outside [-1, 1] are clipped, and
     `info["torque_clipped"]` flags the joints. The action is held (zero-order hold) for the
     `1000 / control_freq` physics steps of one env step and re-sent at each of them. With
     `gravity_compensation=True`, Pinocchio's g(q) at each physics step is added to it and the sum
@@ -108,6 +108,7 @@ class IiwaReachEnv(gym.Env):
     | `gravity_compensation` | False | add Pinocchio's g(q) to the policy's torques |
     | `reward_type` | "dense" | "dense" or "sparse" |
     | `effort_weight` | 0.0 | weight of the dense reward's effort term |
+    | `action_scale` | 1.0 | fraction of the torque limits that an action of +-1 commands, in (0, 1] |
     | `obs_mode` | "flat" | "flat" or "goal_dict" |
     | `success_tolerance` | 0.01 | largest deadline error counted as success [m] |
     | `init_qpos_noise` | 0.0 | half-width of the uniform noise on the start q [rad] |
@@ -131,6 +132,7 @@ class IiwaReachEnv(gym.Env):
         gravity_compensation: bool = False,
         reward_type: str = "dense",
         effort_weight: float = 0.0,
+        action_scale: float = 1.0,
         obs_mode: str = "flat",
         success_tolerance: float = 0.01,
         init_qpos_noise: float = 0.0,
@@ -149,6 +151,8 @@ class IiwaReachEnv(gym.Env):
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         if not (np.isfinite(init_qpos_noise) and init_qpos_noise >= 0.0):
             raise ValueError(f"init_qpos_noise must be >= 0 rad, got {init_qpos_noise!r}")
+        if not (np.isfinite(action_scale) and 0.0 < action_scale <= 1.0):
+            raise ValueError(f"action_scale must be in (0, 1], got {action_scale!r}")
         if not isinstance(gravity_compensation, (bool, np.bool_)):
             raise ValueError(f"gravity_compensation must be True or False, got {gravity_compensation!r}")
         if int(render_width) <= 0 or int(render_height) <= 0:
@@ -168,6 +172,7 @@ class IiwaReachEnv(gym.Env):
             control_dt_s=self.dt,
         )
         self.gravity_compensation = bool(gravity_compensation)
+        self.action_scale = float(action_scale)
         self.obs_mode = obs_mode
         self.init_qpos_noise = float(init_qpos_noise)
         self.render_mode = render_mode
@@ -176,6 +181,7 @@ class IiwaReachEnv(gym.Env):
 
         n = robot.n_joints
         self._tau_max_nm = np.asarray(robot.torque_limits)
+        self._tau_action_nm = self.action_scale * self._tau_max_nm  # what an action of 1 commands
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
 
@@ -203,6 +209,11 @@ class IiwaReachEnv(gym.Env):
     def dt(self) -> float:
         """Control period [s]: one env step."""
         return self.substeps / PHYSICS_HZ
+
+    @property
+    def torque_per_action_nm(self) -> np.ndarray:
+        """Joint torques [N m] that an action of +1 commands: action_scale * torque limits."""
+        return self._tau_action_nm.copy()
 
     @property
     def qpos(self) -> np.ndarray:
@@ -273,8 +284,8 @@ class IiwaReachEnv(gym.Env):
         a = self._validated_action(action)
         a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
         torque_clipped = a != a_clipped
-        tau_nm = a_clipped * self._tau_max_nm
-        tau_normalised = a_clipped
+        tau_nm = a_clipped * self._tau_action_nm
+        tau_normalised = tau_nm / self._tau_max_nm if self.action_scale != 1.0 else a_clipped
         goal_index = self._goal_index
 
         if self.gravity_compensation:

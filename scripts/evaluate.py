@@ -2,6 +2,7 @@
 
     python scripts/evaluate.py                       # all three baselines, 50 random-goal episodes
     python scripts/evaluate.py --policies impedance --episodes 10 --out results/impedance
+    python scripts/evaluate.py --model runs/sac --fixed-episodes 20 --env-kwargs '{"init_qpos_noise": 0.02}'
 
 Prints a Markdown table per goal set and writes results.json, results.csv and the report's figures
 (desired vs actual joint and end-effector positions and velocities) to --out.
@@ -28,6 +29,14 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), help=f"any of {', '.join(POLICIES)}")
     parser.add_argument("--episodes", type=int, default=50, help="random-goal episodes per policy (0: none)")
+    parser.add_argument("--fixed-episodes", type=int, default=1, help="episodes on the report's goals per policy")
+    parser.add_argument("--model", action="append", default=[], help="a trained agent (folder or .zip); repeatable")
+    parser.add_argument(
+        "--algo",
+        action="append",
+        default=[],
+        help="algorithm of each --model, in order (default: read from the model's config.json)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="first seed of the random-goal episodes")
     parser.add_argument("--env-id", default="IiwaReach-v0")
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict of env keyword arguments")
@@ -47,8 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
         fail(f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
-    if args.episodes < 0:
-        fail("--episodes must be >= 0")
+    if args.episodes < 0 or args.fixed_episodes < 1:
+        fail("--episodes must be >= 0 and --fixed-episodes >= 1")
+    if len(args.algo) > len(args.model):
+        fail("more --algo than --model arguments")
     try:
         env_kwargs = json.loads(args.env_kwargs)
     except json.JSONDecodeError as error:
@@ -63,6 +74,18 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     factories = {name: (lambda env, name=name: make_policy(name, env)) for name in args.policies}
+    overrides: dict[str, dict] = {}
+    for i, model_path in enumerate(args.model):
+        try:
+            from baselines.agents import load_agent
+
+            agent = load_agent(model_path, args.algo[i] if i < len(args.algo) else None)
+        except ImportError:
+            fail('--model needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
+        except (FileNotFoundError, ValueError) as error:
+            fail(str(error))
+        factories[agent.name] = agent.bind
+        overrides[agent.name] = {"obs_mode": agent.obs_mode}
     fixed_kwargs = {**env_kwargs, "goal_sampling": env_kwargs.get("goal_sampling", "fixed")}
     random_kwargs = {**env_kwargs, "goal_sampling": "random"}
 

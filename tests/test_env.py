@@ -138,6 +138,14 @@ def test_clipped_actions_are_flagged_and_saturate(make_env):
     np.testing.assert_allclose(info["tau"][:3], [320.0, -320.0, 88.0])
 
 
+def test_action_scale_scales_the_commanded_torque(make_env):
+    env = make_env(action_scale=0.25)
+    env.reset(seed=0)
+    *_, info = env.step(np.full(7, 0.5, dtype=np.float32))
+    np.testing.assert_allclose(info["tau"], 0.125 * iiwa_env.IIWA14.torque_limits)
+    np.testing.assert_allclose(env.torque_per_action_nm, 0.25 * iiwa_env.IIWA14.torque_limits)
+
+
 def test_gravity_compensation_option_holds_the_arm(make_env):
     env = make_env(gravity_compensation=True, init_qpos_noise=0.5)
     obs0, _ = env.reset(seed=3)
@@ -273,6 +281,8 @@ def test_bad_action_is_a_value_error_and_leaves_state_untouched(make_env, action
         ({"success_tolerance": -1.0}, "success_tolerance"),
         ({"init_qpos_noise": float("nan")}, "init_qpos_noise"),
         ({"render_mode": "ascii"}, "render_mode"),
+        ({"action_scale": 0.0}, "action_scale"),
+        ({"action_scale": 1.5}, "action_scale"),
     ],
 )
 def test_invalid_kwargs_are_value_errors_at_construction(kwargs, message):

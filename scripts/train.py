@@ -1,0 +1,206 @@
+"""Train a Stable-Baselines3 agent on IiwaReach with torque actions.
+
+    python scripts/train.py --algo sac --timesteps 300000 --out runs/sac
+    python scripts/train.py --algo sac --her --timesteps 300000 --out runs/sac_her
+    python scripts/train.py --algo sac --resume runs/sac/checkpoints/rl_model_100000_steps.zip --out runs/sac
+
+Hyperparameters come from hyperparams/<algo>.yml (rl-zoo3 format, the entry of --env-id). Writes to
+--out: model.zip, vecnormalize.pkl (when normalising), config.json, checkpoints/, eval/evaluations.npz
+(with is_success per evaluation episode), tb/ (TensorBoard), and monitor logs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def fail(message: str) -> None:
+    """One clear line on stderr and exit status 2, instead of a traceback."""
+    print(f"train.py: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("--algo", default="sac", help="sac, td3, ppo (tqc with sb3-contrib)")
+    parser.add_argument("--timesteps", type=int, default=None, help="default: n_timesteps of the hyperparameter file")
+    parser.add_argument("--n-envs", type=int, default=1, help="SubprocVecEnv above 1")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--env-id", default="IiwaReachRL-v0")
+    parser.add_argument("--env-kwargs", default="{}", help="JSON dict added to the registered kwargs")
+    parser.add_argument("--her", action="store_true", help="goal-dict observations and HerReplayBuffer")
+    parser.add_argument("--hyperparams", default=None, help="YAML file (default hyperparams/<algo>.yml)")
+    parser.add_argument("--out", default=None, help="output folder (default runs/<algo>)")
+    parser.add_argument("--resume", default=None, help="checkpoint .zip to continue from")
+    parser.add_argument("--eval-freq", type=int, default=20_000, help="env steps between evaluations")
+    parser.add_argument("--eval-episodes", type=int, default=5)
+    parser.add_argument("--checkpoint-freq", type=int, default=50_000)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return parser.parse_args(argv)
+
+
+def load_hyperparams(path: Path, env_id: str) -> dict:
+    """The env's entry of an rl-zoo3 YAML file, with policy_kwargs evaluated like rl-zoo3 does."""
+    import yaml
+
+    if not path.is_file():
+        fail(f"no hyperparameter file {path}")
+    entries = yaml.safe_load(path.read_text())
+    if env_id not in entries:
+        fail(f"{path} has no entry for {env_id} (it has {', '.join(entries)})")
+    params = dict(entries[env_id])
+    if isinstance(params.get("policy_kwargs"), str):
+        import torch
+
+        # rl-zoo3 writes policy_kwargs as a Python expression; the file is the project's own.
+        params["policy_kwargs"] = eval(params["policy_kwargs"], {"dict": dict, "nn": torch.nn})
+    return params
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        fail('stable-baselines3 is not installed: pip install torch==2.13.0 && pip install -e ".[rl]"')
+    import gymnasium as gym
+    import numpy as np
+    import torch
+    from stable_baselines3 import HerReplayBuffer
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.noise import NormalActionNoise
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+
+    import iiwa_env  # noqa: F401
+    from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, algorithm_classes
+
+    algos = algorithm_classes()
+    if args.algo not in algos:
+        fail(f"unknown algorithm {args.algo!r}; known: {', '.join(algos)}")
+    try:
+        env_kwargs = json.loads(args.env_kwargs)
+    except json.JSONDecodeError as error:
+        fail(f"--env-kwargs is not valid JSON: {error}")
+    if not isinstance(env_kwargs, dict):
+        fail("--env-kwargs must be a JSON object")
+    if args.her:
+        if args.algo == "ppo":
+            fail("--her needs an off-policy algorithm (sac, td3, tqc)")
+        env_kwargs["obs_mode"] = "goal_dict"
+    try:
+        probe = gym.make(args.env_id, **env_kwargs)
+    except (ValueError, TypeError, gym.error.Error) as error:
+        fail(f"cannot make {args.env_id} with {env_kwargs}: {error}")
+    resolved = {**gym.spec(args.env_id).kwargs, **env_kwargs}
+    probe.close()
+    if args.resume and not Path(args.resume).is_file():
+        fail(f"no checkpoint at {args.resume}")
+
+    params = load_hyperparams(Path(args.hyperparams or ROOT / "hyperparams" / f"{args.algo}.yml"), args.env_id)
+    timesteps = int(args.timesteps or params.pop("n_timesteps", 100_000))
+    params.pop("n_timesteps", None)
+    normalize = params.pop("normalize", False)
+    params.pop("n_envs", None)
+    noise_type, noise_std = params.pop("noise_type", None), params.pop("noise_std", 0.1)
+    policy = params.pop("policy", "MlpPolicy")
+    if args.her:
+        policy = "MultiInputPolicy"
+        params["replay_buffer_class"] = HerReplayBuffer
+        params["replay_buffer_kwargs"] = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
+
+    torch.set_num_threads(args.threads)
+    out = Path(args.out or ROOT / "runs" / args.algo)
+    out.mkdir(parents=True, exist_ok=True)
+    vec_cls = SubprocVecEnv if args.n_envs > 1 else DummyVecEnv
+    env = make_vec_env(
+        args.env_id,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        env_kwargs=env_kwargs,
+        vec_env_cls=vec_cls,
+        monitor_dir=str(out / "monitor"),
+        monitor_kwargs={"info_keywords": ("is_success",)},
+    )
+    eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs)
+    if normalize:
+        norm_kwargs = {"gamma": params.get("gamma", 0.99), "norm_reward": False}
+        if args.her:
+            norm_kwargs["norm_obs_keys"] = ["observation", "achieved_goal", "desired_goal"]
+        resume_stats = (
+            Path(str(args.resume).replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl"))
+            if args.resume
+            else None
+        )
+        if resume_stats is not None and resume_stats.is_file():
+            env = VecNormalize.load(str(resume_stats), env)
+        else:
+            env = VecNormalize(env, **norm_kwargs)
+        eval_env = VecNormalize(eval_env, training=False, **norm_kwargs)
+    if noise_type == "normal":
+        n_actions = env.action_space.shape[0]
+        params["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
+
+    algo_cls = algos[args.algo]
+    if args.resume:
+        model = algo_cls.load(args.resume, env=env, device="cpu", tensorboard_log=str(out / "tb"))
+    else:
+        model = algo_cls(
+            policy, env, seed=args.seed, verbose=0, device="cpu", tensorboard_log=str(out / "tb"), **params
+        )
+    callbacks = CallbackList(
+        [
+            CheckpointCallback(
+                max(args.checkpoint_freq // args.n_envs, 1), str(out / "checkpoints"), save_vecnormalize=bool(normalize)
+            ),
+            EvalCallback(
+                eval_env,
+                n_eval_episodes=args.eval_episodes,
+                eval_freq=max(args.eval_freq // args.n_envs, 1),
+                log_path=str(out / "eval"),
+                best_model_save_path=str(out / "best"),
+                deterministic=True,
+            ),
+        ]
+    )
+    start = time.perf_counter()
+    model.learn(
+        total_timesteps=timesteps,
+        callback=callbacks,
+        progress_bar=not args.no_progress,
+        reset_num_timesteps=not args.resume,
+        tb_log_name=args.algo,
+    )
+    wall_s = time.perf_counter() - start
+    model.save(str(out / "model.zip"))
+    if normalize:
+        env.save(str(out / VECNORMALIZE_NAME))
+    config = {
+        "algo": args.algo,
+        "env_id": args.env_id,
+        "env_kwargs": env_kwargs,
+        "env_kwargs_resolved": resolved,
+        "her": args.her,
+        "timesteps": int(model.num_timesteps),
+        "seed": args.seed,
+        "n_envs": args.n_envs,
+        "wall_time_s": wall_s,
+        "hyperparams": {k: repr(v) for k, v in params.items()},
+        "normalize": bool(normalize),
+    }
+    (out / CONFIG_NAME).write_text(json.dumps(config, indent=1))
+    env.close()
+    eval_env.close()
+    print(f"trained {args.algo} for {model.num_timesteps} steps in {wall_s:.0f} s; wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,181 @@
+"""SB3 agents: training CLI (sac, ppo, HER), saving, loading, and scoring through the evaluator.
+
+Needs the `rl` extra (CI installs it); the core package and its other tests run without torch.
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import iiwa_env
+from baselines.agents import load_agent
+from baselines.evaluate import run_episode
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT_TASK = {"deadlines": [0.2, 0.4]}  # 40 decisions per episode at 100 Hz
+
+SMALL_HYPERPARAMS = """
+IiwaReachRL-v0:
+  n_timesteps: 300
+  policy: 'MlpPolicy'
+  normalize: true
+  learning_starts: 100
+  batch_size: 32
+  buffer_size: 2000
+  train_freq: 4
+  gradient_steps: 1
+  policy_kwargs: "dict(net_arch=[32, 32])"
+"""
+
+SMALL_PPO = """
+IiwaReachRL-v0:
+  n_timesteps: 256
+  policy: 'MlpPolicy'
+  normalize: true
+  n_steps: 128
+  batch_size: 64
+  n_epochs: 2
+  policy_kwargs: "dict(net_arch=[32, 32])"
+"""
+
+
+def train(tmp_path: Path, algo: str, yml: str, *extra: str) -> subprocess.CompletedProcess:
+    conf = tmp_path / f"{algo}.yml"
+    conf.write_text(yml)
+    out = tmp_path / "run"
+    args = [
+        sys.executable,
+        str(ROOT / "scripts" / "train.py"),
+        "--algo",
+        algo,
+        "--hyperparams",
+        str(conf),
+        "--out",
+        str(out),
+        "--env-kwargs",
+        json.dumps(SHORT_TASK),
+        "--eval-freq",
+        "200",
+        "--eval-episodes",
+        "1",
+        "--checkpoint-freq",
+        "200",
+        "--no-progress",
+        *extra,
+    ]
+    return subprocess.run(args, capture_output=True, text=True, timeout=600)
+
+
+@pytest.mark.parametrize(("algo", "yml"), [("sac", SMALL_HYPERPARAMS), ("ppo", SMALL_PPO)])
+def test_train_save_load_and_score_on_the_report_env(tmp_path, algo, yml):
+    done = train(tmp_path, algo, yml)
+    assert done.returncode == 0, done.stderr
+    out = tmp_path / "run"
+    for name in ("model.zip", "vecnormalize.pkl", "config.json"):
+        assert (out / name).is_file(), name
+    assert list((out / "checkpoints").glob("rl_model_*_steps.zip"))
+    evaluations = np.load(out / "eval" / "evaluations.npz")
+    assert "successes" in evaluations.files  # EvalCallback saw is_success at the episode ends
+    assert list((out / "tb").rglob("events.out.tfevents.*"))
+    config = json.loads((out / "config.json").read_text())
+    assert config["algo"] == algo and config["timesteps"] >= 256
+    assert config["env_kwargs_resolved"]["control_freq"] == 100
+
+    agent = load_agent(out)
+    env = gym.make("IiwaReach-v0", **SHORT_TASK)  # 1 kHz, no gravity compensation, full-scale actions
+    result = run_episode(env, agent.bind(env), seed=0)
+    env.close()
+    assert len(result.deadline_errors_m) == 2 and np.all(np.isfinite(result.deadline_errors_m))
+    assert result.policy == f"{algo}:run"
+
+
+def test_resume_from_a_checkpoint_continues_the_step_count(tmp_path):
+    assert train(tmp_path, "sac", SMALL_HYPERPARAMS).returncode == 0
+    checkpoint = sorted((tmp_path / "run" / "checkpoints").glob("rl_model_*_steps.zip"))[-1]
+    done = train(tmp_path, "sac", SMALL_HYPERPARAMS, "--resume", str(checkpoint), "--timesteps", "200")
+    assert done.returncode == 0, done.stderr
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["timesteps"] > 300
+
+
+def test_her_with_goal_dict_observations(tmp_path):
+    done = train(tmp_path, "sac", SMALL_HYPERPARAMS, "--her")
+    assert done.returncode == 0, done.stderr
+    agent = load_agent(tmp_path / "run")
+    assert agent.obs_mode == "goal_dict"
+    env = gym.make("IiwaReach-v0", obs_mode="goal_dict", **SHORT_TASK)
+    result = run_episode(env, agent.bind(env), seed=0)
+    env.close()
+    assert np.all(np.isfinite(result.deadline_errors_m))
+    flat_env = gym.make("IiwaReach-v0")
+    with pytest.raises(ValueError, match="obs_mode"):
+        agent.bind(flat_env)
+    flat_env.close()
+
+
+def test_bound_agent_on_the_1khz_env_reproduces_its_training_env(tmp_path):
+    """Held actions + added g(q) on IiwaReach-v0 give the IiwaReachRL-v0 trajectory (to float32
+    rounding of the q the gravity term reads), so agents are scored on the dynamics they learnt."""
+    assert train(tmp_path, "sac", SMALL_HYPERPARAMS).returncode == 0
+    agent = load_agent(tmp_path / "run")
+    rl_env = gym.make("IiwaReachRL-v0", **SHORT_TASK)
+    obs, _ = rl_env.reset(seed=3)
+    q_rl = []
+    for _ in range(20):
+        action, _ = agent.model.predict(agent.vec_normalize.normalize_obs(obs), deterministic=True)
+        obs, *_ = rl_env.step(action)
+        q_rl.append(obs[:7])
+    kwargs = {**iiwa_env.RL_KWARGS, "control_freq": 1000, "gravity_compensation": False, "action_scale": 1.0}
+    fast_env = gym.make("IiwaReach-v0", **{**kwargs, **SHORT_TASK})
+    policy = agent.bind(fast_env)
+    obs, info = fast_env.reset(seed=3)
+    policy.reset(obs, info)
+    q_fast = []
+    for step in range(200):
+        obs, *_ = fast_env.step(policy(obs))
+        if step % 10 == 9:
+            q_fast.append(obs[:7])
+    np.testing.assert_allclose(q_fast, q_rl, atol=1e-4)
+    assert np.max(np.abs(np.array(q_rl[-1]) - q_rl[0])) > 1e-3  # the arm moved
+    rl_env.close()
+    fast_env.close()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--algo", "a2c"], "unknown algorithm"),
+        (["--env-kwargs", "{oops"], "not valid JSON"),
+        (["--resume", "/no/such/checkpoint.zip"], "no checkpoint"),
+        (["--algo", "ppo", "--her"], "off-policy"),
+    ],
+)
+def test_train_bad_arguments_are_one_clear_line(args, message):
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "train.py"), *args, "--no-progress"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert message in done.stderr and "Traceback" not in done.stderr
+
+
+def test_evaluate_missing_model_is_one_clear_line():
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "evaluate.py"), "--model", "/no/such/run"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert done.returncode == 2
+    assert "no model file" in done.stderr and "Traceback" not in done.stderr
