@@ -179,3 +179,34 @@ def test_evaluate_missing_model_is_one_clear_line():
     )
     assert done.returncode == 2
     assert "no model file" in done.stderr and "Traceback" not in done.stderr
+
+
+def test_rl_zoo3_trains_from_the_projects_hyperparameter_file(tmp_path):
+    pytest.importorskip("rl_zoo3")
+    args = [
+        sys.executable,
+        "-m",
+        "rl_zoo3.train",
+        "--algo",
+        "sac",
+        "--env",
+        "IiwaReachRL-v0",
+        "--gym-packages",
+        "iiwa_env",
+        "-conf",
+        str(ROOT / "hyperparams" / "sac.yml"),
+        "-n",
+        "300",
+        "--log-folder",
+        str(tmp_path),
+        "--eval-freq",
+        "-1",
+        "-params",
+        "learning_starts:100",
+        "batch_size:32",
+        "--env-kwargs",
+        "deadlines:[0.2,0.4]",
+    ]
+    done = subprocess.run(args, capture_output=True, text=True, timeout=600, cwd=tmp_path)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert list(tmp_path.rglob("IiwaReachRL-v0.zip"))
