@@ -6,7 +6,8 @@
 
 Hyperparameters come from hyperparams/<algo>.yml (rl-zoo3 format, the entry of --env-id). Writes to
 --out: model.zip, vecnormalize.pkl (when normalising), config.json, checkpoints/, eval/evaluations.npz
-(with is_success per evaluation episode), tb/ (TensorBoard), and monitor logs.
+(with is_success per evaluation episode), eval/deadline_log.csv (success rate and deadline errors per
+evaluation, for scripts/learning_curve.py), tb/ (TensorBoard), and monitor logs.
 """
 
 from __future__ import annotations
@@ -74,13 +75,14 @@ def main(argv: list[str] | None = None) -> int:
     import numpy as np
     import torch
     from stable_baselines3 import HerReplayBuffer
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.noise import NormalActionNoise
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     import iiwa_env  # noqa: F401
     from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, algorithm_classes
+    from baselines.training import DeadlineEvalCallback
 
     algos = algorithm_classes()
     if args.algo not in algos:
@@ -160,7 +162,7 @@ def main(argv: list[str] | None = None) -> int:
             CheckpointCallback(
                 max(args.checkpoint_freq // args.n_envs, 1), str(out / "checkpoints"), save_vecnormalize=bool(normalize)
             ),
-            EvalCallback(
+            DeadlineEvalCallback(
                 eval_env,
                 n_eval_episodes=args.eval_episodes,
                 eval_freq=max(args.eval_freq // args.n_envs, 1),

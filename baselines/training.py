@@ -1,0 +1,49 @@
+"""Training helpers that need stable-baselines3 (imported by scripts/train.py only)."""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import EvalCallback
+
+DEADLINE_LOG = "deadline_log.csv"
+
+
+class DeadlineEvalCallback(EvalCallback):
+    """SB3's EvalCallback that also logs each evaluation's success rate and mean end-effector error
+    at every deadline [m] to `<log_path>/deadline_log.csv` (read by scripts/learning_curve.py)."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        super().__init__(*args, **kwargs)
+        self._deadline_errors: list[np.ndarray] = []
+
+    def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
+        super()._log_success_callback(locals_, globals_)
+        info = locals_["info"]
+        if locals_["done"] and "deadline_errors" in info and info.get("is_success") is not None:
+            self._deadline_errors.append(np.asarray(info["deadline_errors"], dtype=np.float64))
+
+    def _on_step(self) -> bool:
+        evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
+        if evaluating:
+            self._deadline_errors = []
+        keep_going = super()._on_step()
+        if evaluating and self.log_path is not None:
+            self._write_row()
+        return keep_going
+
+    def _write_row(self) -> None:
+        path = Path(self.log_path).parent / DEADLINE_LOG
+        errors = np.array(self._deadline_errors) if self._deadline_errors else np.full((1, 2), np.nan)
+        success = float(np.mean(self._is_success_buffer)) if self._is_success_buffer else float("nan")
+        new = not path.is_file()
+        with path.open("a", newline="") as handle:
+            writer = csv.writer(handle)
+            if new:
+                writer.writerow(
+                    ["timesteps", "success_rate", *[f"goal{i + 1}_error_m" for i in range(errors.shape[1])]]
+                )
+            writer.writerow([self.num_timesteps, success, *np.mean(errors, axis=0).tolist()])

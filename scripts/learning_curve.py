@@ -1,0 +1,62 @@
+"""Learning curves of training runs: success rate and mean deadline error against timesteps.
+
+    python scripts/learning_curve.py runs/sac runs/ppo --out docs/figures/learning_curve.png
+
+Reads <run>/eval/deadline_log.csv written by scripts/train.py.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import sys
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+
+
+def read_log(run: Path) -> dict[str, np.ndarray]:
+    path = run / "eval" / "deadline_log.csv"
+    if not path.is_file():
+        raise FileNotFoundError(f"no {path}: is {run} a scripts/train.py output folder?")
+    with path.open() as handle:
+        rows = list(csv.DictReader(handle))
+    if not rows:
+        raise ValueError(f"{path} has no evaluations yet")
+    return {key: np.array([float(r[key]) for r in rows]) for key in rows[0]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument("runs", nargs="+", help="training output folders")
+    parser.add_argument("--out", default="learning_curve.png")
+    args = parser.parse_args(argv)
+    try:
+        logs = {Path(run).name: read_log(Path(run)) for run in args.runs}
+    except (FileNotFoundError, ValueError) as error:
+        print(f"learning_curve.py: error: {error}", file=sys.stderr)
+        return 2
+    fig, (ax_success, ax_error) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    for name, log in logs.items():
+        ax_success.plot(log["timesteps"], 100 * log["success_rate"], marker="o", label=name)
+        for key in sorted(k for k in log if k.endswith("_error_m")):
+            ax_error.semilogy(log["timesteps"], 1e3 * log[key], marker=".", label=f"{name} {key[:5]}")
+    ax_success.set_ylabel("success at both deadlines [%]")
+    ax_error.axhline(10.0, color="grey", ls=":", label="1 cm tolerance")
+    ax_error.set_ylabel("mean deadline error [mm]")
+    ax_error.set_xlabel("training timesteps")
+    ax_success.legend(fontsize=8)
+    ax_error.legend(fontsize=8)
+    fig.tight_layout()
+    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=90)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
