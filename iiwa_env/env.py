@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import collections
 import math
 from typing import Any, ClassVar
 
@@ -9,6 +10,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from iiwa_env.perturbations import Perturbations
 from iiwa_env.robot import IIWA14, RobotModel, RobotSpec
 from iiwa_env.sim import MAX_JOINT_SPEED_RADPS, BulletSim
 from iiwa_env.task import ReachTask, goal_distance_scalar
@@ -17,6 +19,8 @@ PHYSICS_HZ = 1000
 REPORT_GOALS_M = ((0.7, 0.2, 0.7), (0.3, 0.5, 0.9))
 REPORT_DEADLINES_S = (5.0, 10.0)
 OBS_MODES = ("flat", "goal_dict")
+POSITION_LIMIT_MARGIN_RAD = 1e-3
+"""A joint within this of its range's end counts as at its position limit in info."""
 RENDER_MODES = ("human", "rgb_array")
 
 
@@ -139,6 +143,12 @@ class IiwaReachEnv(gym.Env):
         render_mode: str | None = None,
         render_width: int = 480,
         render_height: int = 360,
+        terminate_on_violation: bool = False,
+        payload_mass: Any = 0.0,
+        joint_damping: Any = 0.0,
+        joint_friction: Any = 0.0,
+        obs_noise_std: Any = 0.0,
+        action_delay: Any = 0,
         robot: RobotSpec = IIWA14,
     ) -> None:
         if isinstance(control_freq, bool) or not isinstance(control_freq, (int, np.integer)):
@@ -157,6 +167,12 @@ class IiwaReachEnv(gym.Env):
             raise ValueError(f"gravity_compensation must be True or False, got {gravity_compensation!r}")
         if int(render_width) <= 0 or int(render_height) <= 0:
             raise ValueError(f"render size must be positive, got {render_width}x{render_height}")
+        if not isinstance(terminate_on_violation, (bool, np.bool_)):
+            raise ValueError(f"terminate_on_violation must be True or False, got {terminate_on_violation!r}")
+        self.perturbations = Perturbations(
+            robot.n_joints, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay
+        )
+        self.terminate_on_violation = bool(terminate_on_violation)
 
         self.spec_robot = robot
         self.model = RobotModel(robot)
@@ -200,6 +216,12 @@ class IiwaReachEnv(gym.Env):
         self._dt = self.dt
         self._horizon_steps = self.task.horizon_steps
         self._goal_switch_step = 0
+        lower, upper = robot.position_limits
+        self._q_at_lower, self._q_at_upper = lower + POSITION_LIMIT_MARGIN_RAD, upper - POSITION_LIMIT_MARGIN_RAD
+        self._dq_max = np.asarray(robot.velocity_limits)
+        self._dynamics = self.perturbations.sample(self.np_random)
+        self._delayed_actions: collections.deque[np.ndarray] = collections.deque()
+        self._obs_noise_std = 0.0
         self._set_state([0.0] * n, [0.0] * n, step=0)
         self._step_count: int | None = None  # None until the first reset
         self._deadline_errors = np.zeros(0)
@@ -269,11 +291,17 @@ class IiwaReachEnv(gym.Env):
         dq0 = np.zeros(n)
         self.sim.reset_state(q0, dq0)
         goals = self.task.reset(self.np_random, self.model.fk(q0))
+        self._apply_dynamics()
         self._set_state(*self.sim.joint_state_lists(), step=0)
         self._deadline_errors = np.zeros(0)
         if self.render_mode is not None:
             self.sim.show_goals(goals)
-        info = {"goals": goals.copy(), "deadlines": self.task.deadlines.copy(), "time_s": 0.0}
+        info = {
+            "goals": goals.copy(),
+            "deadlines": self.task.deadlines.copy(),
+            "time_s": 0.0,
+            "dynamics": self._dynamics.to_info(),
+        }
         return self._observation(), info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
@@ -284,6 +312,9 @@ class IiwaReachEnv(gym.Env):
         a = self._validated_action(action)
         a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
         torque_clipped = a != a_clipped
+        if self._delayed_actions:  # action_delay > 0: apply the action given that many steps ago
+            self._delayed_actions.append(a_clipped)
+            a_clipped = self._delayed_actions.popleft()
         tau_nm = a_clipped * self._tau_action_nm
         tau_normalised = tau_nm / self._tau_max_nm if self.action_scale != 1.0 else a_clipped
         goal_index = self._goal_index
@@ -302,6 +333,9 @@ class IiwaReachEnv(gym.Env):
         if self._step_count == self.task.deadline_steps_list[goal_index]:
             self._deadline_errors = np.append(self._deadline_errors, distance_m)
         truncated = self._step_count >= self._horizon_steps
+        over_speed = np.abs(self.qvel) > self._dq_max
+        at_limit = (self._q <= self._q_at_lower) | (self._q >= self._q_at_upper)
+        terminated = self.terminate_on_violation and bool(over_speed.any())
 
         info: dict[str, Any] = {
             "distance": distance_m,
@@ -311,12 +345,14 @@ class IiwaReachEnv(gym.Env):
             "torque_clipped": torque_clipped,
             "deadline_errors": self._deadline_errors,
             "time_s": self._step_count * self._dt,
+            "joints_over_speed_limit": over_speed,
+            "joints_at_position_limit": at_limit,
             **terms,
         }
-        if truncated:
-            info["is_success"] = self.task.is_success(self._deadline_errors)
+        if truncated or terminated:
+            info["is_success"] = not terminated and self.task.is_success(self._deadline_errors)
         reward = sum(terms.values())
-        return self._observation(), reward, False, truncated, info
+        return self._observation(), reward, terminated, truncated and not terminated, info
 
     def _step_with_gravity_compensation(
         self, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray
@@ -359,6 +395,18 @@ class IiwaReachEnv(gym.Env):
             raise ValueError(f"action holds NaN or inf at joints {bad}; the simulation was not stepped")
         return a
 
+    def _apply_dynamics(self) -> None:
+        """Draw this episode's perturbations (only when some are set) and give them to the sim."""
+        if self.perturbations.nominal:
+            return
+        dynamics = self._dynamics = self.perturbations.sample(self.np_random)
+        self.sim.set_payload_mass(dynamics.payload_mass)
+        self.sim.set_joint_damping(dynamics.joint_damping)
+        self.sim.set_joint_friction(dynamics.joint_friction)
+        self._obs_noise_std = dynamics.obs_noise_std
+        zeros = np.zeros(self._n_joints)
+        self._delayed_actions = collections.deque([zeros] * dynamics.action_delay)
+
     def _set_state(self, q: list[float], dq: list[float], step: int) -> None:
         """Store the state after a reset or step, and the flat observation derived from it.
 
@@ -374,6 +422,10 @@ class IiwaReachEnv(gym.Env):
         ex, ey, ez = ee = p_world_ee.tolist()
         gx, gy, gz = goal = self.task.goals_list[goal_index]
         time_left_s = self.task.time_left_s(step, goal_index)
+        if self._obs_noise_std:
+            noise = self.np_random.normal(0.0, self._obs_noise_std, 2 * self._n_joints).tolist()
+            q = [a + b for a, b in zip(q, noise, strict=False)]
+            dq = [a + b for a, b in zip(dq, noise[self._n_joints :], strict=False)]
         obs = q + dq + ee + goal + [gx - ex, gy - ey, gz - ez, time_left_s, float(goal_index)]
         self._obs_flat = np.array(obs, dtype=np.float32)
         n = self._n_joints

@@ -107,6 +107,39 @@ class BulletSim:
             physicsClientId=cid,
         )
         self._marker_ids: list[int] = []
+        ee_dynamics = pybullet.getDynamicsInfo(self.robot_id, self.ee_link_index, physicsClientId=cid)
+        self._ee_link_mass_kg, self._ee_link_inertia = ee_dynamics[0], list(ee_dynamics[2])
+
+    def set_payload_mass(self, payload_kg: float) -> None:
+        """Add a point mass [kg] at the end-effector link's centre of mass (0 restores the URDF).
+
+        The inertia about the centre of mass is set again in a second call on purpose: a new mass
+        makes pybullet 3.2.7 recompute it from the collision mesh (tests/test_robustness.py).
+        """
+        cid = self.client_id
+        mass_kg = self._ee_link_mass_kg + float(payload_kg)
+        pybullet.changeDynamics(self.robot_id, self.ee_link_index, mass=mass_kg, physicsClientId=cid)
+        pybullet.changeDynamics(
+            self.robot_id, self.ee_link_index, localInertiaDiagonal=self._ee_link_inertia, physicsClientId=cid
+        )
+
+    def set_joint_damping(self, damping: np.ndarray) -> None:
+        """Viscous damping per joint [N m s/rad] (0 in the nominal setup)."""
+        cid = self.client_id
+        for j, d in zip(self.joint_indices, damping, strict=True):
+            pybullet.changeDynamics(self.robot_id, j, jointDamping=float(d), physicsClientId=cid)
+
+    def set_joint_friction(self, friction_nm: np.ndarray) -> None:
+        """Coulomb friction per joint [N m], as PyBullet models it: a velocity motor with target 0 and
+        that maximum force, solved with the other constraints (approximate; 0 switches it off)."""
+        pybullet.setJointMotorControlArray(
+            self.robot_id,
+            self.joint_indices,
+            pybullet.VELOCITY_CONTROL,
+            targetVelocities=[0.0] * self._n,
+            forces=[float(f) for f in friction_nm],
+            physicsClientId=self.client_id,
+        )
 
     @property
     def client_id(self) -> int:

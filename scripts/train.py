@@ -122,8 +122,11 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out or ROOT / "runs" / args.algo)
     out.mkdir(parents=True, exist_ok=True)
     vec_cls = SubprocVecEnv if args.n_envs > 1 else DummyVecEnv
+    # "iiwa_env:<id>" makes gym.make import iiwa_env first, which SubprocVecEnv's fresh worker
+    # processes need to find the registered ids.
+    worker_env_id = args.env_id if ":" in args.env_id else f"iiwa_env:{args.env_id}"
     env = make_vec_env(
-        args.env_id,
+        worker_env_id,
         n_envs=args.n_envs,
         seed=args.seed,
         env_kwargs=env_kwargs,

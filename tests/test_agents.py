@@ -108,6 +108,12 @@ def test_train_save_load_and_score_on_the_report_env(tmp_path, algo, yml):
     assert result.policy == f"{algo}:run"
 
 
+def test_train_with_two_subprocess_workers(tmp_path):
+    done = train(tmp_path, "sac", SMALL_HYPERPARAMS, "--n-envs", "2", "--timesteps", "200")
+    assert done.returncode == 0, done.stderr
+    assert len(list((tmp_path / "run" / "monitor").glob("*.monitor.csv"))) == 2
+
+
 def test_resume_from_a_checkpoint_continues_the_step_count(tmp_path):
     assert train(tmp_path, "sac", SMALL_HYPERPARAMS).returncode == 0
     checkpoint = sorted((tmp_path / "run" / "checkpoints").glob("rl_model_*_steps.zip"))[-1]

@@ -1,0 +1,104 @@
+"""Model-mismatch options: what the simulated arm has that the controllers' model does not know.
+
+Each option is a constant or a range `(low, high)` drawn uniformly at every reset from the env's
+generator. Defaults keep the nominal, model-consistent task.
+
+| option | unit | meaning |
+|---|---|---|
+| `payload_mass` | kg | point mass at the flange link's centre of mass (inertia about it unchanged) |
+| `joint_damping` | N m s/rad | viscous joint damping, scalar or per joint |
+| `joint_friction` | N m | Coulomb joint friction (PyBullet velocity motor with that force), scalar or per joint |
+| `obs_noise_std` | rad, rad/s | standard deviation of Gaussian noise on the observed q and dq |
+| `action_delay` | control steps | the action applied is the one given this many steps earlier (zeros at first) |
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+
+def _spec(name: str, value: Any, n_joints: int | None) -> tuple[np.ndarray, np.ndarray]:
+    """(low, high) arrays of a constant, per-joint array or (low, high) range; validated >= 0."""
+    if isinstance(value, (tuple, list)) and len(value) == 2 and (n_joints is None or n_joints != 2):
+        low, high = (np.asarray(v, dtype=np.float64) for v in value)
+    else:
+        low = high = np.asarray(value, dtype=np.float64)
+    shape = () if n_joints is None else (n_joints,)
+    try:
+        low, high = np.broadcast_to(low, shape).copy(), np.broadcast_to(high, shape).copy()
+    except ValueError:
+        raise ValueError(
+            f"{name} must be a number{'' if n_joints is None else f', {n_joints} numbers'} or a (low, high) range, "
+            f"got {value!r}"
+        ) from None
+    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(low >= 0) and np.all(high >= low)):
+        raise ValueError(f"{name} must be finite and >= 0, with low <= high; got {value!r}")
+    return low, high
+
+
+@dataclass(frozen=True)
+class Dynamics:
+    """One episode's drawn perturbations."""
+
+    payload_mass: float
+    joint_damping: np.ndarray
+    joint_friction: np.ndarray
+    obs_noise_std: float
+    action_delay: int
+
+    def to_info(self) -> dict[str, Any]:
+        return {
+            "payload_mass": self.payload_mass,
+            "joint_damping": self.joint_damping.copy(),
+            "joint_friction": self.joint_friction.copy(),
+            "obs_noise_std": self.obs_noise_std,
+            "action_delay": self.action_delay,
+        }
+
+
+class Perturbations:
+    """Validated model-mismatch options of one env; `sample(rng)` draws an episode's `Dynamics`."""
+
+    def __init__(
+        self,
+        n_joints: int,
+        payload_mass: Any = 0.0,
+        joint_damping: Any = 0.0,
+        joint_friction: Any = 0.0,
+        obs_noise_std: Any = 0.0,
+        action_delay: Any = 0,
+    ) -> None:
+        self.n_joints = n_joints
+        self._payload = _spec("payload_mass", payload_mass, None)
+        self._damping = _spec("joint_damping", joint_damping, n_joints)
+        self._friction = _spec("joint_friction", joint_friction, n_joints)
+        self._noise = _spec("obs_noise_std", obs_noise_std, None)
+        delay_low, delay_high = _spec("action_delay", action_delay, None)
+        if delay_low != np.round(delay_low) or delay_high != np.round(delay_high):
+            raise ValueError(f"action_delay must be a whole number of control steps, got {action_delay!r}")
+        self._delay = (int(delay_low), int(delay_high))
+
+    @property
+    def nominal(self) -> bool:
+        """True when every option is zero: the simulated arm is the model."""
+        specs = (self._payload, self._damping, self._friction, self._noise)
+        return all(not np.any(high) for _, high in specs) and self._delay[1] == 0
+
+    def sample(self, rng: np.random.Generator) -> Dynamics:
+        """Draw one episode's values (constants are returned as they are, without using rng)."""
+
+        def draw(spec: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+            low, high = spec
+            return low.copy() if np.array_equal(low, high) else rng.uniform(low, high)
+
+        low_delay, high_delay = self._delay
+        return Dynamics(
+            payload_mass=float(draw(self._payload)),
+            joint_damping=draw(self._damping),
+            joint_friction=draw(self._friction),
+            obs_noise_std=float(draw(self._noise)),
+            action_delay=low_delay if low_delay == high_delay else int(rng.integers(low_delay, high_delay + 1)),
+        )
