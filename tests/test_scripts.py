@@ -42,3 +42,40 @@ def test_evaluate_script_bad_arguments_are_one_clear_line(args, message):
     assert done.returncode == 2
     assert message in done.stderr
     assert "Traceback" not in done.stderr
+
+
+def run_named(script: str, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / script), *args], capture_output=True, text=True, timeout=600
+    )
+
+
+def test_soak_script_passes_a_short_soak():
+    done = run_named("soak.py", "--steps", "3000", "--resets", "200", "--episode-steps", "500")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "non-finite observations or rewards: 0" in done.stdout and "PASS" in done.stdout
+
+
+def test_robustness_script_writes_table_and_figures(tmp_path):
+    done = run_named("robustness.py", "--quick", "--policies", "joint_pd_ik", "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    rows = json.loads((tmp_path / "results.json").read_text())
+    assert {r["option"] for r in rows} == {"payload_mass", "joint_friction", "obs_noise_std", "action_delay"}
+    nominal = [r for r in rows if r["value"] == 0]
+    assert all(r["success_rate"] == 1.0 for r in nominal)
+    assert len(list(tmp_path.glob("robustness_*.png"))) == 4
+
+
+@pytest.mark.parametrize(
+    ("script", "args", "message"),
+    [
+        ("robustness.py", ["--policies", "lqr"], "unknown policy 'lqr'"),
+        ("soak.py", ["--steps", "0"], "must be >= 1"),
+        ("benchmark.py", ["--repeats", "0"], "must be >= 1"),
+        ("learning_curve.py", ["/no/such/run"], "no /no/such/run"),
+    ],
+)
+def test_scripts_answer_bad_arguments_with_one_line(script, args, message):
+    done = run_named(script, *args)
+    assert done.returncode == 2
+    assert message in done.stderr and "Traceback" not in done.stderr
