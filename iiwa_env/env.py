@@ -88,7 +88,8 @@ class IiwaReachEnv(gym.Env):
 
     ## Episode End
 
-    Never `terminated`. `truncated=True` at the last deadline (10 s, so 10000 steps at 1 kHz for
+    `terminated=True` only with `terminate_on_violation` (a speed-limit violation, as the robot's
+    safety stop). `truncated=True` at the last deadline (10 s, so 10000 steps at 1 kHz for
     the defaults). The env counts its own steps, so the end is right for any `deadlines` and
     `control_freq`; the registered ids also carry the default horizon as `max_episode_steps`
     (pass `max_episode_steps=...` to `gym.make` when your deadlines end after 10 s).
@@ -97,9 +98,11 @@ class IiwaReachEnv(gym.Env):
 
     Every step: `distance` [m], `goal_index`, `ee_pos` [m], `tau` (torques applied at the last
     physics step, N m), `torque_clipped` (bool per joint), `deadline_errors` (end-effector error
-    at each deadline passed so far [m]), the reward terms, `time_s` (time after the step). On the
-    last step also `is_success`: True iff every deadline error <= `success_tolerance`.
-    `reset` returns `goals` (n_goals, 3) [m], `deadlines` [s] and `time_s` = 0.
+    at each deadline passed so far [m]), the reward terms, `time_s` (time after the step),
+    `joints_over_speed_limit` and `joints_at_position_limit` (bool per joint; within 1e-3 rad of a
+    range end). On the last step also `is_success`: True iff every deadline error <=
+    `success_tolerance` (False when the episode was terminated). `reset` returns `goals`
+    (n_goals, 3) [m], `deadlines` [s], `time_s` = 0 and `dynamics` (the perturbations drawn).
 
     ## Arguments
 
@@ -118,6 +121,15 @@ class IiwaReachEnv(gym.Env):
     | `init_qpos_noise` | 0.0 | half-width of the uniform noise on the start q [rad] |
     | `render_mode` | None | None, "rgb_array" (headless TinyRenderer) or "human" (PyBullet GUI) |
     | `render_width`, `render_height` | 480, 360 | frame size of "rgb_array" [px] |
+    | `terminate_on_violation` | False | end the episode when a joint exceeds its speed limit |
+    | `payload_mass` | 0.0 | point payload at the flange [kg] (*) |
+    | `joint_damping` | 0.0 | viscous joint damping [N m s/rad], scalar or per joint (*) |
+    | `joint_friction` | 0.0 | Coulomb joint friction [N m], scalar or per joint (*) |
+    | `obs_noise_std` | 0.0 | Gaussian noise on the observed q [rad] and dq [rad/s] (*) |
+    | `action_delay` | 0 | control steps between an action and its application (*) |
+
+    (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
+    at each reset from the env's generator (`iiwa_env.perturbations`).
     | `robot` | `IIWA14` | the `RobotSpec` of the arm |
 
     ## Version History
