@@ -17,12 +17,15 @@ import sys
 from pathlib import Path
 
 import gymnasium as gym
+from cli_common import fail, parse_env_kwargs
 from tqdm import tqdm
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
 from baselines.evaluate import evaluate, markdown_table, run_episode, summarize
 from baselines.plots import plot_episode
+
+PROG = "evaluate.py"
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -45,31 +48,20 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def fail(message: str) -> None:
-    """One clear line on stderr and exit status 2, instead of a traceback."""
-    print(f"evaluate.py: error: {message}", file=sys.stderr)
-    sys.exit(2)
-
-
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
-        fail(f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
+        fail(PROG, f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
     if args.episodes < 0 or args.fixed_episodes < 1:
-        fail("--episodes must be >= 0 and --fixed-episodes >= 1")
+        fail(PROG, "--episodes must be >= 0 and --fixed-episodes >= 1")
     if len(args.algo) > len(args.model):
-        fail("more --algo than --model arguments")
-    try:
-        env_kwargs = json.loads(args.env_kwargs)
-    except json.JSONDecodeError as error:
-        fail(f"--env-kwargs is not valid JSON: {error}")
-    if not isinstance(env_kwargs, dict):
-        fail("--env-kwargs must be a JSON object, e.g. '{\"control_freq\": 1000}'")
+        fail(PROG, "more --algo than --model arguments")
+    env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
     try:
         gym.make(args.env_id, **env_kwargs).close()
     except (ValueError, TypeError, gym.error.Error) as error:
-        fail(f"cannot make {args.env_id} with {env_kwargs}: {error}")
+        fail(PROG, f"cannot make {args.env_id} with {env_kwargs}: {error}")
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -81,9 +73,9 @@ def main(argv: list[str] | None = None) -> int:
 
             agent = load_agent(model_path, args.algo[i] if i < len(args.algo) else None)
         except ImportError:
-            fail('--model needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
+            fail(PROG, '--model needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
         except (FileNotFoundError, ValueError) as error:
-            fail(str(error))
+            fail(PROG, str(error))
         factories[agent.name] = agent.bind
         overrides[agent.name] = {"obs_mode": agent.obs_mode}
     fixed_kwargs = {**env_kwargs, "goal_sampling": env_kwargs.get("goal_sampling", "fixed")}

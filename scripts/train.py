@@ -18,13 +18,12 @@ import sys
 import time
 from pathlib import Path
 
+from cli_common import fail, parse_env_kwargs
+
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def fail(message: str) -> None:
-    """One clear line on stderr and exit status 2, instead of a traceback."""
-    print(f"train.py: error: {message}", file=sys.stderr)
-    sys.exit(2)
+PROG = "train.py"
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -52,10 +51,10 @@ def load_hyperparams(path: Path, env_id: str) -> dict:
     import yaml
 
     if not path.is_file():
-        fail(f"no hyperparameter file {path}")
+        fail(PROG, f"no hyperparameter file {path}")
     entries = yaml.safe_load(path.read_text())
     if env_id not in entries:
-        fail(f"{path} has no entry for {env_id} (it has {', '.join(entries)})")
+        fail(PROG, f"{path} has no entry for {env_id} (it has {', '.join(entries)})")
     params = dict(entries[env_id])
     if isinstance(params.get("policy_kwargs"), str):
         import torch
@@ -70,7 +69,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
-        fail('stable-baselines3 is not installed: pip install torch==2.13.0 && pip install -e ".[rl]"')
+        fail(PROG, 'stable-baselines3 is not installed: pip install torch==2.13.0 && pip install -e ".[rl]"')
     import gymnasium as gym
     import numpy as np
     import torch
@@ -86,25 +85,20 @@ def main(argv: list[str] | None = None) -> int:
 
     algos = algorithm_classes()
     if args.algo not in algos:
-        fail(f"unknown algorithm {args.algo!r}; known: {', '.join(algos)}")
-    try:
-        env_kwargs = json.loads(args.env_kwargs)
-    except json.JSONDecodeError as error:
-        fail(f"--env-kwargs is not valid JSON: {error}")
-    if not isinstance(env_kwargs, dict):
-        fail("--env-kwargs must be a JSON object")
+        fail(PROG, f"unknown algorithm {args.algo!r}; known: {', '.join(algos)}")
+    env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
     if args.her:
         if args.algo == "ppo":
-            fail("--her needs an off-policy algorithm (sac, td3, tqc)")
+            fail(PROG, "--her needs an off-policy algorithm (sac, td3, tqc)")
         env_kwargs["obs_mode"] = "goal_dict"
     try:
         probe = gym.make(args.env_id, **env_kwargs)
     except (ValueError, TypeError, gym.error.Error) as error:
-        fail(f"cannot make {args.env_id} with {env_kwargs}: {error}")
+        fail(PROG, f"cannot make {args.env_id} with {env_kwargs}: {error}")
     resolved = {**gym.spec(args.env_id).kwargs, **env_kwargs}
     probe.close()
     if args.resume and not Path(args.resume).is_file():
-        fail(f"no checkpoint at {args.resume}")
+        fail(PROG, f"no checkpoint at {args.resume}")
 
     params = load_hyperparams(Path(args.hyperparams or ROOT / "hyperparams" / f"{args.algo}.yml"), args.env_id)
     timesteps = int(args.timesteps or params.pop("n_timesteps", 100_000))
