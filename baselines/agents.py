@@ -115,17 +115,20 @@ class BoundAgent:
 
 
 def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
-    """Load an agent written by scripts/train.py: `path` is its folder or its model .zip.
+    """Load an agent written by scripts/train.py: `path` is its folder, its model .zip, or one of
+    its checkpoints (checkpoints/rl_model_<n>_steps.zip).
 
-    The algorithm comes from `algo` or the folder's config.json; a vecnormalize.pkl beside the
-    model is loaded when present. Raises FileNotFoundError or ValueError with a clear message.
+    The algorithm comes from `algo` or the run's config.json; the matching VecNormalize statistics
+    are loaded when present. Raises FileNotFoundError or ValueError with a clear message.
     """
     path = Path(path)
     folder = path if path.is_dir() else path.parent
     model_path = folder / "model.zip" if path.is_dir() else path
     if not model_path.is_file():
         raise FileNotFoundError(f"no model file at {model_path}")
-    config = json.loads((folder / CONFIG_NAME).read_text()) if (folder / CONFIG_NAME).is_file() else {}
+    # A checkpoint (checkpoints/rl_model_<n>_steps.zip) takes the run's config.json from the folder above.
+    config_path = next((f / CONFIG_NAME for f in (folder, folder.parent) if (f / CONFIG_NAME).is_file()), None)
+    config = json.loads(config_path.read_text()) if config_path else {}
     algo = algo or config.get("algo")
     algos = algorithm_classes()
     if algo not in algos:
@@ -141,13 +144,17 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
         env = DummyVecEnv([lambda: gym.make(config["env_id"], **config.get("env_kwargs", {}))])
     model = algos[algo].load(str(model_path), env=env, device="cpu")
     vec_normalize = None
-    if (folder / VECNORMALIZE_NAME).is_file():
+    stats_path = folder / VECNORMALIZE_NAME
+    if model_path.name.startswith("rl_model_"):  # CheckpointCallback's naming
+        stats_path = folder / model_path.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
+    if stats_path.is_file():
         import pickle
 
-        with (folder / VECNORMALIZE_NAME).open("rb") as handle:
+        with stats_path.open("rb") as handle:
             vec_normalize = pickle.load(handle)  # our own training output, not untrusted input
         vec_normalize.training = False
         vec_normalize.norm_reward = False
     trained_env_kwargs = config.get("env_kwargs_resolved", {})
-    name = f"{algo}:{folder.name}"
+    run = folder.parent if model_path.name.startswith("rl_model_") else folder
+    name = f"{algo}:{run.name}" + (f"@{model_path.stem.split('_')[2]}" if run is not folder else "")
     return AgentPolicy(model, trained_env_kwargs, vec_normalize, name=name)

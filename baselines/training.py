@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import csv
+import time
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from stable_baselines3.common.callbacks import EvalCallback
+from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
 DEADLINE_LOG = "deadline_log.csv"
 
@@ -47,3 +48,18 @@ class DeadlineEvalCallback(EvalCallback):
                     ["timesteps", "success_rate", *[f"goal{i + 1}_error_m" for i in range(errors.shape[1])]]
                 )
             writer.writerow([self.num_timesteps, success, *np.mean(errors, axis=0).tolist()])
+
+
+class WallTimeLimit(BaseCallback):
+    """Stops training once `limit_s` seconds of wall time have passed since training started."""
+
+    def __init__(self, limit_s: float) -> None:
+        super().__init__()
+        self.limit_s = float(limit_s)
+        self._start = 0.0
+
+    def _on_training_start(self) -> None:
+        self._start = time.perf_counter()
+
+    def _on_step(self) -> bool:
+        return time.perf_counter() - self._start < self.limit_s

@@ -42,6 +42,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--eval-episodes", type=int, default=5)
     parser.add_argument("--checkpoint-freq", type=int, default=50_000)
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--max-wall-minutes", type=float, default=None, help="stop training after this wall time")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
 
@@ -81,7 +82,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import iiwa_env  # noqa: F401
     from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, algorithm_classes
-    from baselines.training import DeadlineEvalCallback
+    from baselines.training import DeadlineEvalCallback, WallTimeLimit
 
     algos = algorithm_classes()
     if args.algo not in algos:
@@ -154,8 +155,25 @@ def main(argv: list[str] | None = None) -> int:
         model = algo_cls(
             policy, env, seed=args.seed, verbose=0, device="cpu", tensorboard_log=str(out / "tb"), **params
         )
+    # Written before training too, so checkpoints of an interrupted run can be evaluated.
+    config = {
+        "algo": args.algo,
+        "env_id": args.env_id,
+        "env_kwargs": env_kwargs,
+        "env_kwargs_resolved": resolved,
+        "her": args.her,
+        "timesteps": None,
+        "seed": args.seed,
+        "n_envs": args.n_envs,
+        "wall_time_s": None,
+        "hyperparams": {k: repr(v) for k, v in params.items()},
+        "normalize": bool(normalize),
+    }
+    (out / CONFIG_NAME).write_text(json.dumps(config, indent=1))
+    budget = [WallTimeLimit(args.max_wall_minutes * 60.0)] if args.max_wall_minutes else []
     callbacks = CallbackList(
         [
+            *budget,
             CheckpointCallback(
                 max(args.checkpoint_freq // args.n_envs, 1), str(out / "checkpoints"), save_vecnormalize=bool(normalize)
             ),
@@ -181,19 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     model.save(str(out / "model.zip"))
     if normalize:
         env.save(str(out / VECNORMALIZE_NAME))
-    config = {
-        "algo": args.algo,
-        "env_id": args.env_id,
-        "env_kwargs": env_kwargs,
-        "env_kwargs_resolved": resolved,
-        "her": args.her,
-        "timesteps": int(model.num_timesteps),
-        "seed": args.seed,
-        "n_envs": args.n_envs,
-        "wall_time_s": wall_s,
-        "hyperparams": {k: repr(v) for k, v in params.items()},
-        "normalize": bool(normalize),
-    }
+    config["timesteps"], config["wall_time_s"] = int(model.num_timesteps), wall_s
     (out / CONFIG_NAME).write_text(json.dumps(config, indent=1))
     env.close()
     eval_env.close()

@@ -114,6 +114,17 @@ def test_train_with_two_subprocess_workers(tmp_path):
     assert len(list((tmp_path / "run" / "monitor").glob("*.monitor.csv"))) == 2
 
 
+def test_wall_time_budget_stops_training_and_checkpoints_load(tmp_path):
+    done = train(tmp_path, "sac", SMALL_HYPERPARAMS, "--timesteps", "100000", "--max-wall-minutes", "0.1")
+    assert done.returncode == 0, done.stderr
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert 200 <= config["timesteps"] < 100_000 and config["wall_time_s"] < 60
+    checkpoint = sorted((tmp_path / "run" / "checkpoints").glob("rl_model_*_steps.zip"))[0]
+    agent = load_agent(checkpoint)
+    assert agent.vec_normalize is not None and agent.name.startswith("sac:run@")
+    assert agent.trained_env_kwargs["control_freq"] == 100
+
+
 def test_resume_from_a_checkpoint_continues_the_step_count(tmp_path):
     assert train(tmp_path, "sac", SMALL_HYPERPARAMS).returncode == 0
     checkpoint = sorted((tmp_path / "run" / "checkpoints").glob("rl_model_*_steps.zip"))[-1]
