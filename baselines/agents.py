@@ -72,7 +72,6 @@ class BoundAgent:
 
     def __init__(self, agent: AgentPolicy, env: Any) -> None:
         from iiwa_env.env import PHYSICS_HZ
-        from iiwa_env.robot import IIWA14
 
         base = env.unwrapped
         trained = agent.trained_env_kwargs
@@ -87,7 +86,8 @@ class BoundAgent:
         self.hold = score_hz // trained_hz
         self.model = base.model
         self.n_joints = base.model.n_joints
-        self.trained_tau_per_action_nm = float(trained.get("action_scale", 1.0)) * np.asarray(IIWA14.torque_limits)
+        trained_scale = np.asarray(trained.get("action_scale", 1.0), dtype=np.float64)
+        self.trained_tau_per_action_nm = trained_scale * np.asarray(base.spec_robot.torque_limits)
         self.tau_per_action_nm = base.torque_per_action_nm
         self.gravity_sign = float(trained.get("gravity_compensation", False)) - float(base.gravity_compensation)
         self._calls = 0

@@ -19,15 +19,18 @@ __all__ = ["ENV_IDS", "IIWA14", "RL_KWARGS", "IiwaReachEnv", "ReachTask", "Robot
 RL_KWARGS = {
     "control_freq": 100,
     "gravity_compensation": True,
-    "action_scale": 0.1,
+    # per joint, roughly by inertia: the wrist (0.001-0.01 kg m^2) gets 0.2-2 N m, the shoulder 32 N m;
+    # joint 7 never moves the end-effector point, so it gets almost nothing.
+    "action_scale": [0.1, 0.1, 0.1, 0.1, 0.02, 0.02, 0.005],
     "init_qpos_noise": 0.02,
     "effort_weight": 0.01,
 }
 """IiwaReachRL-v0: the report's goals and deadlines, configured for learning with torque actions.
 
 100 Hz control (1000 decisions per episode instead of 10000), the report's background gravity
-compensation (a zero action holds the arm still), actions of +-1 mapped to 10 % of the torque
-limits (still 32 N m at the shoulder, 4 N m at the wrist), a little start noise so agents do not
+compensation (a zero action holds the arm still), actions of +-1 mapped to per-joint fractions of
+the torque limits (32 N m at the shoulder down to 0.8 N m on joint 6, so that exploration noise does
+not spin the 0.001-0.01 kg m^2 wrist at its speed clamp), a little start noise so agents do not
 learn one open-loop trajectory, and a small effort term in the dense reward. Agents trained here
 are scored on IiwaReach-v0 itself through `baselines.evaluate.SB3Policy` (see its docstring).
 """

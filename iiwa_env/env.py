@@ -115,7 +115,7 @@ class IiwaReachEnv(gym.Env):
     | `gravity_compensation` | False | add Pinocchio's g(q) to the policy's torques |
     | `reward_type` | "dense" | "dense" or "sparse" |
     | `effort_weight` | 0.0 | weight of the dense reward's effort term |
-    | `action_scale` | 1.0 | fraction of the torque limits that an action of +-1 commands, in (0, 1] |
+    | `action_scale` | 1.0 | fraction of the torque limits an action of +-1 commands, (0, 1], scalar or per joint |
     | `obs_mode` | "flat" | "flat" or "goal_dict" |
     | `success_tolerance` | 0.01 | largest deadline error counted as success [m] |
     | `init_qpos_noise` | 0.0 | half-width of the uniform noise on the start q [rad] |
@@ -148,7 +148,7 @@ class IiwaReachEnv(gym.Env):
         gravity_compensation: bool = False,
         reward_type: str = "dense",
         effort_weight: float = 0.0,
-        action_scale: float = 1.0,
+        action_scale: Any = 1.0,
         obs_mode: str = "flat",
         success_tolerance: float = 0.01,
         init_qpos_noise: float = 0.0,
@@ -173,8 +173,9 @@ class IiwaReachEnv(gym.Env):
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         if not (np.isfinite(init_qpos_noise) and init_qpos_noise >= 0.0):
             raise ValueError(f"init_qpos_noise must be >= 0 rad, got {init_qpos_noise!r}")
-        if not (np.isfinite(action_scale) and 0.0 < action_scale <= 1.0):
-            raise ValueError(f"action_scale must be in (0, 1], got {action_scale!r}")
+        scale = np.asarray(action_scale, dtype=np.float64)
+        if scale.shape not in ((), (robot.n_joints,)) or not np.all(np.isfinite(scale) & (scale > 0) & (scale <= 1)):
+            raise ValueError(f"action_scale must be in (0, 1], a scalar or one per joint; got {action_scale!r}")
         if not isinstance(gravity_compensation, (bool, np.bool_)):
             raise ValueError(f"gravity_compensation must be True or False, got {gravity_compensation!r}")
         if int(render_width) <= 0 or int(render_height) <= 0:
@@ -200,7 +201,8 @@ class IiwaReachEnv(gym.Env):
             control_dt_s=self.dt,
         )
         self.gravity_compensation = bool(gravity_compensation)
-        self.action_scale = float(action_scale)
+        self.action_scale = np.broadcast_to(scale, (robot.n_joints,)).copy()
+        self.action_scale.setflags(write=False)
         self.obs_mode = obs_mode
         self.init_qpos_noise = float(init_qpos_noise)
         self.render_mode = render_mode
@@ -210,6 +212,7 @@ class IiwaReachEnv(gym.Env):
         n = robot.n_joints
         self._tau_max_nm = np.asarray(robot.torque_limits)
         self._tau_action_nm = self.action_scale * self._tau_max_nm  # what an action of 1 commands
+        self._unit_action_scale = bool(np.all(self.action_scale == 1.0))
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
 
@@ -328,7 +331,7 @@ class IiwaReachEnv(gym.Env):
             self._delayed_actions.append(a_clipped)
             a_clipped = self._delayed_actions.popleft()
         tau_nm = a_clipped * self._tau_action_nm
-        tau_normalised = tau_nm / self._tau_max_nm if self.action_scale != 1.0 else a_clipped
+        tau_normalised = a_clipped if self._unit_action_scale else tau_nm / self._tau_max_nm
         goal_index = self._goal_index
 
         if self.gravity_compensation:
