@@ -260,7 +260,7 @@ class IiwaReachEnv(gym.Env):
     @property
     def qvel(self) -> np.ndarray:
         """Joint velocities after the last reset or step [rad/s], float64."""
-        return np.array(self._dq_list)
+        return self._dq.copy()
 
     @property
     def max_episode_steps(self) -> int:
@@ -348,7 +348,7 @@ class IiwaReachEnv(gym.Env):
         if self._step_count == self.task.deadline_steps_list[goal_index]:
             self._deadline_errors = np.append(self._deadline_errors, distance_m)
         truncated = self._step_count >= self._horizon_steps
-        over_speed = np.abs(self.qvel) > self._dq_max
+        over_speed = np.abs(self._dq) > self._dq_max
         at_limit = (self._q <= self._q_at_lower) | (self._q >= self._q_at_upper)
         terminated = self.terminate_on_violation and bool(over_speed.any())
 
@@ -428,7 +428,7 @@ class IiwaReachEnv(gym.Env):
         Takes the joint state as Python lists and builds the float32 observation in one array
         call: on 7-vectors, numpy's per-call overhead is most of the cost of a step.
         """
-        self._q, self._dq_list, self._step_count = np.array(q), dq, step
+        self._q, self._dq, self._step_count = np.array(q), np.array(dq), step
         p_world_ee = self._p_world_ee = self.model.fk(self._q)
         if step == 0 or step >= self._goal_switch_step:  # the active goal changes only at deadlines
             self._goal_index = self.task.goal_index(step)
