@@ -83,23 +83,24 @@ def main(argv: list[str] | None = None) -> int:
 
     report = {}
     fixed = evaluate(
-        lambda: gym.make(args.env_id, **fixed_kwargs),
+        lambda **extra: gym.make(args.env_id, **{**fixed_kwargs, **extra}),
         factories,
-        seeds=[args.seed],
+        seeds=range(args.seed, args.seed + args.fixed_episodes),
         progress=lambda jobs: tqdm(jobs, desc="report goals", file=sys.stderr),
+        env_overrides=overrides,
     )
     report["report_goals"] = fixed
     if args.episodes:
-        seeds = range(args.seed, args.seed + args.episodes)
         report["random_goals"] = evaluate(
-            lambda: gym.make(args.env_id, **random_kwargs),
+            lambda **extra: gym.make(args.env_id, **{**random_kwargs, **extra}),
             factories,
-            seeds=seeds,
+            seeds=range(args.seed, args.seed + args.episodes),
             progress=lambda jobs: tqdm(jobs, desc="random goals", file=sys.stderr),
+            env_overrides=overrides,
         )
 
     titles = {
-        "report_goals": f"{args.env_id}, the report's goals",
+        "report_goals": f"{args.env_id}, the report's goals ({args.fixed_episodes} seeded episodes)",
         "random_goals": f"{args.env_id}, "
         f"{args.episodes} seeded random-goal episodes (seeds {args.seed}..{args.seed + args.episodes - 1})",
     }

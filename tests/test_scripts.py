@@ -20,9 +20,9 @@ def run_script(*args: str) -> subprocess.CompletedProcess:
 
 def test_evaluate_script_writes_table_json_csv_and_figures(tmp_path):
     env_kwargs = json.dumps({"deadlines": [1.0, 2.0]})
-    done = run_script("--episodes", "1", "--env-kwargs", env_kwargs, "--out", str(tmp_path))
+    done = run_script("--episodes", "1", "--fixed-episodes", "2", "--env-kwargs", env_kwargs, "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
-    assert "| joint_pd_ik | 1 |" in done.stdout and "| impedance | 1 |" in done.stdout
+    assert "| joint_pd_ik | 2 |" in done.stdout and "| impedance | 1 |" in done.stdout
     summary = json.loads((tmp_path / "results.json").read_text())["summary"]
     assert set(summary) == {"report_goals", "random_goals"}
     assert (tmp_path / "results.csv").read_text().count("\n") == 7
