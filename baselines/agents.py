@@ -147,6 +147,11 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
     stats_path = folder / VECNORMALIZE_NAME
     if model_path.name.startswith("rl_model_"):  # CheckpointCallback's naming
         stats_path = folder / model_path.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
+    if config.get("normalize") and not stats_path.is_file():
+        raise ValueError(
+            f"{model_path} was trained with VecNormalize but there are no statistics at {stats_path}; "
+            "use model.zip or a checkpoint (rl_model_<n>_steps.zip), which have theirs"
+        )
     if stats_path.is_file():
         import pickle
 

@@ -123,6 +123,8 @@ def test_wall_time_budget_stops_training_and_checkpoints_load(tmp_path):
     agent = load_agent(checkpoint)
     assert agent.vec_normalize is not None and agent.name.startswith("sac:run@")
     assert agent.trained_env_kwargs["control_freq"] == 100
+    with pytest.raises(ValueError, match="no statistics"):  # best_model.zip has no VecNormalize of its own
+        load_agent(tmp_path / "run" / "best" / "best_model.zip")
 
 
 def test_resume_from_a_checkpoint_continues_the_step_count(tmp_path):
