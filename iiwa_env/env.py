@@ -436,7 +436,7 @@ class IiwaReachEnv(gym.Env):
         goal_index = self._goal_index
         ex, ey, ez = ee = p_world_ee.tolist()
         gx, gy, gz = goal = self.task.goals_list[goal_index]
-        time_left_s = self.task.time_left_s(step, goal_index)
+        time_left_s = max(0.0, (self._goal_switch_step - step) * self._dt)  # to the active deadline
         if self._obs_noise_std:
             noise = self.np_random.normal(0.0, self._obs_noise_std, 2 * self._n_joints).tolist()
             q = [a + b for a, b in zip(q, noise, strict=False)]
