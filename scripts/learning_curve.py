@@ -46,6 +46,7 @@ def main(argv: list[str] | None = None) -> int:
         for key in sorted(k for k in log if k.endswith("_error_m")):
             ax_error.semilogy(log["timesteps"], 1e3 * log[key], marker=".", label=f"{name} {key[:5]}")
     ax_success.set_ylabel("success at both deadlines [%]")
+    ax_success.set_ylim(-5, 105)
     ax_error.axhline(10.0, color="grey", ls=":", label="1 cm tolerance")
     ax_error.set_ylabel("mean deadline error [mm]")
     ax_error.set_xlabel("training timesteps")
