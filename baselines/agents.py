@@ -1,11 +1,12 @@
 """Trained Stable-Baselines3 agents as policies for the evaluator, on any IiwaReach configuration.
 
-An agent trained on IiwaReachRL-v0 (100 Hz, background gravity compensation, actions scaled to
-10 % of the torque limits) is scored on IiwaReach-v0 (1 kHz, no compensation, full-scale actions)
-by `AgentPolicy.bind(env)`: it queries the agent every `hold` env steps and holds its torque in
-between (what the training env's zero-order hold did), adds g(q) when the training env did and the
-scoring env does not, and converts torques to the scoring env's action scale. The dynamics the
-agent sees are then the ones it was trained on, step for step.
+An agent trained on IiwaReachRL-v0 (100 Hz, background gravity compensation and joint damping,
+actions scaled to fractions of the torque limits) is scored on IiwaReach-v0 (1 kHz, no background
+torques, full-scale actions) by `AgentPolicy.bind(env)`: it queries the agent every `hold` env
+steps and holds its torque in between (what the training env's zero-order hold did), adds g(q)
+and -D dq where the training env did and the scoring env does not, and converts torques to the
+scoring env's action scale. The dynamics the agent sees are then the ones it was trained on,
+step for step.
 
 stable-baselines3 (and torch) are imported only when an agent is loaded.
 """
@@ -42,7 +43,7 @@ class AgentPolicy:
     Args:
         model: an SB3 model (anything with `predict(obs, deterministic=True)`).
         trained_env_kwargs: the IiwaReachEnv kwargs of its training env (control_freq,
-            gravity_compensation, action_scale, obs_mode).
+            gravity_compensation, background_damping, action_scale, obs_mode).
         vec_normalize: the training VecNormalize (its `normalize_obs` is applied), or None.
         name: name in the evaluator's tables.
     """
@@ -90,6 +91,11 @@ class BoundAgent:
         self.trained_tau_per_action_nm = trained_scale * np.asarray(base.spec_robot.torque_limits)
         self.tau_per_action_nm = base.torque_per_action_nm
         self.gravity_sign = float(trained.get("gravity_compensation", False)) - float(base.gravity_compensation)
+        trained_damping = np.broadcast_to(
+            np.asarray(trained.get("background_damping", 0.0), dtype=np.float64), (self.n_joints,)
+        )
+        self.damping_to_add_nms = trained_damping - base.background_damping
+        self._adds_damping = bool(np.any(self.damping_to_add_nms != 0))
         self._calls = 0
         self._tau_agent_nm = np.zeros(self.n_joints)
 
@@ -106,11 +112,12 @@ class BoundAgent:
             )
         self._calls += 1
         tau_nm = self._tau_agent_nm
+        flat = obs["observation"] if isinstance(obs, dict) else obs
+        n = self.n_joints
         if self.gravity_sign:
-            flat = obs["observation"] if isinstance(obs, dict) else obs
-            tau_nm = tau_nm + self.gravity_sign * self.model.gravity(
-                np.asarray(flat[: self.n_joints], dtype=np.float64)
-            )
+            tau_nm = tau_nm + self.gravity_sign * self.model.gravity(np.asarray(flat[:n], dtype=np.float64))
+        if self._adds_damping:
+            tau_nm = tau_nm - self.damping_to_add_nms * np.asarray(flat[n : 2 * n], dtype=np.float64)
         return np.clip(tau_nm / self.tau_per_action_nm, -1.0, 1.0).astype(np.float32)
 
 

@@ -88,6 +88,8 @@ class ScriptedPolicy:
         self.tau_per_action_nm = base.torque_per_action_nm
         self.dq_max = np.asarray(base.spec_robot.velocity_limits)
         self.env_adds_gravity = bool(base.gravity_compensation)
+        self.env_damping_nms = base.background_damping
+        self._env_damps = bool(np.any(self.env_damping_nms > 0))
         self.obs_mode = base.obs_mode
         self.deadlines_s: np.ndarray | None = None
 
@@ -128,6 +130,8 @@ class ScriptedPolicy:
         tau_nm = self.torques(q, dq, t_s)
         if self.env_adds_gravity:
             tau_nm = tau_nm - self.model.gravity(q)
+        if self._env_damps:  # cancel the env's background damping: the gains assume none
+            tau_nm = tau_nm + self.env_damping_nms * dq
         return np.clip(tau_nm / self.tau_per_action_nm, -1.0, 1.0).astype(np.float32)
 
 

@@ -19,20 +19,30 @@ __all__ = ["ENV_IDS", "IIWA14", "RL_KWARGS", "IiwaReachEnv", "ReachTask", "Robot
 RL_KWARGS = {
     "control_freq": 100,
     "gravity_compensation": True,
-    # per joint, roughly by inertia: the wrist (0.001-0.01 kg m^2) gets 0.2-2 N m, the shoulder 32 N m;
-    # joint 7 never moves the end-effector point, so it gets almost nothing.
-    "action_scale": [0.1, 0.1, 0.1, 0.1, 0.02, 0.02, 0.005],
+    # Per joint [N m s/rad]: with g(q) compensated, a held torque tau settles to a joint speed of
+    # about tau / D within 2-80 ms, so the agent's torques act like speed commands, as in KUKA's FRI
+    # torque mode (commanded torque on top of joint damping). dt * max eig(M^-1 D) = 0.79 over the
+    # workspace at 1 kHz, so the explicit damping term is stable without oscillation.
+    "background_damping": [24.0, 40.0, 8.0, 24.0, 2.0, 0.7, 0.17],
+    # Per joint, roughly by inertia: an action of 1 settles at 0.5-0.8 of each joint's speed limit
+    # (32 N m at the shoulder down to 0.2 N m on joint 7, which never moves the end-effector point).
+    "action_scale": [0.1, 0.1, 0.05, 0.1, 0.02, 0.02, 0.005],
     "init_qpos_noise": 0.02,
     "effort_weight": 0.01,
+    # -(1 - exp(-d / 1 cm)) per step: a steep term within a few cm of the goal, where -d is flat.
+    "precision_weight": 1.0,
+    "precision_scale_m": 0.01,
 }
 """IiwaReachRL-v0: the report's goals and deadlines, configured for learning with torque actions.
 
 100 Hz control (1000 decisions per episode instead of 10000), the report's background gravity
-compensation (a zero action holds the arm still), actions of +-1 mapped to per-joint fractions of
-the torque limits (32 N m at the shoulder down to 0.8 N m on joint 6, so that exploration noise does
-not spin the 0.001-0.01 kg m^2 wrist at its speed clamp), a little start noise so agents do not
-learn one open-loop trajectory, and a small effort term in the dense reward. Agents trained here
-are scored on IiwaReach-v0 itself through `baselines.evaluate.SB3Policy` (see its docstring).
+compensation plus a background joint damping (a zero action holds the arm still, and a held
+torque gives a steady joint speed instead of an acceleration), actions of +-1 mapped to per-joint
+fractions of the torque limits, a little start noise so agents do not learn one open-loop
+trajectory, and a dense reward with a precision term for the last centimetre. The actions are
+still joint torques: a linear law a = J^T K e / torque_per_action reaches both report goals to
+0.03 mm here. Agents trained here are scored on IiwaReach-v0 itself through
+`baselines.agents.AgentPolicy.bind`, which adds the same g(q) and damping at every 1 kHz step.
 """
 
 ENV_IDS = ("IiwaReach-v0", "IiwaReachRL-v0")

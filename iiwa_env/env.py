@@ -45,8 +45,8 @@ class IiwaReachEnv(gym.Env):
     peak torques [320, 320, 176, 176, 110, 40, 40] N m (`torque_per_action_nm`). Values outside [-1, 1] are clipped, and
     `info["torque_clipped"]` flags the joints. The action is held (zero-order hold) for the
     `1000 / control_freq` physics steps of one env step and re-sent at each of them. With
-    `gravity_compensation=True`, Pinocchio's g(q) at each physics step is added to it and the sum
-    is clipped to the torque limits.
+    `gravity_compensation=True`, Pinocchio's g(q) at each physics step is added to it, with
+    `background_damping` D, -D dq at each physics step; the sum is clipped to the torque limits.
 
     ## Observation Space
 
@@ -71,9 +71,10 @@ class IiwaReachEnv(gym.Env):
 
     ## Rewards
 
-    `reward_type="dense"` (default): `-distance - effort_weight * mean((tau / tau_max)^2)`, with
-    distance [m] between the end effector after the step and the goal active during the step.
-    `info["reward_distance"]` and `info["reward_effort"]` hold the two terms and sum to the reward.
+    `reward_type="dense"` (default): `-distance - effort_weight * mean((tau / tau_max)^2)
+    - precision_weight * (1 - exp(-distance / precision_scale_m))`, with distance [m] between the
+    end effector after the step and the goal active during the step. `info["reward_distance"]`,
+    `info["reward_effort"]` and `info["reward_precision"]` hold the terms and sum to the reward.
     `reward_type="sparse"`: `-1` while the distance exceeds `success_tolerance`, else 0
     (`info["reward_sparse"]`).
 
@@ -113,8 +114,11 @@ class IiwaReachEnv(gym.Env):
     | `goal_sampling` | "fixed" | "fixed" or "random" |
     | `control_freq` | 1000 | env steps per second [Hz]; must divide 1000 |
     | `gravity_compensation` | False | add Pinocchio's g(q) to the policy's torques |
+    | `background_damping` | 0.0 | add -D dq at each physics step, D [N m s/rad] scalar or per joint |
     | `reward_type` | "dense" | "dense" or "sparse" |
     | `effort_weight` | 0.0 | weight of the dense reward's effort term |
+    | `precision_weight` | 0.0 | weight of the dense reward's precision term |
+    | `precision_scale_m` | 0.01 | length scale of the precision term [m] |
     | `action_scale` | 1.0 | fraction of the torque limits an action of +-1 commands, (0, 1], scalar or per joint |
     | `obs_mode` | "flat" | "flat" or "goal_dict" |
     | `success_tolerance` | 0.01 | largest deadline error counted as success [m] |
@@ -146,8 +150,11 @@ class IiwaReachEnv(gym.Env):
         goal_sampling: str = "fixed",
         control_freq: int = 1000,
         gravity_compensation: bool = False,
+        background_damping: Any = 0.0,
         reward_type: str = "dense",
         effort_weight: float = 0.0,
+        precision_weight: float = 0.0,
+        precision_scale_m: float = 0.01,
         action_scale: Any = 1.0,
         obs_mode: str = "flat",
         success_tolerance: float = 0.01,
@@ -176,6 +183,11 @@ class IiwaReachEnv(gym.Env):
         scale = np.asarray(action_scale, dtype=np.float64)
         if scale.shape not in ((), (robot.n_joints,)) or not np.all(np.isfinite(scale) & (scale > 0) & (scale <= 1)):
             raise ValueError(f"action_scale must be in (0, 1], a scalar or one per joint; got {action_scale!r}")
+        damping = np.asarray(background_damping, dtype=np.float64)
+        if damping.shape not in ((), (robot.n_joints,)) or not np.all(np.isfinite(damping) & (damping >= 0)):
+            raise ValueError(
+                f"background_damping must be >= 0 N m s/rad, a scalar or one per joint; got {background_damping!r}"
+            )
         if not isinstance(gravity_compensation, (bool, np.bool_)):
             raise ValueError(f"gravity_compensation must be True or False, got {gravity_compensation!r}")
         if int(render_width) <= 0 or int(render_height) <= 0:
@@ -198,9 +210,13 @@ class IiwaReachEnv(gym.Env):
             success_tolerance=success_tolerance,
             reward_type=reward_type,
             effort_weight=effort_weight,
+            precision_weight=precision_weight,
+            precision_scale_m=precision_scale_m,
             control_dt_s=self.dt,
         )
         self.gravity_compensation = bool(gravity_compensation)
+        self._damping_nms = np.broadcast_to(damping, (robot.n_joints,)).copy()
+        self._background_torques = self.gravity_compensation or bool(np.any(self._damping_nms > 0))
         self.action_scale = np.broadcast_to(scale, (robot.n_joints,)).copy()
         self.action_scale.setflags(write=False)
         self.obs_mode = obs_mode
@@ -219,13 +235,13 @@ class IiwaReachEnv(gym.Env):
         if obs_mode == "goal_dict":
             # Only goal-dict envs have compute_reward: SB3 takes its presence to mean a goal env.
             self.compute_reward = self.task.compute_reward
-        # Without gravity compensation the action is held over the control period inside PyBullet;
-        # with it, g(q) changes at every physics step, so the env steps one at a time.
+        # Without background torques the action is held over the control period inside PyBullet;
+        # with them, g(q) and the damping change at every physics step, so the env steps one at a time.
         self.sim = BulletSim(
             robot,
             time_step_s=1.0 / PHYSICS_HZ,
             gui=render_mode == "human",
-            steps_per_call=1 if self.gravity_compensation else self.substeps,
+            steps_per_call=1 if self._background_torques else self.substeps,
         )
         self._n_joints = n
         self._dt = self.dt
@@ -251,6 +267,11 @@ class IiwaReachEnv(gym.Env):
     def torque_per_action_nm(self) -> np.ndarray:
         """Joint torques [N m] that an action of +1 commands: action_scale * torque limits."""
         return self._tau_action_nm.copy()
+
+    @property
+    def background_damping(self) -> np.ndarray:
+        """Damping the env adds to the policy's torque at every physics step [N m s/rad], per joint."""
+        return self._damping_nms.copy()
 
     @property
     def qpos(self) -> np.ndarray:
@@ -334,8 +355,8 @@ class IiwaReachEnv(gym.Env):
         tau_normalised = a_clipped if self._unit_action_scale else tau_nm / self._tau_max_nm
         goal_index = self._goal_index
 
-        if self.gravity_compensation:
-            tau_nm, torque_clipped = self._step_with_gravity_compensation(tau_nm, torque_clipped)
+        if self._background_torques:
+            tau_nm, torque_clipped = self._step_with_background_torques(tau_nm, torque_clipped)
             tau_normalised = tau_nm / self._tau_max_nm
         else:
             self.sim.step(tau_nm)  # holds tau_nm for all substeps of the control period
@@ -369,16 +390,20 @@ class IiwaReachEnv(gym.Env):
         reward = sum(terms.values())
         return self._observation(), reward, terminated, truncated and not terminated, info
 
-    def _step_with_gravity_compensation(
+    def _step_with_background_torques(
         self, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Physics steps with g(q) added at each; returns the last applied torques and clip flags."""
-        q = self._q
+        """Physics steps with g(q) (when compensating) and -D dq added at each; returns the last
+        applied torques and clip flags."""
+        q, dq = self._q, self._dq
         tau_nm = tau_policy_nm
         for substep in range(self.substeps):
             if substep > 0:
-                q = np.array(self.sim.joint_state_lists()[0])
-            tau_total = tau_policy_nm + self.model.gravity(q)
+                q_list, dq_list = self.sim.joint_state_lists()
+                q, dq = np.array(q_list), np.array(dq_list)
+            tau_total = tau_policy_nm - self._damping_nms * dq
+            if self.gravity_compensation:
+                tau_total = tau_total + self.model.gravity(q)
             tau_nm = np.minimum(np.maximum(tau_total, -self._tau_max_nm), self._tau_max_nm)
             torque_clipped |= tau_nm != tau_total
             self.sim.step(tau_nm)

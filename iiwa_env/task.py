@@ -120,6 +120,10 @@ class ReachTask:
         reward_type: "dense" (minus distance, minus effort) or "sparse" (-1 outside the tolerance).
         effort_weight: weight of the effort term of the dense reward, which is
             -effort_weight * mean((tau / tau_max)^2) per step.
+        precision_weight: weight of the precision term of the dense reward, which is
+            -precision_weight * (1 - exp(-distance / precision_scale_m)) per step: steep within a few
+            precision_scale_m of the goal, where -distance alone is nearly flat.
+        precision_scale_m: length scale of the precision term [m].
         control_dt_s: control period [s]; deadlines are counted in whole control steps, rounded up
             when a deadline is not a multiple of it.
     """
@@ -133,6 +137,8 @@ class ReachTask:
         success_tolerance: float = 0.01,
         reward_type: str = "dense",
         effort_weight: float = 0.0,
+        precision_weight: float = 0.0,
+        precision_scale_m: float = 0.01,
         control_dt_s: float = 1e-3,
     ) -> None:
         if goal_sampling not in GOAL_SAMPLING_MODES:
@@ -143,6 +149,10 @@ class ReachTask:
             raise ValueError(f"success_tolerance must be a positive distance [m], got {success_tolerance!r}")
         if not (np.isfinite(effort_weight) and effort_weight >= 0.0):
             raise ValueError(f"effort_weight must be >= 0, got {effort_weight!r}")
+        if not (np.isfinite(precision_weight) and precision_weight >= 0.0):
+            raise ValueError(f"precision_weight must be >= 0, got {precision_weight!r}")
+        if not (np.isfinite(precision_scale_m) and precision_scale_m > 0.0):
+            raise ValueError(f"precision_scale_m must be a positive distance [m], got {precision_scale_m!r}")
         self.model = model
         self.workspace = Workspace.of(model)
         self.fixed_goals = _as_goals(goals)
@@ -158,6 +168,8 @@ class ReachTask:
         self.success_tolerance = float(success_tolerance)
         self.reward_type = reward_type
         self.effort_weight = float(effort_weight)
+        self.precision_weight = float(precision_weight)
+        self.precision_scale_m = float(precision_scale_m)
         self.goals = self.fixed_goals.copy()
         self.goals_f32 = self.goals.astype(np.float32)
         self.goals_f32_list = self.goals_f32.tolist()  # exact float32 values as Python floats
@@ -224,7 +236,8 @@ class ReachTask:
     def reward_terms(self, distance_m: float, tau_normalised: np.ndarray) -> dict[str, float]:
         """Reward terms of one step; they sum to the reward.
 
-        Dense: `reward_distance` = -distance [m], `reward_effort` = -effort_weight * mean(tau_n^2).
+        Dense: `reward_distance` = -distance [m], `reward_effort` = -effort_weight * mean(tau_n^2),
+        `reward_precision` = -precision_weight * (1 - exp(-distance / precision_scale_m)).
         Sparse: `reward_sparse` = -1 while distance > success_tolerance, else 0.
         """
         if self.reward_type == "sparse":
@@ -232,7 +245,10 @@ class ReachTask:
         effort = 0.0
         if self.effort_weight:
             effort = -self.effort_weight * float(tau_normalised.dot(tau_normalised)) / tau_normalised.size
-        return {"reward_distance": -float(distance_m), "reward_effort": effort}
+        precision = 0.0
+        if self.precision_weight:
+            precision = -self.precision_weight * -math.expm1(-distance_m / self.precision_scale_m)
+        return {"reward_distance": -float(distance_m), "reward_effort": effort, "reward_precision": precision}
 
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Mapping | Sequence | None
@@ -245,7 +261,8 @@ class ReachTask:
         if self.reward_type == "sparse":
             return -(distance > self.success_tolerance).astype(np.float64)
         effort = _effort_from_info(info, distance.shape)
-        return -distance + effort
+        precision = -self.precision_weight * -np.expm1(-distance / self.precision_scale_m)
+        return -distance + effort + precision
 
 
 def goal_distance(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:

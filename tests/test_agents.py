@@ -163,7 +163,13 @@ def test_bound_agent_on_the_1khz_env_reproduces_its_training_env(tmp_path):
         action, _ = agent.model.predict(agent.vec_normalize.normalize_obs(obs), deterministic=True)
         obs, *_ = rl_env.step(action)
         q_rl.append(obs[:7])
-    kwargs = {**iiwa_env.RL_KWARGS, "control_freq": 1000, "gravity_compensation": False, "action_scale": 1.0}
+    kwargs = {
+        **iiwa_env.RL_KWARGS,
+        "control_freq": 1000,
+        "gravity_compensation": False,
+        "background_damping": 0.0,
+        "action_scale": 1.0,
+    }
     fast_env = gym.make("IiwaReach-v0", **{**kwargs, **SHORT_TASK})
     policy = agent.bind(fast_env)
     obs, info = fast_env.reset(seed=3)

@@ -178,19 +178,23 @@ def test_each_policy_reaches_the_report_goals_within_1_mm(name):
     assert np.all(peak_speed <= IIWA14.velocity_limits), peak_speed / IIWA14.velocity_limits
 
 
-def test_policy_respects_background_gravity_compensation():
-    """With the env adding g(q), the policy subtracts it: the applied torques are the same."""
+@pytest.mark.parametrize(
+    "background", [{"gravity_compensation": True}, {"background_damping": [24.0, 40.0, 8.0, 24.0, 2.0, 0.7, 0.17]}]
+)
+def test_policy_cancels_the_envs_background_torques(background):
+    """With the env adding g(q) or -D dq, the policy takes it back out: the applied torques are the same."""
     torques = {}
-    for compensate in (False, True):
-        env = gym.make("IiwaReach-v0", gravity_compensation=compensate)
+    for name, kwargs in (("plain", {}), ("background", background)):
+        env = gym.make("IiwaReach-v0", **kwargs)
         policy = make_policy("joint_pd_ik", env)
         obs, info = env.reset(seed=0)
         policy.reset(obs, info)
-        for _ in range(50):
+        for _ in range(300):
             obs, *_, info = env.step(policy(obs))
-        torques[compensate] = info["tau"]
+        torques[name] = info["tau"]
+        assert np.max(np.abs(env.unwrapped.qvel)) > 0.01  # moving, so the damping matters
         env.close()
-    np.testing.assert_allclose(torques[True], torques[False], atol=1e-3)
+    np.testing.assert_allclose(torques["background"], torques["plain"], atol=1e-3)
 
 
 def test_unknown_policy_and_gain_and_unreachable_goal_are_clear_errors():

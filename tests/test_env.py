@@ -93,14 +93,15 @@ def test_init_qpos_noise_bounds_start_state(make_env):
 
 
 def test_dense_reward_terms_sum_to_reward_and_match_distance(make_env):
-    env = make_env(effort_weight=0.5)
+    env = make_env(effort_weight=0.5, precision_weight=2.0, precision_scale_m=0.05)
     env.reset(seed=0)
     action = np.full(7, 0.3, dtype=np.float32)
     _, reward, terminated, truncated, info = env.step(action)
     assert not terminated and not truncated
-    assert reward == info["reward_distance"] + info["reward_effort"]
+    assert reward == info["reward_distance"] + info["reward_effort"] + info["reward_precision"]
     assert info["reward_distance"] == -info["distance"]
     assert info["reward_effort"] == pytest.approx(-0.5 * 0.09)
+    assert info["reward_precision"] == pytest.approx(-2.0 * (1.0 - np.exp(-info["distance"] / 0.05)))
     np.testing.assert_allclose(info["distance"], np.linalg.norm(info["ee_pos"] - REPORT_GOALS_M[0]), atol=1e-6)
     np.testing.assert_allclose(info["tau"], 0.3 * iiwa_env.IIWA14.torque_limits)
 
@@ -113,7 +114,7 @@ def test_sparse_reward_is_minus_one_outside_tolerance(make_env):
 
 
 def test_goal_dict_compute_reward_is_batched_and_reproduces_step_reward(make_env):
-    env = make_env(obs_mode="goal_dict", effort_weight=0.2)
+    env = make_env(obs_mode="goal_dict", effort_weight=0.2, precision_weight=1.0)
     obs, _ = env.reset(seed=0)
     achieved, desired, infos, rewards = [], [], [], []
     for _ in range(5):
@@ -157,6 +158,33 @@ def test_gravity_compensation_option_holds_the_arm(make_env):
     for _ in range(200):
         obs, *_ = fallen.step(np.zeros(7, dtype=np.float32))
     assert np.max(np.abs(obs[:7] - obs0[:7])) > 1e-2
+
+
+def test_background_damping_and_gravity_one_step_match_pinocchio_aba(make_env):
+    """From a moving state, one 1 kHz step gives dq1 = dq0 + dt * aba(q0, dq0, tau + g(q0) - D dq0)."""
+    damping_nms = np.array([24.0, 40.0, 8.0, 24.0, 2.0, 0.7, 0.17])
+    env = make_env(gravity_compensation=True, background_damping=damping_nms, init_qpos_noise=0.3)
+    env.reset(seed=1)
+    action = np.array([0.05, -0.04, 0.03, 0.05, -0.02, 0.02, 0.01], dtype=np.float32)
+    for _ in range(20):
+        env.step(action)
+    q0, dq0 = env.qpos, env.qvel
+    assert np.max(np.abs(dq0)) > 0.05  # moving, so the damping term matters
+    _, _, _, _, info = env.step(action)
+    tau_nm = action.astype(np.float64) * iiwa_env.IIWA14.torque_limits + env.model.gravity(q0) - damping_nms * dq0
+    np.testing.assert_allclose(info["tau"], tau_nm, atol=1e-9)
+    np.testing.assert_allclose((env.qvel - dq0) / 1e-3, env.model.aba(q0, dq0, tau_nm), atol=1e-6)
+    np.testing.assert_allclose(env.background_damping, damping_nms)
+
+
+def test_background_damping_settles_a_held_torque_to_tau_over_d(make_env):
+    env = make_env(gravity_compensation=True, background_damping=[24.0, 40.0, 8.0, 24.0, 2.0, 0.7, 0.17])
+    env.reset(seed=0)
+    action = np.zeros(7, dtype=np.float32)
+    action[3] = 0.02  # 3.52 N m on joint 4 (the elbow): settles near 3.52 / 24 = 0.147 rad/s
+    for _ in range(100):
+        env.step(action)
+    assert env.qvel[3] == pytest.approx(3.52 / 24.0, rel=0.1)
 
 
 def test_control_freq_100hz_equals_ten_1khz_steps_with_the_same_action(make_env):
@@ -283,6 +311,10 @@ def test_bad_action_is_a_value_error_and_leaves_state_untouched(make_env, action
         ({"render_mode": "ascii"}, "render_mode"),
         ({"action_scale": 0.0}, "action_scale"),
         ({"action_scale": 1.5}, "action_scale"),
+        ({"background_damping": -1.0}, "background_damping"),
+        ({"background_damping": [1.0, 2.0]}, "background_damping"),
+        ({"precision_weight": float("nan")}, "precision_weight"),
+        ({"precision_scale_m": 0.0}, "precision_scale_m"),
     ],
 )
 def test_invalid_kwargs_are_value_errors_at_construction(kwargs, message):
