@@ -217,6 +217,7 @@ class IiwaReachEnv(gym.Env):
         self.gravity_compensation = bool(gravity_compensation)
         self._damping_nms = np.broadcast_to(damping, (robot.n_joints,)).copy()
         self._background_torques = self.gravity_compensation or bool(np.any(self._damping_nms > 0))
+        self._action_is_normalised_torque = bool(np.all(scale == 1.0)) and not self._background_torques
         self.action_scale = np.broadcast_to(scale, (robot.n_joints,)).copy()
         self.action_scale.setflags(write=False)
         self.obs_mode = obs_mode
@@ -228,7 +229,6 @@ class IiwaReachEnv(gym.Env):
         n = robot.n_joints
         self._tau_max_nm = np.asarray(robot.torque_limits)
         self._tau_action_nm = self.action_scale * self._tau_max_nm  # what an action of 1 commands
-        self._unit_action_scale = bool(np.all(self.action_scale == 1.0))
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
 
@@ -247,9 +247,12 @@ class IiwaReachEnv(gym.Env):
         self._dt = self.dt
         self._horizon_steps = self.task.horizon_steps
         self._goal_switch_step = 0
-        lower, upper = robot.position_limits
-        self._q_at_lower, self._q_at_upper = lower + POSITION_LIMIT_MARGIN_RAD, upper - POSITION_LIMIT_MARGIN_RAD
-        self._dq_max = np.asarray(robot.velocity_limits)
+        lower, upper = np.asarray(robot.position_limits[0]), np.asarray(robot.position_limits[1])
+        # Flags of the state (q, dq): beyond half_width from centre = at a position or speed limit.
+        self._state_centre = np.concatenate([(lower + upper) / 2.0, np.zeros(n)])
+        self._state_half_width = np.concatenate(
+            [(upper - lower) / 2.0 - POSITION_LIMIT_MARGIN_RAD, np.asarray(robot.velocity_limits)]
+        )
         self._dynamics = self.perturbations.sample(self.np_random)
         self._delayed_actions: collections.deque[np.ndarray] = collections.deque()
         self._obs_noise_std = 0.0
@@ -345,21 +348,20 @@ class IiwaReachEnv(gym.Env):
         if self._step_count is None or not self.sim.is_open:
             closed = not self.sim.is_open
             raise RuntimeError("step() called on a closed IiwaReachEnv" if closed else "call reset() before step()")
-        a = self._validated_action(action)
-        a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
-        torque_clipped = a != a_clipped
+        a_clipped, torque_clipped = self._validated_clipped_action(action)
         if self._delayed_actions:  # action_delay > 0: apply the action given that many steps ago
-            self._delayed_actions.append(a_clipped)
+            self._delayed_actions.append(a_clipped.copy())
             a_clipped = self._delayed_actions.popleft()
         tau_nm = a_clipped * self._tau_action_nm
-        tau_normalised = a_clipped if self._unit_action_scale else tau_nm / self._tau_max_nm
         goal_index = self._goal_index
 
         if self._background_torques:
             tau_nm, torque_clipped = self._step_with_background_torques(tau_nm, torque_clipped)
-            tau_normalised = tau_nm / self._tau_max_nm
         else:
             self.sim.step(tau_nm)  # holds tau_nm for all substeps of the control period
+        # tau / tau_max for the effort term; the action itself when that is the same (or unused).
+        needs_division = self.task.effort_weight and not self._action_is_normalised_torque
+        tau_normalised = tau_nm / self._tau_max_nm if needs_division else a_clipped
 
         self._set_state(*self.sim.joint_state_lists(), step=self._step_count + 1)
         # Distance between the float32 positions the observation shows, so that compute_reward on
@@ -369,8 +371,10 @@ class IiwaReachEnv(gym.Env):
         if self._step_count == self.task.deadline_steps_list[goal_index]:
             self._deadline_errors = np.append(self._deadline_errors, distance_m)
         truncated = self._step_count >= self._horizon_steps
-        over_speed = np.abs(self._dq) > self._dq_max
-        at_limit = (self._q <= self._q_at_lower) | (self._q >= self._q_at_upper)
+        # One comparison for both flags: |q - mid| > half range - margin, |dq| > speed limit.
+        beyond = np.abs(self._state - self._state_centre) > self._state_half_width
+        n = self._n_joints
+        at_limit, over_speed = beyond[:n], beyond[n:]
         terminated = self.terminate_on_violation and bool(over_speed.any())
 
         info: dict[str, Any] = {
@@ -423,17 +427,25 @@ class IiwaReachEnv(gym.Env):
             self.sim.close()
 
     # ------------------------------------------------------------------------------ helpers
-    def _validated_action(self, action: Any) -> np.ndarray:
+    def _validated_clipped_action(self, action: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The action as float64 clipped to [-1, 1], and which joints were clipped.
+
+        Raises ValueError on a wrong shape, non-numbers, NaN or inf (before any state changes).
+        """
         try:
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as error:
             raise ValueError(f"action must be an array of {self.action_space.shape[0]} numbers: {error}") from None
         if a.shape != (self._n_joints,):
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        if not math.isfinite(a.dot(a)) and not np.all(np.isfinite(a)):  # dot: a cheap NaN/inf probe
+        norm2 = a.dot(a)  # one cheap probe for both NaN/inf and the need to clip
+        if norm2 <= 1.0:  # every |a_i| <= 1, none NaN: nothing to clip
+            return a, np.zeros(self._n_joints, dtype=bool)
+        if not math.isfinite(norm2) and not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"action holds NaN or inf at joints {bad}; the simulation was not stepped")
-        return a
+        a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
+        return a_clipped, a != a_clipped
 
     def _apply_dynamics(self) -> None:
         """Draw this episode's perturbations (only when some are set) and give them to the sim."""
@@ -453,7 +465,9 @@ class IiwaReachEnv(gym.Env):
         Takes the joint state as Python lists and builds the float32 observation in one array
         call: on 7-vectors, numpy's per-call overhead is most of the cost of a step.
         """
-        self._q, self._dq, self._step_count = np.array(q), np.array(dq), step
+        n = self._n_joints
+        self._state = np.array(q + dq)  # (q, dq) in one array call; _q and _dq are views of it
+        self._q, self._dq, self._step_count = self._state[:n], self._state[n:], step
         p_world_ee = self._p_world_ee = self.model.fk(self._q)
         if step == 0 or step >= self._goal_switch_step:  # the active goal changes only at deadlines
             self._goal_index = self.task.goal_index(step)
@@ -468,7 +482,6 @@ class IiwaReachEnv(gym.Env):
             dq = [a + b for a, b in zip(dq, noise[self._n_joints :], strict=False)]
         obs = q + dq + ee + goal + [gx - ex, gy - ey, gz - ez, time_left_s, float(goal_index)]
         self._obs_flat = np.array(obs, dtype=np.float32)
-        n = self._n_joints
         self._p_world_ee_f32 = self._obs_flat[2 * n : 2 * n + 3]
 
     def _observation(self) -> Any:

@@ -139,6 +139,20 @@ def test_clipped_actions_are_flagged_and_saturate(make_env):
     np.testing.assert_allclose(info["tau"][:3], [320.0, -320.0, 88.0])
 
 
+@pytest.mark.parametrize(
+    "action",
+    [np.zeros(7), np.eye(7)[2], np.full(7, 0.9), -np.full(7, 1.0)],
+    ids=["zero", "unit-norm", "in-range-norm-above-1", "all-at-limit"],
+)
+def test_in_range_actions_are_applied_unclipped_and_not_flagged(make_env, action):
+    """In-range actions take the env's no-clip path (|a| <= 1) or the clip path (|a| > 1) alike."""
+    env = make_env()
+    env.reset(seed=0)
+    *_, info = env.step(action.astype(np.float32))
+    assert not info["torque_clipped"].any()
+    np.testing.assert_allclose(info["tau"], action * iiwa_env.IIWA14.torque_limits)
+
+
 def test_action_scale_scales_the_commanded_torque(make_env):
     env = make_env(action_scale=0.25)
     env.reset(seed=0)
