@@ -10,12 +10,16 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
+from baselines.agents import VECNORMALIZE_NAME
+
 DEADLINE_LOG = "deadline_log.csv"
 
 
 class DeadlineEvalCallback(EvalCallback):
     """SB3's EvalCallback that also logs each evaluation's success rate and mean end-effector error
-    at every deadline [m] to `<log_path>/deadline_log.csv` (read by scripts/learning_curve.py)."""
+    at every deadline [m] to `<log_path>/deadline_log.csv` (read by scripts/learning_curve.py), and
+    saves the VecNormalize statistics next to each new best model (`best/vecnormalize.pkl`), without
+    which a model trained on normalised observations cannot be scored."""
 
     def __init__(self, *args: Any, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
@@ -31,9 +35,13 @@ class DeadlineEvalCallback(EvalCallback):
         evaluating = self.eval_freq > 0 and self.n_calls % self.eval_freq == 0
         if evaluating:
             self._deadline_errors = []
+        best_before = self.best_mean_reward
         keep_going = super()._on_step()
         if evaluating and self.log_path is not None:
             self._write_row()
+        vec_normalize = self.model.get_vec_normalize_env()
+        if self.best_mean_reward > best_before and self.best_model_save_path and vec_normalize is not None:
+            vec_normalize.save(str(Path(self.best_model_save_path) / VECNORMALIZE_NAME))
         return keep_going
 
     def _write_row(self) -> None:

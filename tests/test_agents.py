@@ -115,7 +115,7 @@ def test_train_with_two_subprocess_workers(tmp_path):
 
 
 def test_wall_time_budget_stops_training_and_checkpoints_load(tmp_path):
-    done = train(tmp_path, "sac", SMALL_HYPERPARAMS, "--timesteps", "100000", "--max-wall-minutes", "0.1")
+    done = train(tmp_path, "sac", SMALL_HYPERPARAMS, "--timesteps", "100000", "--max-wall-minutes", "0.25")
     assert done.returncode == 0, done.stderr
     config = json.loads((tmp_path / "run" / "config.json").read_text())
     assert 200 <= config["timesteps"] < 100_000 and config["wall_time_s"] < 60
@@ -123,7 +123,10 @@ def test_wall_time_budget_stops_training_and_checkpoints_load(tmp_path):
     agent = load_agent(checkpoint)
     assert agent.vec_normalize is not None and agent.name.startswith("sac:run@")
     assert agent.trained_env_kwargs["control_freq"] == 100
-    with pytest.raises(ValueError, match="no statistics"):  # best_model.zip has no VecNormalize of its own
+    best = load_agent(tmp_path / "run" / "best" / "best_model.zip")  # saved with the statistics of its time
+    assert best.vec_normalize is not None
+    (tmp_path / "run" / "best" / "vecnormalize.pkl").unlink()
+    with pytest.raises(ValueError, match="no statistics"):
         load_agent(tmp_path / "run" / "best" / "best_model.zip")
 
 
