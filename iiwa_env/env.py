@@ -345,7 +345,7 @@ class IiwaReachEnv(gym.Env):
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
         """Apply the torque action for one control period; see the class docstring."""
-        if self._step_count is None or not self.sim.is_open:
+        if self._step_count is None:  # None before the first reset and after close
             closed = not self.sim.is_open
             raise RuntimeError("step() called on a closed IiwaReachEnv" if closed else "call reset() before step()")
         a_clipped, torque_clipped = self._validated_clipped_action(action)
@@ -425,6 +425,7 @@ class IiwaReachEnv(gym.Env):
         """Disconnect the physics server; safe to call more than once."""
         if hasattr(self, "sim"):
             self.sim.close()
+        self._step_count = None
 
     # ------------------------------------------------------------------------------ helpers
     def _validated_clipped_action(self, action: Any) -> tuple[np.ndarray, np.ndarray]:
@@ -485,10 +486,11 @@ class IiwaReachEnv(gym.Env):
         self._p_world_ee_f32 = self._obs_flat[2 * n : 2 * n + 3]
 
     def _observation(self) -> Any:
-        """The observation of the stored state: a fresh array (or dict of arrays) every call."""
+        """The observation of the stored state: `_set_state` builds a new array at every reset and
+        step, so the flat one is returned as it is (the env never writes to it)."""
         obs = self._obs_flat
         if self.obs_mode == "flat":
-            return obs.copy()
+            return obs
         n = self._n_joints
         return {
             "observation": np.concatenate([obs[: 2 * n + 3], obs[2 * n + 9 :]]),
