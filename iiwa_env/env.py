@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import collections
 import math
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -460,10 +461,10 @@ class IiwaReachEnv(gym.Env):
         zeros = np.zeros(self._n_joints)
         self._delayed_actions = collections.deque([zeros] * dynamics.action_delay)
 
-    def _set_state(self, q: list[float], dq: list[float], step: int) -> None:
+    def _set_state(self, q: Sequence[float], dq: Sequence[float], step: int) -> None:
         """Store the state after a reset or step, and the flat observation derived from it.
 
-        Takes the joint state as Python lists and builds the float32 observation in one array
+        Takes the joint state as Python sequences and builds the float32 observation in one array
         call: on 7-vectors, numpy's per-call overhead is most of the cost of a step.
         """
         n = self._n_joints
@@ -481,7 +482,7 @@ class IiwaReachEnv(gym.Env):
             noise = self.np_random.normal(0.0, self._obs_noise_std, 2 * self._n_joints).tolist()
             q = [a + b for a, b in zip(q, noise, strict=False)]
             dq = [a + b for a, b in zip(dq, noise[self._n_joints :], strict=False)]
-        obs = q + dq + ee + goal + [gx - ex, gy - ey, gz - ez, time_left_s, float(goal_index)]
+        obs = [*q, *dq, *ee, *goal, gx - ex, gy - ey, gz - ez, time_left_s, float(goal_index)]
         self._obs_flat = np.array(obs, dtype=np.float32)
         self._p_world_ee_f32 = self._obs_flat[2 * n : 2 * n + 3]
 

@@ -176,10 +176,11 @@ class BulletSim:
         q, dq = self.joint_state_lists()
         return np.array(q), np.array(dq)
 
-    def joint_state_lists(self) -> tuple[list[float], list[float]]:
-        """`joint_state` as Python lists, for callers that build their own arrays."""
+    def joint_state_lists(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """`joint_state` as tuples of Python floats, for callers that build their own arrays."""
         states = pybullet.getJointStates(self.robot_id, self.joint_indices, physicsClientId=self.client_id)
-        return [s[0] for s in states], [s[1] for s in states]
+        q, dq, _, _ = zip(*states, strict=True)  # per joint: position, velocity, reaction wrench, torque
+        return q, dq
 
     def ee_position(self) -> np.ndarray:
         """PyBullet's own world position of the end-effector link frame [m] (for cross-checks)."""
