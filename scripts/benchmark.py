@@ -70,9 +70,9 @@ def bare_loops(calls: int, repeats: int) -> dict[str, float]:
     return out
 
 
-def stepper(env: gym.Env, action_value: float = 0.0) -> Callable[[], None]:
-    """One step of env with every action entry at action_value, resetting at the end of an episode."""
-    action = np.full(env.action_space.shape, action_value, dtype=env.action_space.dtype)
+def stepper(env: gym.Env) -> Callable[[], None]:
+    """One zero-action step of env, resetting at the end of an episode."""
+    action = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
 
     def step() -> None:
         _, _, terminated, truncated, _ = env.step(action)
@@ -85,19 +85,17 @@ def stepper(env: gym.Env, action_value: float = 0.0) -> Callable[[], None]:
 def env_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
     """env.step at 1 kHz and 100 Hz, with and without gravity compensation, and resets per second."""
     out = {}
-    for label, kwargs, action_value in [
-        ("1 kHz", {}, 0.0),
-        # |a|^2 = 1.75 > 1: the env takes its clip-and-flag path (zero actions skip it)
-        ("1 kHz, action 0.5 on every joint", {}, 0.5),
-        ("1 kHz, gravity comp.", {"gravity_compensation": True}, 0.0),
-        ("100 Hz", {"control_freq": 100}, 0.0),
-        ("100 Hz, gravity comp.", {"control_freq": 100, "gravity_compensation": True}, 0.0),
-        ("100 Hz, IiwaReachRL-v0 background (g(q), damping)", {k: RL_KWARGS[k] for k in RL_BACKGROUND}, 0.0),
+    for label, kwargs in [
+        ("1 kHz", {}),
+        ("1 kHz, gravity comp.", {"gravity_compensation": True}),
+        ("100 Hz", {"control_freq": 100}),
+        ("100 Hz, gravity comp.", {"control_freq": 100, "gravity_compensation": True}),
+        ("100 Hz, IiwaReachRL-v0 background (g(q), damping)", {k: RL_KWARGS[k] for k in RL_BACKGROUND}),
     ]:
         env = gym.make("IiwaReach-v0", **kwargs).unwrapped
         env.reset(seed=0)
         control_hz = kwargs.get("control_freq", 1000)
-        steps = median_rate(stepper(env, action_value), max(calls * control_hz // 1000, 200), repeats)
+        steps = median_rate(stepper(env), max(calls * control_hz // 1000, 200), repeats)
         out[label] = {
             "steps_per_s": steps,
             "sim_s_per_s": steps / control_hz,

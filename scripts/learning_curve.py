@@ -41,10 +41,19 @@ def main(argv: list[str] | None = None) -> int:
         print(f"learning_curve.py: error: {error}", file=sys.stderr)
         return 2
     fig, (ax_success, ax_error) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    styles = ("-", "--", ":", "-.")
     for name, log in logs.items():
-        ax_success.plot(log["timesteps"], 100 * log["success_rate"], marker="o", label=name)
-        for key in sorted(k for k in log if k.endswith("_error_m")):
-            ax_error.semilogy(log["timesteps"], 1e3 * log[key], marker=".", label=f"{name} {key[:5]}")
+        (line,) = ax_success.plot(log["timesteps"], 100 * log["success_rate"], marker="o", label=name)
+        # one colour per run; goal 1 solid, goal 2 dashed
+        for key, style in zip(sorted(k for k in log if k.endswith("_error_m")), styles * 4, strict=False):
+            ax_error.semilogy(
+                log["timesteps"],
+                1e3 * log[key],
+                ls=style,
+                marker=".",
+                color=line.get_color(),
+                label=f"{name} {key[:5]}",
+            )
     ax_success.set_ylabel("success at both deadlines [%]")
     ax_success.set_ylim(-5, 105)
     ax_error.axhline(10.0, color="grey", ls=":", label="1 cm tolerance")
