@@ -11,6 +11,7 @@ from baselines.ik import solve_ik
 from baselines.linalg import damped_least_squares, null_space_projector
 from baselines.policies import REPORT_NULL_POSTURE
 from baselines.trajectory import WaypointPlan, quintic
+from iiwa_env import RL_KWARGS
 from iiwa_env.robot import IIWA14
 
 REPORT_UNREACHABLE = [
@@ -179,7 +180,7 @@ def test_each_policy_reaches_the_report_goals_within_1_mm(name):
 
 
 @pytest.mark.parametrize(
-    "background", [{"gravity_compensation": True}, {"background_damping": [24.0, 40.0, 8.0, 24.0, 2.0, 0.7, 0.17]}]
+    "background", [{"gravity_compensation": True}, {"background_damping": RL_KWARGS["background_damping"]}]
 )
 def test_policy_cancels_the_envs_background_torques(background):
     """With the env adding g(q) or -D dq, the policy takes it back out: the applied torques are the same."""

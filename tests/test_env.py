@@ -176,7 +176,7 @@ def test_gravity_compensation_option_holds_the_arm(make_env):
 
 def test_background_damping_and_gravity_one_step_match_pinocchio_aba(make_env):
     """From a moving state, one 1 kHz step gives dq1 = dq0 + dt * aba(q0, dq0, tau + g(q0) - D dq0)."""
-    damping_nms = np.array([24.0, 40.0, 8.0, 24.0, 2.0, 0.7, 0.17])
+    damping_nms = np.array(iiwa_env.RL_KWARGS["background_damping"])
     env = make_env(gravity_compensation=True, background_damping=damping_nms, init_qpos_noise=0.3)
     env.reset(seed=1)
     action = np.array([0.05, -0.04, 0.03, 0.05, -0.02, 0.02, 0.01], dtype=np.float32)
@@ -192,13 +192,14 @@ def test_background_damping_and_gravity_one_step_match_pinocchio_aba(make_env):
 
 
 def test_background_damping_settles_a_held_torque_to_tau_over_d(make_env):
-    env = make_env(gravity_compensation=True, background_damping=[24.0, 40.0, 8.0, 24.0, 2.0, 0.7, 0.17])
+    damping_nms = iiwa_env.RL_KWARGS["background_damping"]
+    env = make_env(gravity_compensation=True, background_damping=damping_nms)
     env.reset(seed=0)
     action = np.zeros(7, dtype=np.float32)
-    action[3] = 0.02  # 3.52 N m on joint 4 (the elbow): settles near 3.52 / 24 = 0.147 rad/s
+    action[3] = 0.02  # 3.52 N m on joint 4 (the elbow): settles near 3.52 N m / D_4
     for _ in range(100):
         env.step(action)
-    assert env.qvel[3] == pytest.approx(3.52 / 24.0, rel=0.1)
+    assert env.qvel[3] == pytest.approx(3.52 / damping_nms[3], rel=0.1)
 
 
 def test_control_freq_100hz_equals_ten_1khz_steps_with_the_same_action(make_env):
