@@ -121,6 +121,19 @@ class BoundAgent:
         return np.clip(tau_nm / self.tau_per_action_nm, -1.0, 1.0).astype(np.float32)
 
 
+CHECKPOINT_PREFIX = "rl_model_"  # SB3 CheckpointCallback's naming: rl_model_<n>_steps.zip
+
+
+def stats_path_for(model_path: str | Path) -> Path:
+    """Where scripts/train.py keeps the VecNormalize statistics of a model file: a checkpoint's
+    rl_model_vecnormalize_<n>_steps.pkl beside it, or vecnormalize.pkl in the model's folder."""
+    model_path = Path(model_path)
+    if model_path.name.startswith(CHECKPOINT_PREFIX):
+        stats_name = model_path.name.replace(CHECKPOINT_PREFIX, CHECKPOINT_PREFIX + "vecnormalize_", 1)
+        return model_path.with_name(stats_name).with_suffix(".pkl")
+    return model_path.parent / VECNORMALIZE_NAME
+
+
 def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
     """Load an agent written by scripts/train.py: `path` is its folder, its model .zip, or one of
     its checkpoints (checkpoints/rl_model_<n>_steps.zip).
@@ -151,9 +164,7 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
         env = DummyVecEnv([lambda: gym.make(config["env_id"], **config.get("env_kwargs", {}))])
     model = algos[algo].load(str(model_path), env=env, device="cpu")
     vec_normalize = None
-    stats_path = folder / VECNORMALIZE_NAME
-    if model_path.name.startswith("rl_model_"):  # CheckpointCallback's naming
-        stats_path = folder / model_path.name.replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl")
+    stats_path = stats_path_for(model_path)
     if config.get("normalize") and not stats_path.is_file():
         raise ValueError(
             f"{model_path} was trained with VecNormalize but there are no statistics at {stats_path}; "
@@ -167,6 +178,6 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
         vec_normalize.training = False
         vec_normalize.norm_reward = False
     trained_env_kwargs = config.get("env_kwargs_resolved", {})
-    run = folder.parent if model_path.name.startswith("rl_model_") else folder
+    run = folder.parent if model_path.name.startswith(CHECKPOINT_PREFIX) else folder
     name = f"{algo}:{run.name}" + (f"@{model_path.stem.split('_')[2]}" if run is not folder else "")
     return AgentPolicy(model, trained_env_kwargs, vec_normalize, name=name)

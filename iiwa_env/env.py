@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import collections
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -23,6 +23,16 @@ OBS_MODES = ("flat", "goal_dict")
 POSITION_LIMIT_MARGIN_RAD = 1e-3
 """A joint within this of its range's end counts as at its position limit in info."""
 RENDER_MODES = ("human", "rgb_array")
+
+
+def _per_joint(
+    name: str, value: Any, n_joints: int, requirement: str, valid: Callable[[np.ndarray], np.ndarray]
+) -> np.ndarray:
+    """A scalar or per-joint argument as an (n_joints,) float64 array, checked finite and `valid`."""
+    array = np.asarray(value, dtype=np.float64)
+    if array.shape not in ((), (n_joints,)) or not np.all(np.isfinite(array) & valid(array)):
+        raise ValueError(f"{name} must be {requirement}, a scalar or one per joint; got {value!r}")
+    return np.broadcast_to(array, (n_joints,)).copy()
 
 
 class IiwaReachEnv(gym.Env):
@@ -181,14 +191,10 @@ class IiwaReachEnv(gym.Env):
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         if not (np.isfinite(init_qpos_noise) and init_qpos_noise >= 0.0):
             raise ValueError(f"init_qpos_noise must be >= 0 rad, got {init_qpos_noise!r}")
-        scale = np.asarray(action_scale, dtype=np.float64)
-        if scale.shape not in ((), (robot.n_joints,)) or not np.all(np.isfinite(scale) & (scale > 0) & (scale <= 1)):
-            raise ValueError(f"action_scale must be in (0, 1], a scalar or one per joint; got {action_scale!r}")
-        damping = np.asarray(background_damping, dtype=np.float64)
-        if damping.shape not in ((), (robot.n_joints,)) or not np.all(np.isfinite(damping) & (damping >= 0)):
-            raise ValueError(
-                f"background_damping must be >= 0 N m s/rad, a scalar or one per joint; got {background_damping!r}"
-            )
+        scale = _per_joint("action_scale", action_scale, robot.n_joints, "in (0, 1]", lambda x: (x > 0) & (x <= 1))
+        damping = _per_joint(
+            "background_damping", background_damping, robot.n_joints, ">= 0 N m s/rad", lambda x: x >= 0
+        )
         if not isinstance(gravity_compensation, (bool, np.bool_)):
             raise ValueError(f"gravity_compensation must be True or False, got {gravity_compensation!r}")
         if int(render_width) <= 0 or int(render_height) <= 0:
@@ -216,10 +222,12 @@ class IiwaReachEnv(gym.Env):
             control_dt_s=self.dt,
         )
         self.gravity_compensation = bool(gravity_compensation)
-        self._damping_nms = np.broadcast_to(damping, (robot.n_joints,)).copy()
-        self._background_torques = self.gravity_compensation or bool(np.any(self._damping_nms > 0))
-        self._action_is_normalised_torque = bool(np.all(scale == 1.0)) and not self._background_torques
-        self.action_scale = np.broadcast_to(scale, (robot.n_joints,)).copy()
+        self._damping_nms = damping
+        self._background_torques = self.gravity_compensation or bool(np.any(damping > 0))
+        # The effort term needs tau / tau_max unless that is the action itself (or unused).
+        action_is_normalised_torque = bool(np.all(scale == 1.0)) and not self._background_torques
+        self._effort_needs_division = bool(self.task.effort_weight) and not action_is_normalised_torque
+        self.action_scale = scale
         self.action_scale.setflags(write=False)
         self.obs_mode = obs_mode
         self.init_qpos_noise = float(init_qpos_noise)
@@ -360,9 +368,7 @@ class IiwaReachEnv(gym.Env):
             tau_nm, torque_clipped = self._step_with_background_torques(tau_nm, torque_clipped)
         else:
             self.sim.step(tau_nm)  # holds tau_nm for all substeps of the control period
-        # tau / tau_max for the effort term; the action itself when that is the same (or unused).
-        needs_division = self.task.effort_weight and not self._action_is_normalised_torque
-        tau_normalised = tau_nm / self._tau_max_nm if needs_division else a_clipped
+        tau_normalised = tau_nm / self._tau_max_nm if self._effort_needs_division else a_clipped
 
         self._set_state(*self.sim.joint_state_lists(), step=self._step_count + 1)
         # Distance between the float32 positions the observation shows, so that compute_reward on

@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     import iiwa_env  # noqa: F401
-    from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, algorithm_classes
+    from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, algorithm_classes, stats_path_for
     from baselines.training import DeadlineEvalCallback, WallTimeLimit
 
     algos = algorithm_classes()
@@ -134,11 +134,7 @@ def main(argv: list[str] | None = None) -> int:
         norm_kwargs = {"gamma": params.get("gamma", 0.99), "norm_reward": False}
         if args.her:
             norm_kwargs["norm_obs_keys"] = ["observation", "achieved_goal", "desired_goal"]
-        resume_stats = (
-            Path(str(args.resume).replace("rl_model_", "rl_model_vecnormalize_").replace(".zip", ".pkl"))
-            if args.resume
-            else None
-        )
+        resume_stats = stats_path_for(args.resume) if args.resume else None
         if resume_stats is not None and resume_stats.is_file():
             env = VecNormalize.load(str(resume_stats), env)
         else:
