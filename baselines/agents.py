@@ -6,7 +6,8 @@ torques, full-scale actions) by `AgentPolicy.bind(env)`: it queries the agent ev
 steps and holds its torque in between (what the training env's zero-order hold did), adds g(q)
 and -D dq where the training env did and the scoring env does not, and converts torques to the
 scoring env's action scale. The dynamics the agent sees are then the ones it was trained on,
-step for step.
+step for step. Error features (`obs_error_scale_m`) the agent was trained with are appended to
+the scoring env's observation when that env does not make them.
 
 stable-baselines3 (and torch) are imported only when an agent is loaded.
 """
@@ -18,6 +19,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from iiwa_env.env import PHYSICS_HZ, saturated_error
 
 CONFIG_NAME = "config.json"
 VECNORMALIZE_NAME = "vecnormalize.pkl"
@@ -72,8 +75,6 @@ class BoundAgent:
     """
 
     def __init__(self, agent: AgentPolicy, env: Any) -> None:
-        from iiwa_env.env import PHYSICS_HZ
-
         base = env.unwrapped
         trained = agent.trained_env_kwargs
         trained_hz = int(trained.get("control_freq", PHYSICS_HZ))
@@ -82,6 +83,14 @@ class BoundAgent:
             raise ValueError(f"{agent.name}: trained at {trained_hz} Hz, cannot be held on a {score_hz} Hz env")
         if base.obs_mode != agent.obs_mode:
             raise ValueError(f"{agent.name}: trained with obs_mode={agent.obs_mode!r}, env has {base.obs_mode!r}")
+        # Error features the agent saw in training and the scoring env does not append are added here.
+        self.obs_error_scale_m = trained.get("obs_error_scale_m")
+        if base.obs_error_scale_m is not None and base.obs_error_scale_m != self.obs_error_scale_m:
+            raise ValueError(
+                f"{agent.name}: trained with obs_error_scale_m={self.obs_error_scale_m}, "
+                f"env has {base.obs_error_scale_m}"
+            )
+        self._adds_error_features = self.obs_error_scale_m is not None and base.obs_error_scale_m is None
         self.agent = agent
         self.name = agent.name
         self.hold = score_hz // trained_hz
@@ -105,7 +114,13 @@ class BoundAgent:
 
     def __call__(self, obs: Any) -> np.ndarray:
         if self._calls % self.hold == 0:
-            normed = self.agent.vec_normalize.normalize_obs(obs) if self.agent.vec_normalize is not None else obs
+            seen = obs
+            if self._adds_error_features:
+                n = self.n_joints
+                dx, dy, dz = np.asarray(obs[2 * n + 6 : 2 * n + 9], dtype=np.float64).tolist()
+                features = saturated_error(dx, dy, dz, self.obs_error_scale_m)
+                seen = np.concatenate([obs, np.asarray(features, dtype=np.float32)])
+            normed = self.agent.vec_normalize.normalize_obs(seen) if self.agent.vec_normalize is not None else seen
             action, _ = self.agent.model.predict(normed, deterministic=True)
             self._tau_agent_nm = (
                 np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0) * self.trained_tau_per_action_nm

@@ -32,6 +32,9 @@ RL_KWARGS = {
     # -(1 - exp(-d / 1 cm)) per step: a steep term within a few cm of the goal, where -d is flat.
     "precision_weight": 1.0,
     "precision_scale_m": 0.01,
+    # e / (|e| + 1 cm) appended to the observation: after normalisation, the goal error itself is
+    # about 0.03 at 1 cm, too flat for a network to hold a goal to millimetres.
+    "obs_error_scale_m": 0.01,
 }
 """IiwaReachRL-v0: the report's goals and deadlines, configured for learning with torque actions.
 
@@ -39,7 +42,8 @@ RL_KWARGS = {
 compensation plus a background joint damping (a zero action holds the arm still, and a held
 torque gives a steady joint speed instead of an acceleration), actions of +-1 mapped to per-joint
 fractions of the torque limits, a little start noise so agents do not learn one open-loop
-trajectory, and a dense reward with a precision term for the last centimetre. The actions are
+trajectory, a dense reward with a precision term for the last centimetre, and the goal error
+saturated at 1 cm as three more observations. The actions are
 still joint torques: a linear law a = J^T K e / torque_per_action reaches both report goals to
 0.03 mm here. Agents trained here are scored on IiwaReach-v0 itself through
 `baselines.agents.AgentPolicy.bind`, which adds the same g(q) and damping at every 1 kHz step.

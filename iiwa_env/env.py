@@ -25,6 +25,13 @@ POSITION_LIMIT_MARGIN_RAD = 1e-3
 RENDER_MODES = ("human", "rgb_array")
 
 
+def saturated_error(dx_m: float, dy_m: float, dz_m: float, scale_m: float) -> list[float]:
+    """The goal-minus-end-effector vector e [m] as e / (|e| + scale_m): linear with slope 1 / scale_m
+    within a few `scale_m` of the goal and a unit direction far from it (dimensionless)."""
+    k = 1.0 / (math.sqrt(dx_m * dx_m + dy_m * dy_m + dz_m * dz_m) + scale_m)
+    return [dx_m * k, dy_m * k, dz_m * k]
+
+
 def _per_joint(
     name: str, value: Any, n_joints: int, requirement: str, valid: Callable[[np.ndarray], np.ndarray]
 ) -> np.ndarray:
@@ -61,7 +68,7 @@ class IiwaReachEnv(gym.Env):
 
     ## Observation Space
 
-    `obs_mode="flat"`: `Box((25,), float32)`, in this order
+    `obs_mode="flat"`: `Box((25,), float32)` (28 with `obs_error_scale_m`), in this order
 
     | index | content | unit |
     |-------|---------|------|
@@ -72,6 +79,10 @@ class IiwaReachEnv(gym.Env):
     | 20-22 | active goal minus end-effector position | m |
     | 23    | time left to the active goal's deadline | s |
     | 24    | index of the active goal (0 for goal 1) | - |
+    | 25-27 | only with `obs_error_scale_m` s: e / (norm(e) + s), e = indices 20-22 | - |
+
+    The last three let a network resolve millimetres: normalised by the spread of the whole episode's
+    errors, e itself is about 0.03 at 1 cm, while e / (|e| + 1 cm) is 0.5 there.
 
     `obs_mode="goal_dict"`: a `Dict` with `observation` (q, dq, p_world_ee, time left, goal index:
     19 values), `achieved_goal` (p_world_ee, 3) and `desired_goal` (active goal, 3), and a batched
@@ -132,6 +143,7 @@ class IiwaReachEnv(gym.Env):
     | `precision_scale_m` | 0.01 | length scale of the precision term [m] |
     | `action_scale` | 1.0 | fraction of the torque limits an action of +-1 commands, (0, 1], scalar or per joint |
     | `obs_mode` | "flat" | "flat" or "goal_dict" |
+    | `obs_error_scale_m` | None | append e / (norm(e) + s) to the flat observation, s [m] (not with "goal_dict") |
     | `success_tolerance` | 0.01 | largest deadline error counted as success [m] |
     | `init_qpos_noise` | 0.0 | half-width of the uniform noise on the start q [rad] |
     | `render_mode` | None | None, "rgb_array" (headless TinyRenderer) or "human" (PyBullet GUI) |
@@ -168,6 +180,7 @@ class IiwaReachEnv(gym.Env):
         precision_scale_m: float = 0.01,
         action_scale: Any = 1.0,
         obs_mode: str = "flat",
+        obs_error_scale_m: float | None = None,
         success_tolerance: float = 0.01,
         init_qpos_noise: float = 0.0,
         render_mode: str | None = None,
@@ -187,6 +200,18 @@ class IiwaReachEnv(gym.Env):
             raise ValueError(f"control_freq must be a positive divisor of {PHYSICS_HZ} Hz, got {control_freq}")
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
+        if obs_error_scale_m is not None:
+            is_length = isinstance(obs_error_scale_m, (int, float, np.floating)) and not isinstance(
+                obs_error_scale_m, bool
+            )
+            if not (is_length and math.isfinite(obs_error_scale_m) and obs_error_scale_m > 0):
+                raise ValueError(f"obs_error_scale_m must be None or a length > 0 m, got {obs_error_scale_m!r}")
+            if obs_mode != "flat":
+                # The features depend on the goal, so hindsight relabelling would leave them stale.
+                raise ValueError(
+                    "obs_error_scale_m needs obs_mode='flat' (the features depend on the goal, which hindsight "
+                    "relabelling changes); pass obs_error_scale_m=None with 'goal_dict'"
+                )
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         if not (np.isfinite(init_qpos_noise) and init_qpos_noise >= 0.0):
@@ -230,6 +255,7 @@ class IiwaReachEnv(gym.Env):
         self.action_scale = scale
         self.action_scale.setflags(write=False)
         self.obs_mode = obs_mode
+        self.obs_error_scale_m = None if obs_error_scale_m is None else float(obs_error_scale_m)
         self.init_qpos_noise = float(init_qpos_noise)
         self.render_mode = render_mode
         self.render_width, self.render_height = int(render_width), int(render_height)
@@ -311,8 +337,9 @@ class IiwaReachEnv(gym.Env):
         robot_high = np.concatenate([q_bound, dq_bound, p_bound])
         clock_low, clock_high = np.zeros(2), np.array([time_bound, index_bound])
         if self.obs_mode == "flat":
-            low = np.concatenate([robot_low, -p_bound, -2 * p_bound, clock_low])
-            high = np.concatenate([robot_high, p_bound, 2 * p_bound, clock_high])
+            n_features = 0 if self.obs_error_scale_m is None else 3
+            low = np.concatenate([robot_low, -p_bound, -2 * p_bound, clock_low, -np.ones(n_features)])
+            high = np.concatenate([robot_high, p_bound, 2 * p_bound, clock_high, np.ones(n_features)])
             return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
         goal_box = spaces.Box(-p_bound.astype(np.float32), p_bound.astype(np.float32), dtype=np.float32)
         return spaces.Dict(
@@ -489,6 +516,8 @@ class IiwaReachEnv(gym.Env):
             q = [a + b for a, b in zip(q, noise, strict=False)]
             dq = [a + b for a, b in zip(dq, noise[self._n_joints :], strict=False)]
         obs = [*q, *dq, *ee, *goal, gx - ex, gy - ey, gz - ez, time_left_s, float(goal_index)]
+        if self.obs_error_scale_m is not None:
+            obs += saturated_error(gx - ex, gy - ey, gz - ez, self.obs_error_scale_m)
         self._obs_flat = np.array(obs, dtype=np.float32)
         self._p_world_ee_f32 = self._obs_flat[2 * n : 2 * n + 3]
 

@@ -92,6 +92,7 @@ def main(argv: list[str] | None = None) -> int:
         if args.algo == "ppo":
             fail(PROG, "--her needs an off-policy algorithm (sac, td3, tqc)")
         env_kwargs["obs_mode"] = "goal_dict"
+        env_kwargs.setdefault("obs_error_scale_m", None)  # goal-dependent features would go stale
     try:
         probe = gym.make(args.env_id, **env_kwargs)
     except (ValueError, TypeError, gym.error.Error) as error:

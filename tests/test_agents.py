@@ -155,8 +155,9 @@ def test_her_with_goal_dict_observations(tmp_path):
 
 
 def test_bound_agent_on_the_1khz_env_reproduces_its_training_env(tmp_path):
-    """Held actions + added g(q) on IiwaReach-v0 give the IiwaReachRL-v0 trajectory (to float32
-    rounding of the q the gravity term reads), so agents are scored on the dynamics they learnt."""
+    """Held actions + added g(q), damping and error features on IiwaReach-v0 give the IiwaReachRL-v0
+    trajectory (to float32 rounding of the q the gravity term reads), so agents are scored on the
+    dynamics and observations they learnt."""
     assert train(tmp_path, "sac", SMALL_HYPERPARAMS).returncode == 0
     agent = load_agent(tmp_path / "run")
     rl_env = gym.make("IiwaReachRL-v0", **SHORT_TASK)
@@ -172,6 +173,7 @@ def test_bound_agent_on_the_1khz_env_reproduces_its_training_env(tmp_path):
         "gravity_compensation": False,
         "background_damping": 0.0,
         "action_scale": 1.0,
+        "obs_error_scale_m": None,
     }
     fast_env = gym.make("IiwaReach-v0", **{**kwargs, **SHORT_TASK})
     policy = agent.bind(fast_env)
@@ -184,6 +186,7 @@ def test_bound_agent_on_the_1khz_env_reproduces_its_training_env(tmp_path):
             q_fast.append(obs[:7])
     np.testing.assert_allclose(q_fast, q_rl, atol=1e-4)
     assert np.max(np.abs(np.array(q_rl[-1]) - q_rl[0])) > 1e-3  # the arm moved
+    assert policy._adds_error_features and obs.shape == (25,)
     rl_env.close()
     fast_env.close()
 

@@ -14,10 +14,15 @@ from iiwa_env.env import REPORT_GOALS_M
 OBS_MODES = ("flat", "goal_dict")
 
 
+def obs_kwargs(obs_mode: str) -> dict:
+    """IiwaReachRL-v0 appends error features, which only the flat mode has."""
+    return {"obs_mode": obs_mode} if obs_mode == "flat" else {"obs_mode": obs_mode, "obs_error_scale_m": None}
+
+
 @pytest.mark.parametrize("env_id", iiwa_env.ENV_IDS)
 @pytest.mark.parametrize("obs_mode", OBS_MODES)
 def test_gymnasium_check_env(env_id, obs_mode):
-    env = gym.make(env_id, obs_mode=obs_mode)
+    env = gym.make(env_id, **obs_kwargs(obs_mode))
     # The render check would open every declared mode, "human" included, which needs a display;
     # rendering is tested below instead.
     check_env(env.unwrapped, skip_render_check=True)
@@ -29,7 +34,7 @@ def test_gymnasium_check_env(env_id, obs_mode):
 @pytest.mark.parametrize("reward_type", ["dense", "sparse"])
 def test_sb3_check_env(env_id, obs_mode, reward_type):
     sb3_checker = pytest.importorskip("stable_baselines3.common.env_checker")
-    env = gym.make(env_id, obs_mode=obs_mode, reward_type=reward_type, effort_weight=0.01)
+    env = gym.make(env_id, **obs_kwargs(obs_mode), reward_type=reward_type, effort_weight=0.01)
     sb3_checker.check_env(env.unwrapped, warn=True)
     env.close()
 
@@ -330,11 +335,36 @@ def test_bad_action_is_a_value_error_and_leaves_state_untouched(make_env, action
         ({"background_damping": [1.0, 2.0]}, "background_damping"),
         ({"precision_weight": float("nan")}, "precision_weight"),
         ({"precision_scale_m": 0.0}, "precision_scale_m"),
+        ({"obs_error_scale_m": 0.0}, "obs_error_scale_m"),
+        ({"obs_error_scale_m": float("inf")}, "obs_error_scale_m"),
+        ({"obs_error_scale_m": True}, "obs_error_scale_m"),
+        ({"obs_error_scale_m": 0.01, "obs_mode": "goal_dict"}, "needs obs_mode='flat'"),
     ],
 )
 def test_invalid_kwargs_are_value_errors_at_construction(kwargs, message):
     with pytest.raises(ValueError, match=message):
         iiwa_env.IiwaReachEnv(**kwargs)
+
+
+def test_error_features_saturate_the_goal_error_at_their_scale():
+    """Indices 25-27 are e / (|e| + s) of the stored goal error, computed here with numpy; the first
+    25 entries are the plain observation, unchanged."""
+    plain = gym.make("IiwaReach-v0", init_qpos_noise=0.3)
+    featured = gym.make("IiwaReach-v0", init_qpos_noise=0.3, obs_error_scale_m=0.05)
+    assert featured.observation_space.shape == (28,)
+    obs_plain, _ = plain.reset(seed=4)
+    obs, _ = featured.reset(seed=4)
+    for _ in range(3):
+        np.testing.assert_array_equal(obs[:25], obs_plain)
+        env = featured.unwrapped
+        error = env.task.goals[0] - env.model.fk(env.qpos)
+        np.testing.assert_allclose(obs[25:], error / (np.linalg.norm(error) + 0.05), rtol=1e-6)
+        assert featured.observation_space.contains(obs)
+        action = np.full(7, 0.3, dtype=np.float32)
+        obs, *_ = featured.step(action)
+        obs_plain, *_ = plain.step(action)
+    plain.close()
+    featured.close()
 
 
 def test_step_before_reset_and_after_close_are_clear_errors():
