@@ -40,32 +40,48 @@ RL_BACKGROUND = ("control_freq", "gravity_compensation", "background_damping")
 """IiwaReachRL-v0's settings that change the cost of a step."""
 
 
+def median_rates(runs: dict[str, tuple[Callable[[], None], int]], repeats: int) -> dict[str, float]:
+    """Median calls per wall second of each (fn, calls) over `repeats` rounds. Each round runs every
+    fn in turn, so the slow drifts of a shared machine's speed hit all of them alike."""
+    rates: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, (fn, calls) in runs.items():
+            start = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            rates[name].append(calls / (time.perf_counter() - start))
+    return {name: statistics.median(values) for name, values in rates.items()}
+
+
 def median_rate(fn: Callable[[], None], calls: int, repeats: int) -> float:
     """Median of calls / wall seconds over `repeats` runs of `calls` calls of fn."""
-    rates = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        for _ in range(calls):
-            fn()
-        rates.append(calls / (time.perf_counter() - start))
-    return statistics.median(rates)
+    return median_rates({"fn": (fn, calls)}, repeats)["fn"]
 
 
-def bare_loops(calls: int, repeats: int) -> dict[str, float]:
-    """The simulator's own limits on the env's body: stepSimulation alone, and a torque loop."""
-    sim = BulletSim(IIWA14)
+def torque_loop(sim: BulletSim) -> Callable[[], None]:
+    """The bare torque loop on sim's body: read 7 joint states, send 7 torques, step."""
     cid, body, joints = sim.client_id, sim.robot_id, sim.joint_indices
     zeros = [0.0] * len(joints)
 
-    def torque_loop() -> None:
+    def loop() -> None:
         pybullet.getJointStates(body, joints, physicsClientId=cid)
         pybullet.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL, forces=zeros, physicsClientId=cid)
         pybullet.stepSimulation(physicsClientId=cid)
 
-    out = {
-        "stepSimulation": median_rate(lambda: pybullet.stepSimulation(physicsClientId=cid), calls, repeats),
-        "bare_torque_loop": median_rate(torque_loop, calls, repeats),
-    }
+    return loop
+
+
+def bare_loops(calls: int, repeats: int) -> dict[str, float]:
+    """The simulator's own limits on the env's body: stepSimulation alone, and the torque loop."""
+    sim = BulletSim(IIWA14)
+    cid = sim.client_id
+    out = median_rates(
+        {
+            "stepSimulation": (lambda: pybullet.stepSimulation(physicsClientId=cid), calls),
+            "bare_torque_loop": (torque_loop(sim), calls),
+        },
+        repeats,
+    )
     sim.close()
     return out
 
@@ -83,8 +99,13 @@ def stepper(env: gym.Env) -> Callable[[], None]:
 
 
 def env_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
-    """env.step at 1 kHz and 100 Hz, with and without gravity compensation, and resets per second."""
+    """env.step at 1 kHz and 100 Hz, with and without gravity compensation, and resets per second.
+
+    Each configuration is measured in alternation with the bare torque loop (`ratio_to_bare`:
+    physics steps per second over the loop's, both from the same rounds)."""
     out = {}
+    bare_sim = BulletSim(IIWA14)
+    bare = torque_loop(bare_sim)
     for label, kwargs in [
         ("1 kHz", {}),
         ("1 kHz, gravity comp.", {"gravity_compensation": True}),
@@ -95,13 +116,18 @@ def env_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
         env = gym.make("IiwaReach-v0", **kwargs).unwrapped
         env.reset(seed=0)
         control_hz = kwargs.get("control_freq", 1000)
-        steps = median_rate(stepper(env), max(calls * control_hz // 1000, 200), repeats)
+        env_calls = max(calls * control_hz // 1000, 200)
+        rates = median_rates({"env": (stepper(env), env_calls), "bare": (bare, calls)}, repeats)
+        steps = rates["env"]
         out[label] = {
             "steps_per_s": steps,
             "sim_s_per_s": steps / control_hz,
             "physics_steps_per_s": steps * 1000 / control_hz,
+            "paired_bare_torque_loop": rates["bare"],
+            "ratio_to_bare": steps * 1000 / control_hz / rates["bare"],
         }
         env.close()
+    bare_sim.close()
     env = gym.make("IiwaReach-v0", goal_sampling="random").unwrapped
     out["reset (random goals)"] = {"resets_per_s": median_rate(env.reset, 500, repeats)}
     env.close()
@@ -226,7 +252,10 @@ def versions() -> dict[str, str]:
 def markdown(figures: dict) -> str:
     """All figures as Markdown tables."""
     bare = figures["bare"]["bare_torque_loop"]
-    lines = ["| what | steps/s | simulated s per wall s | physics steps / bare torque loop |", "|---|---|---|---|"]
+    lines = [
+        "| what | steps/s | simulated s per wall s | physics steps / bare torque loop (measured in alternation) |",
+        "|---|---|---|---|",
+    ]
     lines.append(
         f"| `stepSimulation` alone | {figures['bare']['stepSimulation']:,.0f} | "
         f"{figures['bare']['stepSimulation'] / 1000:.1f} | {figures['bare']['stepSimulation'] / bare:.2f} |"
@@ -236,7 +265,7 @@ def markdown(figures: dict) -> str:
         if "steps_per_s" in fig:
             lines.append(
                 f"| IiwaReach-v0 `env.step`, {label} | {fig['steps_per_s']:,.0f} | {fig['sim_s_per_s']:.1f} | "
-                f"{fig['physics_steps_per_s'] / bare:.2f} |"
+                f"{fig['ratio_to_bare']:.2f} (loop {fig['paired_bare_torque_loop']:,.0f}/s) |"
             )
     for label, fig in figures["vector"].items():
         lines.append(f"| {label}, {VEC_CONTROL_HZ} Hz | {fig['steps_per_s']:,.0f} | {fig['sim_s_per_s']:.1f} | |")
