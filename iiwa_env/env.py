@@ -279,6 +279,7 @@ class IiwaReachEnv(gym.Env):
             steps_per_call=1 if self._background_torques else self.substeps,
         )
         self._n_joints = n
+        self._action_shape = (n,)
         self._dt = self.dt
         self._horizon_steps = self.task.horizon_steps
         self._goal_switch_step = 0
@@ -288,6 +289,7 @@ class IiwaReachEnv(gym.Env):
         self._state_half_width = np.concatenate(
             [(upper - lower) / 2.0 - POSITION_LIMIT_MARGIN_RAD, np.asarray(robot.velocity_limits)]
         )
+        self._state_offset = np.empty(2 * n)  # scratch space of the flags' comparison
         self._dynamics = self.perturbations.sample(self.np_random)
         self._delayed_actions: collections.deque[np.ndarray] = collections.deque()
         self._obs_noise_std = 0.0
@@ -404,9 +406,12 @@ class IiwaReachEnv(gym.Env):
         terms = self.task.reward_terms(distance_m, tau_normalised)
         if self._step_count == self.task.deadline_steps_list[goal_index]:
             self._deadline_errors = np.append(self._deadline_errors, distance_m)
+            # Read-only: every info until the next deadline holds this array, and success is judged on it.
+            self._deadline_errors.setflags(write=False)
         truncated = self._step_count >= self._horizon_steps
         # One comparison for both flags: |q - mid| > half range - margin, |dq| > speed limit.
-        beyond = np.abs(self._state - self._state_centre) > self._state_half_width
+        offset = np.subtract(self._state, self._state_centre, out=self._state_offset)
+        beyond = np.abs(offset, out=offset) > self._state_half_width
         n = self._n_joints
         at_limit, over_speed = beyond[:n], beyond[n:]
         terminated = self.terminate_on_violation and bool(over_speed.any())
@@ -471,11 +476,11 @@ class IiwaReachEnv(gym.Env):
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as error:
             raise ValueError(f"action must be an array of {self.action_space.shape[0]} numbers: {error}") from None
-        if a.shape != (self._n_joints,):
+        if a.shape != self._action_shape:
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         norm2 = a.dot(a)  # one cheap probe for both NaN/inf and the need to clip
         if norm2 <= 1.0:  # every |a_i| <= 1, none NaN: nothing to clip
-            return a, np.zeros(self._n_joints, dtype=bool)
+            return a, np.zeros(self._n_joints, dtype=bool)  # a new array: infos share no objects
         if not math.isfinite(norm2) and not np.all(np.isfinite(a)):
             bad = np.flatnonzero(~np.isfinite(a)).tolist()
             raise ValueError(f"action holds NaN or inf at joints {bad}; the simulation was not stepped")

@@ -265,6 +265,9 @@ def test_active_goal_switches_after_first_deadline(make_env):
     assert indices == [0, 0, 0, 1, 1, 1]
     assert obs_goal == [0, 0, 1, 1, 1, 1]
     assert len(info["deadline_errors"]) == 2
+    # Infos keep the deadline errors the success is judged on: a user cannot change them.
+    with pytest.raises(ValueError, match="read-only"):
+        info["deadline_errors"][0] = 0.0
 
 
 def test_rgb_render_is_a_non_blank_frame_with_goals(make_env):
