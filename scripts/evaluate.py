@@ -53,8 +53,8 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
         fail(PROG, f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
-    if args.episodes < 0 or args.fixed_episodes < 1:
-        fail(PROG, "--episodes must be >= 0 and --fixed-episodes >= 1")
+    if args.episodes < 0 or args.fixed_episodes < 0 or args.episodes + args.fixed_episodes == 0:
+        fail(PROG, "--episodes and --fixed-episodes must be >= 0, and not both 0")
     if len(args.algo) > len(args.model):
         fail(PROG, "more --algo than --model arguments")
     env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
@@ -82,14 +82,14 @@ def main(argv: list[str] | None = None) -> int:
     random_kwargs = {**env_kwargs, "goal_sampling": "random"}
 
     report = {}
-    fixed = evaluate(
-        lambda **extra: gym.make(args.env_id, **{**fixed_kwargs, **extra}),
-        factories,
-        seeds=range(args.seed, args.seed + args.fixed_episodes),
-        progress=lambda jobs: tqdm(jobs, desc="report goals", file=sys.stderr),
-        env_overrides=overrides,
-    )
-    report["report_goals"] = fixed
+    if args.fixed_episodes:
+        report["report_goals"] = evaluate(
+            lambda **extra: gym.make(args.env_id, **{**fixed_kwargs, **extra}),
+            factories,
+            seeds=range(args.seed, args.seed + args.fixed_episodes),
+            progress=lambda jobs: tqdm(jobs, desc="report goals", file=sys.stderr),
+            env_overrides=overrides,
+        )
     if args.episodes:
         report["random_goals"] = evaluate(
             lambda **extra: gym.make(args.env_id, **{**random_kwargs, **extra}),
@@ -121,7 +121,7 @@ def main(argv: list[str] | None = None) -> int:
         )
     )
     with (out / "results.csv").open("w", newline="") as handle:
-        fields = ["goals", *summaries["report_goals"][0].keys()]
+        fields = ["goals", *next(iter(summaries.values()))[0].keys()]
         writer = csv.DictWriter(handle, fieldnames=fields)
         writer.writeheader()
         for key, rows in summaries.items():

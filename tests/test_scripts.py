@@ -29,12 +29,23 @@ def test_evaluate_script_writes_table_json_csv_and_figures(tmp_path):
     assert len(list((tmp_path / "figures").glob("*.png"))) == 12
 
 
+def test_evaluate_script_random_goals_only(tmp_path):
+    env_kwargs = json.dumps({"deadlines": [1.0, 2.0]})
+    args = ["--episodes", "1", "--fixed-episodes", "0", "--policies", "joint_pd_ik", "--no-plots"]
+    done = run_script(*args, "--env-kwargs", env_kwargs, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    summary = json.loads((tmp_path / "results.json").read_text())["summary"]
+    assert set(summary) == {"random_goals"} and summary["random_goals"][0]["episodes"] == 1
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
         (["--policies", "lqr"], "unknown policy 'lqr'"),
         (["--env-kwargs", "{not json"], "not valid JSON"),
         (["--env-kwargs", '{"control_freq": 7}'], "divisor"),
+        (["--episodes", "0", "--fixed-episodes", "0"], "not both 0"),
+        (["--fixed-episodes", "-1"], "must be >= 0"),
     ],
 )
 def test_evaluate_script_bad_arguments_are_one_clear_line(args, message):
