@@ -137,6 +137,7 @@ class BoundAgent:
 
 
 CHECKPOINT_PREFIX = "rl_model_"  # SB3 CheckpointCallback's naming: rl_model_<n>_steps.zip
+BEST_MODEL_NAME = "best_model.zip"  # what SB3's EvalCallback saves in best_model_save_path
 
 
 def stats_path_for(model_path: str | Path) -> Path:
@@ -193,6 +194,10 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
         vec_normalize.training = False
         vec_normalize.norm_reward = False
     trained_env_kwargs = config.get("env_kwargs_resolved", {})
-    run = folder.parent if model_path.name.startswith(CHECKPOINT_PREFIX) else folder
-    name = f"{algo}:{run.name}" + (f"@{model_path.stem.split('_')[2]}" if run is not folder else "")
+    if model_path.name.startswith(CHECKPOINT_PREFIX):  # checkpoints/rl_model_<n>_steps.zip
+        name = f"{algo}:{folder.parent.name}@{model_path.stem.split('_')[2]}"
+    elif model_path.name == BEST_MODEL_NAME:  # best/best_model.zip, SB3's EvalCallback naming
+        name = f"{algo}:{folder.parent.name}@best"
+    else:
+        name = f"{algo}:{folder.name}"
     return AgentPolicy(model, trained_env_kwargs, vec_normalize, name=name)

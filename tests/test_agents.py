@@ -124,7 +124,7 @@ def test_wall_time_budget_stops_training_and_checkpoints_load(tmp_path):
     assert agent.vec_normalize is not None and agent.name.startswith("sac:run@")
     assert agent.trained_env_kwargs["control_freq"] == 100
     best = load_agent(tmp_path / "run" / "best" / "best_model.zip")  # saved with the statistics of its time
-    assert best.vec_normalize is not None
+    assert best.vec_normalize is not None and best.name == "sac:run@best"
     (tmp_path / "run" / "best" / "vecnormalize.pkl").unlink()
     with pytest.raises(ValueError, match="no statistics"):
         load_agent(tmp_path / "run" / "best" / "best_model.zip")
