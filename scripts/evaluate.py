@@ -82,22 +82,18 @@ def main(argv: list[str] | None = None) -> int:
     random_kwargs = {**env_kwargs, "goal_sampling": "random"}
 
     report = {}
-    if args.fixed_episodes:
-        report["report_goals"] = evaluate(
-            lambda **extra: gym.make(args.env_id, **{**fixed_kwargs, **extra}),
-            factories,
-            seeds=range(args.seed, args.seed + args.fixed_episodes),
-            progress=lambda jobs: tqdm(jobs, desc="report goals", file=sys.stderr),
-            env_overrides=overrides,
-        )
-    if args.episodes:
-        report["random_goals"] = evaluate(
-            lambda **extra: gym.make(args.env_id, **{**random_kwargs, **extra}),
-            factories,
-            seeds=range(args.seed, args.seed + args.episodes),
-            progress=lambda jobs: tqdm(jobs, desc="random goals", file=sys.stderr),
-            env_overrides=overrides,
-        )
+    for key, kwargs, n_episodes in (
+        ("report_goals", fixed_kwargs, args.fixed_episodes),
+        ("random_goals", random_kwargs, args.episodes),
+    ):
+        if n_episodes:
+            report[key] = evaluate(
+                lambda kwargs=kwargs, **extra: gym.make(args.env_id, **{**kwargs, **extra}),
+                factories,
+                seeds=range(args.seed, args.seed + n_episodes),
+                progress=lambda jobs, key=key: tqdm(jobs, desc=key.replace("_", " "), file=sys.stderr),
+                env_overrides=overrides,
+            )
 
     titles = {
         "report_goals": f"{args.env_id}, the report's goals ({args.fixed_episodes} seeded episodes)",
