@@ -32,6 +32,21 @@ def saturated_error(dx_m: float, dy_m: float, dz_m: float, scale_m: float) -> li
     return [dx_m * k, dy_m * k, dz_m * k]
 
 
+def _validated_error_scale(value: Any, obs_mode: str) -> float | None:
+    """`obs_error_scale_m` as a float [m] or None; ValueError unless a finite length > 0 with "flat"."""
+    if value is None:
+        return None
+    is_number = isinstance(value, (int, float, np.floating)) and not isinstance(value, bool)
+    if not (is_number and math.isfinite(value) and value > 0):
+        raise ValueError(f"obs_error_scale_m must be None or a length > 0 m, got {value!r}")
+    if obs_mode != "flat":
+        raise ValueError(
+            "obs_error_scale_m needs obs_mode='flat' (the features depend on the goal, which hindsight "
+            "relabelling changes); pass obs_error_scale_m=None with 'goal_dict'"
+        )
+    return float(value)
+
+
 def _per_joint(
     name: str, value: Any, n_joints: int, requirement: str, valid: Callable[[np.ndarray], np.ndarray]
 ) -> np.ndarray:
@@ -200,18 +215,6 @@ class IiwaReachEnv(gym.Env):
             raise ValueError(f"control_freq must be a positive divisor of {PHYSICS_HZ} Hz, got {control_freq}")
         if obs_mode not in OBS_MODES:
             raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
-        if obs_error_scale_m is not None:
-            is_length = isinstance(obs_error_scale_m, (int, float, np.floating)) and not isinstance(
-                obs_error_scale_m, bool
-            )
-            if not (is_length and math.isfinite(obs_error_scale_m) and obs_error_scale_m > 0):
-                raise ValueError(f"obs_error_scale_m must be None or a length > 0 m, got {obs_error_scale_m!r}")
-            if obs_mode != "flat":
-                # The features depend on the goal, so hindsight relabelling would leave them stale.
-                raise ValueError(
-                    "obs_error_scale_m needs obs_mode='flat' (the features depend on the goal, which hindsight "
-                    "relabelling changes); pass obs_error_scale_m=None with 'goal_dict'"
-                )
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
         if not (np.isfinite(init_qpos_noise) and init_qpos_noise >= 0.0):
@@ -255,7 +258,7 @@ class IiwaReachEnv(gym.Env):
         self.action_scale = scale
         self.action_scale.setflags(write=False)
         self.obs_mode = obs_mode
-        self.obs_error_scale_m = None if obs_error_scale_m is None else float(obs_error_scale_m)
+        self.obs_error_scale_m = _validated_error_scale(obs_error_scale_m, obs_mode)
         self.init_qpos_noise = float(init_qpos_noise)
         self.render_mode = render_mode
         self.render_width, self.render_height = int(render_width), int(render_height)
