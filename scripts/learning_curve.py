@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     except (FileNotFoundError, ValueError) as error:
         print(f"learning_curve.py: error: {error}", file=sys.stderr)
         return 2
-    fig, (ax_success, ax_error) = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+    fig, (ax_success, ax_error) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     styles = ("-", "--", ":", "-.")
     for name, log in logs.items():
         (line,) = ax_success.plot(log["timesteps"], 100 * log["success_rate"], marker="o", label=name)
@@ -59,8 +59,8 @@ def main(argv: list[str] | None = None) -> int:
     ax_error.axhline(10.0, color="grey", ls=":", label="1 cm tolerance")
     ax_error.set_ylabel("mean deadline error [mm]")
     ax_error.set_xlabel("training timesteps")
-    ax_success.legend(fontsize=8)
-    ax_error.legend(fontsize=8)
+    for ax in (ax_success, ax_error):  # beside the axes, where no curve runs under them
+        ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
     Path(args.out).parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=90)
