@@ -117,7 +117,7 @@ class BoundAgent:
             seen = obs
             if self._adds_error_features:
                 n = self.n_joints
-                dx, dy, dz = np.asarray(obs[2 * n + 6 : 2 * n + 9], dtype=np.float64).tolist()
+                dx, dy, dz = obs[2 * n + 6 : 2 * n + 9].tolist()  # the goal error, indices 20-22
                 features = saturated_error(dx, dy, dz, self.obs_error_scale_m)
                 seen = np.concatenate([obs, np.asarray(features, dtype=np.float32)])
             normed = self.agent.vec_normalize.normalize_obs(seen) if self.agent.vec_normalize is not None else seen

@@ -39,9 +39,10 @@ class DeadlineEvalCallback(EvalCallback):
         keep_going = super()._on_step()
         if evaluating and self.log_path is not None:
             self._write_row()
-        vec_normalize = self.model.get_vec_normalize_env()
-        if self.best_mean_reward > best_before and self.best_model_save_path and vec_normalize is not None:
-            vec_normalize.save(str(Path(self.best_model_save_path) / VECNORMALIZE_NAME))
+        if self.best_mean_reward > best_before and self.best_model_save_path:  # a new best model was saved
+            vec_normalize = self.model.get_vec_normalize_env()
+            if vec_normalize is not None:
+                vec_normalize.save(str(Path(self.best_model_save_path) / VECNORMALIZE_NAME))
         return keep_going
 
     def _write_row(self) -> None:

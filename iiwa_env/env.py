@@ -282,7 +282,6 @@ class IiwaReachEnv(gym.Env):
             steps_per_call=1 if self._background_torques else self.substeps,
         )
         self._n_joints = n
-        self._action_shape = (n,)
         self._dt = self.dt
         self._horizon_steps = self.task.horizon_steps
         self._goal_switch_step = 0
@@ -292,7 +291,6 @@ class IiwaReachEnv(gym.Env):
         self._state_half_width = np.concatenate(
             [(upper - lower) / 2.0 - POSITION_LIMIT_MARGIN_RAD, np.asarray(robot.velocity_limits)]
         )
-        self._state_offset = np.empty(2 * n)  # scratch space of the flags' comparison
         self._dynamics = self.perturbations.sample(self.np_random)
         self._delayed_actions: collections.deque[np.ndarray] = collections.deque()
         self._obs_noise_std = 0.0
@@ -413,8 +411,7 @@ class IiwaReachEnv(gym.Env):
             self._deadline_errors.setflags(write=False)
         truncated = self._step_count >= self._horizon_steps
         # One comparison for both flags: |q - mid| > half range - margin, |dq| > speed limit.
-        offset = np.subtract(self._state, self._state_centre, out=self._state_offset)
-        beyond = np.abs(offset, out=offset) > self._state_half_width
+        beyond = np.abs(self._state - self._state_centre) > self._state_half_width
         n = self._n_joints
         at_limit, over_speed = beyond[:n], beyond[n:]
         terminated = self.terminate_on_violation and bool(over_speed.any())
@@ -479,7 +476,7 @@ class IiwaReachEnv(gym.Env):
             a = np.asarray(action, dtype=np.float64)
         except (TypeError, ValueError) as error:
             raise ValueError(f"action must be an array of {self.action_space.shape[0]} numbers: {error}") from None
-        if a.shape != self._action_shape:
+        if a.shape != (self._n_joints,):
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         norm2 = a.dot(a)  # one cheap probe for both NaN/inf and the need to clip
         if norm2 <= 1.0:  # every |a_i| <= 1, none NaN: nothing to clip
