@@ -251,7 +251,8 @@ class IiwaReachEnv(gym.Env):
         )
         self.gravity_compensation = bool(gravity_compensation)
         self._damping_nms = damping
-        self._background_torques = self.gravity_compensation or bool(np.any(damping > 0))
+        self._has_background_damping = bool(np.any(damping > 0))
+        self._background_torques = self.gravity_compensation or self._has_background_damping
         # The effort term needs tau / tau_max unless that is the action itself (or unused).
         action_is_normalised_torque = bool(np.all(scale == 1.0)) and not self._background_torques
         self._effort_needs_division = bool(self.task.effort_weight) and not action_is_normalised_torque
@@ -266,6 +267,7 @@ class IiwaReachEnv(gym.Env):
 
         n = robot.n_joints
         self._tau_max_nm = np.asarray(robot.torque_limits)
+        self._tau_min_nm = -self._tau_max_nm
         self._tau_action_nm = self.action_scale * self._tau_max_nm  # what an action of 1 commands
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
@@ -444,10 +446,12 @@ class IiwaReachEnv(gym.Env):
             if substep > 0:
                 q_list, dq_list = self.sim.joint_state_lists()
                 q, dq = np.array(q_list), np.array(dq_list)
-            tau_total = tau_policy_nm - self._damping_nms * dq
+            tau_total = tau_policy_nm
+            if self._has_background_damping:
+                tau_total = tau_total - self._damping_nms * dq
             if self.gravity_compensation:
                 tau_total = tau_total + self.model.gravity(q)
-            tau_nm = np.minimum(np.maximum(tau_total, -self._tau_max_nm), self._tau_max_nm)
+            tau_nm = np.minimum(np.maximum(tau_total, self._tau_min_nm), self._tau_max_nm)
             torque_clipped |= tau_nm != tau_total
             self.sim.step(tau_nm)
         return tau_nm, torque_clipped
