@@ -15,6 +15,7 @@ import argparse
 import contextlib
 import importlib.metadata
 import json
+import os
 import platform
 import statistics
 import sys
@@ -228,11 +229,22 @@ def peer_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
     return out
 
 
+def cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo (Linux), else what `platform` knows: rates differ
+    between machines, and so do ratios (Python overhead and the C++ simulator scale differently)."""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or "unknown"
+
+
 def versions() -> dict[str, str]:
     out = {
         "python": platform.python_version(),
         "platform": platform.platform(),
-        "cpus": str(len(__import__("os").sched_getaffinity(0))),
+        "cpu": cpu_model(),
+        "cpus": str(len(os.sched_getaffinity(0))),
     }
     for dist in (
         "pybullet",
