@@ -109,9 +109,11 @@ class IiwaReachEnv(gym.Env):
     ## Rewards
 
     `reward_type="dense"` (default): `-distance - effort_weight * mean((tau / tau_max)^2)
-    - precision_weight * (1 - exp(-distance / precision_scale_m))`, with distance [m] between the
-    end effector after the step and the goal active during the step. `info["reward_distance"]`,
-    `info["reward_effort"]` and `info["reward_precision"]` hold the terms and sum to the reward.
+    - precision_weight * (1 - exp(-distance / precision_scale_m))
+    - speed_weight * sum(max(0, |dq| / dq_max - speed_threshold))`, with distance [m] between the
+    end effector after the step and the goal active during the step, dq the joint speeds after the
+    step and dq_max the datasheet speed limits. `info["reward_distance"]`, `info["reward_effort"]`,
+    `info["reward_precision"]` and `info["reward_speed"]` hold the terms and sum to the reward.
     `reward_type="sparse"`: `-1` while the distance exceeds `success_tolerance`, else 0
     (`info["reward_sparse"]`).
 
@@ -156,6 +158,8 @@ class IiwaReachEnv(gym.Env):
     | `effort_weight` | 0.0 | weight of the dense reward's effort term |
     | `precision_weight` | 0.0 | weight of the dense reward's precision term |
     | `precision_scale_m` | 0.01 | length scale of the precision term [m] |
+    | `speed_weight` | 0.0 | weight of the dense reward's speed term (per joint, linear above the threshold) |
+    | `speed_threshold` | 0.8 | fraction of the speed limits where the speed term starts |
     | `action_scale` | 1.0 | fraction of the torque limits an action of +-1 commands, (0, 1], scalar or per joint |
     | `obs_mode` | "flat" | "flat" or "goal_dict" |
     | `obs_error_scale_m` | None | append e / (norm(e) + s) to the flat observation, s [m] (not with "goal_dict") |
@@ -193,6 +197,8 @@ class IiwaReachEnv(gym.Env):
         effort_weight: float = 0.0,
         precision_weight: float = 0.0,
         precision_scale_m: float = 0.01,
+        speed_weight: float = 0.0,
+        speed_threshold: float = 0.8,
         action_scale: Any = 1.0,
         obs_mode: str = "flat",
         obs_error_scale_m: float | None = None,
@@ -247,6 +253,8 @@ class IiwaReachEnv(gym.Env):
             effort_weight=effort_weight,
             precision_weight=precision_weight,
             precision_scale_m=precision_scale_m,
+            speed_weight=speed_weight,
+            speed_threshold=speed_threshold,
             control_dt_s=self.dt,
         )
         self.gravity_compensation = bool(gravity_compensation)
@@ -268,6 +276,7 @@ class IiwaReachEnv(gym.Env):
         n = robot.n_joints
         self._tau_max_nm = np.asarray(robot.torque_limits)
         self._tau_min_nm = -self._tau_max_nm
+        self._dq_max_radps = np.asarray(robot.velocity_limits)
         self._tau_action_nm = self.action_scale * self._tau_max_nm  # what an action of 1 commands
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
         self.observation_space = self._make_observation_space()
@@ -290,9 +299,7 @@ class IiwaReachEnv(gym.Env):
         lower, upper = np.asarray(robot.position_limits[0]), np.asarray(robot.position_limits[1])
         # Flags of the state (q, dq): beyond half_width from centre = at a position or speed limit.
         self._state_centre = np.concatenate([(lower + upper) / 2.0, np.zeros(n)])
-        self._state_half_width = np.concatenate(
-            [(upper - lower) / 2.0 - POSITION_LIMIT_MARGIN_RAD, np.asarray(robot.velocity_limits)]
-        )
+        self._state_half_width = np.concatenate([(upper - lower) / 2.0 - POSITION_LIMIT_MARGIN_RAD, self._dq_max_radps])
         self._dynamics = self.perturbations.sample(self.np_random)
         self._delayed_actions: collections.deque[np.ndarray] = collections.deque()
         self._obs_noise_std = 0.0
@@ -406,7 +413,8 @@ class IiwaReachEnv(gym.Env):
         # Distance between the float32 positions the observation shows, so that compute_reward on
         # observations reproduces the reward exactly (rounding: < 1e-7 m).
         distance_m = goal_distance_scalar(self._p_world_ee_f32.tolist(), self.task.goals_f32_list[goal_index])
-        terms = self.task.reward_terms(distance_m, tau_normalised)
+        speed_fraction = np.abs(self._dq) / self._dq_max_radps if self.task.speed_weight else None
+        terms = self.task.reward_terms(distance_m, tau_normalised, speed_fraction)
         if self._step_count == self.task.deadline_steps_list[goal_index]:
             self._deadline_errors = np.append(self._deadline_errors, distance_m)
             # Read-only: every info until the next deadline holds this array, and success is judged on it.

@@ -124,6 +124,10 @@ class ReachTask:
             -precision_weight * (1 - exp(-distance / precision_scale_m)) per step: steep within a few
             precision_scale_m of the goal, where -distance alone is nearly flat.
         precision_scale_m: length scale of the precision term [m].
+        speed_weight: weight of the speed term of the dense reward, which is
+            -speed_weight * sum_j max(0, |dq_j| / dq_max_j - speed_threshold) per step: zero below
+            `speed_threshold` of every joint's speed limit, growing linearly above it.
+        speed_threshold: fraction of the speed limits where the speed term starts (> 0).
         control_dt_s: control period [s]; deadlines are counted in whole control steps, rounded up
             when a deadline is not a multiple of it.
     """
@@ -139,6 +143,8 @@ class ReachTask:
         effort_weight: float = 0.0,
         precision_weight: float = 0.0,
         precision_scale_m: float = 0.01,
+        speed_weight: float = 0.0,
+        speed_threshold: float = 0.8,
         control_dt_s: float = 1e-3,
     ) -> None:
         if goal_sampling not in GOAL_SAMPLING_MODES:
@@ -153,6 +159,10 @@ class ReachTask:
             raise ValueError(f"precision_weight must be >= 0, got {precision_weight!r}")
         if not (np.isfinite(precision_scale_m) and precision_scale_m > 0.0):
             raise ValueError(f"precision_scale_m must be a positive distance [m], got {precision_scale_m!r}")
+        if not (np.isfinite(speed_weight) and speed_weight >= 0.0):
+            raise ValueError(f"speed_weight must be >= 0, got {speed_weight!r}")
+        if not (np.isfinite(speed_threshold) and speed_threshold > 0.0):
+            raise ValueError(f"speed_threshold must be a fraction of the speed limits > 0, got {speed_threshold!r}")
         self.model = model
         self.workspace = Workspace.of(model)
         self.fixed_goals = _as_goals(goals)
@@ -170,6 +180,8 @@ class ReachTask:
         self.effort_weight = float(effort_weight)
         self.precision_weight = float(precision_weight)
         self.precision_scale_m = float(precision_scale_m)
+        self.speed_weight = float(speed_weight)
+        self.speed_threshold = float(speed_threshold)
         self.goals = self.fixed_goals.copy()
         self.goals_f32 = self.goals.astype(np.float32)
         self.goals_f32_list = self.goals_f32.tolist()  # exact float32 values as Python floats
@@ -233,11 +245,15 @@ class ReachTask:
         errors = np.asarray(deadline_errors_m)
         return errors.shape == (self.n_goals,) and bool(np.all(errors <= self.success_tolerance))
 
-    def reward_terms(self, distance_m: float, tau_normalised: np.ndarray) -> dict[str, float]:
+    def reward_terms(
+        self, distance_m: float, tau_normalised: np.ndarray, speed_fraction: np.ndarray | None = None
+    ) -> dict[str, float]:
         """Reward terms of one step; they sum to the reward.
 
         Dense: `reward_distance` = -distance [m], `reward_effort` = -effort_weight * mean(tau_n^2),
-        `reward_precision` = -precision_weight * (1 - exp(-distance / precision_scale_m)).
+        `reward_precision` = -precision_weight * (1 - exp(-distance / precision_scale_m)),
+        `reward_speed` = -speed_weight * sum(max(0, speed_fraction - speed_threshold)), with
+        speed_fraction = |dq| / speed limits after the step (needed only when speed_weight > 0).
         Sparse: `reward_sparse` = -1 while distance > success_tolerance, else 0.
         """
         if self.reward_type == "sparse":
@@ -248,21 +264,35 @@ class ReachTask:
         precision = 0.0
         if self.precision_weight:
             precision = -self.precision_weight * -math.expm1(-distance_m / self.precision_scale_m)
-        return {"reward_distance": -float(distance_m), "reward_effort": effort, "reward_precision": precision}
+        speed = 0.0
+        if self.speed_weight:
+            if speed_fraction is None:
+                raise ValueError("speed_weight > 0 needs the joint speeds as fractions of their limits")
+            excess = np.maximum(speed_fraction - self.speed_threshold, 0.0)
+            speed = -self.speed_weight * float(excess.sum())
+        return {
+            "reward_distance": -float(distance_m),
+            "reward_effort": effort,
+            "reward_precision": precision,
+            "reward_speed": speed,
+        }
 
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Mapping | Sequence | None
     ) -> np.ndarray | float:
         """Reward for achieved vs desired goals of shape (3,) or (batch, 3), for HER relabelling.
 
-        Uses `reward_effort` from `info` (a dict, or one dict per batch row) for the dense reward.
+        Uses `reward_effort` and `reward_speed` from `info` (a dict, or one dict per batch row) for
+        the dense reward: neither depends on the goal.
         """
         distance = goal_distance(achieved_goal, desired_goal)
         if self.reward_type == "sparse":
             return -(distance > self.success_tolerance).astype(np.float64)
-        effort = _effort_from_info(info, distance.shape)
+        effort = _term_from_info(info, "reward_effort", distance.shape)
+        speed = _term_from_info(info, "reward_speed", distance.shape)
         precision = -self.precision_weight * -np.expm1(-distance / self.precision_scale_m)
-        return -distance + effort + precision
+        # Summed in the order the env sums the step's terms, so the bits agree.
+        return -distance + effort + precision + speed
 
 
 def goal_distance(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
@@ -285,9 +315,10 @@ def goal_distance_scalar(achieved_goal: Sequence[float], desired_goal: Sequence[
     return math.sqrt(ex * ex + ey * ey + ez * ez)
 
 
-def _effort_from_info(info: Mapping | Sequence | None, shape: tuple[int, ...]) -> np.ndarray | float:
+def _term_from_info(info: Mapping | Sequence | None, key: str, shape: tuple[int, ...]) -> np.ndarray | float:
+    """A goal-independent reward term `key` from one info dict or one per batch row (0 if absent)."""
     if info is None:
         return np.zeros(shape) if shape else 0.0
     if isinstance(info, Mapping):
-        return float(info.get("reward_effort", 0.0)) if not shape else np.full(shape, info.get("reward_effort", 0.0))
-    return np.asarray([float(i.get("reward_effort", 0.0)) for i in info], dtype=np.float64).reshape(shape)
+        return float(info.get(key, 0.0)) if not shape else np.full(shape, info.get(key, 0.0))
+    return np.asarray([float(i.get(key, 0.0)) for i in info], dtype=np.float64).reshape(shape)

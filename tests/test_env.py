@@ -111,6 +111,30 @@ def test_dense_reward_terms_sum_to_reward_and_match_distance(make_env):
     np.testing.assert_allclose(info["tau"], 0.3 * iiwa_env.IIWA14.torque_limits)
 
 
+def test_speed_term_penalises_each_joint_above_its_threshold(make_env):
+    """reward_speed = -w * sum(max(0, |dq| / limit - threshold)), recomputed here from the env's
+    joint speeds and the datasheet limits: zero while the arm is slow, negative once it is fast."""
+    env = make_env(gravity_compensation=True, speed_weight=3.0, speed_threshold=0.5)
+    env.reset(seed=0)
+    limits = iiwa_env.IIWA14.velocity_limits
+    action = np.array([0.0, 0.1, 0.0, 0.0, 0.0, 0.0, 0.0], dtype=np.float32)  # tip the shoulder
+    terms_seen = []
+    for _ in range(500):
+        _, reward, _, _, info = env.step(action)
+        expected = -3.0 * np.sum(np.maximum(np.abs(env.qvel) / limits - 0.5, 0.0))
+        assert info["reward_speed"] == pytest.approx(expected, rel=1e-12, abs=0.0)
+        terms = ("reward_distance", "reward_effort", "reward_precision", "reward_speed")
+        assert reward == sum(info[term] for term in terms)
+        terms_seen.append(info["reward_speed"])
+    assert terms_seen[0] == 0.0  # 1 ms after rest the joint is far below half its limit
+    assert min(terms_seen) < -0.5  # 32 N m on the shoulder passes 0.5 of its limit within 0.5 s
+    default = make_env(gravity_compensation=True)  # weight 0 by default: the term is 0.0 even when fast
+    default.reset(seed=0)
+    for _ in range(500):
+        _, _, _, _, info = default.step(action)
+    assert info["reward_speed"] == 0.0 and abs(default.qvel[1]) > 0.5 * limits[1]
+
+
 def test_sparse_reward_is_minus_one_outside_tolerance(make_env):
     env = make_env(reward_type="sparse")
     env.reset(seed=0)
@@ -119,7 +143,9 @@ def test_sparse_reward_is_minus_one_outside_tolerance(make_env):
 
 
 def test_goal_dict_compute_reward_is_batched_and_reproduces_step_reward(make_env):
-    env = make_env(obs_mode="goal_dict", effort_weight=0.2, precision_weight=1.0)
+    env = make_env(
+        obs_mode="goal_dict", effort_weight=0.2, precision_weight=1.0, speed_weight=2.0, speed_threshold=0.01
+    )
     obs, _ = env.reset(seed=0)
     achieved, desired, infos, rewards = [], [], [], []
     for _ in range(5):
@@ -132,6 +158,7 @@ def test_goal_dict_compute_reward_is_batched_and_reproduces_step_reward(make_env
     batch = env.compute_reward(np.array(achieved), np.array(desired), infos)
     assert batch.shape == (5,)
     np.testing.assert_array_equal(batch, rewards)
+    assert all(info["reward_speed"] < 0.0 for info in infos[1:])  # the speed term is in the sum
     assert not hasattr(make_env(), "compute_reward")
 
 
@@ -338,6 +365,9 @@ def test_bad_action_is_a_value_error_and_leaves_state_untouched(make_env, action
         ({"background_damping": [1.0, 2.0]}, "background_damping"),
         ({"precision_weight": float("nan")}, "precision_weight"),
         ({"precision_scale_m": 0.0}, "precision_scale_m"),
+        ({"speed_weight": -1.0}, "speed_weight"),
+        ({"speed_threshold": 0.0}, "speed_threshold"),
+        ({"speed_threshold": float("nan")}, "speed_threshold"),
         ({"obs_error_scale_m": 0.0}, "obs_error_scale_m"),
         ({"obs_error_scale_m": float("inf")}, "obs_error_scale_m"),
         ({"obs_error_scale_m": True}, "obs_error_scale_m"),
