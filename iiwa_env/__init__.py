@@ -35,6 +35,10 @@ RL_KWARGS = {
     # e / (|e| + 1 cm) appended to the observation: after normalisation, the goal error itself is
     # about 0.03 at 1 cm, too flat for a network to hold a goal to millimetres.
     "obs_error_scale_m": 0.01,
+    # -5 per step per unit of speed above 0.8 of a joint's limit: without it, TQC agents peaked at
+    # 1.00-1.14 of the limits (a safety stop on the real arm); with it, at 0.76-0.88, as precise.
+    "speed_weight": 5.0,
+    "speed_threshold": 0.8,
 }
 """IiwaReachRL-v0: the report's goals and deadlines, configured for learning with torque actions.
 
@@ -42,9 +46,9 @@ RL_KWARGS = {
 compensation plus a background joint damping (a zero action holds the arm still, and a held
 torque gives a steady joint speed instead of an acceleration), actions of +-1 mapped to per-joint
 fractions of the torque limits, a little start noise so agents do not learn one open-loop
-trajectory, a dense reward with a precision term for the last centimetre, and the goal error
-saturated at 1 cm as three more observations. The actions are
-still joint torques: a linear law a = J^T K e / torque_per_action reaches both report goals to
+trajectory, a dense reward with a precision term for the last centimetre and a speed term above
+0.8 of the joints' speed limits, and the goal error saturated at 1 cm as three more observations.
+The actions are still joint torques: a linear law a = J^T K e / torque_per_action reaches both report goals to
 0.03 mm here. Agents trained here are scored on IiwaReach-v0 itself through
 `baselines.agents.AgentPolicy.bind`, which adds the same g(q) and damping at every 1 kHz step.
 """
