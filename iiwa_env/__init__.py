@@ -48,8 +48,8 @@ torque gives a steady joint speed instead of an acceleration), actions of +-1 ma
 fractions of the torque limits, a little start noise so agents do not learn one open-loop
 trajectory, a dense reward with a precision term for the last centimetre and a speed term above
 0.8 of the joints' speed limits, and the goal error saturated at 1 cm as three more observations.
-The actions are still joint torques: a linear law a = J^T K e / torque_per_action reaches both report goals to
-0.03 mm here. Agents trained here are scored on IiwaReach-v0 itself through
+The actions are still joint torques: a linear law a = J^T K e / torque_per_action reaches both
+report goals to 0.03 mm here. Agents trained here are scored on IiwaReach-v0 itself through
 `baselines.agents.AgentPolicy.bind`, which adds the same g(q) and damping at every 1 kHz step.
 """
 
