@@ -117,7 +117,8 @@ class ReachTask:
         deadlines: (n_goals,) strictly increasing deadlines [s].
         goal_sampling: "fixed" (always `goals`) or "random" (reachable goals drawn at each reset).
         success_tolerance: largest deadline error that counts as a success [m].
-        reward_type: "dense" (minus distance, minus effort) or "sparse" (-1 outside the tolerance).
+        reward_type: "dense" (minus distance, effort, precision and speed terms) or "sparse" (-1 outside the
+            tolerance).
         effort_weight: weight of the effort term of the dense reward, which is
             -effort_weight * mean((tau / tau_max)^2) per step.
         precision_weight: weight of the precision term of the dense reward, which is
