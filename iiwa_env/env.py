@@ -413,7 +413,10 @@ class IiwaReachEnv(gym.Env):
         # Distance between the float32 positions the observation shows, so that compute_reward on
         # observations reproduces the reward exactly (rounding: < 1e-7 m).
         distance_m = goal_distance_scalar(self._p_world_ee_f32.tolist(), self.task.goals_f32_list[goal_index])
-        speed_fraction = np.abs(self._dq) / self._dq_max_radps if self.task.speed_weight else None
+        # |q - mid| and |dq| in one call: the limit flags and the speed term both read it.
+        deviation = np.abs(self._state - self._state_centre)
+        n = self._n_joints
+        speed_fraction = deviation[n:] / self._dq_max_radps if self.task.speed_weight else None
         terms = self.task.reward_terms(distance_m, tau_normalised, speed_fraction)
         if self._step_count == self.task.deadline_steps_list[goal_index]:
             self._deadline_errors = np.append(self._deadline_errors, distance_m)
@@ -421,8 +424,7 @@ class IiwaReachEnv(gym.Env):
             self._deadline_errors.setflags(write=False)
         truncated = self._step_count >= self._horizon_steps
         # One comparison for both flags: |q - mid| > half range - margin, |dq| > speed limit.
-        beyond = np.abs(self._state - self._state_centre) > self._state_half_width
-        n = self._n_joints
+        beyond = deviation > self._state_half_width
         at_limit, over_speed = beyond[:n], beyond[n:]
         terminated = self.terminate_on_violation and bool(over_speed.any())
 
