@@ -3,11 +3,12 @@
 An agent trained on IiwaReachRL-v0 (100 Hz, background gravity compensation and joint damping,
 actions scaled to fractions of the torque limits) is scored on IiwaReach-v0 (1 kHz, no background
 torques, full-scale actions) by `AgentPolicy.bind(env)`: it queries the agent every `hold` env
-steps and holds its torque in between (what the training env's zero-order hold did), adds g(q)
-and -D dq where the training env did and the scoring env does not, and converts torques to the
-scoring env's action scale. The dynamics the agent sees are then the ones it was trained on,
-step for step. Error features (`obs_error_scale_m`) the agent was trained with are appended to
-the scoring env's observation when that env does not make them.
+steps and holds its action in between (what the training env's zero-order hold did), turns it into
+the torque the training env's `Actuation` would have applied at the current state, and asks the
+scoring env's `Actuation` for the action that applies it. The dynamics the agent sees are then the
+ones it was trained on, step for step. Error features the agent was trained with
+(`obs_error_scale_m`) are appended through the scoring env's `ObsLayout` when that env does not
+make them.
 
 stable-baselines3 (and torch) are imported only when an agent is loaded.
 """
@@ -20,7 +21,10 @@ from typing import Any
 
 import numpy as np
 
-from iiwa_env.env import PHYSICS_HZ, saturated_error
+from baselines.env_protocol import unwrapped
+from iiwa_env.actuation import Actuation
+from iiwa_env.env import PHYSICS_HZ
+from iiwa_env.observation import ObsLayout
 
 CONFIG_NAME = "config.json"
 VECNORMALIZE_NAME = "vecnormalize.pkl"
@@ -40,27 +44,38 @@ def algorithm_classes() -> dict[str, type]:
     return algos
 
 
+def training_interface(env: Any) -> dict[str, Any]:
+    """What scoring an agent needs of its training env, JSON-ready: control rate, actuation, layout
+    (scripts/train.py writes it into config.json)."""
+    base = unwrapped(env)
+    return {
+        "control_freq": PHYSICS_HZ // base.substeps,
+        "actuation": base.actuation.to_dict(),
+        "obs_layout": base.obs_layout.to_dict(),
+    }
+
+
 class AgentPolicy:
-    """A trained agent, its observation normaliser and the env kwargs it was trained with.
+    """A trained agent, its observation normaliser and the interface of its training env.
 
     Args:
         model: an SB3 model (anything with `predict(obs, deterministic=True)`).
-        trained_env_kwargs: the IiwaReachEnv kwargs of its training env (control_freq,
-            gravity_compensation, background_damping, action_scale, obs_mode).
+        interface: `training_interface` of its training env (control_freq, actuation, obs_layout).
         vec_normalize: the training VecNormalize (its `normalize_obs` is applied), or None.
         name: name in the evaluator's tables.
     """
 
-    def __init__(self, model: Any, trained_env_kwargs: dict, vec_normalize: Any = None, name: str = "agent") -> None:
+    def __init__(self, model: Any, interface: dict[str, Any], vec_normalize: Any = None, name: str = "agent") -> None:
         self.model = model
-        self.trained_env_kwargs = dict(trained_env_kwargs)
+        self.interface = dict(interface)
+        self.obs_layout = ObsLayout.from_dict(interface["obs_layout"])
         self.vec_normalize = vec_normalize
         self.name = name
 
     @property
     def obs_mode(self) -> str:
         """The observation mode the agent was trained on."""
-        return self.trained_env_kwargs.get("obs_mode", "flat")
+        return self.obs_layout.mode
 
     def bind(self, env: Any) -> BoundAgent:
         """A policy for `env` (an IiwaReachEnv, wrapped or not)."""
@@ -70,43 +85,36 @@ class AgentPolicy:
 class BoundAgent:
     """`AgentPolicy` adapted to one scoring env; see the module docstring.
 
-    Raises ValueError when the scoring env's control period does not divide the training env's, or
-    when the observation modes differ.
+    Raises ValueError when the scoring env's control period does not divide the training env's, when
+    the observation modes or joint counts differ, or when the run was made on an arm with other
+    torque limits.
     """
 
     def __init__(self, agent: AgentPolicy, env: Any) -> None:
-        base = env.unwrapped
-        trained = agent.trained_env_kwargs
-        trained_hz = int(trained.get("control_freq", PHYSICS_HZ))
+        base = unwrapped(env)
+        trained_hz = int(agent.interface["control_freq"])
         score_hz = PHYSICS_HZ // base.substeps
         if score_hz % trained_hz:
             raise ValueError(f"{agent.name}: trained at {trained_hz} Hz, cannot be held on a {score_hz} Hz env")
-        if base.obs_mode != agent.obs_mode:
-            raise ValueError(f"{agent.name}: trained with obs_mode={agent.obs_mode!r}, env has {base.obs_mode!r}")
-        # Error features the agent saw in training and the scoring env does not append are added here.
-        self.obs_error_scale_m = trained.get("obs_error_scale_m")
-        if base.obs_error_scale_m is not None and base.obs_error_scale_m != self.obs_error_scale_m:
+        trained_layout, layout = agent.obs_layout, base.obs_layout
+        if layout.mode != trained_layout.mode or layout.n_joints != trained_layout.n_joints:
             raise ValueError(
-                f"{agent.name}: trained with obs_error_scale_m={self.obs_error_scale_m}, "
-                f"env has {base.obs_error_scale_m}"
+                f"{agent.name}: trained with obs_mode={trained_layout.mode!r} on {trained_layout.n_joints} joints, "
+                f"env has {layout.mode!r} on {layout.n_joints}"
             )
-        self._adds_error_features = self.obs_error_scale_m is not None and base.obs_error_scale_m is None
+        scale_m = trained_layout.error_scale_m
+        if layout.error_scale_m is not None and layout.error_scale_m != scale_m:
+            raise ValueError(f"{agent.name}: trained with obs_error_scale_m={scale_m}, env has {layout.error_scale_m}")
+        self._feature_scale_m = scale_m if layout.error_scale_m is None else None  # features to add, if any
+        self.trained_actuation = Actuation.from_dict(agent.interface["actuation"], base.model)
+        self.actuation = base.actuation
+        self._same_actuation = self.trained_actuation == self.actuation
+        self.obs_layout = layout
         self.agent = agent
         self.name = agent.name
         self.hold = score_hz // trained_hz
-        self.model = base.model
-        self.n_joints = base.model.n_joints
-        trained_scale = np.asarray(trained.get("action_scale", 1.0), dtype=np.float64)
-        self.trained_tau_per_action_nm = trained_scale * np.asarray(base.spec_robot.torque_limits)
-        self.tau_per_action_nm = base.torque_per_action_nm
-        self.gravity_sign = float(trained.get("gravity_compensation", False)) - float(base.gravity_compensation)
-        trained_damping = np.broadcast_to(
-            np.asarray(trained.get("background_damping", 0.0), dtype=np.float64), (self.n_joints,)
-        )
-        self.damping_to_add_nms = trained_damping - base.background_damping
-        self._adds_damping = bool(np.any(self.damping_to_add_nms != 0))
         self._calls = 0
-        self._tau_agent_nm = np.zeros(self.n_joints)
+        self._action = np.zeros(layout.n_joints)
 
     def reset(self, obs: Any, info: dict) -> None:
         """Start of an episode: the next call queries the agent."""
@@ -114,26 +122,19 @@ class BoundAgent:
 
     def __call__(self, obs: Any) -> np.ndarray:
         if self._calls % self.hold == 0:
-            seen = obs
-            if self._adds_error_features:
-                n = self.n_joints
-                dx, dy, dz = obs[2 * n + 6 : 2 * n + 9].tolist()  # the goal error, indices 20-22
-                features = saturated_error(dx, dy, dz, self.obs_error_scale_m)
-                seen = np.concatenate([obs, np.asarray(features, dtype=np.float32)])
+            seen = (
+                obs
+                if self._feature_scale_m is None
+                else self.obs_layout.with_error_features(obs, self._feature_scale_m)
+            )
             normed = self.agent.vec_normalize.normalize_obs(seen) if self.agent.vec_normalize is not None else seen
             action, _ = self.agent.model.predict(normed, deterministic=True)
-            self._tau_agent_nm = (
-                np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0) * self.trained_tau_per_action_nm
-            )
+            self._action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         self._calls += 1
-        tau_nm = self._tau_agent_nm
-        flat = obs["observation"] if isinstance(obs, dict) else obs
-        n = self.n_joints
-        if self.gravity_sign:
-            tau_nm = tau_nm + self.gravity_sign * self.model.gravity(np.asarray(flat[:n], dtype=np.float64))
-        if self._adds_damping:
-            tau_nm = tau_nm - self.damping_to_add_nms * np.asarray(flat[n : 2 * n], dtype=np.float64)
-        return np.clip(tau_nm / self.tau_per_action_nm, -1.0, 1.0).astype(np.float32)
+        if self._same_actuation:
+            return self._action.astype(np.float32)
+        q, dq = self.obs_layout.joint_state(obs)
+        return self.actuation.action(self.trained_actuation.torque(self._action, q, dq), q, dq)
 
 
 CHECKPOINT_PREFIX = "rl_model_"  # SB3 CheckpointCallback's naming: rl_model_<n>_steps.zip
@@ -175,7 +176,7 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
         import gymnasium as gym
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        import iiwa_env  # noqa: F401  (registers the ids)
+        import iiwa_env
 
         env = DummyVecEnv([lambda: gym.make(config["env_id"], **config.get("env_kwargs", {}))])
     model = algos[algo].load(str(model_path), env=env, device="cpu")
@@ -193,11 +194,19 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
             vec_normalize = pickle.load(handle)  # our own training output, not untrusted input
         vec_normalize.training = False
         vec_normalize.norm_reward = False
-    trained_env_kwargs = config.get("env_kwargs_resolved", {})
+    interface = {key: config[key] for key in ("control_freq", "actuation", "obs_layout") if key in config}
+    if len(interface) < 3:  # a run from before config.json held the interface: rebuild its env
+        import gymnasium as gym
+
+        import iiwa_env  # noqa: F401  (registers the ids)
+
+        probe = gym.make(config.get("env_id", "IiwaReachRL-v0"), **config.get("env_kwargs", {}))
+        interface = training_interface(probe)
+        probe.close()
     if model_path.name.startswith(CHECKPOINT_PREFIX):  # checkpoints/rl_model_<n>_steps.zip
         name = f"{algo}:{folder.parent.name}@{model_path.stem.split('_')[2]}"
     elif model_path.name == BEST_MODEL_NAME:  # best/best_model.zip, SB3's EvalCallback naming
         name = f"{algo}:{folder.parent.name}@best"
     else:
         name = f"{algo}:{folder.name}"
-    return AgentPolicy(model, trained_env_kwargs, vec_normalize, name=name)
+    return AgentPolicy(model, interface, vec_normalize, name=name)

@@ -40,7 +40,7 @@ def resolved_rate(
     pdot_des: np.ndarray,
     task_gain: float,
     kd: np.ndarray,
-    damping: float,
+    pinv_damping_m: float,
     dq_max: np.ndarray | None = None,
 ) -> np.ndarray:
     """Resolved-rate control: end-effector error mapped to desired joint velocities.
@@ -52,12 +52,12 @@ def resolved_rate(
         p_des, pdot_des: end-effector reference [m] and [m/s] in the world frame.
         task_gain: end-effector position gain [1/s].
         kd: joint velocity gain per joint [N m s/rad].
-        damping: Tikhonov damping of the pseudo-inverse [m].
+        pinv_damping_m: Tikhonov damping of the pseudo-inverse [m].
         dq_max: joint speed limits [rad/s]; dq_des is scaled down (direction kept) so that no
             joint is asked to go faster. None: no scaling.
     """
     p, jac = model.fk_and_jacobian(q)
-    dq_des = damped_least_squares(jac, task_gain * (p_des - p) + pdot_des, damping * damping)
+    dq_des = damped_least_squares(jac, task_gain * (p_des - p) + pdot_des, pinv_damping_m * pinv_damping_m)
     if dq_max is not None:
         ratio = float(np.max(np.abs(dq_des) / dq_max))
         if ratio > 1.0:
@@ -72,28 +72,28 @@ def cartesian_impedance(
     p_des: np.ndarray,
     pdot_des: np.ndarray,
     stiffness: np.ndarray,
-    damping: np.ndarray,
-    joint_damping: float | np.ndarray,
+    cartesian_damping: np.ndarray,
+    joint_damping_gain: float | np.ndarray,
     dq_soft_limit: np.ndarray | None = None,
     speed_gain: np.ndarray | None = None,
 ) -> np.ndarray:
     """Cartesian impedance with gravity compensation.
 
-    tau = J^T (K (p_des - p) + D (pdot_des - J dq)) + g(q) - joint_damping dq - tau_speed,
+    tau = J^T (K (p_des - p) + D (pdot_des - J dq)) + g(q) - joint_damping_gain dq - tau_speed,
 
     where tau_speed = speed_gain (|dq| - dq_soft_limit)_+ sign(dq) brakes only the joints that
     run faster than dq_soft_limit (zero below it, and zero when either argument is None: the
     report's controller).
 
     Args:
-        stiffness: K, (3,) [N/m] (diagonal); damping: D, (3,) [N s/m] (diagonal).
-        joint_damping: joint-space damping [N m s/rad], scalar or per joint (the report's 0.1).
+        stiffness: K, (3,) [N/m] (diagonal); cartesian_damping: D, (3,) [N s/m] (diagonal).
+        joint_damping_gain: joint-space damping gain [N m s/rad], scalar or per joint (the report's 0.1).
         dq_soft_limit: joint speeds [rad/s] above which the speed brake acts.
         speed_gain: brake gain per joint [N m s/rad].
     """
     p, jac = model.fk_and_jacobian(q)
-    force = stiffness * (p_des - p) + damping * (pdot_des - jac @ dq)
-    tau = jac.T @ force + model.gravity(q) - joint_damping * dq
+    force = stiffness * (p_des - p) + cartesian_damping * (pdot_des - jac @ dq)
+    tau = jac.T @ force + model.gravity(q) - joint_damping_gain * dq
     if dq_soft_limit is not None and speed_gain is not None:
         excess = np.abs(dq) - dq_soft_limit
         if np.any(excess > 0.0):

@@ -65,7 +65,7 @@ class EpisodeResult:
         rms_tracking_error_m: RMS distance between end effector and the policy's reference
             (NaN for policies without one).
         peak_tau_fraction: max |tau| / tau_max per joint.
-        effort: integral of |tau|^2 dt [N^2 m^2 s].
+        torque_sq_integral: integral of |tau|^2 dt [N^2 m^2 s] (not the reward's effort term).
         clipped_fraction: fraction of steps with a torque at or beyond its limit.
         peak_speed_fraction: max |dq| / dq_max per joint.
         wall_time_s: wall time of the episode [s]; sim_time_s: simulated time [s].
@@ -78,7 +78,7 @@ class EpisodeResult:
     success: bool
     rms_tracking_error_m: float
     peak_tau_fraction: list[float]
-    effort: float
+    torque_sq_integral: float
     clipped_fraction: float
     peak_speed_fraction: list[float]
     wall_time_s: float
@@ -172,7 +172,7 @@ def run_episode(
         success=bool(info.get("is_success", False)),
         rms_tracking_error_m=rms,
         peak_tau_fraction=(np.max(np.abs(taus), axis=0) / tau_max).tolist(),
-        effort=float(np.sum(taus**2) * dt),
+        torque_sq_integral=float(np.sum(taus**2) * dt),
         clipped_fraction=float(np.mean(saturated)),
         peak_speed_fraction=(np.max(np.abs(dqs), axis=0) / dq_max).tolist(),
         wall_time_s=wall_time_s,
@@ -214,7 +214,7 @@ def evaluate(
 
 
 def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
-    """One row per policy: mean and max deadline errors [mm], success rate, effort, saturation,
+    """One row per policy: mean and max deadline errors [mm], success rate, integral of tau^2, saturation,
     peak speed fraction, compute time, real-time factor."""
     rows = []
     for name in dict.fromkeys(r.policy for r in results):
@@ -228,7 +228,7 @@ def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
                 **{f"goal{i + 1}_error_mm_mean": float(errors_mm[:, i].mean()) for i in range(errors_mm.shape[1])},
                 **{f"goal{i + 1}_error_mm_max": float(errors_mm[:, i].max()) for i in range(errors_mm.shape[1])},
                 "rms_tracking_mm": float(np.mean([r.rms_tracking_error_m for r in mine]) * 1e3),
-                "effort": float(np.mean([r.effort for r in mine])),
+                "torque_sq_integral": float(np.mean([r.torque_sq_integral for r in mine])),
                 "clipped_fraction": float(np.mean([r.clipped_fraction for r in mine])),
                 "peak_tau_fraction": float(np.max([r.peak_tau_fraction for r in mine])),
                 "peak_speed_fraction": float(np.max([r.peak_speed_fraction for r in mine])),
@@ -240,24 +240,42 @@ def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
 
 
 def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
-    """The summary rows as a Markdown table."""
-    header = (
-        "| policy | episodes | success | goal 1 error mm (mean / max) | goal 2 error mm (mean / max) | "
-        "RMS tracking mm | effort N²m²s | clipped steps | peak tau / limit | peak speed / limit | "
-        "compute us/step | real-time factor |"
-    )
+    """The summary rows as a Markdown table, with one error column per goal."""
+    n_goals = max((sum(1 for key in r if key.endswith("_error_mm_mean")) for r in rows), default=0)
+    goal_headers = [f"goal {i} error mm (mean / max)" for i in range(1, n_goals + 1)]
+    headers = [
+        "policy",
+        "episodes",
+        "success",
+        *goal_headers,
+        "RMS tracking mm",
+        "∫τ² dt N²m²s",
+        "clipped steps",
+        "peak tau / limit",
+        "peak speed / limit",
+        "compute us/step",
+        "real-time factor",
+    ]
     lines = [f"**{title}**", ""] if title else []
-    lines += [header, "|" + "---|" * 12]
+    lines += ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
+    nan = float("nan")
     for r in rows:
         goal_cells = [
-            f"{r.get(f'goal{i}_error_mm_mean', float('nan')):.3f} / {r.get(f'goal{i}_error_mm_max', float('nan')):.3f}"
-            for i in (1, 2)
+            f"{r.get(f'goal{i}_error_mm_mean', nan):.3f} / {r.get(f'goal{i}_error_mm_max', nan):.3f}"
+            for i in range(1, n_goals + 1)
         ]
-        lines.append(
-            f"| {r['policy']} | {r['episodes']} | {100 * r['success_rate']:.0f} % | "
-            f"{goal_cells[0]} | {goal_cells[1]} | "
-            f"{r['rms_tracking_mm']:.2f} | {r['effort']:.0f} | {100 * r['clipped_fraction']:.2f} % | "
-            f"{r['peak_tau_fraction']:.2f} | {r['peak_speed_fraction']:.2f} | {r['compute_us']:.0f} | "
-            f"{r['real_time_factor']:.1f} |"
-        )
+        cells = [
+            r["policy"],
+            str(r["episodes"]),
+            f"{100 * r['success_rate']:.0f} %",
+            *goal_cells,
+            f"{r['rms_tracking_mm']:.2f}",
+            f"{r['torque_sq_integral']:.0f}",
+            f"{100 * r['clipped_fraction']:.2f} %",
+            f"{r['peak_tau_fraction']:.2f}",
+            f"{r['peak_speed_fraction']:.2f}",
+            f"{r['compute_us']:.0f}",
+            f"{r['real_time_factor']:.1f}",
+        ]
+        lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -1,20 +1,22 @@
-"""The report's figures, drawn headless (Agg): desired vs actual joint and end-effector motion."""
+"""The report's figures, drawn headless: desired vs actual joint and end-effector motion.
+
+Figures are made with `matplotlib.figure.Figure` directly, which needs no display and leaves the
+caller's pyplot backend alone (nothing is switched at import time).
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
+from matplotlib.figure import Figure
 
 from baselines.evaluate import EpisodeTrace
 
 
 def _panels(trace: EpisodeTrace, actual, desired, labels: list[str], unit: str, title: str, path: Path) -> Path:
     n = actual.shape[1]
-    fig, axes = plt.subplots(n, 1, figsize=(8, 1.6 * n + 1), sharex=True, squeeze=False)
+    fig = Figure(figsize=(8, 1.6 * n + 1))
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)
     for i, ax in enumerate(axes[:, 0]):
         ax.plot(trace.t_s, actual[:, i], label="actual", color="tab:blue")
         if desired is not None:
@@ -27,7 +29,6 @@ def _panels(trace: EpisodeTrace, actual, desired, labels: list[str], unit: str, 
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=90)
-    plt.close(fig)
     return path
 
 

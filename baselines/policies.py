@@ -8,12 +8,13 @@ clock of its own and works under any wrapper that keeps the observation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from typing import Any
 
 import numpy as np
 
 from baselines import controllers
+from baselines.env_protocol import ReachEnv, unwrapped
 from baselines.ik import solve_ik
 from baselines.trajectory import WaypointPlan
 from iiwa_env.robot import RobotModel
@@ -21,56 +22,60 @@ from iiwa_env.robot import RobotModel
 REPORT_NULL_POSTURE = (1.0, 1.0, -1.0, -1.0, 1.0, 1.0, 1.0)
 """The report's null-space posture q_null [rad] (7 values; the report's text lists 6 by a typo)."""
 
+IIWA_VELOCITY_GAINS_NMS = (15.0, 250.0, 5.0, 40.0, 2.0, 2.3, 0.27)
+"""Joint velocity gains of the iiwa [N m s/rad]: 0.3 / (dt max M^-1_ii) at dt = 1 ms, with the largest
+inverse inertia of each joint over the workspace (at the straight-up q = 0, where joints 1, 3, 5, 7
+are coaxial and light), so that the spectral radius of dt M^-1 kd stays below 0.6 everywhere:
+stable at 1 kHz with margin. Higher damping on the wrist diverges from q = 0 (measured)."""
+
+
+def _velocity_gains() -> np.ndarray:
+    return np.array(IIWA_VELOCITY_GAINS_NMS)
+
 
 @dataclass(frozen=True)
 class JointPDGains:
-    """Gains of `joint_pd_ik`: stiffness kp [N m/rad] and damping kd [N m s/rad] per joint.
-
-    kd is 0.3 / (dt max M^-1_ii), the largest inverse inertia of each joint over the workspace
-    (at the straight-up q = 0, where joints 1, 3, 5, 7 are coaxial and light), so that the
-    spectral radius of dt M^-1 kd stays below 0.6 everywhere: stable at 1 kHz with margin. Higher
-    damping on the wrist diverges from q = 0 (measured). kp gives tens of rad/s of bandwidth.
-    """
+    """Gains of `joint_pd_ik`: stiffness kp [N m/rad] and velocity gain kd [N m s/rad] per joint
+    (`IIWA_VELOCITY_GAINS_NMS`). kp gives tens of rad/s of bandwidth."""
 
     kp: np.ndarray = field(default_factory=lambda: np.array([600.0, 1500.0, 200.0, 500.0, 30.0, 30.0, 3.0]))
-    kd: np.ndarray = field(default_factory=lambda: np.array([15.0, 250.0, 5.0, 40.0, 2.0, 2.3, 0.27]))
+    kd: np.ndarray = field(default_factory=_velocity_gains)
 
 
 @dataclass(frozen=True)
 class ResolvedRateGains:
-    """Gains of `resolved_rate`: end-effector gain [1/s], joint velocity gains [N m s/rad], the
-    pseudo-inverse's Tikhonov damping [m], and the fraction of the joint speed limits that the
-    desired joint velocities are scaled to stay within.
-
-    kd is 0.3 / (dt max M^-1_ii) over the workspace (max at the straight-up q = 0, where joints
-    1, 3, 5, 7 are coaxial), so the velocity loop stays stable at 1 kHz everywhere."""
+    """Gains of `resolved_rate`: end-effector gain [1/s], joint velocity gains [N m s/rad]
+    (`IIWA_VELOCITY_GAINS_NMS`), the pseudo-inverse's Tikhonov damping [m], and the fraction of the
+    joint speed limits that the desired joint velocities are scaled to stay within."""
 
     task_gain: float = 20.0
-    kd: np.ndarray = field(default_factory=lambda: np.array([15.0, 250.0, 5.0, 40.0, 2.0, 2.3, 0.27]))
-    damping: float = 0.01
+    kd: np.ndarray = field(default_factory=_velocity_gains)
+    pinv_damping_m: float = 0.01
     speed_fraction: float = 0.8
 
 
 @dataclass(frozen=True)
 class ImpedanceGains:
-    """Gains of `impedance`: stiffness K [N/m] and damping D [N s/m] per axis, the report's joint
-    damping [N m s/rad], and a joint speed brake: above speed_fraction of a joint's speed limit,
-    a torque speed_gain * excess [N m s/rad] opposes the motion (speed_gain = 0 gives the report's
-    controller). Without the brake the wrist (joint 6, 0.009 kg m^2) takes the end effector's
-    first motion out of the singular straight-up start and ran at 1.4x its speed limit on the
-    report's goals, 3.5x on random goals; speed_gain is twice the stable joint-velocity gain of
-    `ResolvedRateGains.kd` (6x for joint 6, still under its 1 kHz bound) and acts only above the
-    threshold."""
+    """Gains of `impedance`: stiffness K [N/m] and Cartesian damping D [N s/m] per axis, the
+    report's joint damping gain [N m s/rad], and a joint speed brake: above speed_fraction of a
+    joint's speed limit, a torque speed_gain * excess [N m s/rad] opposes the motion (speed_gain = 0
+    gives the report's controller). Without the brake the wrist (joint 6, 0.009 kg m^2) takes the
+    end effector's first motion out of the singular straight-up start and ran at 1.4x its speed
+    limit on the report's goals, 3.5x on random goals; speed_gain is twice the stable velocity gain
+    of `IIWA_VELOCITY_GAINS_NMS` (3.5x for joint 6, still under its 1 kHz bound) and acts only above
+    the threshold."""
 
     stiffness: np.ndarray = field(default_factory=lambda: np.full(3, 3000.0))
-    damping: np.ndarray = field(default_factory=lambda: np.full(3, 300.0))
-    joint_damping: float | np.ndarray = 0.1
+    cartesian_damping: np.ndarray = field(default_factory=lambda: np.full(3, 300.0))
+    joint_damping_gain: float | np.ndarray = 0.1
     speed_fraction: float = 0.5
     speed_gain: np.ndarray = field(default_factory=lambda: np.array([30.0, 500.0, 10.0, 80.0, 4.0, 8.0, 0.54]))
 
 
 class ScriptedPolicy:
-    """Base of the scripted policies: reads the env's model and limits, splits observations.
+    """Base of the scripted policies: reads observations through the env's `obs_layout` and turns
+    its torques into actions through the env's `actuation` (which takes out whatever background
+    torques the env adds, so the gains see the bare arm).
 
     Args:
         env: an `IiwaReachEnv`, wrapped or not.
@@ -82,28 +87,21 @@ class ScriptedPolicy:
 
     def __init__(self, env: Any, gains: Any = None) -> None:
         self.gains = gains if gains is not None else self.gains_cls()
-        base = env.unwrapped
+        base: ReachEnv = unwrapped(env)
         self.model: RobotModel = base.model
         self.n_joints = self.model.n_joints
-        self.tau_per_action_nm = base.torque_per_action_nm
+        self.obs_layout = base.obs_layout
+        self.actuation = base.actuation
         self.dq_max = np.asarray(base.spec_robot.velocity_limits)
-        self.env_adds_gravity = bool(base.gravity_compensation)
-        self.env_damping_nms = base.background_damping
-        self._env_damps = bool(np.any(self.env_damping_nms > 0))
-        self.obs_mode = base.obs_mode
         self.deadlines_s: np.ndarray | None = None
 
     def split(self, obs: Any) -> tuple[np.ndarray, np.ndarray, float]:
         """(q [rad], dq [rad/s], t [s]) of an observation; t = active deadline - time left."""
-        flat = obs["observation"] if self.obs_mode == "goal_dict" else obs
-        n = self.n_joints
-        q = np.asarray(flat[:n], dtype=np.float64)
-        dq = np.asarray(flat[n : 2 * n], dtype=np.float64)
         if self.deadlines_s is None:
             raise RuntimeError(f"{self.name}: call reset(obs, info) before the first action")
-        goal_index = round(float(flat[-1]))
-        t_s = float(self.deadlines_s[goal_index]) - float(flat[-2])
-        return q, dq, t_s
+        q, dq = self.obs_layout.joint_state(obs)
+        time_left_s, goal_index = self.obs_layout.clock(obs)
+        return q, dq, float(self.deadlines_s[goal_index]) - time_left_s
 
     def reset(self, obs: Any, info: dict) -> None:
         """Plan the episode from the reset observation and info (`goals`, `deadlines`)."""
@@ -127,12 +125,7 @@ class ScriptedPolicy:
 
     def __call__(self, obs: Any) -> np.ndarray:
         q, dq, t_s = self.split(obs)
-        tau_nm = self.torques(q, dq, t_s)
-        if self.env_adds_gravity:
-            tau_nm = tau_nm - self.model.gravity(q)
-        if self._env_damps:  # cancel the env's background damping: the gains assume none
-            tau_nm = tau_nm + self.env_damping_nms * dq
-        return np.clip(tau_nm / self.tau_per_action_nm, -1.0, 1.0).astype(np.float32)
+        return self.actuation.action(self.torques(q, dq, t_s), q, dq)
 
 
 class JointPDOnIK(ScriptedPolicy):
@@ -198,7 +191,7 @@ class ResolvedRate(CartesianPolicy):
         p_des, pdot_des, _ = self.ee_plan.sample(t_s)
         g = self.gains
         return controllers.resolved_rate(
-            self.model, q, dq, p_des, pdot_des, g.task_gain, g.kd, g.damping, g.speed_fraction * self.dq_max
+            self.model, q, dq, p_des, pdot_des, g.task_gain, g.kd, g.pinv_damping_m, g.speed_fraction * self.dq_max
         )
 
 
@@ -218,8 +211,8 @@ class Impedance(CartesianPolicy):
             p_des,
             pdot_des,
             g.stiffness,
-            g.damping,
-            g.joint_damping,
+            g.cartesian_damping,
+            g.joint_damping_gain,
             g.speed_fraction * self.dq_max,
             g.speed_gain,
         )
@@ -235,7 +228,7 @@ def make_policy(name: str, env: Any, **gains: Any) -> ScriptedPolicy:
         raise ValueError(f"unknown policy {name!r}; known policies: {', '.join(POLICIES)}")
     policy_cls = POLICIES[name]
     gains_cls = policy_cls.gains_cls
-    known = set(gains_cls.__dataclass_fields__)
+    known = {f.name for f in fields(gains_cls)}
     unknown = set(gains) - known
     if unknown:
         raise ValueError(f"{name}: unknown gains {sorted(unknown)}; known gains: {sorted(known)}")

@@ -16,13 +16,15 @@ DEADLINE_LOG = "deadline_log.csv"
 
 
 class DeadlineEvalCallback(EvalCallback):
-    """SB3's EvalCallback that also logs each evaluation's success rate and mean end-effector error
-    at every deadline [m] to `<log_path>/deadline_log.csv` (read by scripts/learning_curve.py), and
-    saves the VecNormalize statistics next to each new best model (`best/vecnormalize.pkl`), without
-    which a model trained on normalised observations cannot be scored."""
+    """SB3's EvalCallback (with `n_goals`, the goals per episode) that also logs each evaluation's
+    success rate and mean end-effector error at every deadline [m] to `<log_path>/deadline_log.csv`
+    (read by scripts/learning_curve.py), and saves the VecNormalize statistics next to each new best
+    model (`best/vecnormalize.pkl`), without which a model trained on normalised observations
+    cannot be scored."""
 
-    def __init__(self, *args: Any, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, n_goals: int, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        self.n_goals = int(n_goals)
         self._deadline_errors: list[np.ndarray] = []
 
     def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
@@ -47,7 +49,7 @@ class DeadlineEvalCallback(EvalCallback):
 
     def _write_row(self) -> None:
         path = Path(self.log_path).parent / DEADLINE_LOG
-        errors = np.array(self._deadline_errors) if self._deadline_errors else np.full((1, 2), np.nan)
+        errors = np.array(self._deadline_errors) if self._deadline_errors else np.full((1, self.n_goals), np.nan)
         success = float(np.mean(self._is_success_buffer)) if self._is_success_buffer else float("nan")
         new = not path.is_file()
         with path.open("a", newline="") as handle:

@@ -8,38 +8,56 @@ Importing the package registers the environment ids with Gymnasium::
     env = gym.make("IiwaReach-v0")
 """
 
+from types import MappingProxyType
+
 from gymnasium.envs.registration import register, registry
 
+from iiwa_env.actuation import Actuation
 from iiwa_env.env import IiwaReachEnv
+from iiwa_env.observation import ObsLayout, ObsParts
 from iiwa_env.robot import IIWA14, RobotModel, RobotSpec
-from iiwa_env.task import ReachTask
+from iiwa_env.task import ReachTask, RewardConfig
 
-__all__ = ["ENV_IDS", "IIWA14", "RL_KWARGS", "IiwaReachEnv", "ReachTask", "RobotModel", "RobotSpec"]
+__all__ = [
+    "ENV_IDS",
+    "IIWA14",
+    "RL_KWARGS",
+    "Actuation",
+    "IiwaReachEnv",
+    "ObsLayout",
+    "ObsParts",
+    "ReachTask",
+    "RewardConfig",
+    "RobotModel",
+    "RobotSpec",
+]
 
-RL_KWARGS = {
-    "control_freq": 100,
-    "gravity_compensation": True,
-    # Per joint [N m s/rad]: with g(q) compensated, a held torque tau settles to a joint speed of
-    # about tau / D within 2-80 ms, so the agent's torques act like speed commands, as in KUKA's FRI
-    # torque mode (commanded torque on top of joint damping). dt * max eig(M^-1 D) = 0.79 over the
-    # workspace at 1 kHz, so the explicit damping term is stable without oscillation.
-    "background_damping": [24.0, 40.0, 8.0, 24.0, 2.0, 0.7, 0.17],
-    # Per joint, roughly by inertia: an action of 1 settles at 0.5-0.8 of each joint's speed limit
-    # (32 N m at the shoulder down to 0.2 N m on joint 7, which never moves the end-effector point).
-    "action_scale": [0.1, 0.1, 0.05, 0.1, 0.02, 0.02, 0.005],
-    "init_qpos_noise": 0.02,
-    "effort_weight": 0.01,
-    # -(1 - exp(-d / 1 cm)) per step: a steep term within a few cm of the goal, where -d is flat.
-    "precision_weight": 1.0,
-    "precision_scale_m": 0.01,
-    # e / (|e| + 1 cm) appended to the observation: after normalisation, the goal error itself is
-    # about 0.03 at 1 cm, too flat for a network to hold a goal to millimetres.
-    "obs_error_scale_m": 0.01,
-    # -5 per step per unit of speed above 0.8 of a joint's limit: without it, TQC agents peaked at
-    # 1.00-1.14 of the limits (a safety stop on the real arm); with it, at 0.76-0.88, as precise.
-    "speed_weight": 5.0,
-    "speed_threshold": 0.8,
-}
+RL_KWARGS = MappingProxyType(
+    {
+        "control_freq": 100,
+        "gravity_compensation": True,
+        # Per joint [N m s/rad]: with g(q) compensated, a held torque tau settles to a joint speed of
+        # about tau / D within 2-80 ms, so the agent's torques act like speed commands, as in KUKA's FRI
+        # torque mode (commanded torque on top of joint damping). dt * max eig(M^-1 D) = 0.79 over the
+        # workspace at 1 kHz, so the explicit damping term is stable without oscillation.
+        "background_damping": (24.0, 40.0, 8.0, 24.0, 2.0, 0.7, 0.17),
+        # Per joint, roughly by inertia: an action of 1 settles at 0.5-0.8 of each joint's speed limit
+        # (32 N m at the shoulder down to 0.2 N m on joint 7, which never moves the end-effector point).
+        "action_scale": (0.1, 0.1, 0.05, 0.1, 0.02, 0.02, 0.005),
+        "init_qpos_noise": 0.02,
+        "effort_weight": 0.01,
+        # -(1 - exp(-d / 1 cm)) per step: a steep term within a few cm of the goal, where -d is flat.
+        "precision_weight": 1.0,
+        "precision_scale_m": 0.01,
+        # e / (|e| + 1 cm) appended to the observation: after normalisation, the goal error itself is
+        # about 0.03 at 1 cm, too flat for a network to hold a goal to millimetres.
+        "obs_error_scale_m": 0.01,
+        # -5 per step per unit of speed above 0.8 of a joint's limit: without it, TQC agents peaked at
+        # 1.00-1.14 of the limits (a safety stop on the real arm); with it, at 0.76-0.88, as precise.
+        "speed_weight": 5.0,
+        "speed_threshold": 0.8,
+    }
+)
 """IiwaReachRL-v0: the report's goals and deadlines, configured for learning with torque actions.
 
 100 Hz control (1000 decisions per episode instead of 10000), the report's background gravity
@@ -56,16 +74,13 @@ report goals to 0.03 mm here. Agents trained here are scored on IiwaReach-v0 its
 ENV_IDS = ("IiwaReach-v0", "IiwaReachRL-v0")
 """Every id this package registers: the report's task with the env's defaults, and its RL setup."""
 
-if "IiwaReach-v0" not in registry:
-    register(
-        id="IiwaReach-v0",
-        entry_point="iiwa_env.env:IiwaReachEnv",
-        max_episode_steps=10_000,  # 10 s at 1 kHz: the defaults' horizon
-    )
-if "IiwaReachRL-v0" not in registry:
-    register(
-        id="IiwaReachRL-v0",
-        entry_point="iiwa_env.env:IiwaReachEnv",
-        max_episode_steps=1_000,  # 10 s at 100 Hz
-        kwargs=RL_KWARGS,
-    )
+_REGISTRATIONS = (
+    ("IiwaReach-v0", {}, 10_000),  # 10 s at 1 kHz: the defaults' horizon
+    ("IiwaReachRL-v0", RL_KWARGS, 1_000),  # 10 s at 100 Hz
+)
+for _env_id, _kwargs, _max_steps in _REGISTRATIONS:
+    if _env_id not in registry:
+        # A plain dict: gymnasium deep-copies the kwargs at every make, which a mappingproxy refuses.
+        register(
+            id=_env_id, entry_point="iiwa_env.env:IiwaReachEnv", max_episode_steps=_max_steps, kwargs=dict(_kwargs)
+        )

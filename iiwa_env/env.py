@@ -4,57 +4,27 @@ from __future__ import annotations
 
 import collections
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from iiwa_env import validation
+from iiwa_env.actuation import Actuation
+from iiwa_env.observation import OBS_MODES, ObsLayout
 from iiwa_env.perturbations import Perturbations
 from iiwa_env.robot import IIWA14, RobotModel, RobotSpec
 from iiwa_env.sim import MAX_JOINT_SPEED_RADPS, BulletSim
-from iiwa_env.task import ReachTask, goal_distance_scalar
+from iiwa_env.task import ReachTask, RewardConfig, goal_distance_scalar
 
 PHYSICS_HZ = 1000
 REPORT_GOALS_M = ((0.7, 0.2, 0.7), (0.3, 0.5, 0.9))
 REPORT_DEADLINES_S = (5.0, 10.0)
-OBS_MODES = ("flat", "goal_dict")
 POSITION_LIMIT_MARGIN_RAD = 1e-3
 """A joint within this of its range's end counts as at its position limit in info."""
 RENDER_MODES = ("human", "rgb_array")
-
-
-def saturated_error(dx_m: float, dy_m: float, dz_m: float, scale_m: float) -> list[float]:
-    """The goal-minus-end-effector vector e [m] as e / (|e| + scale_m): linear with slope 1 / scale_m
-    within a few `scale_m` of the goal and a unit direction far from it (dimensionless)."""
-    k = 1.0 / (math.sqrt(dx_m * dx_m + dy_m * dy_m + dz_m * dz_m) + scale_m)
-    return [dx_m * k, dy_m * k, dz_m * k]
-
-
-def _validated_error_scale(value: Any, obs_mode: str) -> float | None:
-    """`obs_error_scale_m` as a float [m] or None; ValueError unless a finite length > 0 with "flat"."""
-    if value is None:
-        return None
-    is_number = isinstance(value, (int, float, np.floating)) and not isinstance(value, bool)
-    if not (is_number and math.isfinite(value) and value > 0):
-        raise ValueError(f"obs_error_scale_m must be None or a length > 0 m, got {value!r}")
-    if obs_mode != "flat":
-        raise ValueError(
-            "obs_error_scale_m needs obs_mode='flat' (the features depend on the goal, which hindsight "
-            "relabelling changes); pass obs_error_scale_m=None with 'goal_dict'"
-        )
-    return float(value)
-
-
-def _per_joint(
-    name: str, value: Any, n_joints: int, requirement: str, valid: Callable[[np.ndarray], np.ndarray]
-) -> np.ndarray:
-    """A scalar or per-joint argument as an (n_joints,) float64 array, checked finite and `valid`."""
-    array = np.asarray(value, dtype=np.float64)
-    if array.shape not in ((), (n_joints,)) or not np.all(np.isfinite(array) & valid(array)):
-        raise ValueError(f"{name} must be {requirement}, a scalar or one per joint; got {value!r}")
-    return np.broadcast_to(array, (n_joints,)).copy()
 
 
 class IiwaReachEnv(gym.Env):
@@ -74,33 +44,27 @@ class IiwaReachEnv(gym.Env):
 
     ## Action Space
 
-    `Box(-1, 1, (7,), float32)`: joint torques as fractions of `action_scale` times the datasheet
-    peak torques [320, 320, 176, 176, 110, 40, 40] N m (`torque_per_action_nm`). Values outside [-1, 1] are clipped, and
-    `info["torque_clipped"]` flags the joints. The action is held (zero-order hold) for the
-    `1000 / control_freq` physics steps of one env step and re-sent at each of them. With
+    `Box(-1, 1, (n,), float32)`: joint torques as fractions of `action_scale` times the datasheet
+    peak torques ([320, 320, 176, 176, 110, 40, 40] N m on the iiwa). Values outside [-1, 1] are
+    clipped, and `info["torque_clipped"]` flags the joints. The action is held (zero-order hold) for
+    the `1000 / control_freq` physics steps of one env step and re-sent at each of them. With
     `gravity_compensation=True`, Pinocchio's g(q) at each physics step is added to it, with
     `background_damping` D, -D dq at each physics step; the sum is clipped to the torque limits.
+    `env.unwrapped.actuation` (`iiwa_env.actuation.Actuation`) is this map: `torque(action, q, dq)`
+    and back, `action(tau, q, dq)`.
 
     ## Observation Space
 
-    `obs_mode="flat"`: `Box((25,), float32)` (28 with `obs_error_scale_m`), in this order
+    `obs_mode="flat"`: `Box((2 n + 11,), float32)` (3 more with `obs_error_scale_m`): q, dq,
+    p_world_ee, the active goal, goal minus end effector, time left to the active deadline, the
+    active goal's index, and with `obs_error_scale_m` s the goal error e as e / (norm(e) + s).
+    `env.unwrapped.obs_layout` (`iiwa_env.observation.ObsLayout`) holds the table of parts, their
+    slices, `pack` and `unpack`: read observations through it, never by index. The error features
+    let a network resolve millimetres: normalised by the spread of the whole episode's errors, e
+    itself is about 0.03 at 1 cm, while e / (|e| + 1 cm) is 0.5 there.
 
-    | index | content | unit |
-    |-------|---------|------|
-    | 0-6   | joint positions q | rad |
-    | 7-13  | joint velocities dq | rad/s |
-    | 14-16 | end-effector position p_world_ee | m |
-    | 17-19 | active goal position | m |
-    | 20-22 | active goal minus end-effector position | m |
-    | 23    | time left to the active goal's deadline | s |
-    | 24    | index of the active goal (0 for goal 1) | - |
-    | 25-27 | only with `obs_error_scale_m` s: e / (norm(e) + s), e = indices 20-22 | - |
-
-    The last three let a network resolve millimetres: normalised by the spread of the whole episode's
-    errors, e itself is about 0.03 at 1 cm, while e / (|e| + 1 cm) is 0.5 there.
-
-    `obs_mode="goal_dict"`: a `Dict` with `observation` (q, dq, p_world_ee, time left, goal index:
-    19 values), `achieved_goal` (p_world_ee, 3) and `desired_goal` (active goal, 3), and a batched
+    `obs_mode="goal_dict"`: a `Dict` with `observation` (q, dq, p_world_ee, time left, goal index),
+    `achieved_goal` (p_world_ee, 3) and `desired_goal` (active goal, 3), and a batched
     `env.compute_reward(achieved_goal, desired_goal, info)`, as Hindsight Experience Replay expects
     (it exists only in this mode, since SB3 takes its presence to mean a goal-conditioned env).
 
@@ -108,14 +72,9 @@ class IiwaReachEnv(gym.Env):
 
     ## Rewards
 
-    `reward_type="dense"` (default): `-distance - effort_weight * mean((tau / tau_max)^2)
-    - precision_weight * (1 - exp(-distance / precision_scale_m))
-    - speed_weight * sum(max(0, |dq| / dq_max - speed_threshold))`, with distance [m] between the
-    end effector after the step and the goal active during the step, dq the joint speeds after the
-    step and dq_max the datasheet speed limits. `info["reward_distance"]`, `info["reward_effort"]`,
-    `info["reward_precision"]` and `info["reward_speed"]` hold the terms and sum to the reward.
-    `reward_type="sparse"`: `-1` while the distance exceeds `success_tolerance`, else 0
-    (`info["reward_sparse"]`).
+    `iiwa_env.task.RewardConfig` defines every term (dense: distance, effort, precision, speed;
+    sparse: -1 outside the success tolerance); its fields are keyword arguments of the env.
+    `info["reward_*"]` holds the terms, which sum to the reward.
 
     ## Starting State
 
@@ -152,14 +111,8 @@ class IiwaReachEnv(gym.Env):
     | `deadlines` | (5.0, 10.0) | one per goal, strictly increasing [s] |
     | `goal_sampling` | "fixed" | "fixed" or "random" |
     | `control_freq` | 1000 | env steps per second [Hz]; must divide 1000 |
-    | `gravity_compensation` | False | add Pinocchio's g(q) to the policy's torques |
-    | `background_damping` | 0.0 | add -D dq at each physics step, D [N m s/rad] scalar or per joint |
-    | `reward_type` | "dense" | "dense" or "sparse" |
-    | `effort_weight` | 0.0 | weight of the dense reward's effort term |
-    | `precision_weight` | 0.0 | weight of the dense reward's precision term |
-    | `precision_scale_m` | 0.01 | length scale of the precision term [m] |
-    | `speed_weight` | 0.0 | weight of the dense reward's speed term (per joint, linear above the threshold) |
-    | `speed_threshold` | 0.8 | fraction of the speed limits where the speed term starts |
+    | `gravity_compensation` | False | add Pinocchio's g(q) to the policy's torques (`Actuation`) |
+    | `background_damping` | 0.0 | add -D dq at each physics step, D [N m s/rad] scalar or per joint (`Actuation`) |
     | `action_scale` | 1.0 | fraction of the torque limits an action of +-1 commands, (0, 1], scalar or per joint |
     | `obs_mode` | "flat" | "flat" or "goal_dict" |
     | `obs_error_scale_m` | None | append e / (norm(e) + s) to the flat observation, s [m] (not with "goal_dict") |
@@ -173,10 +126,11 @@ class IiwaReachEnv(gym.Env):
     | `joint_friction` | 0.0 | Coulomb joint friction [N m], scalar or per joint (*) |
     | `obs_noise_std` | 0.0 | Gaussian noise on the observed q [rad] and dq [rad/s] (*) |
     | `action_delay` | 0 | control steps between an action and its application (*) |
+    | `robot` | `IIWA14` | the `RobotSpec` of the arm |
+    | `reward` | None | a `RewardConfig`, or its fields as keywords (`reward_type`, `effort_weight`, ...) |
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
     at each reset from the env's generator (`iiwa_env.perturbations`).
-    | `robot` | `IIWA14` | the `RobotSpec` of the arm |
 
     ## Version History
 
@@ -193,12 +147,6 @@ class IiwaReachEnv(gym.Env):
         control_freq: int = 1000,
         gravity_compensation: bool = False,
         background_damping: Any = 0.0,
-        reward_type: str = "dense",
-        effort_weight: float = 0.0,
-        precision_weight: float = 0.0,
-        precision_scale_m: float = 0.01,
-        speed_weight: float = 0.0,
-        speed_threshold: float = 0.8,
         action_scale: Any = 1.0,
         obs_mode: str = "flat",
         obs_error_scale_m: float | None = None,
@@ -214,72 +162,56 @@ class IiwaReachEnv(gym.Env):
         obs_noise_std: Any = 0.0,
         action_delay: Any = 0,
         robot: RobotSpec = IIWA14,
+        reward: RewardConfig | None = None,
+        **reward_settings: Any,
     ) -> None:
-        if isinstance(control_freq, bool) or not isinstance(control_freq, (int, np.integer)):
-            raise ValueError(f"control_freq must be an integer number of Hz, got {control_freq!r}")
-        if control_freq <= 0 or PHYSICS_HZ % control_freq != 0:
-            raise ValueError(f"control_freq must be a positive divisor of {PHYSICS_HZ} Hz, got {control_freq}")
-        if obs_mode not in OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {obs_mode!r}")
+        control_freq = validation.integer(
+            "control_freq",
+            control_freq,
+            f"a positive integer divisor of {PHYSICS_HZ} Hz",
+            lambda f: f > 0 and PHYSICS_HZ % f == 0,
+        )
+        validation.choice("obs_mode", obs_mode, OBS_MODES)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
-        if not (np.isfinite(init_qpos_noise) and init_qpos_noise >= 0.0):
-            raise ValueError(f"init_qpos_noise must be >= 0 rad, got {init_qpos_noise!r}")
-        scale = _per_joint("action_scale", action_scale, robot.n_joints, "in (0, 1]", lambda x: (x > 0) & (x <= 1))
-        damping = _per_joint(
-            "background_damping", background_damping, robot.n_joints, ">= 0 N m s/rad", lambda x: x >= 0
+        self.init_qpos_noise = validation.real(
+            "init_qpos_noise", init_qpos_noise, "a number >= 0 rad", lambda x: x >= 0
         )
-        if not isinstance(gravity_compensation, (bool, np.bool_)):
-            raise ValueError(f"gravity_compensation must be True or False, got {gravity_compensation!r}")
         if int(render_width) <= 0 or int(render_height) <= 0:
             raise ValueError(f"render size must be positive, got {render_width}x{render_height}")
-        if not isinstance(terminate_on_violation, (bool, np.bool_)):
-            raise ValueError(f"terminate_on_violation must be True or False, got {terminate_on_violation!r}")
+        self.terminate_on_violation = validation.flag("terminate_on_violation", terminate_on_violation)
         self.perturbations = Perturbations(
             robot.n_joints, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay
         )
-        self.terminate_on_violation = bool(terminate_on_violation)
-
         self.spec_robot = robot
         self.model = RobotModel(robot)
-        self.substeps = PHYSICS_HZ // int(control_freq)
+        self.actuation = Actuation(self.model, action_scale, gravity_compensation, background_damping)
+        self.substeps = PHYSICS_HZ // control_freq
         self.task = ReachTask(
             self.model,
             goals=goals,
             deadlines=deadlines,
             goal_sampling=goal_sampling,
             success_tolerance=success_tolerance,
-            reward_type=reward_type,
-            effort_weight=effort_weight,
-            precision_weight=precision_weight,
-            precision_scale_m=precision_scale_m,
-            speed_weight=speed_weight,
-            speed_threshold=speed_threshold,
+            reward=_reward_config(reward, reward_settings),
             control_dt_s=self.dt,
         )
-        self.gravity_compensation = bool(gravity_compensation)
-        self._damping_nms = damping
-        self._has_background_damping = bool(np.any(damping > 0))
-        self._background_torques = self.gravity_compensation or self._has_background_damping
+        self.obs_layout = ObsLayout(
+            robot.n_joints, self.task.n_goals, float(self.task.deadlines[-1]), obs_mode, obs_error_scale_m
+        )
         # The effort term needs tau / tau_max unless that is the action itself (or unused).
-        action_is_normalised_torque = bool(np.all(scale == 1.0)) and not self._background_torques
-        self._effort_needs_division = bool(self.task.effort_weight) and not action_is_normalised_torque
-        self.action_scale = scale
-        self.action_scale.setflags(write=False)
-        self.obs_mode = obs_mode
-        self.obs_error_scale_m = _validated_error_scale(obs_error_scale_m, obs_mode)
-        self.init_qpos_noise = float(init_qpos_noise)
+        action_is_normalised_torque = bool(np.all(self.actuation.action_scale == 1.0)) and not (
+            self.actuation.has_background_torques
+        )
+        self._effort_needs_division = bool(self.task.reward.effort_weight) and not action_is_normalised_torque
         self.render_mode = render_mode
         self.render_width, self.render_height = int(render_width), int(render_height)
-        self.metadata = {**self.metadata, "render_fps": int(control_freq)}
+        self.metadata = {**self.metadata, "render_fps": control_freq}
 
         n = robot.n_joints
-        self._tau_max_nm = np.asarray(robot.torque_limits)
-        self._tau_min_nm = -self._tau_max_nm
         self._dq_max_radps = np.asarray(robot.velocity_limits)
-        self._tau_action_nm = self.action_scale * self._tau_max_nm  # what an action of 1 commands
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
-        self.observation_space = self._make_observation_space()
+        self.observation_space = self.obs_layout.space(MAX_JOINT_SPEED_RADPS)
 
         if obs_mode == "goal_dict":
             # Only goal-dict envs have compute_reward: SB3 takes its presence to mean a goal env.
@@ -290,7 +222,7 @@ class IiwaReachEnv(gym.Env):
             robot,
             time_step_s=1.0 / PHYSICS_HZ,
             gui=render_mode == "human",
-            steps_per_call=1 if self._background_torques else self.substeps,
+            steps_per_call=1 if self.actuation.has_background_torques else self.substeps,
         )
         self._n_joints = n
         self._dt = self.dt
@@ -307,21 +239,11 @@ class IiwaReachEnv(gym.Env):
         self._step_count: int | None = None  # None until the first reset
         self._deadline_errors = np.zeros(0)
 
-    # ----------------------------------------------------------------------------------- spaces
+    # ----------------------------------------------------------------------------------- state
     @property
     def dt(self) -> float:
         """Control period [s]: one env step."""
         return self.substeps / PHYSICS_HZ
-
-    @property
-    def torque_per_action_nm(self) -> np.ndarray:
-        """Joint torques [N m] that an action of +1 commands: action_scale * torque limits."""
-        return self._tau_action_nm.copy()
-
-    @property
-    def background_damping(self) -> np.ndarray:
-        """Damping the env adds to the policy's torque at every physics step [N m s/rad], per joint."""
-        return self._damping_nms.copy()
 
     @property
     def qpos(self) -> np.ndarray:
@@ -337,34 +259,6 @@ class IiwaReachEnv(gym.Env):
     def max_episode_steps(self) -> int:
         """Env steps per episode: the last deadline in control steps."""
         return self.task.horizon_steps
-
-    def _make_observation_space(self) -> spaces.Space:
-        n = self.spec_robot.n_joints
-        q_bound = np.full(n, 2.0 * np.pi)
-        dq_bound = np.full(n, MAX_JOINT_SPEED_RADPS)
-        p_bound = np.full(3, 4.0)
-        time_bound = float(self.task.deadlines[-1])
-        index_bound = float(self.task.n_goals - 1)
-        robot_low = np.concatenate([-q_bound, -dq_bound, -p_bound])
-        robot_high = np.concatenate([q_bound, dq_bound, p_bound])
-        clock_low, clock_high = np.zeros(2), np.array([time_bound, index_bound])
-        if self.obs_mode == "flat":
-            n_features = 0 if self.obs_error_scale_m is None else 3
-            low = np.concatenate([robot_low, -p_bound, -2 * p_bound, clock_low, -np.ones(n_features)])
-            high = np.concatenate([robot_high, p_bound, 2 * p_bound, clock_high, np.ones(n_features)])
-            return spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
-        goal_box = spaces.Box(-p_bound.astype(np.float32), p_bound.astype(np.float32), dtype=np.float32)
-        return spaces.Dict(
-            {
-                "observation": spaces.Box(
-                    np.concatenate([robot_low, clock_low]).astype(np.float32),
-                    np.concatenate([robot_high, clock_high]).astype(np.float32),
-                    dtype=np.float32,
-                ),
-                "achieved_goal": goal_box,
-                "desired_goal": goal_box,
-            }
-        )
 
     # ------------------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
@@ -400,14 +294,14 @@ class IiwaReachEnv(gym.Env):
         if self._delayed_actions:  # action_delay > 0: apply the action given that many steps ago
             self._delayed_actions.append(a_clipped.copy())
             a_clipped = self._delayed_actions.popleft()
-        tau_nm = a_clipped * self._tau_action_nm
+        tau_nm = self.actuation.policy_torque(a_clipped)
         goal_index = self._goal_index
 
-        if self._background_torques:
+        if self.actuation.has_background_torques:
             tau_nm, torque_clipped = self._step_with_background_torques(tau_nm, torque_clipped)
         else:
             self.sim.step(tau_nm)  # holds tau_nm for all substeps of the control period
-        tau_normalised = tau_nm / self._tau_max_nm if self._effort_needs_division else a_clipped
+        tau_normalised = tau_nm / self.actuation.tau_max_nm if self._effort_needs_division else a_clipped
 
         self._set_state(*self.sim.joint_state_lists(), step=self._step_count + 1)
         # Distance between the float32 positions the observation shows, so that compute_reward on
@@ -416,7 +310,7 @@ class IiwaReachEnv(gym.Env):
         # |q - mid| and |dq| in one call: the limit flags and the speed term both read it.
         deviation = np.abs(self._state - self._state_centre)
         n = self._n_joints
-        speed_fraction = deviation[n:] / self._dq_max_radps if self.task.speed_weight else None
+        speed_fraction = deviation[n:] / self._dq_max_radps if self.task.reward.speed_weight else None
         terms = self.task.reward_terms(distance_m, tau_normalised, speed_fraction)
         if self._step_count == self.task.deadline_steps_list[goal_index]:
             self._deadline_errors = np.append(self._deadline_errors, distance_m)
@@ -448,21 +342,16 @@ class IiwaReachEnv(gym.Env):
     def _step_with_background_torques(
         self, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray]:
-        """Physics steps with g(q) (when compensating) and -D dq added at each; returns the last
-        applied torques and clip flags."""
+        """Physics steps one at a time with the actuation's background torques (g(q), -D dq) at the
+        state of each; returns the last applied torques and the clip flags of all of them."""
         q, dq = self._q, self._dq
         tau_nm = tau_policy_nm
         for substep in range(self.substeps):
             if substep > 0:
                 q_list, dq_list = self.sim.joint_state_lists()
                 q, dq = np.array(q_list), np.array(dq_list)
-            tau_total = tau_policy_nm
-            if self._has_background_damping:
-                tau_total = tau_total - self._damping_nms * dq
-            if self.gravity_compensation:
-                tau_total = tau_total + self.model.gravity(q)
-            tau_nm = np.minimum(np.maximum(tau_total, self._tau_min_nm), self._tau_max_nm)
-            torque_clipped |= tau_nm != tau_total
+            tau_nm, clipped = self.actuation.applied_torque(tau_policy_nm, q, dq)
+            torque_clipped |= clipped
             self.sim.step(tau_nm)
         return tau_nm, torque_clipped
 
@@ -527,28 +416,32 @@ class IiwaReachEnv(gym.Env):
             self._goal_index = self.task.goal_index(step)
             self._goal_switch_step = self.task.deadline_steps_list[self._goal_index]
         goal_index = self._goal_index
-        ex, ey, ez = ee = p_world_ee.tolist()
-        gx, gy, gz = goal = self.task.goals_list[goal_index]
         time_left_s = max(0.0, (self._goal_switch_step - step) * self._dt)  # to the active deadline
         if self._obs_noise_std:
             noise = self.np_random.normal(0.0, self._obs_noise_std, 2 * self._n_joints).tolist()
             q = [a + b for a, b in zip(q, noise, strict=False)]
             dq = [a + b for a, b in zip(dq, noise[self._n_joints :], strict=False)]
-        obs = [*q, *dq, *ee, *goal, gx - ex, gy - ey, gz - ez, time_left_s, float(goal_index)]
-        if self.obs_error_scale_m is not None:
-            obs += saturated_error(gx - ex, gy - ey, gz - ez, self.obs_error_scale_m)
-        self._obs_flat = np.array(obs, dtype=np.float32)
-        self._p_world_ee_f32 = self._obs_flat[2 * n : 2 * n + 3]
+        layout = self.obs_layout
+        self._obs_flat = layout.pack(
+            q, dq, p_world_ee.tolist(), self.task.goals_list[goal_index], time_left_s, goal_index
+        )
+        self._p_world_ee_f32 = self._obs_flat[layout.p_world_ee]
 
     def _observation(self) -> Any:
         """The observation of the stored state: `_set_state` builds a new array at every reset and
         step, so the flat one is returned as it is (the env never writes to it)."""
-        obs = self._obs_flat
-        if self.obs_mode == "flat":
-            return obs
-        n = self._n_joints
-        return {
-            "observation": np.concatenate([obs[: 2 * n + 3], obs[2 * n + 9 :]]),
-            "achieved_goal": obs[2 * n : 2 * n + 3].copy(),
-            "desired_goal": obs[2 * n + 3 : 2 * n + 6].copy(),
-        }
+        return self._obs_flat if self.obs_layout.mode == "flat" else self.obs_layout.to_goal_dict(self._obs_flat)
+
+
+def _reward_config(reward: RewardConfig | None, settings: dict[str, Any]) -> RewardConfig:
+    """The reward settings from a `RewardConfig` or from its fields as keyword arguments (not both)."""
+    unknown = sorted(set(settings) - set(RewardConfig.field_names()))
+    if unknown:
+        raise TypeError(f"IiwaReachEnv got unexpected keyword arguments {unknown}")
+    if reward is None:
+        return RewardConfig(**settings)
+    if not isinstance(reward, RewardConfig):
+        raise ValueError(f"reward must be a RewardConfig or None, got {reward!r}")
+    if settings:
+        raise ValueError(f"give the reward settings as reward=RewardConfig(...) or as keywords, not both: {settings}")
+    return reward

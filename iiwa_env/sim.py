@@ -6,7 +6,7 @@ module-global default client), so any number of them can live in one process wit
 which adds microseconds to every call of the hot loop; hence the explicit id.
 
 The setup removes the defaults that make PyBullet disagree with a rigid-body model of the URDF
-(see DESIGN.md section 2):
+(each measured against Pinocchio in tests/test_sim.py):
 
 - inertia from the URDF (`URDF_USE_INERTIA_FROM_FILE`), not recomputed from collision shapes;
 - joint damping and link damping set to zero unless asked for;

@@ -10,10 +10,11 @@ import bisect
 import itertools
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import numpy as np
 
+from iiwa_env import validation
 from iiwa_env.robot import RobotModel
 
 REWARD_TYPES = ("dense", "sparse")
@@ -104,6 +105,63 @@ def _as_deadlines(deadlines: object, n_goals: int) -> np.ndarray:
     return array
 
 
+@dataclass(frozen=True)
+class RewardConfig:
+    """The reward's settings: one place for their defaults, checks and meaning.
+
+    `reward_type="dense"`: per step, the sum of
+    - `reward_distance` = -distance [m] between the end effector after the step and the active goal;
+    - `reward_effort` = -effort_weight * mean((tau / tau_max)^2), tau the applied torques;
+    - `reward_precision` = -precision_weight * (1 - exp(-distance / precision_scale_m)): steep within a
+      few precision_scale_m [m] of the goal, where -distance alone is nearly flat;
+    - `reward_speed` = -speed_weight * sum_j max(0, |dq_j| / dq_max_j - speed_threshold): zero below
+      `speed_threshold` of every joint's speed limit dq_max, growing linearly above it.
+
+    `reward_type="sparse"`: `reward_sparse` = -1 while the distance exceeds the task's success
+    tolerance, else 0.
+
+    The env takes these fields as keyword arguments (`gym.make("IiwaReach-v0", effort_weight=0.01)`).
+    """
+
+    reward_type: str = "dense"
+    effort_weight: float = 0.0
+    precision_weight: float = 0.0
+    precision_scale_m: float = 0.01
+    speed_weight: float = 0.0
+    speed_threshold: float = 0.8
+
+    def __post_init__(self) -> None:
+        checked = {
+            "reward_type": validation.choice("reward_type", self.reward_type, REWARD_TYPES),
+            "effort_weight": validation.real("effort_weight", self.effort_weight, "a number >= 0", _non_negative),
+            "precision_weight": validation.real(
+                "precision_weight", self.precision_weight, "a number >= 0", _non_negative
+            ),
+            "precision_scale_m": validation.real(
+                "precision_scale_m", self.precision_scale_m, "a distance > 0 m", _positive
+            ),
+            "speed_weight": validation.real("speed_weight", self.speed_weight, "a number >= 0", _non_negative),
+            "speed_threshold": validation.real(
+                "speed_threshold", self.speed_threshold, "a fraction of the speed limits > 0", _positive
+            ),
+        }
+        for name, value in checked.items():
+            object.__setattr__(self, name, value)
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        """The settings' names, as the env's keyword arguments."""
+        return tuple(f.name for f in fields(cls))
+
+
+def _non_negative(x: float) -> bool:
+    return x >= 0.0
+
+
+def _positive(x: float) -> bool:
+    return x > 0.0
+
+
 class ReachTask:
     """Reach goal i by deadline i, for every goal in turn.
 
@@ -117,18 +175,7 @@ class ReachTask:
         deadlines: (n_goals,) strictly increasing deadlines [s].
         goal_sampling: "fixed" (always `goals`) or "random" (reachable goals drawn at each reset).
         success_tolerance: largest deadline error that counts as a success [m].
-        reward_type: "dense" (minus distance, effort, precision and speed terms) or "sparse" (-1 outside the
-            tolerance).
-        effort_weight: weight of the effort term of the dense reward, which is
-            -effort_weight * mean((tau / tau_max)^2) per step.
-        precision_weight: weight of the precision term of the dense reward, which is
-            -precision_weight * (1 - exp(-distance / precision_scale_m)) per step: steep within a few
-            precision_scale_m of the goal, where -distance alone is nearly flat.
-        precision_scale_m: length scale of the precision term [m].
-        speed_weight: weight of the speed term of the dense reward, which is
-            -speed_weight * sum_j max(0, |dq_j| / dq_max_j - speed_threshold) per step: zero below
-            `speed_threshold` of every joint's speed limit, growing linearly above it.
-        speed_threshold: fraction of the speed limits where the speed term starts (> 0).
+        reward: the reward's settings (`RewardConfig`, whose docstring defines every term).
         control_dt_s: control period [s]; deadlines are counted in whole control steps, rounded up
             when a deadline is not a multiple of it.
     """
@@ -140,30 +187,12 @@ class ReachTask:
         deadlines: object,
         goal_sampling: str = "fixed",
         success_tolerance: float = 0.01,
-        reward_type: str = "dense",
-        effort_weight: float = 0.0,
-        precision_weight: float = 0.0,
-        precision_scale_m: float = 0.01,
-        speed_weight: float = 0.0,
-        speed_threshold: float = 0.8,
+        reward: RewardConfig | None = None,
         control_dt_s: float = 1e-3,
     ) -> None:
-        if goal_sampling not in GOAL_SAMPLING_MODES:
-            raise ValueError(f"goal_sampling must be one of {GOAL_SAMPLING_MODES}, got {goal_sampling!r}")
-        if reward_type not in REWARD_TYPES:
-            raise ValueError(f"reward_type must be one of {REWARD_TYPES}, got {reward_type!r}")
-        if not (np.isfinite(success_tolerance) and success_tolerance > 0.0):
-            raise ValueError(f"success_tolerance must be a positive distance [m], got {success_tolerance!r}")
-        if not (np.isfinite(effort_weight) and effort_weight >= 0.0):
-            raise ValueError(f"effort_weight must be >= 0, got {effort_weight!r}")
-        if not (np.isfinite(precision_weight) and precision_weight >= 0.0):
-            raise ValueError(f"precision_weight must be >= 0, got {precision_weight!r}")
-        if not (np.isfinite(precision_scale_m) and precision_scale_m > 0.0):
-            raise ValueError(f"precision_scale_m must be a positive distance [m], got {precision_scale_m!r}")
-        if not (np.isfinite(speed_weight) and speed_weight >= 0.0):
-            raise ValueError(f"speed_weight must be >= 0, got {speed_weight!r}")
-        if not (np.isfinite(speed_threshold) and speed_threshold > 0.0):
-            raise ValueError(f"speed_threshold must be a fraction of the speed limits > 0, got {speed_threshold!r}")
+        validation.choice("goal_sampling", goal_sampling, GOAL_SAMPLING_MODES)
+        self.success_tolerance = validation.real("success_tolerance", success_tolerance, "a distance > 0 m", _positive)
+        self.reward = reward if reward is not None else RewardConfig()
         self.model = model
         self.workspace = Workspace.of(model)
         self.fixed_goals = _as_goals(goals)
@@ -176,13 +205,6 @@ class ReachTask:
                     f"farther than the arm's reach of {self.workspace.max_reach_m:.3f} m"
                 )
         self.goal_sampling = goal_sampling
-        self.success_tolerance = float(success_tolerance)
-        self.reward_type = reward_type
-        self.effort_weight = float(effort_weight)
-        self.precision_weight = float(precision_weight)
-        self.precision_scale_m = float(precision_scale_m)
-        self.speed_weight = float(speed_weight)
-        self.speed_threshold = float(speed_threshold)
         self.goals = self.fixed_goals.copy()
         self.goals_f32 = self.goals.astype(np.float32)
         self.goals_f32_list = self.goals_f32.tolist()  # exact float32 values as Python floats
@@ -237,10 +259,6 @@ class ReachTask:
         the first goal whose deadline is later than the step's start; the last goal afterwards."""
         return min(bisect.bisect_right(self.deadline_steps_list, step), self.n_goals - 1)
 
-    def time_left_s(self, step: int, goal_index: int) -> float:
-        """Time from the start of control step `step` to goal `goal_index`'s deadline [s] (>= 0)."""
-        return max(0.0, (self.deadline_steps_list[goal_index] - step) * self.control_dt_s)
-
     def is_success(self, deadline_errors_m: Sequence[float]) -> bool:
         """True iff every goal's error at its deadline [m] is within the tolerance."""
         errors = np.asarray(deadline_errors_m)
@@ -249,28 +267,26 @@ class ReachTask:
     def reward_terms(
         self, distance_m: float, tau_normalised: np.ndarray, speed_fraction: np.ndarray | None = None
     ) -> dict[str, float]:
-        """Reward terms of one step; they sum to the reward.
+        """Reward terms of one step (`RewardConfig` defines them); they sum to the reward.
 
-        Dense: `reward_distance` = -distance [m], `reward_effort` = -effort_weight * mean(tau_n^2),
-        `reward_precision` = -precision_weight * (1 - exp(-distance / precision_scale_m)),
-        `reward_speed` = -speed_weight * sum(max(0, speed_fraction - speed_threshold)), with
-        speed_fraction = |dq| / speed limits after the step (needed only when speed_weight > 0).
-        Sparse: `reward_sparse` = -1 while distance > success_tolerance, else 0.
+        tau_normalised: applied torques over their limits; speed_fraction: |dq| over the speed
+        limits after the step (needed only when speed_weight > 0).
         """
-        if self.reward_type == "sparse":
+        r = self.reward
+        if r.reward_type == "sparse":
             return {"reward_sparse": -float(distance_m > self.success_tolerance)}
         effort = 0.0
-        if self.effort_weight:
-            effort = -self.effort_weight * float(tau_normalised.dot(tau_normalised)) / tau_normalised.size
+        if r.effort_weight:
+            effort = -r.effort_weight * float(tau_normalised.dot(tau_normalised)) / tau_normalised.size
         precision = 0.0
-        if self.precision_weight:
-            precision = -self.precision_weight * -math.expm1(-distance_m / self.precision_scale_m)
+        if r.precision_weight:
+            precision = -r.precision_weight * -math.expm1(-distance_m / r.precision_scale_m)
         speed = 0.0
-        if self.speed_weight:
+        if r.speed_weight:
             if speed_fraction is None:
                 raise ValueError("speed_weight > 0 needs the joint speeds as fractions of their limits")
-            excess = np.maximum(speed_fraction - self.speed_threshold, 0.0)
-            speed = -self.speed_weight * float(excess.sum())
+            excess = np.maximum(speed_fraction - r.speed_threshold, 0.0)
+            speed = -r.speed_weight * float(excess.sum())
         return {
             "reward_distance": -float(distance_m),
             "reward_effort": effort,
@@ -284,14 +300,19 @@ class ReachTask:
         """Reward for achieved vs desired goals of shape (3,) or (batch, 3), for HER relabelling.
 
         Uses `reward_effort` and `reward_speed` from `info` (a dict, or one dict per batch row) for
-        the dense reward: neither depends on the goal.
+        the dense reward: neither depends on the goal. On the env's own observations it gives back
+        the step reward to the bit (the same operations in the same order, `math.expm1` included).
         """
+        r = self.reward
         distance = goal_distance(achieved_goal, desired_goal)
-        if self.reward_type == "sparse":
+        if r.reward_type == "sparse":
             return -(distance > self.success_tolerance).astype(np.float64)
         effort = _term_from_info(info, "reward_effort", distance.shape)
         speed = _term_from_info(info, "reward_speed", distance.shape)
-        precision = -self.precision_weight * -np.expm1(-distance / self.precision_scale_m)
+        # math.expm1 element by element, as the step does: numpy's expm1 differs from it by an ulp.
+        scaled = (-distance / r.precision_scale_m).ravel().tolist()
+        expm1 = np.array([math.expm1(x) for x in scaled], dtype=np.float64).reshape(distance.shape)
+        precision = -r.precision_weight * -expm1
         # Summed in the order the env sums the step's terms, so the bits agree.
         return -distance + effort + precision + speed
 

@@ -26,6 +26,7 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pybullet
+from cli_common import fail
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
@@ -60,7 +61,7 @@ def median_rate(fn: Callable[[], None], calls: int, repeats: int) -> float:
 
 
 def torque_loop(sim: BulletSim) -> Callable[[], None]:
-    """The bare torque loop on sim's body: read 7 joint states, send 7 torques, step."""
+    """The bare torque loop on sim's body: read the joint states, send the torques, step."""
     cid, body, joints = sim.client_id, sim.robot_id, sim.joint_indices
     zeros = [0.0] * len(joints)
 
@@ -157,7 +158,8 @@ def vector_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
         for n_envs in (1, 2):
             vec = factory(n_envs)
             vec.reset(seed=0) if label.startswith("gymnasium") else vec.reset()
-            actions = np.zeros((n_envs, 7), dtype=np.float32)
+            single_space = getattr(vec, "single_action_space", vec.action_space)  # gymnasium's, or SB3's
+            actions = np.zeros((n_envs, *single_space.shape), dtype=np.float32)
             per_call = median_rate(lambda vec=vec, actions=actions: vec.step(actions), vec_calls, repeats)
             vec.close()
             steps = per_call * n_envs
@@ -177,7 +179,7 @@ def policy_figures(repeats: int) -> dict[str, dict[str, float]]:
         out[name] = {
             "compute_us": statistics.median(r.median_compute_us for r in results),
             "episode_wall_s": wall,
-            "real_time_factor": 10.0 / wall,
+            "real_time_factor": statistics.median(r.sim_time_s for r in results) / wall,
         }
     return out
 
@@ -272,7 +274,10 @@ def markdown(figures: dict) -> str:
         f"| `stepSimulation` alone | {figures['bare']['stepSimulation']:,.0f} | "
         f"{figures['bare']['stepSimulation'] / 1000:.1f} | {figures['bare']['stepSimulation'] / bare:.2f} |"
     )
-    lines.append(f"| bare torque loop (read 7 states, send 7 torques, step) | {bare:,.0f} | {bare / 1000:.1f} | 1.00 |")
+    lines.append(
+        f"| bare torque loop (read {IIWA14.n_joints} states, send {IIWA14.n_joints} torques, step) | "
+        f"{bare:,.0f} | {bare / 1000:.1f} | 1.00 |"
+    )
     for label, fig in figures["env"].items():
         if "steps_per_s" in fig:
             lines.append(
@@ -321,8 +326,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--markdown", default=None, help="write the tables to this Markdown file")
     args = parser.parse_args(argv)
     if args.repeats < 1 or args.ik_targets < 1:
-        print("benchmark.py: error: --repeats and --ik-targets must be >= 1", file=sys.stderr)
-        return 2
+        fail("benchmark.py", "--repeats and --ik-targets must be >= 1")
     calls = 2000 if args.quick else 20000
     repeats = 3 if args.quick else args.repeats
 

@@ -17,6 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from cli_common import fail
 
 
 def read_log(run: Path) -> dict[str, np.ndarray]:
@@ -38,8 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         logs = {Path(run).name: read_log(Path(run)) for run in args.runs}
     except (FileNotFoundError, ValueError) as error:
-        print(f"learning_curve.py: error: {error}", file=sys.stderr)
-        return 2
+        fail("learning_curve.py", str(error))
     fig, (ax_success, ax_error) = plt.subplots(2, 1, figsize=(10, 6), sharex=True)
     styles = ("-", "--", ":", "-.")
     for name, log in logs.items():

@@ -17,6 +17,7 @@ from pathlib import Path
 import gymnasium as gym
 import matplotlib
 import numpy as np
+from cli_common import fail
 from tqdm import tqdm
 
 matplotlib.use("Agg")
@@ -53,7 +54,7 @@ def run_sweeps(sweeps: dict, episodes: int, policies: list[str]) -> list[dict]:
                 "success_rate": float(np.mean([r.success for r in results])),
                 "max_error_mm": float(errors_mm.max()),
                 "mean_error_mm": float(errors_mm.mean()),
-                "effort": float(np.mean([r.effort for r in results])),
+                "torque_sq_integral": float(np.mean([r.torque_sq_integral for r in results])),
                 "clipped_fraction": float(np.mean([r.clipped_fraction for r in results])),
                 "peak_speed_fraction": float(np.max([r.peak_speed_fraction for r in results])),
             }
@@ -86,14 +87,14 @@ def plot(rows: list[dict], sweeps: dict, out: Path) -> list[Path]:
 
 def markdown(rows: list[dict]) -> str:
     lines = [
-        "| option | value | policy | success | worst / mean deadline error mm | effort | clipped steps | "
+        "| option | value | policy | success | worst / mean deadline error mm | ∫τ² dt N²m²s | clipped steps | "
         "peak speed / limit |",
         "|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
         lines.append(
             f"| {r['option']} | {r['value']:g} | {r['policy']} | {100 * r['success_rate']:.0f} % | "
-            f"{r['max_error_mm']:.2f} / {r['mean_error_mm']:.2f} | {r['effort']:.0f} | "
+            f"{r['max_error_mm']:.2f} / {r['mean_error_mm']:.2f} | {r['torque_sq_integral']:.0f} | "
             f"{100 * r['clipped_fraction']:.1f} % | {r['peak_speed_fraction']:.2f} |"
         )
     return "\n".join(lines)
@@ -108,14 +109,9 @@ def main(argv: list[str] | None = None) -> int:
     args = parser.parse_args(argv)
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
-        print(
-            f"robustness.py: error: unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}",
-            file=sys.stderr,
-        )
-        return 2
+        fail("robustness.py", f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
     if args.episodes < 1:
-        print("robustness.py: error: --episodes must be >= 1", file=sys.stderr)
-        return 2
+        fail("robustness.py", "--episodes must be >= 1")
     sweeps = QUICK_SWEEPS if args.quick else SWEEPS
     episodes = 1 if args.quick else args.episodes
     out = Path(args.out)

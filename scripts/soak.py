@@ -15,6 +15,7 @@ import time
 
 import gymnasium as gym
 import numpy as np
+from cli_common import fail
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 
@@ -34,14 +35,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args(argv)
     if min(args.steps, args.resets, args.episode_steps) < 1:
-        print("soak.py: error: --steps, --resets and --episode-steps must be >= 1", file=sys.stderr)
-        return 2
+        fail("soak.py", "--steps, --resets and --episode-steps must be >= 1")
 
     rng = np.random.default_rng(args.seed)
     env = gym.make("IiwaReach-v0", goal_sampling="random", init_qpos_noise=0.1, max_episode_steps=-1).unwrapped
     env.reset(seed=args.seed)
+    n_joints, layout = env.model.n_joints, env.obs_layout
     for _ in range(2000):  # warm up allocators before the baseline is read
-        env.step(rng.uniform(-1, 1, 7).astype(np.float32))
+        env.step(rng.uniform(-1, 1, n_joints).astype(np.float32))
     memory_start, bodies_start = resident_mb(), env.sim.count_bodies()
     bad, episodes, max_speed = 0, 0, 0.0
     start = time.perf_counter()
@@ -49,10 +50,10 @@ def main(argv: list[str] | None = None) -> int:
         if step % args.episode_steps == 0:
             env.reset(seed=int(rng.integers(2**31)))
             episodes += 1
-        obs, reward, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 7).astype(np.float32))
+        obs, reward, terminated, truncated, _ = env.step(rng.uniform(-1, 1, n_joints).astype(np.float32))
         if not (np.all(np.isfinite(obs)) and np.isfinite(reward)):
             bad += 1
-        max_speed = max(max_speed, float(np.max(np.abs(obs[7:14]))))
+        max_speed = max(max_speed, float(np.max(np.abs(layout.unpack(obs).dq))))
         if terminated or truncated:
             env.reset()
     steps_s = time.perf_counter() - start

@@ -81,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
 
     import iiwa_env  # noqa: F401
-    from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, algorithm_classes, stats_path_for
+    from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, algorithm_classes, stats_path_for, training_interface
     from baselines.training import DeadlineEvalCallback, WallTimeLimit
 
     algos = algorithm_classes()
@@ -98,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
     except (ValueError, TypeError, gym.error.Error) as error:
         fail(PROG, f"cannot make {args.env_id} with {env_kwargs}: {error}")
     resolved = {**gym.spec(args.env_id).kwargs, **env_kwargs}
+    interface = training_interface(probe)
+    n_goals = probe.unwrapped.task.n_goals
     probe.close()
     if args.resume and not Path(args.resume).is_file():
         fail(PROG, f"no checkpoint at {args.resume}")
@@ -158,6 +160,7 @@ def main(argv: list[str] | None = None) -> int:
         "env_id": args.env_id,
         "env_kwargs": env_kwargs,
         "env_kwargs_resolved": resolved,
+        **interface,
         "her": args.her,
         "timesteps": None,
         "seed": args.seed,
@@ -176,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
             ),
             DeadlineEvalCallback(
                 eval_env,
+                n_goals=n_goals,
                 n_eval_episodes=args.eval_episodes,
                 eval_freq=max(args.eval_freq // args.n_envs, 1),
                 log_path=str(out / "eval"),

@@ -122,7 +122,8 @@ def test_wall_time_budget_stops_training_and_checkpoints_load(tmp_path):
     checkpoint = sorted((tmp_path / "run" / "checkpoints").glob("rl_model_*_steps.zip"))[0]
     agent = load_agent(checkpoint)
     assert agent.vec_normalize is not None and agent.name.startswith("sac:run@")
-    assert agent.trained_env_kwargs["control_freq"] == 100
+    assert agent.interface["control_freq"] == 100
+    assert agent.interface["actuation"] == gym.make("IiwaReachRL-v0").unwrapped.actuation.to_dict()
     best = load_agent(tmp_path / "run" / "best" / "best_model.zip")  # saved with the statistics of its time
     assert best.vec_normalize is not None and best.name == "sac:run@best"
     (tmp_path / "run" / "best" / "vecnormalize.pkl").unlink()
@@ -161,12 +162,13 @@ def test_bound_agent_on_the_1khz_env_reproduces_its_training_env(tmp_path):
     assert train(tmp_path, "sac", SMALL_HYPERPARAMS).returncode == 0
     agent = load_agent(tmp_path / "run")
     rl_env = gym.make("IiwaReachRL-v0", **SHORT_TASK)
+    rl_layout = rl_env.unwrapped.obs_layout
     obs, _ = rl_env.reset(seed=3)
     q_rl = []
     for _ in range(20):
         action, _ = agent.model.predict(agent.vec_normalize.normalize_obs(obs), deterministic=True)
         obs, *_ = rl_env.step(action)
-        q_rl.append(obs[:7])
+        q_rl.append(rl_layout.unpack(obs).q)
     kwargs = {
         **iiwa_env.RL_KWARGS,
         "control_freq": 1000,
@@ -177,18 +179,34 @@ def test_bound_agent_on_the_1khz_env_reproduces_its_training_env(tmp_path):
     }
     fast_env = gym.make("IiwaReach-v0", **{**kwargs, **SHORT_TASK})
     policy = agent.bind(fast_env)
+    fast_layout = fast_env.unwrapped.obs_layout
     obs, info = fast_env.reset(seed=3)
     policy.reset(obs, info)
     q_fast = []
     for step in range(200):
         obs, *_ = fast_env.step(policy(obs))
         if step % 10 == 9:
-            q_fast.append(obs[:7])
+            q_fast.append(fast_layout.unpack(obs).q)
     np.testing.assert_allclose(q_fast, q_rl, atol=1e-4)
     assert np.max(np.abs(np.array(q_rl[-1]) - q_rl[0])) > 1e-3  # the arm moved
-    assert policy._adds_error_features and obs.shape == (25,)
+    assert policy._feature_scale_m == 0.01 and fast_layout.error_features is None
     rl_env.close()
     fast_env.close()
+
+
+def test_a_run_saved_without_its_interface_is_scored_through_its_rebuilt_env(tmp_path):
+    """config.json files written before the actuation and layout were saved still load: the
+    training env is rebuilt from env_id and env_kwargs and its interface read from it."""
+    assert train(tmp_path, "sac", SMALL_HYPERPARAMS).returncode == 0
+    config_path = tmp_path / "run" / "config.json"
+    config = json.loads(config_path.read_text())
+    saved = {key: config.pop(key) for key in ("control_freq", "actuation", "obs_layout")}
+    config_path.write_text(json.dumps(config))
+    agent = load_agent(tmp_path / "run")
+    assert json.loads(json.dumps(agent.interface)) == saved
+    env = gym.make("IiwaReach-v0", **SHORT_TASK)
+    assert np.all(np.isfinite(run_episode(env, agent.bind(env), seed=0).deadline_errors_m))
+    env.close()
 
 
 @pytest.mark.parametrize(

@@ -157,8 +157,13 @@ def test_resolved_rate_speed_cap_keeps_direction(model):
 
 
 @pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])
-def test_each_policy_reaches_the_report_goals_within_1_mm(name):
-    env = gym.make("IiwaReach-v0")
+@pytest.mark.parametrize("env_id", ["IiwaReach-v0", "IiwaReachRL-v0"])
+@pytest.mark.parametrize("obs_error_scale_m", [None, 0.01])
+def test_each_policy_reaches_the_report_goals_within_1_mm(name, env_id, obs_error_scale_m):
+    """On the report's env and on the RL env (100 Hz, background g(q) and damping, actions of a
+    tenth of the torque range or less), with and without the error features: the policy reads the
+    observation through the env's layout and acts through its actuation."""
+    env = gym.make(env_id, obs_error_scale_m=obs_error_scale_m)
     policy = make_policy(name, env)
     obs, info = env.reset(seed=0)
     policy.reset(obs, info)

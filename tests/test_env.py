@@ -48,11 +48,12 @@ def test_registered_defaults_are_the_report_task(make_env):
     assert gym.spec("IiwaReach-v0").max_episode_steps == 10_000
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
     assert obs.shape == (25,) and obs.dtype == np.float32
-    np.testing.assert_array_equal(obs[:14], 0.0)
-    np.testing.assert_allclose(obs[14:17], [0.0, 0.0, 1.261], atol=1e-6)
-    np.testing.assert_allclose(obs[17:20], REPORT_GOALS_M[0], atol=1e-6)
-    np.testing.assert_allclose(obs[20:23], np.subtract(REPORT_GOALS_M[0], [0, 0, 1.261]), atol=1e-6)
-    assert obs[23] == pytest.approx(5.0) and obs[24] == 0.0
+    parts = env.obs_layout.unpack(obs)
+    np.testing.assert_array_equal(np.concatenate([parts.q, parts.dq]), 0.0)
+    np.testing.assert_allclose(parts.p_world_ee, [0.0, 0.0, 1.261], atol=1e-6)
+    np.testing.assert_allclose(parts.p_world_goal, REPORT_GOALS_M[0], atol=1e-6)
+    np.testing.assert_allclose(parts.e_world_goal, np.subtract(REPORT_GOALS_M[0], [0, 0, 1.261]), atol=1e-6)
+    assert parts.time_left_s == pytest.approx(5.0) and parts.goal_index == 0 and parts.error_features is None
 
 
 def run_actions(env, actions, seed):
@@ -93,8 +94,9 @@ def test_random_goals_differ_by_seed_are_reproducible_and_reachable(make_env, mo
 def test_init_qpos_noise_bounds_start_state(make_env):
     env = make_env(init_qpos_noise=0.2)
     obs, _ = env.reset(seed=1)
-    assert 0 < np.max(np.abs(obs[:7])) <= 0.2
-    np.testing.assert_array_equal(obs[7:14], 0.0)
+    parts = env.obs_layout.unpack(obs)
+    assert 0 < np.max(np.abs(parts.q)) <= 0.2
+    np.testing.assert_array_equal(parts.dq, 0.0)
 
 
 def test_dense_reward_terms_sum_to_reward_and_match_distance(make_env):
@@ -190,7 +192,7 @@ def test_action_scale_scales_the_commanded_torque(make_env):
     env.reset(seed=0)
     *_, info = env.step(np.full(7, 0.5, dtype=np.float32))
     np.testing.assert_allclose(info["tau"], 0.125 * iiwa_env.IIWA14.torque_limits)
-    np.testing.assert_allclose(env.torque_per_action_nm, 0.25 * iiwa_env.IIWA14.torque_limits)
+    np.testing.assert_allclose(env.actuation.tau_per_action_nm, 0.25 * iiwa_env.IIWA14.torque_limits)
 
 
 def test_gravity_compensation_option_holds_the_arm(make_env):
@@ -198,12 +200,13 @@ def test_gravity_compensation_option_holds_the_arm(make_env):
     obs0, _ = env.reset(seed=3)
     for _ in range(2000):
         obs, *_ = env.step(np.zeros(7, dtype=np.float32))
-    np.testing.assert_allclose(obs[:7], obs0[:7], atol=1e-6)
+    q0 = env.obs_layout.unpack(obs0).q
+    np.testing.assert_allclose(env.obs_layout.unpack(obs).q, q0, atol=1e-6)
     fallen = make_env(init_qpos_noise=0.5)
     fallen.reset(seed=3)
     for _ in range(200):
         obs, *_ = fallen.step(np.zeros(7, dtype=np.float32))
-    assert np.max(np.abs(obs[:7] - obs0[:7])) > 1e-2
+    assert np.max(np.abs(fallen.obs_layout.unpack(obs).q - q0)) > 1e-2
 
 
 def test_background_damping_and_gravity_one_step_match_pinocchio_aba(make_env):
@@ -220,7 +223,7 @@ def test_background_damping_and_gravity_one_step_match_pinocchio_aba(make_env):
     tau_nm = action.astype(np.float64) * iiwa_env.IIWA14.torque_limits + env.model.gravity(q0) - damping_nms * dq0
     np.testing.assert_allclose(info["tau"], tau_nm, atol=1e-9)
     np.testing.assert_allclose((env.qvel - dq0) / 1e-3, env.model.aba(q0, dq0, tau_nm), atol=1e-6)
-    np.testing.assert_allclose(env.background_damping, damping_nms)
+    np.testing.assert_allclose(env.actuation.background_damping_nms, damping_nms)
 
 
 def test_background_damping_settles_a_held_torque_to_tau_over_d(make_env):
@@ -243,14 +246,16 @@ def test_control_freq_100hz_equals_ten_1khz_steps_with_the_same_action(make_env)
         obs_slow, *_ = slow.step(action)
         for _ in range(10):
             obs_fast, *_ = fast.step(action)
-        np.testing.assert_array_equal(obs_slow[:17], obs_fast[:17])
+        parts_slow, parts_fast = slow.obs_layout.unpack(obs_slow), fast.obs_layout.unpack(obs_fast)
+        for part in ("q", "dq", "p_world_ee"):  # the clock parts differ: other deadlines in steps
+            np.testing.assert_array_equal(getattr(parts_slow, part), getattr(parts_fast, part))
 
 
 def test_control_freq_holds_action_over_substeps(make_env):
     env = make_env(control_freq=100, deadlines=[0.5, 1.0])
     assert env.dt == 0.01 and env.max_episode_steps == 100
     obs, _ = env.reset(seed=0)
-    assert obs[23] == pytest.approx(0.5)
+    assert env.obs_layout.unpack(obs).time_left_s == pytest.approx(0.5)
     _, _, _, _, info = env.step(np.zeros(7, dtype=np.float32))
     assert info["time_s"] == pytest.approx(0.01)
 
@@ -288,7 +293,7 @@ def test_active_goal_switches_after_first_deadline(make_env):
     for _ in range(6):
         obs, _, _, _, info = env.step(np.zeros(7, dtype=np.float32))
         indices.append(info["goal_index"])
-        obs_goal.append(obs[24])
+        obs_goal.append(env.obs_layout.unpack(obs).goal_index)
     assert indices == [0, 0, 0, 1, 1, 1]
     assert obs_goal == [0, 0, 1, 1, 1, 1]
     assert len(info["deadline_errors"]) == 2
@@ -380,18 +385,20 @@ def test_invalid_kwargs_are_value_errors_at_construction(kwargs, message):
 
 
 def test_error_features_saturate_the_goal_error_at_their_scale():
-    """Indices 25-27 are e / (|e| + s) of the stored goal error, computed here with numpy; the first
-    25 entries are the plain observation, unchanged."""
+    """The error features are e / (|e| + s) of the stored goal error, computed here with numpy; the
+    rest is the plain observation, unchanged."""
     plain = gym.make("IiwaReach-v0", init_qpos_noise=0.3)
     featured = gym.make("IiwaReach-v0", init_qpos_noise=0.3, obs_error_scale_m=0.05)
     assert featured.observation_space.shape == (28,)
     obs_plain, _ = plain.reset(seed=4)
     obs, _ = featured.reset(seed=4)
     for _ in range(3):
-        np.testing.assert_array_equal(obs[:25], obs_plain)
         env = featured.unwrapped
+        parts, parts_plain = env.obs_layout.unpack(obs), plain.unwrapped.obs_layout.unpack(obs_plain)
+        for name in parts._fields[:-1]:  # all but the features
+            np.testing.assert_array_equal(getattr(parts, name), getattr(parts_plain, name))
         error = env.task.goals[0] - env.model.fk(env.qpos)
-        np.testing.assert_allclose(obs[25:], error / (np.linalg.norm(error) + 0.05), rtol=1e-6)
+        np.testing.assert_allclose(parts.error_features, error / (np.linalg.norm(error) + 0.05), rtol=1e-6)
         assert featured.observation_space.contains(obs)
         action = np.full(7, 0.3, dtype=np.float32)
         obs, *_ = featured.step(action)
@@ -436,3 +443,21 @@ def test_sixteen_envs_in_one_process_do_not_disturb_each_other(make_env):
     np.testing.assert_array_equal(envs[0]._observation(), reference[-1])
     np.testing.assert_array_equal(envs[2]._observation(), reference[-1])
     assert not np.array_equal(envs[1]._observation(), reference[-1])
+
+
+def test_reward_settings_come_as_one_config_or_as_keywords():
+    from iiwa_env.task import RewardConfig
+
+    by_keywords = iiwa_env.IiwaReachEnv(effort_weight=0.5, precision_weight=2.0)
+    by_config = iiwa_env.IiwaReachEnv(reward=RewardConfig(effort_weight=0.5, precision_weight=2.0))
+    assert by_keywords.task.reward == by_config.task.reward == RewardConfig(effort_weight=0.5, precision_weight=2.0)
+    rewards = []
+    for env in (by_keywords, by_config):
+        env.reset(seed=0)
+        rewards.append(env.step(np.full(7, 0.2, dtype=np.float32))[1])
+        env.close()
+    assert rewards[0] == rewards[1]
+    with pytest.raises(ValueError, match="not both"):
+        iiwa_env.IiwaReachEnv(reward=RewardConfig(), effort_weight=0.1)
+    with pytest.raises(TypeError, match="unexpected keyword"):
+        iiwa_env.IiwaReachEnv(effort_wieght=0.1)

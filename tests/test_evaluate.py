@@ -39,7 +39,7 @@ def test_metrics_of_a_hand_made_episode(model, policy):
     np.testing.assert_allclose(result.deadline_errors_m, [0.0, 0.004], atol=1e-6)
     assert result.success
     g = model.gravity(np.zeros(7))  # the torque the env applied at every step
-    assert result.effort == pytest.approx(float(g @ g) * 0.3, rel=1e-6)
+    assert result.torque_sq_integral == pytest.approx(float(g @ g) * 0.3, rel=1e-6)
     np.testing.assert_allclose(result.peak_tau_fraction, np.abs(g) / IIWA14.torque_limits, atol=1e-9)
     assert result.clipped_fraction == 0.0
     assert max(result.peak_speed_fraction) < 1e-9
@@ -90,3 +90,26 @@ def test_plots_are_written_and_non_empty(tmp_path):
     ]
     for path in paths:
         assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and path.stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("n_goals", [1, 3])
+def test_evaluator_and_table_for_one_and_three_goals(n_goals):
+    """One error column pair per goal; each goal's errors are the episode's own deadline errors."""
+    goals = [P_START - [0.0, 0.0, 0.002 * (i + 1)] for i in range(n_goals)]
+    deadlines = [0.1 * (i + 1) for i in range(n_goals)]
+    results = evaluate(
+        lambda: gym.make("IiwaReach-v0", goals=goals, deadlines=deadlines, gravity_compensation=True),
+        {"still": lambda env: zero_policy},
+        seeds=[0, 1],
+    )
+    for result in results:
+        np.testing.assert_allclose(result.deadline_errors_m, [0.002 * (i + 1) for i in range(n_goals)], atol=1e-6)
+    rows = summarize(results)
+    for i in range(n_goals):
+        assert rows[0][f"goal{i + 1}_error_mm_mean"] == pytest.approx(2.0 * (i + 1), abs=1e-3)
+    assert f"goal{n_goals + 1}_error_mm_mean" not in rows[0]
+    table = markdown_table(rows).splitlines()
+    header, rule, row = table
+    assert header.count("error mm (mean / max)") == n_goals
+    assert header.count("|") == rule.count("|") == row.count("|")
+    assert f"{2.0 * n_goals:.3f} / {2.0 * n_goals:.3f}" in row

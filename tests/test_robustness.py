@@ -65,8 +65,9 @@ def test_obs_noise_is_on_q_and_dq_only_and_the_reward_uses_the_true_state():
     errors = []
     for _ in range(200):
         obs, reward, *_ = env.step(np.zeros(7, dtype=np.float32))
-        errors.append(obs[:7] - env.qpos)
-        np.testing.assert_allclose(obs[14:17], env.model.fk(env.qpos), atol=1e-6)
+        parts = env.obs_layout.unpack(obs)
+        errors.append(parts.q - env.qpos)
+        np.testing.assert_allclose(parts.p_world_ee, env.model.fk(env.qpos), atol=1e-6)
         assert reward == pytest.approx(-np.linalg.norm(env.model.fk(env.qpos) - [0.7, 0.2, 0.7]), abs=1e-6)
     assert np.std(errors) == pytest.approx(0.01, rel=0.1)
     np.testing.assert_allclose(env.qpos, 0.0, atol=1e-6)  # gravity compensation used the true q
@@ -168,21 +169,33 @@ def test_any_action_either_steps_to_a_finite_state_or_is_a_value_error(action):
     env.close()
 
 
-@settings(max_examples=40, deadline=None)
-@given(
-    goals=arrays(np.float64, (2, 3), elements=st.floats(-2.0, 2.0)),
-    deadlines=st.lists(st.floats(-1.0, 20.0) | st.just(float("nan")), min_size=1, max_size=3),
-    control_freq=st.sampled_from([1, 3, 7, 100, 250, 1000, 2000, 0, -10]),
-)
-def test_any_task_kwargs_either_construct_a_working_env_or_are_a_value_error(goals, deadlines, control_freq):
-    try:
-        env = iiwa_env.IiwaReachEnv(goals=goals, deadlines=deadlines, control_freq=control_freq)
-    except ValueError:
-        return
-    obs, _ = env.reset(seed=0)
-    obs, *_ = env.step(np.zeros(7, dtype=np.float32))
-    assert np.all(np.isfinite(obs))
-    env.close()
+def test_any_task_kwargs_either_construct_a_working_env_or_are_a_value_error():
+    """Over drawn goals, deadlines and control rates: a working env or a ValueError, and both
+    outcomes occur often (a test where every example raised would prove nothing)."""
+    outcomes = {"built": 0, "rejected": 0}
+
+    @settings(max_examples=60, deadline=None)
+    @given(
+        # Around the shoulder (z = 0.36 m), most inside the 0.9 m reach; deadlines often valid.
+        goals=arrays(np.float64, (2, 3), elements=st.floats(-0.6, 0.6)).map(lambda g: g + np.array([0.0, 0.0, 0.36])),
+        deadlines=st.lists(st.floats(-1.0, 20.0) | st.just(float("nan")), min_size=1, max_size=3)
+        | st.lists(st.floats(0.01, 0.3), min_size=2, max_size=2).map(lambda d: [d[0], d[0] + d[1]]),
+        control_freq=st.sampled_from([100, 250, 1000]) | st.sampled_from([1, 3, 7, 2000, 0, -10]),
+    )
+    def check(goals, deadlines, control_freq):
+        try:
+            env = iiwa_env.IiwaReachEnv(goals=goals, deadlines=deadlines, control_freq=control_freq)
+        except ValueError:
+            outcomes["rejected"] += 1
+            return
+        obs, _ = env.reset(seed=0)
+        obs, *_ = env.step(np.zeros(7, dtype=np.float32))
+        assert np.all(np.isfinite(obs))
+        env.close()
+        outcomes["built"] += 1
+
+    check()
+    assert outcomes["built"] >= 5 and outcomes["rejected"] >= 5, outcomes
 
 
 def resident_memory_mb() -> float:

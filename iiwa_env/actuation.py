@@ -1,0 +1,144 @@
+"""Actuation: how an action becomes the joint torques the simulator applies, and back.
+
+At every physics step the applied torque is
+
+    tau = clip(action * tau_per_action_nm + g(q) [if gravity_compensation] - D dq, -tau_max, tau_max)
+
+with `tau_per_action_nm = action_scale * tau_max_nm`, g(q) Pinocchio's gravity torques and D the
+background damping [N m s/rad]. The env applies it through `torque`; a scripted policy or an agent
+that wants a torque asks `action` for the action that gives it. No other module writes this formula.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from iiwa_env.robot import RobotModel
+
+
+def _read_only(values: Any, n: int, name: str) -> np.ndarray:
+    try:
+        array = np.broadcast_to(np.asarray(values, dtype=np.float64), (n,)).copy()
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a scalar or {n} numbers, got {values!r}") from None
+    array.setflags(write=False)
+    return array
+
+
+@dataclass(frozen=True)
+class Actuation:
+    """The action-to-torque map of one env (see the module docstring).
+
+    Args:
+        model: the arm's Pinocchio model (its spec gives the torque limits; g(q) comes from it).
+        action_scale: fraction of the torque limits an action of +1 commands, in (0, 1], scalar or
+            per joint.
+        gravity_compensation: add g(q) at every physics step.
+        background_damping_nms: D [N m s/rad], scalar or per joint, >= 0: add -D dq at every physics step.
+    """
+
+    model: RobotModel = field(repr=False, compare=False)
+    action_scale: Any = 1.0
+    gravity_compensation: bool = False
+    background_damping_nms: Any = 0.0
+    tau_max_nm: np.ndarray = field(init=False, repr=False)
+    tau_per_action_nm: np.ndarray = field(init=False, repr=False)
+    has_background_torques: bool = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        n = self.model.n_joints
+        scale = _read_only(self.action_scale, n, "action_scale")
+        if not np.all(np.isfinite(scale) & (scale > 0) & (scale <= 1)):
+            raise ValueError(f"action_scale must be in (0, 1], a scalar or one per joint; got {self.action_scale!r}")
+        damping = _read_only(self.background_damping_nms, n, "background_damping")
+        if not np.all(np.isfinite(damping) & (damping >= 0)):
+            raise ValueError(
+                "background_damping must be >= 0 N m s/rad, a scalar or one per joint; "
+                f"got {self.background_damping_nms!r}"
+            )
+        if not isinstance(self.gravity_compensation, (bool, np.bool_)):
+            raise ValueError(f"gravity_compensation must be True or False, got {self.gravity_compensation!r}")
+        tau_max = _read_only(self.model.spec.torque_limits, n, "torque_limits")
+        tau_per_action = scale * tau_max
+        tau_per_action.setflags(write=False)
+        values = {
+            "action_scale": scale,
+            "gravity_compensation": bool(self.gravity_compensation),
+            "background_damping_nms": damping,
+            "tau_max_nm": tau_max,
+            "tau_per_action_nm": tau_per_action,
+            "has_background_torques": bool(self.gravity_compensation) or bool(np.any(damping > 0)),
+        }
+        for name, value in values.items():
+            object.__setattr__(self, name, value)
+        object.__setattr__(self, "_has_damping", bool(np.any(damping > 0)))
+        object.__setattr__(self, "_tau_min_nm", -tau_max)
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, Actuation):
+            return NotImplemented
+        return self.to_dict() == other.to_dict()
+
+    __hash__ = None  # type: ignore[assignment]  # mutable-array fields: compare, do not hash
+
+    # ------------------------------------------------------------------------------ torques
+    def background_torque(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray | float:
+        """What the env adds to the policy's torque at state (q, dq): g(q) and -D dq [N m] (0.0 if nothing)."""
+        tau: np.ndarray | float = 0.0
+        if self._has_damping:
+            tau = -self.background_damping_nms * dq
+        if self.gravity_compensation:
+            tau = tau + self.model.gravity(q)
+        return tau
+
+    def policy_torque(self, action: np.ndarray) -> np.ndarray:
+        """The torque part of an action in [-1, 1] [N m]: action * tau_per_action_nm."""
+        return action * self.tau_per_action_nm
+
+    def applied_torque(self, tau_policy_nm: np.ndarray, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The torque applied at one physics step [N m] for the policy's torque `tau_policy_nm` at
+        state (q, dq), clipped to the limits, and which joints were clipped."""
+        tau_total = tau_policy_nm
+        if self._has_damping:  # the same order of operations as ever, so trajectories keep their bits
+            tau_total = tau_total - self.background_damping_nms * dq
+        if self.gravity_compensation:
+            tau_total = tau_total + self.model.gravity(q)
+        tau_nm = np.minimum(np.maximum(tau_total, self._tau_min_nm), self.tau_max_nm)
+        return tau_nm, tau_nm != tau_total
+
+    def torque(self, action: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """The torque [N m] applied at state (q, dq) for an action (clipped to [-1, 1] first)."""
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return self.applied_torque(self.policy_torque(a), q, dq)[0]
+
+    def action(self, tau_nm: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """The action (float32, in [-1, 1]) whose applied torque at (q, dq) is `tau_nm` [N m], as
+        close as the action range allows: the background torques taken back out, then scaled."""
+        tau_policy = tau_nm - self.background_torque(q, dq) if self.has_background_torques else tau_nm
+        return np.clip(tau_policy / self.tau_per_action_nm, -1.0, 1.0).astype(np.float32)
+
+    # ------------------------------------------------------------------------------ saved runs
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready settings (for a saved run's config.json); the model is not included."""
+        return {
+            "action_scale": self.action_scale.tolist(),
+            "gravity_compensation": self.gravity_compensation,
+            "background_damping_nms": self.background_damping_nms.tolist(),
+            "tau_max_nm": self.tau_max_nm.tolist(),
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], model: RobotModel) -> Actuation:
+        """The actuation `to_dict` described, on `model`; ValueError when the saved torque limits
+        are not `model`'s (the run was made on another arm)."""
+        actuation = cls(model, data["action_scale"], data["gravity_compensation"], data["background_damping_nms"])
+        saved_limits = np.asarray(data.get("tau_max_nm", actuation.tau_max_nm), dtype=np.float64)
+        if saved_limits.shape != actuation.tau_max_nm.shape or not np.allclose(saved_limits, actuation.tau_max_nm):
+            raise ValueError(
+                f"saved actuation has torque limits {saved_limits.tolist()} N m, "
+                f"the model's are {actuation.tau_max_nm.tolist()}"
+            )
+        return actuation

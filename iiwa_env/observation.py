@@ -1,0 +1,250 @@
+"""ObsLayout: the one place that knows where each value sits in an observation.
+
+The flat observation is, in this order (n joints):
+
+| part | size | content | unit |
+|---|---|---|---|
+| `q` | n | joint positions | rad |
+| `dq` | n | joint velocities | rad/s |
+| `p_world_ee` | 3 | end-effector position | m |
+| `p_world_goal` | 3 | active goal position | m |
+| `e_world_goal` | 3 | active goal minus end-effector position | m |
+| `time_left_s` | 1 | time left to the active goal's deadline | s |
+| `goal_index` | 1 | index of the active goal (0 for goal 1) | - |
+| `error_features` | 3 | only with `error_scale_m` s: e / (norm(e) + s) | - |
+
+The goal-dict form (for Hindsight Experience Replay) holds `observation` (q, dq, p_world_ee,
+time_left_s, goal_index), `achieved_goal` (p_world_ee) and `desired_goal` (p_world_goal).
+
+Everything that reads or writes an observation (the env, the scripted policies, the agents, the
+scripts, the tests) goes through an `ObsLayout`; no other module slices an observation by index.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+from gymnasium import spaces
+
+OBS_MODES = ("flat", "goal_dict")
+POSITION_BOUND_M = 4.0
+"""Bound of every position in the observation space [m] (no arm here reaches 2 m)."""
+
+
+class ObsParts(NamedTuple):
+    """An observation's named parts, as float64 arrays and Python numbers."""
+
+    q: np.ndarray
+    dq: np.ndarray
+    p_world_ee: np.ndarray
+    p_world_goal: np.ndarray
+    e_world_goal: np.ndarray
+    time_left_s: float
+    goal_index: int
+    error_features: np.ndarray | None
+
+
+def saturated_error(dx_m: float, dy_m: float, dz_m: float, scale_m: float) -> list[float]:
+    """The goal-minus-end-effector vector e [m] as e / (|e| + scale_m): linear with slope 1 / scale_m
+    within a few `scale_m` of the goal and a unit direction far from it (dimensionless)."""
+    k = 1.0 / (math.sqrt(dx_m * dx_m + dy_m * dy_m + dz_m * dz_m) + scale_m)
+    return [dx_m * k, dy_m * k, dz_m * k]
+
+
+def _validated(name: str, value: Any, kind: type, check: bool, requirement: str) -> Any:
+    if isinstance(value, bool) or not isinstance(value, kind) or not check:
+        raise ValueError(f"{name} must be {requirement}, got {value!r}")
+    return value
+
+
+@dataclass(frozen=True)
+class ObsLayout:
+    """Where each part of an observation sits, for `n_joints` joints and `n_goals` goals.
+
+    Args:
+        n_joints: joints of the arm (>= 1).
+        n_goals: goals per episode (>= 1): bounds the goal index.
+        horizon_s: the last deadline [s]: bounds the time left.
+        mode: "flat" or "goal_dict".
+        error_scale_m: s [m] to append e / (norm(e) + s) to the flat observation, or None.
+    """
+
+    n_joints: int
+    n_goals: int
+    horizon_s: float
+    mode: str = "flat"
+    error_scale_m: float | None = None
+    q: slice = field(init=False, repr=False)
+    dq: slice = field(init=False, repr=False)
+    p_world_ee: slice = field(init=False, repr=False)
+    p_world_goal: slice = field(init=False, repr=False)
+    e_world_goal: slice = field(init=False, repr=False)
+    time_left_s: int = field(init=False, repr=False)
+    goal_index: int = field(init=False, repr=False)
+    error_features: slice | None = field(init=False, repr=False)
+    size: int = field(init=False, repr=False)
+    goal_dict_observation: np.ndarray = field(init=False, repr=False, compare=False)
+    """Indices of the flat observation that make the goal dict's `observation`."""
+
+    def __post_init__(self) -> None:
+        n = _validated("n_joints", self.n_joints, int, isinstance(self.n_joints, int) and self.n_joints >= 1, ">= 1")
+        _validated("n_goals", self.n_goals, int, isinstance(self.n_goals, int) and self.n_goals >= 1, ">= 1")
+        if self.mode not in OBS_MODES:
+            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {self.mode!r}")
+        if not (isinstance(self.horizon_s, (int, float)) and math.isfinite(self.horizon_s) and self.horizon_s > 0):
+            raise ValueError(f"horizon_s must be a time > 0 s, got {self.horizon_s!r}")
+        scale = self.error_scale_m
+        if scale is not None:
+            is_number = isinstance(scale, (int, float, np.floating)) and not isinstance(scale, bool)
+            if not (is_number and math.isfinite(scale) and scale > 0):
+                raise ValueError(f"obs_error_scale_m must be None or a length > 0 m, got {scale!r}")
+            if self.mode != "flat":
+                raise ValueError(
+                    "obs_error_scale_m needs obs_mode='flat' (the features depend on the goal, which hindsight "
+                    "relabelling changes); pass obs_error_scale_m=None with 'goal_dict'"
+                )
+            object.__setattr__(self, "error_scale_m", float(scale))
+        parts = {
+            "q": slice(0, n),
+            "dq": slice(n, 2 * n),
+            "p_world_ee": slice(2 * n, 2 * n + 3),
+            "p_world_goal": slice(2 * n + 3, 2 * n + 6),
+            "e_world_goal": slice(2 * n + 6, 2 * n + 9),
+            "time_left_s": 2 * n + 9,
+            "goal_index": 2 * n + 10,
+            "error_features": None if scale is None else slice(2 * n + 11, 2 * n + 14),
+            "size": 2 * n + 11 + (0 if scale is None else 3),
+            "goal_dict_observation": np.r_[0 : 2 * n + 3, 2 * n + 9, 2 * n + 10],
+        }
+        for name, value in parts.items():
+            object.__setattr__(self, name, value)
+
+    # ------------------------------------------------------------------------------ writing
+    def pack(
+        self,
+        q: list[float],
+        dq: list[float],
+        p_world_ee: list[float],
+        p_world_goal: list[float],
+        time_left_s: float,
+        goal_index: int,
+    ) -> np.ndarray:
+        """The flat float32 observation of one state, from Python lists (q, dq [rad, rad/s], positions
+        [m]). The env's hot path: one list and one array call, since numpy's per-call overhead on
+        7-vectors is most of the cost of a step."""
+        ex, ey, ez = p_world_ee
+        gx, gy, gz = p_world_goal
+        obs = [*q, *dq, ex, ey, ez, gx, gy, gz, gx - ex, gy - ey, gz - ez, time_left_s, float(goal_index)]
+        if self.error_scale_m is not None:
+            obs += saturated_error(gx - ex, gy - ey, gz - ez, self.error_scale_m)
+        return np.array(obs, dtype=np.float32)
+
+    def to_goal_dict(self, flat: np.ndarray) -> dict[str, np.ndarray]:
+        """The goal-dict form of a flat observation (new arrays)."""
+        return {
+            "observation": flat[self.goal_dict_observation],
+            "achieved_goal": flat[self.p_world_ee].copy(),
+            "desired_goal": flat[self.p_world_goal].copy(),
+        }
+
+    def observation(self, flat: np.ndarray) -> Any:
+        """The observation in this layout's mode, from a flat one made by `pack`."""
+        return flat if self.mode == "flat" else self.to_goal_dict(flat)
+
+    def with_error_features(self, obs: np.ndarray, scale_m: float) -> np.ndarray:
+        """A flat observation of this layout (without features) with e / (norm(e) + scale_m) appended:
+        the observation of the same state in `replace(self, error_scale_m=scale_m)`."""
+        if self.mode != "flat" or self.error_scale_m is not None:
+            raise ValueError("with_error_features needs a flat layout without error features")
+        dx, dy, dz = obs[self.e_world_goal].tolist()
+        features = np.asarray(saturated_error(dx, dy, dz, scale_m), dtype=np.float32)
+        return np.concatenate([obs, features])
+
+    # ------------------------------------------------------------------------------ reading
+    def flat(self, obs: Any) -> np.ndarray:
+        """The flat float64 observation (q, dq, ..., goal index, features) of `obs` in this layout's mode."""
+        if self.mode == "flat":
+            return np.asarray(obs, dtype=np.float64)
+        robot_and_clock = np.asarray(obs["observation"], dtype=np.float64)
+        ee = np.asarray(obs["achieved_goal"], dtype=np.float64)
+        goal = np.asarray(obs["desired_goal"], dtype=np.float64)
+        head, clock = robot_and_clock[: self.p_world_ee.stop], robot_and_clock[self.p_world_ee.stop :]
+        return np.concatenate([head, goal, goal - ee, clock])
+
+    def joint_state(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
+        """(q [rad], dq [rad/s]) of an observation as float64 arrays: the part every step needs."""
+        head = obs["observation"] if self.mode == "goal_dict" else obs
+        state = np.asarray(head[: self.dq.stop], dtype=np.float64)
+        return state[self.q], state[self.dq]
+
+    def unpack(self, obs: Any) -> ObsParts:
+        """Every named part of an observation (flat or goal-dict, as this layout's mode)."""
+        flat = self.flat(obs)
+        if flat.shape != (self.size,):
+            raise ValueError(f"observation must have {self.size} values in this layout, got shape {flat.shape}")
+        features = None if self.error_features is None else flat[self.error_features]
+        return ObsParts(
+            q=flat[self.q],
+            dq=flat[self.dq],
+            p_world_ee=flat[self.p_world_ee],
+            p_world_goal=flat[self.p_world_goal],
+            e_world_goal=flat[self.e_world_goal],
+            time_left_s=float(flat[self.time_left_s]),
+            goal_index=round(float(flat[self.goal_index])),
+            error_features=features,
+        )
+
+    def clock(self, obs: Any) -> tuple[float, int]:
+        """(time left to the active deadline [s], active goal index) of an observation."""
+        if self.mode == "flat":
+            return float(obs[self.time_left_s]), round(float(obs[self.goal_index]))
+        clock = obs["observation"][-2:]  # the goal dict's observation ends with them
+        return float(clock[0]), round(float(clock[1]))
+
+    # ------------------------------------------------------------------------------ spaces
+    def space(self, max_joint_speed_radps: float) -> spaces.Space:
+        """The observation space: joint positions within +-2 pi, speeds within the simulator's clamp,
+        positions within +-4 m, time left within [0, horizon], the goal index within [0, n_goals - 1],
+        the error features within [-1, 1]."""
+        low = np.empty(self.size)
+        high = np.empty(self.size)
+        low[self.q], high[self.q] = -2.0 * np.pi, 2.0 * np.pi
+        low[self.dq], high[self.dq] = -max_joint_speed_radps, max_joint_speed_radps
+        for part in (self.p_world_ee, self.p_world_goal):
+            low[part], high[part] = -POSITION_BOUND_M, POSITION_BOUND_M
+        low[self.e_world_goal], high[self.e_world_goal] = -2 * POSITION_BOUND_M, 2 * POSITION_BOUND_M
+        low[self.time_left_s], high[self.time_left_s] = 0.0, float(self.horizon_s)
+        low[self.goal_index], high[self.goal_index] = 0.0, float(self.n_goals - 1)
+        if self.error_features is not None:
+            low[self.error_features], high[self.error_features] = -1.0, 1.0
+        low32, high32 = low.astype(np.float32), high.astype(np.float32)
+        if self.mode == "flat":
+            return spaces.Box(low32, high32, dtype=np.float32)
+        keep = self.goal_dict_observation
+        goal_box = spaces.Box(low32[self.p_world_ee], high32[self.p_world_ee], dtype=np.float32)
+        return spaces.Dict(
+            {
+                "observation": spaces.Box(low32[keep], high32[keep], dtype=np.float32),
+                "achieved_goal": goal_box,
+                "desired_goal": goal_box,
+            }
+        )
+
+    # ------------------------------------------------------------------------------ saved runs
+    def to_dict(self) -> dict[str, Any]:
+        """JSON-ready constructor arguments (for a saved run's config.json)."""
+        return {
+            "n_joints": self.n_joints,
+            "n_goals": self.n_goals,
+            "horizon_s": self.horizon_s,
+            "mode": self.mode,
+            "error_scale_m": self.error_scale_m,
+        }
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> ObsLayout:
+        """The layout `to_dict` described."""
+        return cls(**data)
