@@ -137,6 +137,12 @@ def run_episode(
         taus_list.append(info["tau"])
         clipped.append(info["torque_clipped"])
     wall_time_s = time.perf_counter() - wall_start
+    last_deadline_s = float(base.task.deadlines[-1])
+    if not terminated and info["time_s"] < last_deadline_s - 1e-9:
+        raise ValueError(
+            f"{label}: the episode was truncated at t = {info['time_s']:.3f} s, before its last deadline "
+            f"{last_deadline_s:g} s (a TimeLimit wrapper shorter than the task?); it cannot be scored"
+        )
 
     dt = base.dt
     taus = np.array(taus_list)

@@ -74,13 +74,10 @@ report goals to 0.03 mm here. Agents trained here are scored on IiwaReach-v0 its
 ENV_IDS = ("IiwaReach-v0", "IiwaReachRL-v0")
 """Every id this package registers: the report's task with the env's defaults, and its RL setup."""
 
-_REGISTRATIONS = (
-    ("IiwaReach-v0", {}, 10_000),  # 10 s at 1 kHz: the defaults' horizon
-    ("IiwaReachRL-v0", RL_KWARGS, 1_000),  # 10 s at 100 Hz
-)
-for _env_id, _kwargs, _max_steps in _REGISTRATIONS:
+_REGISTRATIONS = (("IiwaReach-v0", {}), ("IiwaReachRL-v0", RL_KWARGS))
+for _env_id, _kwargs in _REGISTRATIONS:
     if _env_id not in registry:
+        # No max_episode_steps: the env truncates itself at its last deadline, whatever the deadlines
+        # and control_freq (a TimeLimit of the defaults' horizon would cut longer tasks short).
         # A plain dict: gymnasium deep-copies the kwargs at every make, which a mappingproxy refuses.
-        register(
-            id=_env_id, entry_point="iiwa_env.env:IiwaReachEnv", max_episode_steps=_max_steps, kwargs=dict(_kwargs)
-        )
+        register(id=_env_id, entry_point="iiwa_env.env:IiwaReachEnv", kwargs=dict(_kwargs))

@@ -16,16 +16,28 @@ from typing import Any
 
 import numpy as np
 
+from iiwa_env import validation
 from iiwa_env.robot import RobotModel
 
+DAMPING_STABILITY_BOUND = 2.0
+"""The explicit damping term -D dq, applied once per physics step of dt, is stable only while
+dt * max eig(M(q)^-1 D) < 2 (the explicit-Euler bound); past it, more damping makes the arm faster."""
+PHYSICS_DT_S = 1e-3
 
-def _read_only(values: Any, n: int, name: str) -> np.ndarray:
-    try:
-        array = np.broadcast_to(np.asarray(values, dtype=np.float64), (n,)).copy()
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a scalar or {n} numbers, got {values!r}") from None
-    array.setflags(write=False)
-    return array
+
+def damping_stability_margin(model: RobotModel, damping_nms: np.ndarray, dt_s: float = PHYSICS_DT_S) -> float:
+    """max over q of dt * max eig(M(q)^-1 D), over q = 0 (where the iiwa's coaxial joints are
+    lightest) and 32 fixed in-limit configurations; the damping is stable below 2."""
+    lower, upper = model.spec.position_limits
+    rng = np.random.default_rng(0)
+    configurations = [np.zeros(model.n_joints), *(rng.uniform(lower, upper) for _ in range(32))]
+    sqrt_d = np.sqrt(damping_nms)
+    worst = 0.0
+    for q in configurations:
+        # eig(M^-1 D) = eig(D^1/2 M^-1 D^1/2), symmetric: real and non-negative.
+        m_inv = np.linalg.inv(model.mass_matrix(q))
+        worst = max(worst, float(np.linalg.eigvalsh(sqrt_d[:, None] * m_inv * sqrt_d[None, :])[-1]))
+    return dt_s * worst
 
 
 @dataclass(frozen=True)
@@ -50,18 +62,21 @@ class Actuation:
 
     def __post_init__(self) -> None:
         n = self.model.n_joints
-        scale = _read_only(self.action_scale, n, "action_scale")
-        if not np.all(np.isfinite(scale) & (scale > 0) & (scale <= 1)):
-            raise ValueError(f"action_scale must be in (0, 1], a scalar or one per joint; got {self.action_scale!r}")
-        damping = _read_only(self.background_damping_nms, n, "background_damping")
-        if not np.all(np.isfinite(damping) & (damping >= 0)):
-            raise ValueError(
-                "background_damping must be >= 0 N m s/rad, a scalar or one per joint; "
-                f"got {self.background_damping_nms!r}"
-            )
-        if not isinstance(self.gravity_compensation, (bool, np.bool_)):
-            raise ValueError(f"gravity_compensation must be True or False, got {self.gravity_compensation!r}")
-        tau_max = _read_only(self.model.spec.torque_limits, n, "torque_limits")
+        scale = validation.per_joint("action_scale", self.action_scale, n, "in (0, 1]", lambda x: (x > 0) & (x <= 1))
+        damping = validation.per_joint(
+            "background_damping", self.background_damping_nms, n, ">= 0 N m s/rad", lambda x: x >= 0
+        )
+        validation.flag("gravity_compensation", self.gravity_compensation)
+        if np.any(damping > 0):
+            margin = damping_stability_margin(self.model, damping)
+            if margin >= DAMPING_STABILITY_BOUND:
+                raise ValueError(
+                    f"background_damping {damping.tolist()} N m s/rad is beyond the explicit damping's stability "
+                    f"bound: dt max eig(M^-1 D) = {margin:.2f} at dt = 1 ms, it must stay below "
+                    f"{DAMPING_STABILITY_BOUND:g} (more damping would make the arm faster)"
+                )
+        tau_max = np.array(self.model.spec.torque_limits, dtype=np.float64)
+        tau_max.setflags(write=False)
         tau_per_action = scale * tau_max
         tau_per_action.setflags(write=False)
         values = {

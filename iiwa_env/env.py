@@ -14,8 +14,8 @@ from gymnasium import spaces
 from iiwa_env import validation
 from iiwa_env.actuation import Actuation
 from iiwa_env.observation import OBS_MODES, ObsLayout
-from iiwa_env.perturbations import Perturbations
-from iiwa_env.robot import IIWA14, RobotModel, RobotSpec
+from iiwa_env.perturbations import Dynamics, Perturbations
+from iiwa_env.robot import IIWA14, RobotModel, RobotSpec, resolve_robot
 from iiwa_env.sim import MAX_JOINT_SPEED_RADPS, BulletSim
 from iiwa_env.task import ReachTask, RewardConfig, goal_distance_scalar
 
@@ -25,6 +25,8 @@ REPORT_DEADLINES_S = (5.0, 10.0)
 POSITION_LIMIT_MARGIN_RAD = 1e-3
 """A joint within this of its range's end counts as at its position limit in info."""
 RENDER_MODES = ("human", "rgb_array")
+MAX_RENDER_PX = 4096
+"""Largest frame width or height [px]; PyBullet's TinyRenderer crashes the process far beyond it."""
 
 
 class IiwaReachEnv(gym.Env):
@@ -90,8 +92,7 @@ class IiwaReachEnv(gym.Env):
     `terminated=True` only with `terminate_on_violation` (a speed-limit violation, as the robot's
     safety stop). `truncated=True` at the last deadline (10 s, so 10000 steps at 1 kHz for
     the defaults). The env counts its own steps, so the end is right for any `deadlines` and
-    `control_freq`; the registered ids also carry the default horizon as `max_episode_steps`
-    (pass `max_episode_steps=...` to `gym.make` when your deadlines end after 10 s).
+    `control_freq`; the registered ids carry no `max_episode_steps` (no TimeLimit of their own).
 
     ## Info
 
@@ -126,7 +127,7 @@ class IiwaReachEnv(gym.Env):
     | `joint_friction` | 0.0 | Coulomb joint friction [N m], scalar or per joint (*) |
     | `obs_noise_std` | 0.0 | Gaussian noise on the observed q [rad] and dq [rad/s] (*) |
     | `action_delay` | 0 | control steps between an action and its application (*) |
-    | `robot` | `IIWA14` | the `RobotSpec` of the arm |
+    | `robot` | `IIWA14` | the `RobotSpec` of the arm, or a name of `iiwa_env.robot.ROBOTS` |
     | `reward` | None | a `RewardConfig`, or its fields as keywords (`reward_type`, `effort_weight`, ...) |
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
@@ -161,10 +162,14 @@ class IiwaReachEnv(gym.Env):
         joint_friction: Any = 0.0,
         obs_noise_std: Any = 0.0,
         action_delay: Any = 0,
-        robot: RobotSpec = IIWA14,
+        robot: RobotSpec | str = IIWA14,
         reward: RewardConfig | None = None,
         **reward_settings: Any,
     ) -> None:
+        # The constructor arguments, for copies and pickles (see __getstate__).
+        self._init_kwargs = {name: value for name, value in locals().items() if name not in ("self", "reward_settings")}
+        self._init_kwargs.update(reward_settings)
+        robot = resolve_robot(robot)
         control_freq = validation.integer(
             "control_freq",
             control_freq,
@@ -177,8 +182,10 @@ class IiwaReachEnv(gym.Env):
         self.init_qpos_noise = validation.real(
             "init_qpos_noise", init_qpos_noise, "a number >= 0 rad", lambda x: x >= 0
         )
-        if int(render_width) <= 0 or int(render_height) <= 0:
-            raise ValueError(f"render size must be positive, got {render_width}x{render_height}")
+        for name, size in (("render_width", render_width), ("render_height", render_height)):
+            validation.integer(
+                name, size, f"a whole number of pixels in [1, {MAX_RENDER_PX}]", lambda px: 1 <= px <= MAX_RENDER_PX
+            )
         self.terminate_on_violation = validation.flag("terminate_on_violation", terminate_on_violation)
         self.perturbations = Perturbations(
             robot.n_joints, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay
@@ -211,7 +218,7 @@ class IiwaReachEnv(gym.Env):
         n = robot.n_joints
         self._dq_max_radps = np.asarray(robot.velocity_limits)
         self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
-        self.observation_space = self.obs_layout.space(MAX_JOINT_SPEED_RADPS)
+        self.observation_space = self.obs_layout.space(MAX_JOINT_SPEED_RADPS, self.perturbations.noisy_observations)
 
         if obs_mode == "goal_dict":
             # Only goal-dict envs have compute_reward: SB3 takes its presence to mean a goal env.
@@ -376,9 +383,12 @@ class IiwaReachEnv(gym.Env):
         Raises ValueError on a wrong shape, non-numbers, NaN or inf (before any state changes).
         """
         try:
-            a = np.asarray(action, dtype=np.float64)
+            raw = np.asarray(action)
         except (TypeError, ValueError) as error:
-            raise ValueError(f"action must be an array of {self.action_space.shape[0]} numbers: {error}") from None
+            raise ValueError(f"action must be an array of {self._n_joints} real numbers: {error}") from None
+        if raw.dtype.kind not in "fiu":  # strings, booleans, complex numbers, objects
+            raise ValueError(f"action must be an array of {self._n_joints} real numbers, got dtype {raw.dtype}")
+        a = raw.astype(np.float64)
         if a.shape != (self._n_joints,):
             raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
         norm2 = a.dot(a)  # one cheap probe for both NaN/inf and the need to clip
@@ -394,13 +404,64 @@ class IiwaReachEnv(gym.Env):
         """Draw this episode's perturbations (only when some are set) and give them to the sim."""
         if self.perturbations.nominal:
             return
-        dynamics = self._dynamics = self.perturbations.sample(self.np_random)
+        self._use_dynamics(self.perturbations.sample(self.np_random))
+
+    def _use_dynamics(self, dynamics: Dynamics) -> None:
+        """Give drawn perturbations to the sim, the observation noise and the action delay line."""
+        self._dynamics = dynamics
         self.sim.set_payload_mass(dynamics.payload_mass)
         self.sim.set_joint_damping(dynamics.joint_damping)
         self.sim.set_joint_friction(dynamics.joint_friction)
         self._obs_noise_std = dynamics.obs_noise_std
         zeros = np.zeros(self._n_joints)
         self._delayed_actions = collections.deque([zeros] * dynamics.action_delay)
+
+    # ------------------------------------------------------------------------------ copies
+    def __getstate__(self) -> dict[str, Any]:
+        """What a copy or a pickle holds: the constructor arguments and the episode's state. Its own
+        physics server is rebuilt from them (`__setstate__`), so a copy never shares the original's."""
+        if self.render_mode == "human":
+            raise TypeError("an IiwaReachEnv with render_mode='human' (a GUI window) cannot be copied or pickled")
+        started = self._step_count is not None
+        snapshot = {
+            "np_random": self._np_random,
+            "np_random_seed": self._np_random_seed,
+            "open": self.sim.is_open,
+            "started": started,
+            "q": self._q.copy(),
+            "dq": self._dq.copy(),
+            "step": self._step_count if started else 0,
+            "goals": self.task.goals.copy(),
+            "deadline_errors": self._deadline_errors.copy(),
+            "dynamics": self._dynamics,
+            "delayed_actions": [action.copy() for action in self._delayed_actions],
+            "obs_flat": self._obs_flat.copy(),
+        }
+        return {"init_kwargs": self._init_kwargs, "snapshot": snapshot}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        """Rebuild the env from its constructor arguments and restore the state `__getstate__` saved:
+        the copy continues the episode step for step."""
+        self.__init__(**state["init_kwargs"])
+        snapshot = state["snapshot"]
+        if not snapshot["open"]:
+            self.close()
+            return
+        q, dq = snapshot["q"], snapshot["dq"]
+        self.task.set_goals(snapshot["goals"])
+        self.sim.reset_state(q, dq)
+        if not self.perturbations.nominal:
+            self._use_dynamics(snapshot["dynamics"])
+        self._delayed_actions = collections.deque(snapshot["delayed_actions"])
+        self._set_state(q.tolist(), dq.tolist(), step=snapshot["step"])
+        self._obs_flat = snapshot["obs_flat"]  # with the noise drawn for it, not a new draw
+        self._p_world_ee_f32 = self._obs_flat[self.obs_layout.p_world_ee]
+        self._deadline_errors = snapshot["deadline_errors"]
+        self._deadline_errors.setflags(write=False)
+        self._np_random, self._np_random_seed = snapshot["np_random"], snapshot["np_random_seed"]
+        self._step_count = snapshot["step"] if snapshot["started"] else None
+        if self.render_mode is not None:
+            self.sim.show_goals(self.task.goals)
 
     def _set_state(self, q: Sequence[float], dq: Sequence[float], step: int) -> None:
         """Store the state after a reset or step, and the flat observation derived from it.

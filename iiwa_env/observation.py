@@ -205,14 +205,16 @@ class ObsLayout:
         return float(clock[0]), round(float(clock[1]))
 
     # ------------------------------------------------------------------------------ spaces
-    def space(self, max_joint_speed_radps: float) -> spaces.Space:
-        """The observation space: joint positions within +-2 pi, speeds within the simulator's clamp,
-        positions within +-4 m, time left within [0, horizon], the goal index within [0, n_goals - 1],
-        the error features within [-1, 1]."""
+    def space(self, max_joint_speed_radps: float, noisy_joints: bool = False) -> spaces.Space:
+        """The observation space: joint positions within +-2 pi, speeds within the simulator's clamp
+        (both unbounded when `noisy_joints`: Gaussian sensor noise has no bound), positions within
+        +-4 m, time left within [0, horizon], the goal index within [0, n_goals - 1], the error
+        features within [-1, 1]."""
         low = np.empty(self.size)
         high = np.empty(self.size)
-        low[self.q], high[self.q] = -2.0 * np.pi, 2.0 * np.pi
-        low[self.dq], high[self.dq] = -max_joint_speed_radps, max_joint_speed_radps
+        q_bound, dq_bound = (np.inf, np.inf) if noisy_joints else (2.0 * np.pi, max_joint_speed_radps)
+        low[self.q], high[self.q] = -q_bound, q_bound
+        low[self.dq], high[self.dq] = -dq_bound, dq_bound
         for part in (self.p_world_ee, self.p_world_goal):
             low[part], high[part] = -POSITION_BOUND_M, POSITION_BOUND_M
         low[self.e_world_goal], high[self.e_world_goal] = -2 * POSITION_BOUND_M, 2 * POSITION_BOUND_M

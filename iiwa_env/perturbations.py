@@ -19,24 +19,28 @@ from typing import Any
 
 import numpy as np
 
+from iiwa_env import validation
+
 
 def _spec(name: str, value: Any, n_joints: int | None) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) arrays of a constant, per-joint array or (low, high) range; validated >= 0."""
-    if isinstance(value, (tuple, list)) and len(value) == 2 and (n_joints is None or n_joints != 2):
-        low, high = (np.asarray(v, dtype=np.float64) for v in value)
-    else:
-        low = high = np.asarray(value, dtype=np.float64)
     shape = () if n_joints is None else (n_joints,)
+    form = f"a number{'' if n_joints is None else f' or {n_joints} numbers'}, or a (low, high) range of them"
+    if isinstance(value, (tuple, list)) and len(value) == 2 and (n_joints is None or n_joints != 2):
+        low, high = (validation.real_array(name, v, form) for v in value)
+    else:
+        low = high = validation.real_array(name, value, form)
     try:
         low, high = np.broadcast_to(low, shape).copy(), np.broadcast_to(high, shape).copy()
     except ValueError:
-        raise ValueError(
-            f"{name} must be a number{'' if n_joints is None else f', {n_joints} numbers'} or a (low, high) range, "
-            f"got {value!r}"
-        ) from None
-    if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high)) and np.all(low >= 0) and np.all(high >= low)):
-        raise ValueError(f"{name} must be finite and >= 0, with low <= high; got {value!r}")
+        raise ValueError(f"{name} must be {form}, got {value!r}") from None
+    if not (np.all(low >= 0) and np.all(high >= low)):
+        raise ValueError(f"{name} must be >= 0, with low <= high; got {value!r}")
     return low, high
+
+
+MAX_OBS_NOISE_STD = 1.0
+"""Largest sensor noise accepted [rad, rad/s]: beyond it the observation says nothing of the state."""
 
 
 @dataclass(frozen=True)
@@ -76,10 +80,18 @@ class Perturbations:
         self._damping = _spec("joint_damping", joint_damping, n_joints)
         self._friction = _spec("joint_friction", joint_friction, n_joints)
         self._noise = _spec("obs_noise_std", obs_noise_std, None)
+        if self._noise[1] > MAX_OBS_NOISE_STD:
+            raise ValueError(f"obs_noise_std must be at most {MAX_OBS_NOISE_STD} rad (rad/s), got {obs_noise_std!r}")
+        delays = action_delay if isinstance(action_delay, (tuple, list)) and len(action_delay) == 2 else [action_delay]
+        for delay in delays:
+            validation.integer("action_delay", delay, "a whole number of control steps >= 0, or a (low, high) range")
         delay_low, delay_high = _spec("action_delay", action_delay, None)
-        if delay_low != np.round(delay_low) or delay_high != np.round(delay_high):
-            raise ValueError(f"action_delay must be a whole number of control steps, got {action_delay!r}")
         self._delay = (int(delay_low), int(delay_high))
+
+    @property
+    def noisy_observations(self) -> bool:
+        """True when the observed q and dq can carry sensor noise."""
+        return bool(np.any(self._noise[1] > 0))
 
     @property
     def nominal(self) -> bool:

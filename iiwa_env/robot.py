@@ -148,3 +148,16 @@ class RobotModel:
         """World position [m] of the origin of joint `joint` (0-based) at q; e.g. the shoulder."""
         pin.forwardKinematics(self.model, self.data, q)
         return self.data.oMi[joint + 1].translation.copy()
+
+
+ROBOTS: dict[str, RobotSpec] = {"iiwa14": IIWA14}
+"""The catalogue of arms by name (`robot="iiwa14"` in the env)."""
+
+
+def resolve_robot(robot: RobotSpec | str) -> RobotSpec:
+    """A `RobotSpec` as it is, or the catalogue's spec of that name; ValueError naming the choices."""
+    if isinstance(robot, RobotSpec):
+        return robot
+    if isinstance(robot, str) and robot in ROBOTS:
+        return ROBOTS[robot]
+    raise ValueError(f"robot must be a RobotSpec or one of {sorted(ROBOTS)}, got {robot!r}")

@@ -86,21 +86,19 @@ class Workspace:
 
 
 def _as_goals(goals: object) -> np.ndarray:
-    array = np.asarray(goals, dtype=np.float64)
+    array = validation.real_array("goals", goals, "(n_goals, 3) positions in metres")
     if array.ndim == 1 and array.shape == (3,):
         array = array[None, :]
     if array.ndim != 2 or array.shape[1] != 3 or array.shape[0] < 1:
         raise ValueError(f"goals must have shape (n_goals, 3) in metres, got shape {array.shape}")
-    if not np.all(np.isfinite(array)):
-        raise ValueError("goals must be finite")
     return array
 
 
 def _as_deadlines(deadlines: object, n_goals: int) -> np.ndarray:
-    array = np.atleast_1d(np.asarray(deadlines, dtype=np.float64))
+    array = np.atleast_1d(validation.real_array("deadlines", deadlines, "one time per goal in seconds"))
     if array.shape != (n_goals,):
         raise ValueError(f"deadlines must have one entry per goal ({n_goals}), got shape {array.shape}")
-    if not np.all(np.isfinite(array)) or array[0] <= 0.0 or np.any(np.diff(array) <= 0.0):
+    if array[0] <= 0.0 or np.any(np.diff(array) <= 0.0):
         raise ValueError(f"deadlines must be positive and strictly increasing [s], got {array.tolist()}")
     return array
 
@@ -205,10 +203,7 @@ class ReachTask:
                     f"farther than the arm's reach of {self.workspace.max_reach_m:.3f} m"
                 )
         self.goal_sampling = goal_sampling
-        self.goals = self.fixed_goals.copy()
-        self.goals_f32 = self.goals.astype(np.float32)
-        self.goals_f32_list = self.goals_f32.tolist()  # exact float32 values as Python floats
-        self.goals_list = self.goals.tolist()
+        self.set_goals(self.fixed_goals)
         self.control_dt_s = float(control_dt_s)
         self.deadline_steps = np.ceil(self.deadlines / self.control_dt_s - 1e-9).astype(np.int64)
         self.deadline_steps_list = self.deadline_steps.tolist()
@@ -229,14 +224,16 @@ class ReachTask:
 
     def reset(self, rng: np.random.Generator, p_world_start: np.ndarray) -> np.ndarray:
         """Choose this episode's goals (drawn from `rng` when sampling is "random"); returns them."""
-        if self.goal_sampling == "fixed":
-            self.goals = self.fixed_goals.copy()
-        else:
-            self.goals = self.sample_goals(rng, p_world_start)
+        goals = self.fixed_goals if self.goal_sampling == "fixed" else self.sample_goals(rng, p_world_start)
+        self.set_goals(goals)
+        return self.goals
+
+    def set_goals(self, goals: np.ndarray) -> None:
+        """Make `goals` (n_goals, 3) [m] this episode's goals (a copy is kept)."""
+        self.goals = np.array(goals, dtype=np.float64)
         self.goals_f32 = self.goals.astype(np.float32)
         self.goals_f32_list = self.goals_f32.tolist()  # exact float32 values as Python floats
         self.goals_list = self.goals.tolist()
-        return self.goals
 
     def sample_goals(self, rng: np.random.Generator, p_world_start: np.ndarray) -> np.ndarray:
         """Reachable goals: end-effector positions of uniform random in-limit configurations,

@@ -6,6 +6,8 @@ import math
 from numbers import Integral, Real
 from typing import Any
 
+import numpy as np
+
 
 def real(name: str, value: Any, requirement: str, ok: Any = None) -> float:
     """`value` as a float: a finite real number (not a bool, not a string) for which `ok(value)` holds."""
@@ -25,8 +27,8 @@ def integer(name: str, value: Any, requirement: str, ok: Any = None) -> int:
 
 
 def flag(name: str, value: Any) -> bool:
-    """`value` as a bool: True or False only."""
-    if not isinstance(value, bool) and type(value).__name__ != "bool_":
+    """`value` as a bool: True or False only (numpy's bool too)."""
+    if not isinstance(value, (bool, np.bool_)):
         raise ValueError(f"{name} must be True or False, got {value!r}")
     return bool(value)
 
@@ -36,3 +38,29 @@ def choice(name: str, value: Any, options: tuple[str, ...]) -> str:
     if not isinstance(value, str) or value not in options:
         raise ValueError(f"{name} must be one of {options}, got {value!r}")
     return value
+
+
+def real_array(name: str, value: Any, requirement: str) -> np.ndarray:
+    """`value` as a float64 array of real numbers: rejects strings, booleans, complex numbers,
+    None and ragged nesting with a ValueError naming the argument (not numpy's own message)."""
+    try:
+        raw = np.asarray(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be {requirement}, got {value!r}") from None
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be {requirement} (real numbers), got {value!r}")
+    array = raw.astype(np.float64)
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} must be {requirement} (finite numbers), got {value!r}")
+    return array
+
+
+def per_joint(name: str, value: Any, n_joints: int, requirement: str, ok: Any = None) -> np.ndarray:
+    """A scalar or (n_joints,) argument as a read-only (n_joints,) float64 array, for which `ok`
+    (elementwise) holds."""
+    array = real_array(name, value, f"{requirement}, a scalar or {n_joints} numbers")
+    if array.shape not in ((), (n_joints,)) or (ok is not None and not np.all(ok(array))):
+        raise ValueError(f"{name} must be {requirement}, a scalar or {n_joints} numbers; got {value!r}")
+    out = np.broadcast_to(array, (n_joints,)).copy()
+    out.setflags(write=False)
+    return out

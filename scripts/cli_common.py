@@ -1,9 +1,11 @@
-"""What the command-line scripts share: one-line errors and the --env-kwargs JSON argument."""
+"""What the command-line scripts share: one-line errors, the --env-kwargs JSON argument, and the checks
+of an env's kwargs and of an output folder that turn their failures into that one line."""
 
 from __future__ import annotations
 
 import json
 import sys
+from pathlib import Path
 from typing import NoReturn
 
 
@@ -22,3 +24,26 @@ def parse_env_kwargs(text: str, prog: str) -> dict:
     if not isinstance(value, dict):
         fail(prog, "--env-kwargs must be a JSON object, e.g. '{\"control_freq\": 1000}'")
     return value
+
+
+def check_env_kwargs(env_id: str, env_kwargs: dict, prog: str) -> None:
+    """Make and close `env_id` with `env_kwargs` once, or fail with one line saying why (a bad
+    argument, an unknown id, or a GUI without a display)."""
+    import gymnasium as gym
+
+    import iiwa_env  # noqa: F401  (registers the env ids)
+
+    try:
+        gym.make(env_id, **env_kwargs).close()
+    except (ValueError, TypeError, RuntimeError, gym.error.Error) as error:
+        fail(prog, f"cannot make {env_id} with {env_kwargs}: {error}")
+
+
+def make_out_dir(path: str, prog: str) -> Path:
+    """The output folder `path`, created if needed, or one line saying why it cannot be."""
+    out = Path(path)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        fail(prog, f"cannot create the output folder {path}: {error.strerror or error}")
+    return out

@@ -14,10 +14,9 @@ import argparse
 import csv
 import json
 import sys
-from pathlib import Path
 
 import gymnasium as gym
-from cli_common import fail, parse_env_kwargs
+from cli_common import check_env_kwargs, fail, make_out_dir, parse_env_kwargs
 from tqdm import tqdm
 
 import iiwa_env  # noqa: F401  (registers the env ids)
@@ -57,14 +56,11 @@ def main(argv: list[str] | None = None) -> int:
         fail(PROG, "--episodes and --fixed-episodes must be >= 0, and not both 0")
     if len(args.algo) > len(args.model):
         fail(PROG, "more --algo than --model arguments")
+    if args.seed < 0:
+        fail(PROG, f"--seed must be >= 0, got {args.seed}")
     env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
-    try:
-        gym.make(args.env_id, **env_kwargs).close()
-    except (ValueError, TypeError, gym.error.Error) as error:
-        fail(PROG, f"cannot make {args.env_id} with {env_kwargs}: {error}")
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    check_env_kwargs(args.env_id, env_kwargs, PROG)
+    out = make_out_dir(args.out, PROG)
     factories = {name: (lambda env, name=name: make_policy(name, env)) for name in args.policies}
     overrides: dict[str, dict] = {}
     for i, model_path in enumerate(args.model):

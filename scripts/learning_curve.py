@@ -17,7 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
-from cli_common import fail
+from cli_common import fail, make_out_dir
 
 
 def read_log(run: Path) -> dict[str, np.ndarray]:
@@ -62,7 +62,7 @@ def main(argv: list[str] | None = None) -> int:
     for ax in (ax_success, ax_error):  # beside the axes, where no curve runs under them
         ax.legend(fontsize=8, loc="center left", bbox_to_anchor=(1.01, 0.5))
     fig.tight_layout()
-    Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+    make_out_dir(str(Path(args.out).parent), "learning_curve.py")
     fig.savefig(args.out, dpi=90)
     print(f"wrote {args.out}")
     return 0

@@ -17,7 +17,7 @@ from pathlib import Path
 import gymnasium as gym
 import matplotlib
 import numpy as np
-from cli_common import fail
+from cli_common import fail, make_out_dir
 from tqdm import tqdm
 
 matplotlib.use("Agg")
@@ -114,8 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         fail("robustness.py", "--episodes must be >= 1")
     sweeps = QUICK_SWEEPS if args.quick else SWEEPS
     episodes = 1 if args.quick else args.episodes
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_out_dir(args.out, "robustness.py")
     rows = run_sweeps(sweeps, episodes, args.policies)
     table = markdown(rows)
     print(table)

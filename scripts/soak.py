@@ -38,7 +38,7 @@ def main(argv: list[str] | None = None) -> int:
         fail("soak.py", "--steps, --resets and --episode-steps must be >= 1")
 
     rng = np.random.default_rng(args.seed)
-    env = gym.make("IiwaReach-v0", goal_sampling="random", init_qpos_noise=0.1, max_episode_steps=-1).unwrapped
+    env = gym.make("IiwaReach-v0", goal_sampling="random", init_qpos_noise=0.1).unwrapped
     env.reset(seed=args.seed)
     n_joints, layout = env.model.n_joints, env.obs_layout
     for _ in range(2000):  # warm up allocators before the baseline is read

@@ -18,7 +18,7 @@ import sys
 import time
 from pathlib import Path
 
-from cli_common import fail, parse_env_kwargs
+from cli_common import fail, make_out_dir, parse_env_kwargs
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -67,6 +67,15 @@ def load_hyperparams(path: Path, env_id: str) -> dict:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
+    for option, value in (("--n-envs", args.n_envs), ("--threads", args.threads)):
+        if value < 1:
+            fail(PROG, f"{option} must be >= 1, got {value}")
+    if args.timesteps is not None and args.timesteps < 1:
+        fail(PROG, f"--timesteps must be >= 1, got {args.timesteps}")
+    if args.max_wall_minutes is not None and not args.max_wall_minutes > 0:
+        fail(PROG, f"--max-wall-minutes must be > 0, got {args.max_wall_minutes}")
+    if args.seed < 0:
+        fail(PROG, f"--seed must be >= 0, got {args.seed}")
     try:
         import stable_baselines3  # noqa: F401
     except ImportError:
@@ -95,7 +104,7 @@ def main(argv: list[str] | None = None) -> int:
         env_kwargs.setdefault("obs_error_scale_m", None)  # goal-dependent features would go stale
     try:
         probe = gym.make(args.env_id, **env_kwargs)
-    except (ValueError, TypeError, gym.error.Error) as error:
+    except (ValueError, TypeError, RuntimeError, gym.error.Error) as error:
         fail(PROG, f"cannot make {args.env_id} with {env_kwargs}: {error}")
     resolved = {**gym.spec(args.env_id).kwargs, **env_kwargs}
     interface = training_interface(probe)
@@ -117,8 +126,7 @@ def main(argv: list[str] | None = None) -> int:
         params["replay_buffer_kwargs"] = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
 
     torch.set_num_threads(args.threads)
-    out = Path(args.out or ROOT / "runs" / args.algo)
-    out.mkdir(parents=True, exist_ok=True)
+    out = make_out_dir(str(args.out or ROOT / "runs" / args.algo), PROG)
     vec_cls = SubprocVecEnv if args.n_envs > 1 else DummyVecEnv
     # "iiwa_env:<id>" makes gym.make import iiwa_env first, which SubprocVecEnv's fresh worker
     # processes need to find the registered ids.

@@ -45,7 +45,7 @@ def test_registered_defaults_are_the_report_task(make_env):
     np.testing.assert_allclose(info["goals"], REPORT_GOALS_M)
     np.testing.assert_allclose(info["deadlines"], [5.0, 10.0])
     assert env.dt == 0.001 and env.max_episode_steps == 10_000
-    assert gym.spec("IiwaReach-v0").max_episode_steps == 10_000
+    assert gym.spec("IiwaReach-v0").max_episode_steps is None  # the env ends itself at its last deadline
     assert env.action_space == gym.spaces.Box(-1.0, 1.0, (7,), np.float32)
     assert obs.shape == (25,) and obs.dtype == np.float32
     parts = env.obs_layout.unpack(obs)
