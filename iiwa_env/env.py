@@ -187,11 +187,11 @@ class IiwaReachEnv(gym.Env):
                 name, size, f"a whole number of pixels in [1, {MAX_RENDER_PX}]", lambda px: 1 <= px <= MAX_RENDER_PX
             )
         self.terminate_on_violation = validation.flag("terminate_on_violation", terminate_on_violation)
-        self.perturbations = Perturbations(
-            robot.n_joints, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay
-        )
         self.spec_robot = robot
         self.model = RobotModel(robot)
+        self.perturbations = Perturbations(
+            self.model, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay
+        )
         self.actuation = Actuation(self.model, action_scale, gravity_compensation, background_damping)
         self.substeps = PHYSICS_HZ // control_freq
         self.task = ReachTask(

@@ -20,6 +20,8 @@ from typing import Any
 import numpy as np
 
 from iiwa_env import validation
+from iiwa_env.actuation import DAMPING_STABILITY_BOUND, damping_stability_margin
+from iiwa_env.robot import RobotModel
 
 
 def _spec(name: str, value: Any, n_joints: int | None) -> tuple[np.ndarray, np.ndarray]:
@@ -41,6 +43,10 @@ def _spec(name: str, value: Any, n_joints: int | None) -> tuple[np.ndarray, np.n
 
 MAX_OBS_NOISE_STD = 1.0
 """Largest sensor noise accepted [rad, rad/s]: beyond it the observation says nothing of the state."""
+MAX_PAYLOAD_KG = 1000.0
+"""Largest payload accepted [kg] (the iiwa 14 is rated for 14 kg)."""
+MAX_FRICTION_NM = 1e4
+"""Largest Coulomb friction accepted [N m] (beyond any joint's torque limit here)."""
 
 
 @dataclass(frozen=True)
@@ -68,20 +74,35 @@ class Perturbations:
 
     def __init__(
         self,
-        n_joints: int,
+        model: RobotModel,
         payload_mass: Any = 0.0,
         joint_damping: Any = 0.0,
         joint_friction: Any = 0.0,
         obs_noise_std: Any = 0.0,
         action_delay: Any = 0,
     ) -> None:
-        self.n_joints = n_joints
+        self.n_joints = n_joints = model.n_joints
         self._payload = _spec("payload_mass", payload_mass, None)
         self._damping = _spec("joint_damping", joint_damping, n_joints)
         self._friction = _spec("joint_friction", joint_friction, n_joints)
         self._noise = _spec("obs_noise_std", obs_noise_std, None)
-        if self._noise[1] > MAX_OBS_NOISE_STD:
-            raise ValueError(f"obs_noise_std must be at most {MAX_OBS_NOISE_STD} rad (rad/s), got {obs_noise_std!r}")
+        for name, given, (_, high), bound, unit in (
+            ("payload_mass", payload_mass, self._payload, MAX_PAYLOAD_KG, "kg"),
+            ("joint_friction", joint_friction, self._friction, MAX_FRICTION_NM, "N m"),
+            ("obs_noise_std", obs_noise_std, self._noise, MAX_OBS_NOISE_STD, "rad (rad/s)"),
+        ):
+            if np.any(high > bound):
+                raise ValueError(f"{name} must be at most {bound:g} {unit}, got {given!r}")
+        # PyBullet applies joint damping explicitly too: past the same bound as the env's background
+        # damping, more damping makes the joints faster (1e4 N m s/rad drove them to the 100 rad/s clamp).
+        if np.any(self._damping[1] > 0):
+            margin = damping_stability_margin(model, self._damping[1])
+            if margin >= DAMPING_STABILITY_BOUND:
+                raise ValueError(
+                    f"joint_damping {joint_damping!r} N m s/rad is beyond PyBullet's explicit damping's "
+                    f"stability bound: dt max eig(M^-1 D) = {margin:.3g} at dt = 1 ms, it must stay below "
+                    f"{DAMPING_STABILITY_BOUND:g}"
+                )
         delays = action_delay if isinstance(action_delay, (tuple, list)) and len(action_delay) == 2 else [action_delay]
         for delay in delays:
             validation.integer("action_delay", delay, "a whole number of control steps >= 0, or a (low, high) range")

@@ -97,7 +97,7 @@ def _as_goals(goals: object) -> np.ndarray:
 def _as_deadlines(deadlines: object, n_goals: int) -> np.ndarray:
     array = np.atleast_1d(validation.real_array("deadlines", deadlines, "one time per goal in seconds"))
     if array.shape != (n_goals,):
-        raise ValueError(f"deadlines must have one entry per goal ({n_goals}), got shape {array.shape}")
+        raise ValueError(f"deadlines must have one entry per goal (goals has {n_goals}), got shape {array.shape}")
     if array[0] <= 0.0 or np.any(np.diff(array) <= 0.0):
         raise ValueError(f"deadlines must be positive and strictly increasing [s], got {array.tolist()}")
     return array

@@ -96,6 +96,13 @@ def test_background_damping_beyond_its_stability_bound_is_refused():
     with pytest.raises(ValueError, match="background_damping"):
         iiwa_env.IiwaReachEnv(background_damping=[0.0] * 6 + [2.5])  # joint 7: 1109 / (kg m^2) x 2.5 ms
     iiwa_env.IiwaReachEnv(background_damping=iiwa_env.RL_KWARGS["background_damping"]).close()
+    # PyBullet's own joint damping (the model-mismatch option) is explicit too, with the same bound:
+    # 1e4 N m s/rad drove the joints to PyBullet's 100 rad/s clamp.
+    with pytest.raises(ValueError, match="joint_damping .* stability bound"):
+        iiwa_env.IiwaReachEnv(joint_damping=1e4)
+    with pytest.raises(ValueError, match="joint_damping"):
+        iiwa_env.IiwaReachEnv(joint_damping=(0.0, 1e4))  # the range's top is what counts
+    iiwa_env.IiwaReachEnv(joint_damping=1.0).close()
 
 
 # Values of every type and range a user might pass; for each argument some must build an env.
