@@ -33,6 +33,8 @@ class RobotSpec:
         torque_limits: peak joint torques [N m], shape (n,).
         velocity_limits: joint speed limits [rad/s], shape (n,).
         position_limits: (lower, upper) joint ranges [rad], shape (2, n).
+        mesh_dirs: folders that the URDF's mesh paths are relative to (its `package://` roots);
+            empty: the URDF's own folder.
     """
 
     name: str
@@ -41,8 +43,11 @@ class RobotSpec:
     torque_limits: np.ndarray = field(repr=False)
     velocity_limits: np.ndarray = field(repr=False)
     position_limits: np.ndarray = field(repr=False)
+    mesh_dirs: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        if not self.mesh_dirs:
+            object.__setattr__(self, "mesh_dirs", (os.path.dirname(self.urdf_path),))
         for attr in ("torque_limits", "velocity_limits", "position_limits"):
             object.__setattr__(self, attr, _frozen(getattr(self, attr)))
         n = self.torque_limits.shape[0]
