@@ -194,15 +194,25 @@ def evaluate(
     seeds: Iterable[int | None],
     progress: Callable[[Iterable], Iterable] | None = None,
     env_overrides: dict[str, dict] | None = None,
+    workers: int = 1,
+    ray_address: str | None = None,
 ) -> list[EpisodeResult]:
     """Run every policy for every seed; `policies` maps names to `factory(env) -> policy`.
 
-    One env is made per policy, as `make_env(**env_overrides.get(name, {}))` (e.g. a goal-dict env
-    for an agent trained with HER), and closed at the end; `progress` wraps the loop (e.g. tqdm).
+    Serially (the default): one env is made per policy, as `make_env(**env_overrides.get(name, {}))`
+    (e.g. a goal-dict env for an agent trained with HER), and closed at the end. With `workers` > 1 or
+    a `ray_address`: one Ray task per episode, each with its own env (`baselines.parallel`); the
+    episodes are seeded, so the scores are the serial run's. `progress` wraps the loop (e.g. tqdm).
+    Results come in (policy, seed) order either way.
     """
     env_overrides = env_overrides or {}
     seeds = list(seeds)
     jobs = [(name, seed) for name in policies for seed in seeds]
+    if workers > 1 or ray_address:
+        from baselines.parallel import run_jobs
+
+        tasks = [(make_env, policies[name], env_overrides.get(name, {}), name, seed) for name, seed in jobs]
+        return run_jobs(episode_job, tasks, workers, ray_address, progress)
     iterator = progress(jobs) if progress else jobs
     envs: dict[str, Any] = {}
     built: dict[str, Any] = {}
@@ -217,6 +227,17 @@ def evaluate(
         for env in envs.values():
             env.close()
     return results
+
+
+def episode_job(
+    make_env: Callable[..., Any], factory: Callable[[Any], Any], overrides: dict, name: str, seed: int | None
+) -> EpisodeResult:
+    """One episode on a fresh env: the unit of work of a parallel evaluation."""
+    env = make_env(**overrides)
+    try:
+        return run_episode(env, factory(env), seed=seed, name=name)
+    finally:
+        env.close()
 
 
 def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:

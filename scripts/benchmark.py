@@ -263,6 +263,48 @@ def versions() -> dict[str, str]:
     return out
 
 
+def ray_figures(episodes: int) -> dict[str, float]:
+    """scripts/robustness.py's quick sweep (every point, `episodes` episodes each) serially and as Ray
+    tasks on 2 local workers, in the same run: episodes per second of each, the Ray figure with and
+    without starting the Ray instance."""
+    import ray
+    from robustness import QUICK_SWEEPS, run_sweeps
+
+    start = time.perf_counter()
+    rows = run_sweeps(QUICK_SWEEPS, episodes, list(POLICIES))
+    serial_s = time.perf_counter() - start
+    n = sum(r["episodes"] for r in rows)
+    start = time.perf_counter()
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    started_s = time.perf_counter() - start
+    parallel = run_sweeps(QUICK_SWEEPS, episodes, list(POLICIES), workers=2)
+    parallel_s = time.perf_counter() - start
+    ray.shutdown()
+    if parallel != rows:
+        raise RuntimeError("the Ray sweep's results differ from the serial sweep's")
+    return {
+        "episodes": n,
+        "serial_episodes_per_s": n / serial_s,
+        "ray2_episodes_per_s": n / parallel_s,
+        "ray2_episodes_per_s_after_start": n / (parallel_s - started_s),
+        "ray_start_s": started_s,
+    }
+
+
+def ray_markdown(fig: dict[str, float]) -> list[str]:
+    serial = fig["serial_episodes_per_s"]
+    return [
+        "",
+        f"| robustness.py quick sweep, {fig['episodes']} episodes | episodes/s | vs serial |",
+        "|---|---|---|",
+        f"| serial | {serial:.2f} | 1.00 |",
+        f"| Ray, 2 local workers (incl. {fig['ray_start_s']:.1f} s to start Ray) | "
+        f"{fig['ray2_episodes_per_s']:.2f} | {fig['ray2_episodes_per_s'] / serial:.2f} |",
+        f"| Ray, 2 local workers, Ray already running | {fig['ray2_episodes_per_s_after_start']:.2f} | "
+        f"{fig['ray2_episodes_per_s_after_start'] / serial:.2f} |",
+    ]
+
+
 def markdown(figures: dict) -> str:
     """All figures as Markdown tables."""
     bare = figures["bare"]["bare_torque_loop"]
@@ -324,11 +366,19 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--ik-targets", type=int, default=2000)
     parser.add_argument("--json", default=None, help="write the figures to this JSON file")
     parser.add_argument("--markdown", default=None, help="write the tables to this Markdown file")
+    parser.add_argument(
+        "--ray-episodes", type=int, default=0, help="also time robustness.py's quick sweep on Ray (episodes per point)"
+    )
+    parser.add_argument("--ray-only", action="store_true", help="only the Ray figure")
     args = parser.parse_args(argv)
     if args.repeats < 1 or args.ik_targets < 1:
         fail("benchmark.py", "--repeats and --ik-targets must be >= 1")
     calls = 2000 if args.quick else 20000
     repeats = 3 if args.quick else args.repeats
+    if args.ray_only:
+        text = "\n".join(ray_markdown(ray_figures(max(args.ray_episodes, 1)))[1:])
+        print(text)
+        return 0
 
     figures = {
         "versions": versions(),
@@ -340,6 +390,9 @@ def main(argv: list[str] | None = None) -> int:
         "ik": ik_figures(200 if args.quick else args.ik_targets),
     }
     text = markdown(figures)
+    if args.ray_episodes:
+        figures["ray"] = ray_figures(args.ray_episodes)
+        text += "\n" + "\n".join(ray_markdown(figures["ray"]))
     print(text)
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=1))

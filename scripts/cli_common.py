@@ -3,6 +3,7 @@ of an env's kwargs and of an output folder that turn their failures into that on
 
 from __future__ import annotations
 
+import argparse
 import json
 import sys
 from pathlib import Path
@@ -47,3 +48,23 @@ def make_out_dir(path: str, prog: str) -> Path:
     except OSError as error:
         fail(prog, f"cannot create the output folder {path}: {error.strerror or error}")
     return out
+
+
+def add_scale_arguments(parser: argparse.ArgumentParser) -> None:
+    """--workers and --ray-address, for the scripts whose jobs run as Ray tasks (baselines.parallel)."""
+    parser.add_argument("--workers", type=int, default=1, help="parallel Ray workers (1: serial, no Ray)")
+    parser.add_argument(
+        "--ray-address", default=None, help='join this Ray cluster ("auto" or host:port) instead of a local one'
+    )
+
+
+def check_scale_arguments(args: argparse.Namespace, prog: str) -> None:
+    """One line when --workers is below 1, or when Ray is asked for and not installed."""
+    from baselines.parallel import validate_workers
+
+    try:
+        validate_workers(args.workers, args.ray_address)
+    except ValueError:
+        fail(prog, f"--workers must be >= 1, got {args.workers}")
+    except ImportError as error:
+        fail(prog, str(error))

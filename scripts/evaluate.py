@@ -16,7 +16,14 @@ import json
 import sys
 
 import gymnasium as gym
-from cli_common import check_env_kwargs, fail, make_out_dir, parse_env_kwargs
+from cli_common import (
+    add_scale_arguments,
+    check_env_kwargs,
+    check_scale_arguments,
+    fail,
+    make_out_dir,
+    parse_env_kwargs,
+)
 from tqdm import tqdm
 
 import iiwa_env  # noqa: F401  (registers the env ids)
@@ -44,6 +51,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict of env keyword arguments")
     parser.add_argument("--out", default="results", help="output folder")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    add_scale_arguments(parser)
     return parser.parse_args(argv)
 
 
@@ -58,6 +66,7 @@ def main(argv: list[str] | None = None) -> int:
         fail(PROG, "more --algo than --model arguments")
     if args.seed < 0:
         fail(PROG, f"--seed must be >= 0, got {args.seed}")
+    check_scale_arguments(args, PROG)
     env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
     check_env_kwargs(args.env_id, env_kwargs, PROG)
     out = make_out_dir(args.out, PROG)
@@ -89,6 +98,8 @@ def main(argv: list[str] | None = None) -> int:
                 seeds=range(args.seed, args.seed + n_episodes),
                 progress=lambda jobs, key=key: tqdm(jobs, desc=key.replace("_", " "), file=sys.stderr),
                 env_overrides=overrides,
+                workers=args.workers,
+                ray_address=args.ray_address,
             )
 
     titles = {

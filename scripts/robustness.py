@@ -12,12 +12,13 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import time
 from pathlib import Path
 
 import gymnasium as gym
 import matplotlib
 import numpy as np
-from cli_common import fail, make_out_dir
+from cli_common import add_scale_arguments, check_scale_arguments, fail, make_out_dir
 from tqdm import tqdm
 
 matplotlib.use("Agg")
@@ -26,6 +27,7 @@ import matplotlib.pyplot as plt
 import iiwa_env  # noqa: F401
 from baselines import POLICIES, make_policy
 from baselines.evaluate import run_episode
+from baselines.parallel import run_jobs
 
 SWEEPS = {
     "payload_mass": ("payload at the flange [kg]", [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]),
@@ -36,30 +38,39 @@ SWEEPS = {
 QUICK_SWEEPS = {name: (label, values[:: max(len(values) // 3, 1)]) for name, (label, values) in SWEEPS.items()}
 
 
-def run_sweeps(sweeps: dict, episodes: int, policies: list[str]) -> list[dict]:
-    rows = []
-    jobs = [(option, value, name) for option, (_, values) in sweeps.items() for value in values for name in policies]
-    for option, value, name in tqdm(jobs, desc="robustness", file=sys.stderr):
-        env = gym.make("IiwaReach-v0", init_qpos_noise=0.02, **{option: value})
-        policy = make_policy(name, env)
-        results = [run_episode(env, policy, seed=seed) for seed in range(episodes)]
-        env.close()
-        errors_mm = np.array([r.deadline_errors_m for r in results]) * 1e3
-        rows.append(
-            {
-                "option": option,
-                "value": value,
-                "policy": name,
-                "episodes": episodes,
-                "success_rate": float(np.mean([r.success for r in results])),
-                "max_error_mm": float(errors_mm.max()),
-                "mean_error_mm": float(errors_mm.mean()),
-                "torque_sq_integral": float(np.mean([r.torque_sq_integral for r in results])),
-                "clipped_fraction": float(np.mean([r.clipped_fraction for r in results])),
-                "peak_speed_fraction": float(np.max([r.peak_speed_fraction for r in results])),
-            }
-        )
-    return rows
+def sweep_point(option: str, value: float, name: str, episodes: int) -> dict:
+    """One point of a sweep: `episodes` seeded episodes of policy `name` with `option` = `value`."""
+    env = gym.make("IiwaReach-v0", init_qpos_noise=0.02, **{option: value})
+    policy = make_policy(name, env)
+    results = [run_episode(env, policy, seed=seed) for seed in range(episodes)]
+    env.close()
+    errors_mm = np.array([r.deadline_errors_m for r in results]) * 1e3
+    return {
+        "option": option,
+        "value": value,
+        "policy": name,
+        "episodes": episodes,
+        "success_rate": float(np.mean([r.success for r in results])),
+        "max_error_mm": float(errors_mm.max()),
+        "mean_error_mm": float(errors_mm.mean()),
+        "torque_sq_integral": float(np.mean([r.torque_sq_integral for r in results])),
+        "clipped_fraction": float(np.mean([r.clipped_fraction for r in results])),
+        "peak_speed_fraction": float(np.max([r.peak_speed_fraction for r in results])),
+    }
+
+
+def run_sweeps(
+    sweeps: dict, episodes: int, policies: list[str], workers: int = 1, ray_address: str | None = None
+) -> list[dict]:
+    """Every sweep point, one job each (Ray tasks with `workers` > 1 or a `ray_address`), in order."""
+    jobs = [
+        (option, value, name, episodes)
+        for option, (_, values) in sweeps.items()
+        for value in values
+        for name in policies
+    ]
+    progress = lambda done: tqdm(done, total=len(jobs), desc="robustness", file=sys.stderr)  # noqa: E731
+    return run_jobs(sweep_point, jobs, workers, ray_address, progress)
 
 
 def plot(rows: list[dict], sweeps: dict, out: Path) -> list[Path]:
@@ -106,7 +117,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--policies", nargs="+", default=list(POLICIES))
     parser.add_argument("--quick", action="store_true", help="three points per sweep, one episode")
     parser.add_argument("--out", default="results/robustness")
+    add_scale_arguments(parser)
     args = parser.parse_args(argv)
+    check_scale_arguments(args, "robustness.py")
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
         fail("robustness.py", f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
@@ -115,12 +128,16 @@ def main(argv: list[str] | None = None) -> int:
     sweeps = QUICK_SWEEPS if args.quick else SWEEPS
     episodes = 1 if args.quick else args.episodes
     out = make_out_dir(args.out, "robustness.py")
-    rows = run_sweeps(sweeps, episodes, args.policies)
+    start = time.perf_counter()
+    rows = run_sweeps(sweeps, episodes, args.policies, args.workers, args.ray_address)
+    wall_s = time.perf_counter() - start
+    n_episodes = sum(r["episodes"] for r in rows)
     table = markdown(rows)
     print(table)
     (out / "table.md").write_text(table + "\n")
     (out / "results.json").write_text(json.dumps(rows, indent=1))
     plot(rows, sweeps, out)
+    print(f"{n_episodes} episodes in {wall_s:.1f} s ({n_episodes / wall_s:.2f} episodes/s, workers {args.workers})")
     print(f"wrote {out}/table.md, results.json and {len(sweeps)} figures")
     return 0
 

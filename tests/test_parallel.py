@@ -1,0 +1,134 @@
+"""Episodes, sweep points and training runs as Ray tasks: the serial results, episode by episode, on a
+local Ray instance and on a simulated two-node cluster; sweep.py end to end on a tiny budget."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import pytest
+
+import iiwa_env  # noqa: F401
+from baselines import make_policy
+from baselines.evaluate import EpisodeResult, episode_job, evaluate
+from baselines.parallel import run_jobs
+
+ray = pytest.importorskip("ray")  # the `scale` extra; the test command installs it
+# Ray's workers cannot import this test module: its functions travel by value.
+ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = {"deadlines": [0.3, 0.6], "goal_sampling": "random"}
+TIMING = {"wall_time_s", "median_compute_us"}
+
+
+def scores(result: EpisodeResult) -> dict:
+    """Everything an episode's result says but its wall-clock timings."""
+    return {k: v for k, v in result.to_dict().items() if k not in TIMING}
+
+
+def make_short_env(**kwargs):
+    return gym.make("IiwaReach-v0", **{**SHORT, **kwargs})
+
+
+POLICIES = {name: (lambda env, name=name: make_policy(name, env)) for name in ("joint_pd_ik", "impedance")}
+
+
+def test_evaluate_on_local_ray_equals_the_serial_run_episode_by_episode():
+    serial = evaluate(make_short_env, POLICIES, seeds=range(4))
+    parallel = evaluate(make_short_env, POLICIES, seeds=range(4), workers=2)
+    assert [scores(r) for r in parallel] == [scores(r) for r in serial]
+    assert len({tuple(r.deadline_errors_m) for r in serial}) == 8  # different goals, different episodes
+
+
+def test_tasks_run_on_both_nodes_of_a_simulated_cluster_with_unchanged_results():
+    from ray.cluster_utils import Cluster
+
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    cluster.add_node(num_cpus=1)
+    cluster.wait_for_nodes()
+
+    def episode_on_a_node(seed: int) -> tuple[str, dict]:
+        import time
+
+        import ray as worker_ray
+
+        result = episode_job(make_short_env, POLICIES["joint_pd_ik"], {}, "joint_pd_ik", seed)
+        time.sleep(0.5)  # long enough that one node alone could not take every task at once
+        return worker_ray.get_runtime_context().get_node_id(), scores(result)
+
+    try:
+        ray.init(address=cluster.address, log_to_driver=False)
+        out = run_jobs(episode_on_a_node, [(seed,) for seed in range(6)], workers=2, ray_address=cluster.address)
+        node_ids = {node["NodeID"] for node in ray.nodes() if node["Alive"]}
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    assert len(node_ids) == 2 and {node for node, _ in out} == node_ids
+    serial = evaluate(make_short_env, {"joint_pd_ik": POLICIES["joint_pd_ik"]}, seeds=range(6))
+    assert [result for _, result in out] == [scores(r) for r in serial]
+
+
+def run_script(script: str, *args: str, timeout: int = 600) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / script), *args], capture_output=True, text=True, timeout=timeout
+    )
+
+
+def test_robustness_quick_on_local_ray_equals_the_serial_run(tmp_path):
+    common = ["--quick", "--policies", "joint_pd_ik"]
+    serial = run_script("robustness.py", *common, "--out", str(tmp_path / "serial"))
+    parallel = run_script("robustness.py", *common, "--workers", "2", "--out", str(tmp_path / "ray"))
+    assert serial.returncode == 0, serial.stderr[-2000:]
+    assert parallel.returncode == 0, parallel.stderr[-2000:]
+    rows = [json.loads((tmp_path / run / "results.json").read_text()) for run in ("serial", "ray")]
+    assert len(rows[0]) > 10 and rows[0] == rows[1]  # every sweep point, joint_pd_ik only
+
+
+def test_sweep_trains_and_scores_two_trials_end_to_end(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    done = run_script(
+        "sweep.py",
+        "--algo",
+        "sac",
+        "--seeds",
+        "0",
+        "1",
+        "--timesteps",
+        "300",
+        "--env-kwargs",
+        json.dumps({"deadlines": [0.2, 0.4]}),
+        "--eval-env-kwargs",
+        json.dumps({"deadlines": [0.2, 0.4]}),
+        "--episodes",
+        "1",
+        "--fixed-episodes",
+        "1",
+        "--grid",
+        json.dumps({"learning_starts": [100], "batch_size": [32], "buffer_size": [2000]}),
+        "--train-args",
+        "--eval-freq 200 --eval-episodes 1 --checkpoint-freq 200",
+        "--workers",
+        "2",
+        "--out",
+        str(tmp_path / "sweep"),
+    )
+    assert done.returncode == 0, done.stderr[-3000:]
+    rows = json.loads((tmp_path / "sweep" / "summary.json").read_text())
+    assert [row["seed"] for row in rows] == [0, 1]
+    for row in rows:
+        assert row["steps"] >= 300 and 0.0 <= row["random_success"] <= 1.0
+        assert row["report_mean_error_mm"] > 0 and row["batch_size"] == 32
+        assert (tmp_path / "sweep" / row["trial"] / "run" / "model.zip").is_file()
+    assert "| trial |" in (tmp_path / "sweep" / "summary.md").read_text()
+
+
+@pytest.mark.parametrize(("args", "message"), [(["--workers", "0"], "--workers"), (["--grid", "[1]"], "JSON object")])
+def test_scale_scripts_answer_bad_arguments_with_one_line(args, message):
+    done = run_script("sweep.py", *args, timeout=120)
+    assert done.returncode == 2
+    lines = [line for line in done.stderr.splitlines() if not line.startswith("pybullet build time")]
+    assert len(lines) == 1 and message in lines[0], done.stderr
