@@ -14,6 +14,9 @@ from typing import Any
 
 import numpy as np
 
+CLIPPING_WARNING_FRACTION = 0.01
+"""An episode that clips a torque in more than this fraction of its steps is flagged in the tables."""
+
 
 class SB3Policy:
     """Adapter from an object with `predict(obs, deterministic=True)` (an SB3 model) to a policy."""
@@ -261,6 +264,8 @@ def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
                 "peak_speed_fraction": float(np.max([r.peak_speed_fraction for r in mine])),
                 "compute_us": float(np.median([r.median_compute_us for r in mine])),
                 "real_time_factor": float(sum(r.sim_time_s for r in mine) / sum(r.wall_time_s for r in mine)),
+                "episodes_clipping": sum(r.clipped_fraction > CLIPPING_WARNING_FRACTION for r in mine),
+                "episodes_over_speed": sum(max(r.peak_speed_fraction) > 1.0 for r in mine),
             }
         )
     return rows
@@ -282,6 +287,7 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
         "peak speed / limit",
         "compute us/step",
         "real-time factor",
+        "warnings",
     ]
     lines = [f"**{title}**", ""] if title else []
     lines += ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
@@ -303,6 +309,22 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
             f"{r['peak_speed_fraction']:.2f}",
             f"{r['compute_us']:.0f}",
             f"{r['real_time_factor']:.1f}",
+            _warnings(r),
         ]
         lines.append("| " + " | ".join(cells) + " |")
+    if any(_warnings(r) for r in rows):
+        lines += [
+            "",
+            f"warnings: episodes that clipped a torque in more than {100 * CLIPPING_WARNING_FRACTION:g} % of their "
+            "steps, or ran a joint past its speed limit (a safety stop on the real arm)",
+        ]
     return "\n".join(lines)
+
+
+def _warnings(row: dict[str, Any]) -> str:
+    parts = []
+    if row.get("episodes_clipping"):
+        parts.append(f"{row['episodes_clipping']} clipping ⚠")
+    if row.get("episodes_over_speed"):
+        parts.append(f"{row['episodes_over_speed']} over speed ⚠")
+    return ", ".join(parts)

@@ -113,3 +113,19 @@ def test_evaluator_and_table_for_one_and_three_goals(n_goals):
     assert header.count("error mm (mean / max)") == n_goals
     assert header.count("|") == rule.count("|") == row.count("|")
     assert f"{2.0 * n_goals:.3f} / {2.0 * n_goals:.3f}" in row
+
+
+def test_the_table_warns_of_clipping_and_speed_excess_that_success_would_hide():
+    """joint_pd_ik at 100 Hz runs unstable (its gains are for 1 kHz): the row says so."""
+    results = evaluate(
+        lambda: gym.make("IiwaReach-v0", control_freq=100, deadlines=[0.5, 1.0]),
+        {"joint_pd_ik": lambda env: make_policy("joint_pd_ik", env)},
+        seeds=[0],
+    )
+    assert results[0].clipped_fraction > 0.01 and max(results[0].peak_speed_fraction) > 1.0
+    rows = summarize(results)
+    assert rows[0]["episodes_clipping"] == 1 and rows[0]["episodes_over_speed"] == 1
+    table = markdown_table(rows)
+    assert "1 clipping ⚠, 1 over speed ⚠" in table and "warnings: episodes that clipped" in table
+    calm = summarize(evaluate(held_still_env, {"still": lambda env: zero_policy}, seeds=[0]))
+    assert calm[0]["episodes_clipping"] == 0 and "⚠" not in markdown_table(calm)

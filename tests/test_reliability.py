@@ -98,7 +98,7 @@ def test_background_damping_beyond_its_stability_bound_is_refused():
     iiwa_env.IiwaReachEnv(background_damping=iiwa_env.RL_KWARGS["background_damping"]).close()
     # PyBullet's own joint damping (the model-mismatch option) is explicit too, with the same bound:
     # 1e4 N m s/rad drove the joints to PyBullet's 100 rad/s clamp.
-    with pytest.raises(ValueError, match="joint_damping .* stability bound"):
+    with pytest.raises(ValueError, match=r"joint_damping .* stability bound"):
         iiwa_env.IiwaReachEnv(joint_damping=1e4)
     with pytest.raises(ValueError, match="joint_damping"):
         iiwa_env.IiwaReachEnv(joint_damping=(0.0, 1e4))  # the range's top is what counts

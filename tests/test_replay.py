@@ -151,3 +151,11 @@ def test_video_recorder_needs_an_rgb_array_env(tmp_path):
     with pytest.raises(ValueError, match="rgb_array"):
         VideoRecorder(env, tmp_path / "x.mp4")
     env.close()
+
+
+@pytest.mark.parametrize("control_freq", [50, 100, 1000])
+def test_render_fps_is_the_control_rate_so_a_frame_per_step_plays_in_real_time(control_freq):
+    """Gymnasium's RecordVideo takes one frame per env step at metadata["render_fps"]."""
+    env = gym.make("IiwaReach-v0", control_freq=control_freq, render_mode="rgb_array")
+    assert env.metadata["render_fps"] == control_freq == round(1.0 / env.unwrapped.dt)
+    env.close()
