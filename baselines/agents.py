@@ -63,10 +63,20 @@ class AgentPolicy:
         interface: `training_interface` of its training env (control_freq, actuation, obs_layout).
         vec_normalize: the training VecNormalize (its `normalize_obs` is applied), or None.
         name: name in the evaluator's tables.
+        source: (path, algo) it was loaded from by `load_agent`; a pickled agent is that path, loaded
+            again where it is unpickled (a Ray worker), since a loaded VecNormalize cannot be pickled.
     """
 
-    def __init__(self, model: Any, interface: dict[str, Any], vec_normalize: Any = None, name: str = "agent") -> None:
+    def __init__(
+        self,
+        model: Any,
+        interface: dict[str, Any],
+        vec_normalize: Any = None,
+        name: str = "agent",
+        source: tuple[str, str | None] | None = None,
+    ) -> None:
         self.model = model
+        self.source = source
         self.interface = dict(interface)
         self.obs_layout = ObsLayout.from_dict(interface["obs_layout"])
         self.vec_normalize = vec_normalize
@@ -80,6 +90,13 @@ class AgentPolicy:
     def bind(self, env: Any) -> BoundAgent:
         """A policy for `env` (an IiwaReachEnv, wrapped or not)."""
         return BoundAgent(self, env)
+
+    def __reduce__(self) -> tuple:
+        if self.source is None:
+            raise TypeError(
+                f"{self.name}: only an agent from load_agent can be pickled (it is reloaded from its files)"
+            )
+        return (load_agent, self.source)
 
 
 class BoundAgent:
@@ -209,4 +226,4 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
         name = f"{algo}:{folder.parent.name}@best"
     else:
         name = f"{algo}:{folder.name}"
-    return AgentPolicy(model, interface, vec_normalize, name=name)
+    return AgentPolicy(model, interface, vec_normalize, name=name, source=(str(path), algo))

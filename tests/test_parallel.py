@@ -25,9 +25,9 @@ SHORT = {"deadlines": [0.3, 0.6], "goal_sampling": "random"}
 TIMING = {"wall_time_s", "median_compute_us"}
 
 
-def scores(result: EpisodeResult) -> dict:
-    """Everything an episode's result says but its wall-clock timings."""
-    return {k: v for k, v in result.to_dict().items() if k not in TIMING}
+def scores(result: EpisodeResult) -> str:
+    """Everything an episode's result says but its wall-clock timings, as JSON (so NaN equals NaN)."""
+    return json.dumps({k: v for k, v in result.to_dict().items() if k not in TIMING}, sort_keys=True)
 
 
 def make_short_env(**kwargs):
@@ -51,7 +51,7 @@ def test_tasks_run_on_both_nodes_of_a_simulated_cluster_with_unchanged_results()
     cluster.add_node(num_cpus=1)
     cluster.wait_for_nodes()
 
-    def episode_on_a_node(seed: int) -> tuple[str, dict]:
+    def episode_on_a_node(seed: int) -> tuple[str, str]:
         import time
 
         import ray as worker_ray
@@ -124,6 +124,33 @@ def test_sweep_trains_and_scores_two_trials_end_to_end(tmp_path):
         assert row["report_mean_error_mm"] > 0 and row["batch_size"] == 32
         assert (tmp_path / "sweep" / row["trial"] / "run" / "model.zip").is_file()
     assert "| trial |" in (tmp_path / "sweep" / "summary.md").read_text()
+
+
+def test_a_loaded_agent_travels_to_ray_workers_as_its_files(tmp_path):
+    """A loaded VecNormalize cannot be pickled: the agent is reloaded from its run in each worker."""
+    import pickle
+
+    pytest.importorskip("stable_baselines3")
+    from baselines.agents import load_agent
+
+    hyperparams = tmp_path / "sac.yml"
+    hyperparams.write_text(
+        "IiwaReachRL-v0:\n  policy: 'MlpPolicy'\n  normalize: true\n  learning_starts: 100\n  batch_size: 32\n"
+        "  buffer_size: 2000\n  policy_kwargs: 'dict(net_arch=[32, 32])'\n"
+    )
+    done = run_script(
+        "train.py",
+        *("--algo", "sac", "--hyperparams", str(hyperparams), "--timesteps", "200", "--no-progress"),
+        *("--env-kwargs", json.dumps({"deadlines": [0.2, 0.4]}), "--out", str(tmp_path / "run")),
+    )
+    assert done.returncode == 0, done.stderr[-2000:]
+    agent = load_agent(tmp_path / "run")
+    again = pickle.loads(pickle.dumps(agent))
+    assert again.name == agent.name and again.vec_normalize is not None
+    make = lambda **kw: gym.make("IiwaReach-v0", deadlines=[0.2, 0.4], **kw)  # noqa: E731
+    serial = evaluate(make, {agent.name: agent.bind}, seeds=range(2))
+    parallel = evaluate(make, {agent.name: agent.bind}, seeds=range(2), workers=2)
+    assert [scores(r) for r in parallel] == [scores(r) for r in serial]
 
 
 @pytest.mark.parametrize(("args", "message"), [(["--workers", "0"], "--workers"), (["--grid", "[1]"], "JSON object")])
