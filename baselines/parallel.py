@@ -7,7 +7,7 @@ is the default and needs no Ray; Ray is the optional `scale` extra.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from typing import Any
 
 RAY_MISSING = 'Ray is not installed: pip install -e ".[scale]"'
@@ -58,14 +58,20 @@ def run_jobs(
         order = {ref: i for i, ref in enumerate(pending)}
         results: list[Any] = [None] * len(pending)
 
-        def finished() -> Iterable[int]:
-            remaining = list(pending)
-            while remaining:
-                done, remaining = ray.wait(remaining, num_returns=1)
-                results[order[done[0]]] = ray.get(done[0])
-                yield order[done[0]]
+        class Finished:
+            """Yields each job's index as its task finishes; sized, so progress bars know the total."""
 
-        for _ in progress(finished()) if progress else finished():
+            def __len__(self) -> int:
+                return len(pending)
+
+            def __iter__(self) -> Iterator[int]:
+                remaining = list(pending)
+                while remaining:
+                    done, remaining = ray.wait(remaining, num_returns=1)
+                    results[order[done[0]]] = ray.get(done[0])
+                    yield order[done[0]]
+
+        for _ in progress(Finished()) if progress else Finished():
             pass
         return results
     finally:
