@@ -287,13 +287,13 @@ def test_compute_reward_gives_back_the_step_reward_to_the_bit_near_the_goal():
     assert near >= 300  # most steps within 3 cm, where exp(-d / 1 cm) matters
 
 
-def run_cli(script: str, *args: str) -> subprocess.CompletedProcess:
+def run_cli(script: str, home: Path, *args: str) -> subprocess.CompletedProcess:
     return subprocess.run(
         [sys.executable, str(ROOT / "scripts" / script), *args],
         capture_output=True,
         text=True,
         timeout=120,
-        env={"PATH": "/usr/bin:/bin", "HOME": str(ROOT)},  # no DISPLAY
+        env={"PATH": "/usr/bin:/bin", "HOME": str(home)},  # no DISPLAY; caches (matplotlib) go to home
     )
 
 
@@ -309,8 +309,8 @@ def run_cli(script: str, *args: str) -> subprocess.CompletedProcess:
         ("train.py", ["--timesteps", "-5"], "--timesteps"),
     ],
 )
-def test_command_lines_answer_bad_input_with_one_line(script, args, message):
-    done = run_cli(script, *args)
+def test_command_lines_answer_bad_input_with_one_line(script, args, message, tmp_path):
+    done = run_cli(script, tmp_path, *args)
     assert done.returncode == 2, done.stderr
     # pybullet prints its build-time banner to stderr when imported; every other line is ours.
     lines = [line for line in done.stderr.strip().splitlines() if not line.startswith("pybullet build time")]
