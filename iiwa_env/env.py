@@ -491,7 +491,7 @@ class IiwaReachEnv(gym.Env):
     def _observation(self) -> Any:
         """The observation of the stored state: `_set_state` builds a new array at every reset and
         step, so the flat one is returned as it is (the env never writes to it)."""
-        return self._obs_flat if self.obs_layout.mode == "flat" else self.obs_layout.to_goal_dict(self._obs_flat)
+        return self.obs_layout.observation(self._obs_flat)
 
 
 def _reward_config(reward: RewardConfig | None, settings: dict[str, Any]) -> RewardConfig:
