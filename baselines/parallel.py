@@ -51,7 +51,8 @@ def run_jobs(
         if ray_address:
             ray.init(address=ray_address, log_to_driver=False)
         else:
-            ray.init(num_cpus=workers, include_dashboard=False, log_to_driver=False)
+            # "local": always a new instance of its own, never one another process on this machine started.
+            ray.init(address="local", num_cpus=workers, include_dashboard=False, log_to_driver=False)
     try:
         task = ray.remote(num_cpus=1)(fn)
         pending = [task.remote(*job) for job in jobs]

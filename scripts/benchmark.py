@@ -275,7 +275,7 @@ def ray_figures(episodes: int) -> dict[str, float]:
     serial_s = time.perf_counter() - start
     n = sum(r["episodes"] for r in rows)
     start = time.perf_counter()
-    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    ray.init(address="local", num_cpus=2, include_dashboard=False, log_to_driver=False)
     started_s = time.perf_counter() - start
     parallel = run_sweeps(QUICK_SWEEPS, episodes, list(POLICIES), workers=2)
     parallel_s = time.perf_counter() - start

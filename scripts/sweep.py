@@ -160,7 +160,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.ray_address:
         ray.init(address=args.ray_address, log_to_driver=False)
     else:
-        ray.init(num_cpus=args.workers, include_dashboard=False, log_to_driver=False)
+        ray.init(address="local", num_cpus=args.workers, include_dashboard=False, log_to_driver=False)
 
     def trainable(config: dict[str, Any]) -> None:
         tune.report(run_trial(config["trial"], settings))
