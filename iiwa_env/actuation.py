@@ -32,8 +32,9 @@ def damping_stability_margin(model: RobotModel, damping_nms: np.ndarray, dt_s: f
     rng = np.random.default_rng(0)
     configurations = [np.zeros(model.n_joints), *(rng.uniform(lower, upper) for _ in range(32))]
     sqrt_d = np.sqrt(damping_nms)
-    if not np.all(np.isfinite(sqrt_d * sqrt_d * 1e3)):  # too large to form M^-1 D: far past any bound
-        return float("inf")
+    with np.errstate(over="ignore"):
+        if not np.all(np.isfinite(sqrt_d * sqrt_d * 1e3)):  # too large to form M^-1 D: far past any bound
+            return float("inf")
     worst = 0.0
     for q in configurations:
         # eig(M^-1 D) = eig(D^1/2 M^-1 D^1/2), symmetric: real and non-negative.

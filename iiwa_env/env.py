@@ -118,7 +118,7 @@ class IiwaReachEnv(gym.Env):
     | `obs_mode` | "flat" | "flat" or "goal_dict" |
     | `obs_error_scale_m` | None | append e / (norm(e) + s) to the flat observation, s [m] (not with "goal_dict") |
     | `success_tolerance` | 0.01 | largest deadline error counted as success [m] |
-    | `init_qpos_noise` | 0.0 | half-width of the uniform noise on the start q [rad] |
+    | `init_qpos_noise` | 0.0 | half-width of the uniform noise on the start q [rad], 0 to 2 pi |
     | `render_mode` | None | None, "rgb_array" (headless TinyRenderer) or "human" (PyBullet GUI) |
     | `render_width`, `render_height` | 480, 360 | frame size of "rgb_array" [px] |
     | `terminate_on_violation` | False | end the episode when a joint exceeds its speed limit |
@@ -179,8 +179,10 @@ class IiwaReachEnv(gym.Env):
         validation.choice("obs_mode", obs_mode, OBS_MODES)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
-        self.init_qpos_noise = validation.real(
-            "init_qpos_noise", init_qpos_noise, "a number >= 0 rad", lambda x: x >= 0
+        self.init_qpos_noise = abs(  # abs: -0.0 is accepted as 0
+            validation.real(
+                "init_qpos_noise", init_qpos_noise, "a half-width in [0, 2 pi] rad", lambda x: 0 <= x <= 2 * math.pi
+            )
         )
         for name, size in (("render_width", render_width), ("render_height", render_height)):
             validation.integer(

@@ -29,6 +29,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from gymnasium import spaces
 
+from iiwa_env import validation
+
 OBS_MODES = ("flat", "goal_dict")
 POSITION_BOUND_M = 4.0
 """Bound of every position in the observation space [m] (no arm here reaches 2 m)."""
@@ -52,12 +54,6 @@ def saturated_error(dx_m: float, dy_m: float, dz_m: float, scale_m: float) -> li
     within a few `scale_m` of the goal and a unit direction far from it (dimensionless)."""
     k = 1.0 / (math.sqrt(dx_m * dx_m + dy_m * dy_m + dz_m * dz_m) + scale_m)
     return [dx_m * k, dy_m * k, dz_m * k]
-
-
-def _validated(name: str, value: Any, kind: type, check: bool, requirement: str) -> Any:
-    if isinstance(value, bool) or not isinstance(value, kind) or not check:
-        raise ValueError(f"{name} must be {requirement}, got {value!r}")
-    return value
 
 
 @dataclass(frozen=True)
@@ -90,17 +86,13 @@ class ObsLayout:
     """Indices of the flat observation that make the goal dict's `observation`."""
 
     def __post_init__(self) -> None:
-        n = _validated("n_joints", self.n_joints, int, isinstance(self.n_joints, int) and self.n_joints >= 1, ">= 1")
-        _validated("n_goals", self.n_goals, int, isinstance(self.n_goals, int) and self.n_goals >= 1, ">= 1")
-        if self.mode not in OBS_MODES:
-            raise ValueError(f"obs_mode must be one of {OBS_MODES}, got {self.mode!r}")
-        if not (isinstance(self.horizon_s, (int, float)) and math.isfinite(self.horizon_s) and self.horizon_s > 0):
-            raise ValueError(f"horizon_s must be a time > 0 s, got {self.horizon_s!r}")
+        n = validation.integer("n_joints", self.n_joints, "a whole number >= 1", lambda k: k >= 1)
+        validation.integer("n_goals", self.n_goals, "a whole number >= 1", lambda k: k >= 1)
+        validation.choice("obs_mode", self.mode, OBS_MODES)
+        validation.real("horizon_s", self.horizon_s, "a time > 0 s", lambda t: t > 0)
         scale = self.error_scale_m
         if scale is not None:
-            is_number = isinstance(scale, (int, float, np.floating)) and not isinstance(scale, bool)
-            if not (is_number and math.isfinite(scale) and scale > 0):
-                raise ValueError(f"obs_error_scale_m must be None or a length > 0 m, got {scale!r}")
+            validation.real("obs_error_scale_m", scale, "None or a length > 0 m", lambda x: x > 0)
             if self.mode != "flat":
                 raise ValueError(
                     "obs_error_scale_m needs obs_mode='flat' (the features depend on the goal, which hindsight "

@@ -2,11 +2,20 @@
 
 from __future__ import annotations
 
+import os
+
 import gymnasium as gym
 import pytest
+from hypothesis import settings
 
 import iiwa_env
 from iiwa_env.robot import IIWA14, RobotModel
+
+# Under CI the property-based tests draw the same examples every run (a red CI must mean a regression,
+# not a new random draw); on a developer's machine they keep exploring new ones.
+settings.register_profile("ci", derandomize=True)
+if os.environ.get("CI"):
+    settings.load_profile("ci")
 
 
 @pytest.fixture(scope="session")
