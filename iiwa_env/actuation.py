@@ -103,14 +103,18 @@ class Actuation:
     __hash__ = None  # type: ignore[assignment]  # mutable-array fields: compare, do not hash
 
     # ------------------------------------------------------------------------------ torques
+    def _with_background(self, tau_nm: np.ndarray | float, q: np.ndarray, dq: np.ndarray) -> np.ndarray | float:
+        """tau_nm - D dq + g(q) [N m]: the one place the background torques are written, in the
+        order of operations the env has always used (so trajectories keep their bits)."""
+        if self._has_damping:
+            tau_nm = tau_nm - self.background_damping_nms * dq
+        if self.gravity_compensation:
+            tau_nm = tau_nm + self.model.gravity(q)
+        return tau_nm
+
     def background_torque(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray | float:
         """What the env adds to the policy's torque at state (q, dq): g(q) and -D dq [N m] (0.0 if nothing)."""
-        tau: np.ndarray | float = 0.0
-        if self._has_damping:
-            tau = -self.background_damping_nms * dq
-        if self.gravity_compensation:
-            tau = tau + self.model.gravity(q)
-        return tau
+        return self._with_background(0.0, q, dq)
 
     def policy_torque(self, action: np.ndarray) -> np.ndarray:
         """The torque part of an action in [-1, 1] [N m]: action * tau_per_action_nm."""
@@ -119,11 +123,7 @@ class Actuation:
     def applied_torque(self, tau_policy_nm: np.ndarray, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The torque applied at one physics step [N m] for the policy's torque `tau_policy_nm` at
         state (q, dq), clipped to the limits, and which joints were clipped."""
-        tau_total = tau_policy_nm
-        if self._has_damping:  # the same order of operations as ever, so trajectories keep their bits
-            tau_total = tau_total - self.background_damping_nms * dq
-        if self.gravity_compensation:
-            tau_total = tau_total + self.model.gravity(q)
+        tau_total = self._with_background(tau_policy_nm, q, dq)
         tau_nm = np.minimum(np.maximum(tau_total, self._tau_min_nm), self.tau_max_nm)
         return tau_nm, tau_nm != tau_total
 

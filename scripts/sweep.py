@@ -92,7 +92,9 @@ def run_trial(config: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any
         command += ["--max-wall-minutes", str(settings["max_wall_minutes"])]
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
-        return {"trial": trial_name(config), "error": done.stderr.strip().splitlines()[-1:]}
+        row = {"trial": trial_name(config), "seed": config["seed"], "error": done.stderr.strip().splitlines()[-1:]}
+        (out / "scores.json").write_text(json.dumps(row, indent=1))
+        return row
     trained = json.loads((out / "run" / "config.json").read_text())
     agent = load_agent(out / "run")
     row: dict[str, Any] = {
@@ -174,37 +176,17 @@ def main(argv: list[str] | None = None) -> int:
     )
     results = tuner.fit()
     ray.shutdown()
-    rows = sorted((r.metrics for r in results), key=lambda m: m.get("trial", ""))
-    rows = [{k: v for k, v in r.items() if k in ROW_KEYS or not _tune_key(k)} for r in rows]
+    errors = [str(r.error) for r in results if r.error is not None]
+    if errors:
+        fail(PROG, f"{len(errors)} trial(s) failed inside Ray Tune: {errors[0].splitlines()[-1]}")
+    # Each trial wrote its own row (without the keys Tune adds to every report): read them in trial order.
+    rows = [json.loads((out / trial_name(c) / "scores.json").read_text()) for c in configs]
     table = markdown(rows)
     print(table)
     (out / "summary.md").write_text(table + "\n")
     (out / "summary.json").write_text(json.dumps(rows, indent=1))
     print(f"wrote {out / 'summary.md'} and summary.json ({len(rows)} trials)")
     return 0 if all("error" not in r for r in rows) else 1
-
-
-ROW_KEYS = {"trial", "seed", "steps", "wall_min"}
-
-
-def _tune_key(key: str) -> bool:
-    """Keys Ray Tune adds to every reported result (timing, ids, host names)."""
-    return key in {
-        "timestamp",
-        "checkpoint_dir_name",
-        "done",
-        "training_iteration",
-        "trial_id",
-        "date",
-        "time_this_iter_s",
-        "time_total_s",
-        "pid",
-        "hostname",
-        "node_ip",
-        "config",
-        "time_since_restore",
-        "iterations_since_restore",
-    } or key.startswith("config/")
 
 
 if __name__ == "__main__":
