@@ -30,7 +30,14 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--algo", default="sac", help="sac, td3, ppo (tqc with sb3-contrib)")
     parser.add_argument("--timesteps", type=int, default=None, help="default: n_timesteps of the hyperparameter file")
-    parser.add_argument("--n-envs", type=int, default=1, help="SubprocVecEnv above 1")
+    parser.add_argument("--n-envs", type=int, default=1)
+    parser.add_argument(
+        "--vec-env",
+        choices=("subproc", "dummy"),
+        default="subproc",
+        help="with --n-envs above 1: one process per env (subproc) or all in this process (dummy, "
+        "cheaper when a step costs less than a pipe round trip, as at 100 Hz)",
+    )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--env-id", default="IiwaReachRL-v0")
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict added to the registered kwargs")
@@ -127,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(args.threads)
     out = make_out_dir(str(args.out or ROOT / "runs" / args.algo), PROG)
-    vec_cls = SubprocVecEnv if args.n_envs > 1 else DummyVecEnv
+    vec_cls = SubprocVecEnv if args.n_envs > 1 and args.vec_env == "subproc" else DummyVecEnv
     # "iiwa_env:<id>" makes gym.make import iiwa_env first, which SubprocVecEnv's fresh worker
     # processes need to find the registered ids.
     worker_env_id = args.env_id if ":" in args.env_id else f"iiwa_env:{args.env_id}"
