@@ -8,15 +8,20 @@ clock of its own and works under any wrapper that keeps the observation.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field, fields, replace
 from typing import Any
 
 import numpy as np
 
 from baselines import controllers
+from baselines.cartesian_plan import CartesianPlan
 from baselines.env_protocol import ReachEnv, unwrapped
 from baselines.ik import solve_ik
+from baselines.linalg import null_space_projector
+from baselines.loop_design import LoopTiming
+from baselines.observer import MomentumObserver, PayloadEstimator
 from baselines.trajectory import WaypointPlan
+from iiwa_env import validation
 from iiwa_env.robot import RobotModel
 
 REPORT_NULL_POSTURE = (1.0, 1.0, -1.0, -1.0, 1.0, 1.0, 1.0)
@@ -33,43 +38,164 @@ def _velocity_gains() -> np.ndarray:
     return np.array(IIWA_VELOCITY_GAINS_NMS)
 
 
+POSTURE_GAIN_PER_S = 5.0
+"""How fast the Cartesian laws' null space pulls toward the joint path through the IK solutions of the
+goals [1/s]: that path stays inside the joint limits (a straight line between in-limit configurations),
+so the task's redundancy no longer drifts a joint into its limit or into a fast self-motion."""
+
+LIMIT_MARGIN_RAD = float(np.deg2rad(5.0))
+"""The Cartesian laws keep every joint this far inside its position limits [rad] (less where a goal's
+IK solution is closer)."""
+
+LIMIT_GAIN_PER_S = 2.0
+"""Near a limit, a Cartesian law moves a joint toward it at most this rate times the distance left
+[1/s]: the joint slows exponentially (time constant 0.5 s) instead of hitting the stop. Measured
+without it: the designed impedance drove joint 6 into its 120 deg stop at 1 rad/s, and the robust
+variant's observer then took the stop's reaction for a disturbance and pushed into it at 40 N m."""
+
+POSTURE_SPEED_FRACTION = 0.3
+"""The posture velocity stays within this fraction of each joint's speed limit."""
+
+OBSERVER_TO_VELOCITY_BANDWIDTH = 0.5
+"""The momentum observer's bandwidth over the designed velocity-loop bandwidth (300/s at 1 kHz, 30/s at
+100 Hz). Fast on purpose: the observer also sees an unknown payload's inertia as a disturbance
+(-Delta M ddq), and compensating that through a slow filter is positive acceleration feedback through
+a lag: at 10/s a 14 kg payload made `joint_pd_ik` unstable, at 150/s it held it to 8 mm."""
+
+
+PAYLOAD_RATE_PER_S = 5.0
+"""Bandwidth of the payload estimate [1/s]: settled within about a second of the arm leaving the
+straight-up start, long before the first deadline."""
+
+
+def _diagonal(values: np.ndarray | float, n: int) -> np.ndarray:
+    return np.diag(np.broadcast_to(np.asarray(values, dtype=np.float64), (n,)))
+
+
 @dataclass(frozen=True)
 class JointPDGains:
     """Gains of `joint_pd_ik`: stiffness kp [N m/rad] and velocity gain kd [N m s/rad] per joint
-    (`IIWA_VELOCITY_GAINS_NMS`). kp gives tens of rad/s of bandwidth."""
+    (`IIWA_VELOCITY_GAINS_NMS`). kp gives tens of rad/s of bandwidth. With `inertia_weighted`
+    both multiply M(q) and are in 1/s^2 and 1/s (`designed`)."""
 
     kp: np.ndarray = field(default_factory=lambda: np.array([600.0, 1500.0, 200.0, 500.0, 30.0, 30.0, 3.0]))
     kd: np.ndarray = field(default_factory=_velocity_gains)
+    inertia_weighted: bool = False
+
+    @classmethod
+    def designed(cls, n_joints: int, timing: LoopTiming) -> JointPDGains:
+        """Inertia-weighted gains for a timing: kd = the designed bandwidth, kp = kd^2 / 4 (critical)."""
+        w = timing.velocity_bandwidth_per_s
+        return cls(kp=np.full(n_joints, w * w / 4.0), kd=np.full(n_joints, w), inertia_weighted=True)
+
+    def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The velocity-feedback matrix [N m s/rad] at q (for the stability check)."""
+        gains = _diagonal(self.kd, model.n_joints)
+        return model.mass_matrix(q) @ gains if self.inertia_weighted else gains
 
 
 @dataclass(frozen=True)
 class ResolvedRateGains:
     """Gains of `resolved_rate`: end-effector gain [1/s], joint velocity gains [N m s/rad]
-    (`IIWA_VELOCITY_GAINS_NMS`), the pseudo-inverse's Tikhonov damping [m], and the fraction of the
-    joint speed limits that the desired joint velocities are scaled to stay within."""
+    (`IIWA_VELOCITY_GAINS_NMS`; 1/s with `inertia_weighted`), the pseudo-inverse's Tikhonov damping
+    [m], the fraction of the joint speed limits that the desired joint velocities are scaled to stay
+    within, and whether the null space follows `CartesianPolicy.posture_velocity` (False: the
+    report's law, no null-space term)."""
 
     task_gain: float = 20.0
     kd: np.ndarray = field(default_factory=_velocity_gains)
     pinv_damping_m: float = 0.01
     speed_fraction: float = 0.8
+    posture: bool = True
+    inertia_weighted: bool = False
+
+    @classmethod
+    def designed(cls, n_joints: int, timing: LoopTiming) -> ResolvedRateGains:
+        """Inertia-weighted velocity loop at the designed bandwidth; task gain at most the position bandwidth."""
+        w = timing.velocity_bandwidth_per_s
+        task_gain = min(cls.task_gain, timing.position_bandwidth_per_s)
+        return cls(task_gain=task_gain, kd=np.full(n_joints, w), inertia_weighted=True)
+
+    def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        gains = _diagonal(self.kd, model.n_joints)
+        return model.mass_matrix(q) @ gains if self.inertia_weighted else gains
 
 
 @dataclass(frozen=True)
 class ImpedanceGains:
     """Gains of `impedance`: stiffness K [N/m] and Cartesian damping D [N s/m] per axis, the
-    report's joint damping gain [N m s/rad], and a joint speed brake: above speed_fraction of a
-    joint's speed limit, a torque speed_gain * excess [N m s/rad] opposes the motion (speed_gain = 0
-    gives the report's controller). Without the brake the wrist (joint 6, 0.009 kg m^2) takes the
-    end effector's first motion out of the singular straight-up start and ran at 1.4x its speed
-    limit on the report's goals, 3.5x on random goals; speed_gain is twice the stable velocity gain
-    of `IIWA_VELOCITY_GAINS_NMS` (3.5x for joint 6, still under its 1 kHz bound) and acts only above
-    the threshold."""
+    report's joint damping gain [N m s/rad], a joint speed brake, and a null-space posture term.
+
+    The brake: above speed_fraction of a joint's speed limit, a torque speed_gain * excess
+    [N m s/rad] opposes the motion (speed_gain = 0 gives the report's controller). Without the brake
+    the wrist (joint 6, 0.009 kg m^2) takes the end effector's first motion out of the singular
+    straight-up start and ran at 1.4x its speed limit on the report's goals, 3.5x on random goals;
+    speed_gain is twice the stable velocity gain of `IIWA_VELOCITY_GAINS_NMS` (3.5x for joint 6, still
+    under its 1 kHz bound) and acts only above the threshold. The posture term drives the null space
+    at `CartesianPolicy.posture_velocity` through the velocity gain posture_damping [N m s/rad]
+    (None, the default with the report's gains: with them the posture pull moved the light wrist to
+    1.3-2.5x its speed limit in 3 of 12 random-goal episodes, against none without it; the designed
+    gains use it). With `inertia_weighted` every gain is per
+    unit inertia (1/s^2, 1/s: `designed`)."""
 
     stiffness: np.ndarray = field(default_factory=lambda: np.full(3, 3000.0))
     cartesian_damping: np.ndarray = field(default_factory=lambda: np.full(3, 300.0))
     joint_damping_gain: float | np.ndarray = 0.1
     speed_fraction: float = 0.5
     speed_gain: np.ndarray = field(default_factory=lambda: np.array([30.0, 500.0, 10.0, 80.0, 4.0, 8.0, 0.54]))
+    posture_damping: np.ndarray | None = None
+    inertia_weighted: bool = False
+
+    @classmethod
+    def designed(cls, n_joints: int, timing: LoopTiming) -> ImpedanceGains:
+        """Per-unit-inertia gains for a timing: Cartesian damping at the designed bandwidth, stiffness
+        critical with it, the posture velocity loop at half that bandwidth, the brake at the bandwidth."""
+        w = timing.velocity_bandwidth_per_s
+        w_post = 0.5 * w
+        return cls(
+            stiffness=np.full(3, w * w / 4.0),
+            cartesian_damping=np.full(3, w),
+            joint_damping_gain=0.0,
+            speed_gain=np.full(n_joints, w),
+            posture_damping=np.full(n_joints, w_post),
+            inertia_weighted=True,
+        )
+
+    def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The linear velocity feedback at q: J^T D J (Lambda-weighted), joint damping and posture damping."""
+        n = model.n_joints
+        jac = model.jacobian(q)
+        joint = _diagonal(self.joint_damping_gain, n)
+        if self.posture_damping is not None:
+            joint = joint + null_space_projector(jac).T @ _diagonal(self.posture_damping, n)
+        if not self.inertia_weighted:
+            return jac.T @ np.diag(self.cartesian_damping) @ jac + joint
+        mass = model.mass_matrix(q)
+        values, vectors = np.linalg.eigh(jac @ np.linalg.solve(mass, jac.T))
+        inertia_ee = vectors @ np.diag(1.0 / np.maximum(values, 1e-3 * values[-1])) @ vectors.T
+        return jac.T @ inertia_ee @ np.diag(self.cartesian_damping) @ jac + mass @ joint
+
+    def brake_damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The speed brake's gain as a matrix at q (acting only above the speed threshold)."""
+        gains = _diagonal(self.speed_gain, model.n_joints)
+        return model.mass_matrix(q) @ gains if self.inertia_weighted else gains
+
+
+def plan_joint_waypoints(
+    model: RobotModel, name: str, q0: np.ndarray, goals: np.ndarray, q_null: np.ndarray
+) -> np.ndarray:
+    """[q0, IK(goal 1), IK(goal 2), ...], each solved from the previous with the null posture.
+
+    Raises `ValueError` when a goal has no IK solution (out of reach)."""
+    waypoints = [q0]
+    for i, goal in enumerate(goals):
+        result = solve_ik(model, goal, q_init=waypoints[-1], q_null=q_null)
+        if not result.converged:
+            raise ValueError(
+                f"{name}: goal {i} {goal.tolist()} is unreachable: the closest IK solution is {result.error:.4f} m away"
+            )
+        waypoints.append(result.q)
+    return np.array(waypoints)
 
 
 class ScriptedPolicy:
@@ -79,21 +205,70 @@ class ScriptedPolicy:
 
     Args:
         env: an `IiwaReachEnv`, wrapped or not.
-        gains: an instance of the subclass's `gains_cls` (default: its defaults).
+        gains: an instance of the subclass's `gains_cls`; default: the report's gains where they are
+            stable at the env's control period and `loop_delay_s`, else the gains `designed` for them.
+        robust: subtract a momentum observer's estimate of the torques the model does not know
+            (payload, friction, model error) from the law's torques.
+        loop_delay_s: the delay from observation to applied torque the gains are designed for [s].
+
+    Raises `ValueError` when the gains are unstable at the env's control period and the delay, or
+    when no design reaches the task's bandwidth there (`LoopTiming.check_designable`).
     """
 
     name = "scripted"
     gains_cls: type = object
 
-    def __init__(self, env: Any, gains: Any = None) -> None:
-        self.gains = gains if gains is not None else self.gains_cls()
+    def __init__(self, env: Any, gains: Any = None, robust: bool = False, loop_delay_s: float = 0.0) -> None:
         base: ReachEnv = unwrapped(env)
         self.model: RobotModel = base.model
         self.n_joints = self.model.n_joints
         self.obs_layout = base.obs_layout
         self.actuation = base.actuation
         self.dq_max = np.asarray(base.spec_robot.velocity_limits)
+        self.position_limits = np.asarray(base.spec_robot.position_limits)
+        self.timing = LoopTiming(base.dt, loop_delay_s)
+        self.robust = robust
+        self.gains = self.gains_for_timing() if gains is None else gains
+        self.check_stable(self.gains)
+        self.observer: MomentumObserver | None = None
+        self.payload: PayloadEstimator | None = None
+        if robust:
+            # A model of its own: the payload estimate changes it.
+            self.model = RobotModel(base.spec_robot)
+            bandwidth = OBSERVER_TO_VELOCITY_BANDWIDTH * self.timing.velocity_bandwidth_per_s
+            delay_steps = round(self.timing.delay_steps)
+            self.observer = MomentumObserver(self.model, self.timing.control_dt_s, bandwidth, delay_steps)
+            self.payload = PayloadEstimator(self.model, self.timing.control_dt_s, bandwidth, PAYLOAD_RATE_PER_S)
         self.deadlines_s: np.ndarray | None = None
+
+    def gains_for_timing(self) -> Any:
+        """The report's gains if they are stable at this timing, else the gains designed for it."""
+        report = self.gains_cls()
+        if self.stable(report):
+            return report
+        self.timing.check_designable(self.name)
+        return self.gains_cls.designed(self.n_joints, self.timing)
+
+    def stable(self, gains: Any) -> bool:
+        """Whether the linear feedback keeps the loop design's margin and the brake (if any) stays
+        under the stability bound, over the workspace, at this timing."""
+        linear = lambda q: gains.damping(self.model, q)  # noqa: E731
+        if not self.timing.accepts(self.model, linear):
+            return False
+        brake = getattr(gains, "brake_damping", None)
+        if brake is None:
+            return True
+        total = lambda q: linear(q) + brake(self.model, q)  # noqa: E731
+        return self.timing.loop_gain(self.model, total) <= self.timing.stability_bound
+
+    def check_stable(self, gains: Any) -> None:
+        if not self.stable(gains):
+            raise ValueError(
+                f"{self.name}: these gains are unstable at control_freq={1.0 / self.timing.control_dt_s:g} Hz with "
+                f"loop_delay_s={self.timing.loop_delay_s:g} (worst loop gain over the workspace above "
+                f"{self.timing.stability_bound:.3f} per period, or within its margin); leave the gains at their "
+                "defaults to get gains designed for this timing"
+            )
 
     def split(self, obs: Any) -> tuple[np.ndarray, np.ndarray, float]:
         """(q [rad], dq [rad/s], t [s]) of an observation; t = active deadline - time left."""
@@ -106,8 +281,12 @@ class ScriptedPolicy:
     def reset(self, obs: Any, info: dict) -> None:
         """Plan the episode from the reset observation and info (`goals`, `deadlines`)."""
         self.deadlines_s = np.asarray(info["deadlines"], dtype=np.float64)
-        q, _, _ = self.split(obs)
+        q, dq, _ = self.split(obs)
         self.plan(q, np.asarray(info["goals"], dtype=np.float64), self.deadlines_s)
+        if self.observer is not None:
+            self.payload.reset()
+            # An env with a delay line applies zero actions until the first command arrives.
+            self.observer.reset(self.actuation.torque(np.zeros(self.n_joints), q, dq))
 
     def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
         raise NotImplementedError
@@ -125,7 +304,13 @@ class ScriptedPolicy:
 
     def __call__(self, obs: Any) -> np.ndarray:
         q, dq, t_s = self.split(obs)
-        return self.actuation.action(self.torques(q, dq, t_s), q, dq)
+        if self.observer is None:
+            return self.actuation.action(self.torques(q, dq, t_s), q, dq)
+        disturbance_nm = self.observer.update(q, dq)
+        self.payload.update(q, dq, disturbance_nm)
+        action = self.actuation.action(self.torques(q, dq, t_s) - disturbance_nm, q, dq)
+        self.observer.commanded(self.actuation.torque(action, q, dq))
+        return action
 
 
 class JointPDOnIK(ScriptedPolicy):
@@ -137,22 +322,16 @@ class JointPDOnIK(ScriptedPolicy):
     name = "joint_pd_ik"
     gains_cls = JointPDGains
 
-    def __init__(self, env: Any, gains: JointPDGains | None = None, q_null: Any = REPORT_NULL_POSTURE) -> None:
-        super().__init__(env, gains)
+    def __init__(
+        self, env: Any, gains: JointPDGains | None = None, q_null: Any = REPORT_NULL_POSTURE, **options: Any
+    ) -> None:
+        super().__init__(env, gains, **options)
         self.q_null = np.asarray(q_null, dtype=np.float64)
         self.joint_plan: WaypointPlan | None = None
 
     def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
-        waypoints = [q0]
-        for i, goal in enumerate(goals):
-            result = solve_ik(self.model, goal, q_init=waypoints[-1], q_null=self.q_null)
-            if not result.converged:
-                raise ValueError(
-                    f"{self.name}: goal {i} {goal.tolist()} is unreachable: the closest IK solution "
-                    f"is {result.error:.4f} m away"
-                )
-            waypoints.append(result.q)
-        self.joint_plan = WaypointPlan(np.concatenate([[0.0], deadlines_s]), np.array(waypoints))
+        waypoints = plan_joint_waypoints(self.model, self.name, q0, goals, self.q_null)
+        self.joint_plan = WaypointPlan(np.concatenate([[0.0], deadlines_s]), waypoints)
 
     def reference_joints(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         q_des, dq_des, _ = self.joint_plan.sample(t_s)
@@ -163,22 +342,51 @@ class JointPDOnIK(ScriptedPolicy):
 
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
         q_des, dq_des, _ = self.joint_plan.sample(t_s)
-        return controllers.joint_pd(self.model, q, dq, q_des, dq_des, self.gains.kp, self.gains.kd)
+        g = self.gains
+        return controllers.joint_pd(self.model, q, dq, q_des, dq_des, g.kp, g.kd, g.inertia_weighted)
 
 
 class CartesianPolicy(ScriptedPolicy):
-    """Base of the end-effector policies: a quintic in Cartesian space through the goals."""
+    """Base of the end-effector policies: a `CartesianPlan` through the goals (the report's straight
+    quintic where its posture stays clear of the joint limits) and the null-space posture with it.
 
-    def __init__(self, env: Any, gains: Any = None) -> None:
-        super().__init__(env, gains)
-        self.ee_plan: WaypointPlan | None = None
+    Raises `ValueError` at reset when a goal has no IK solution (out of reach).
+    """
+
+    def __init__(self, env: Any, gains: Any = None, q_null: Any = REPORT_NULL_POSTURE, **options: Any) -> None:
+        super().__init__(env, gains, **options)
+        self.q_null = np.asarray(q_null, dtype=np.float64)
+        self.ee_plan: CartesianPlan | None = None
+        self.limit_margin_rad = np.full(self.n_joints, LIMIT_MARGIN_RAD)
 
     def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
-        points = np.vstack([self.model.fk(q0), goals])
-        self.ee_plan = WaypointPlan(np.concatenate([[0.0], deadlines_s]), points)
+        waypoints = plan_joint_waypoints(self.model, self.name, q0, goals, self.q_null)
+        self.ee_plan = CartesianPlan(self.model, q0, goals, deadlines_s, waypoints, self.q_null)
+        # A goal may need a joint closer to its limit than the margin (the elbow, for a goal next to
+        # the shoulder): there the margin shrinks to half the plan's own clearance.
+        lower, upper = self.position_limits
+        clearance = np.minimum(waypoints - lower, upper - waypoints).min(axis=0)
+        self.limit_margin_rad = np.minimum(LIMIT_MARGIN_RAD, 0.5 * clearance)
 
     def reference_ee(self, t_s: float) -> np.ndarray:
         return self.ee_plan.sample(t_s)[0]
+
+    def reference_joints(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        _, _, q_post, dq_post = self.ee_plan.sample(t_s)
+        return q_post, dq_post
+
+    def velocity_band(self, q: np.ndarray, speed_fraction: float) -> tuple[np.ndarray, np.ndarray]:
+        """The joint velocities [rad/s] the law keeps to at q: speed_fraction of the limits, and
+        slower toward a near position limit (`controllers.velocity_band`)."""
+        return controllers.velocity_band(
+            q, self.position_limits, speed_fraction * self.dq_max, LIMIT_GAIN_PER_S, self.limit_margin_rad
+        )
+
+    def posture_velocity(self, q: np.ndarray, q_post: np.ndarray, dq_post: np.ndarray) -> np.ndarray:
+        """Joint velocity [rad/s] toward the posture: dq_post + POSTURE_GAIN_PER_S (q_post - q),
+        within POSTURE_SPEED_FRACTION of the speed limits (a far posture is approached, not rushed)."""
+        limit = POSTURE_SPEED_FRACTION * self.dq_max
+        return np.clip(dq_post + POSTURE_GAIN_PER_S * (q_post - q), -limit, limit)
 
 
 class ResolvedRate(CartesianPolicy):
@@ -188,10 +396,22 @@ class ResolvedRate(CartesianPolicy):
     gains_cls = ResolvedRateGains
 
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
-        p_des, pdot_des, _ = self.ee_plan.sample(t_s)
+        p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
         g = self.gains
+        null_velocity = self.posture_velocity(q, q_post, dq_post) if g.posture else None
         return controllers.resolved_rate(
-            self.model, q, dq, p_des, pdot_des, g.task_gain, g.kd, g.pinv_damping_m, g.speed_fraction * self.dq_max
+            self.model,
+            q,
+            dq,
+            p_des,
+            pdot_des,
+            g.task_gain,
+            g.kd,
+            g.pinv_damping_m,
+            g.speed_fraction * self.dq_max,
+            null_velocity,
+            g.inertia_weighted,
+            self.velocity_band(q, g.speed_fraction),
         )
 
 
@@ -202,8 +422,11 @@ class Impedance(CartesianPolicy):
     gains_cls = ImpedanceGains
 
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
-        p_des, pdot_des, _ = self.ee_plan.sample(t_s)
+        p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
         g = self.gains
+        posture = None
+        if g.posture_damping is not None:
+            posture = (self.posture_velocity(q, q_post, dq_post), g.posture_damping)
         return controllers.cartesian_impedance(
             self.model,
             q,
@@ -213,17 +436,25 @@ class Impedance(CartesianPolicy):
             g.stiffness,
             g.cartesian_damping,
             g.joint_damping_gain,
-            g.speed_fraction * self.dq_max,
+            self.velocity_band(q, g.speed_fraction),
             g.speed_gain,
+            posture,
+            g.inertia_weighted,
         )
 
 
 POLICIES: dict[str, type[ScriptedPolicy]] = {cls.name: cls for cls in (JointPDOnIK, ResolvedRate, Impedance)}
 
 
-def make_policy(name: str, env: Any, **gains: Any) -> ScriptedPolicy:
-    """A scripted policy by name ("joint_pd_ik", "resolved_rate", "impedance"), with optional
-    gains overriding the defaults of its gains class (e.g. `kp=[...]`, `stiffness=[...]`)."""
+def make_policy(name: str, env: Any, robust: bool = False, loop_delay_s: float = 0.0, **gains: Any) -> ScriptedPolicy:
+    """A scripted policy by name ("joint_pd_ik", "resolved_rate", "impedance").
+
+    Args:
+        robust: add the momentum-observer compensation of unmodelled torques.
+        loop_delay_s: expected loop delay [s] the gains are designed for (with the env's control period).
+        gains: fields of the policy's gains class overriding the ones chosen for the timing
+            (e.g. `kp=[...]`, `stiffness=[...]`); the result must still be stable there.
+    """
     if name not in POLICIES:
         raise ValueError(f"unknown policy {name!r}; known policies: {', '.join(POLICIES)}")
     policy_cls = POLICIES[name]
@@ -232,5 +463,16 @@ def make_policy(name: str, env: Any, **gains: Any) -> ScriptedPolicy:
     unknown = set(gains) - known
     if unknown:
         raise ValueError(f"{name}: unknown gains {sorted(unknown)}; known gains: {sorted(known)}")
-    converted = {k: np.asarray(v, dtype=np.float64) if np.ndim(v) else float(v) for k, v in gains.items()}
-    return policy_cls(env, gains=gains_cls(**converted))
+    policy = policy_cls(env, robust=validation.flag("robust", robust), loop_delay_s=loop_delay_s)
+    if gains:
+        converted = {k: _as_gain(v) for k, v in gains.items()}
+        chosen = replace(policy.gains, **converted)
+        policy.check_stable(chosen)
+        policy.gains = chosen
+    return policy
+
+
+def _as_gain(value: Any) -> Any:
+    if value is None or isinstance(value, (bool, np.bool_)):
+        return value
+    return np.asarray(value, dtype=np.float64) if np.ndim(value) else float(value)

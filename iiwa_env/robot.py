@@ -106,6 +106,17 @@ class RobotModel:
         if not self.model.existFrame(spec.ee_frame):
             raise ValueError(f"frame {spec.ee_frame!r} is not in {spec.urdf_path}")
         self.ee_frame_id = self.model.getFrameId(spec.ee_frame)
+        self._ee_joint = self.model.frames[self.ee_frame_id].parentJoint
+        self._ee_body_inertia = self.model.inertias[self._ee_joint].copy()
+        self.payload_kg = 0.0
+
+    def set_payload_kg(self, payload_kg: float) -> None:
+        """Model a point mass [kg] at the end-effector link's centre of mass (as the env's
+        `payload_mass` places it; 0 restores the URDF). Changes this instance only: give a model
+        whose payload changes its own `RobotModel`."""
+        body = self._ee_body_inertia
+        self.model.inertias[self._ee_joint] = pin.Inertia(body.mass + payload_kg, body.lever, body.inertia)
+        self.payload_kg = float(payload_kg)
 
     @property
     def n_joints(self) -> int:
@@ -148,6 +159,28 @@ class RobotModel:
         """Joint-space inertia matrix M(q) [kg m^2], symmetric, shape (n, n)."""
         mass = pin.crba(self.model, self.data, q)
         return np.triu(mass) + np.triu(mass, 1).T
+
+    def payload_gravity_per_kg(self, q: np.ndarray) -> np.ndarray:
+        """d g(q) / d payload_kg [N m/kg]: the gravity torque of 1 kg at the end-effector link's centre
+        of mass, J_c(q)^T (0, 0, 9.81) with J_c the linear Jacobian of that point."""
+        pin.computeJointJacobians(self.model, self.data, q)
+        jac_world = pin.getJointJacobian(self.model, self.data, self._ee_joint, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        lever_world = self.data.oMi[self._ee_joint].rotation @ self._ee_body_inertia.lever
+        # v_c = v_o + w x r = v_o - r x w: the point's linear Jacobian in world-aligned axes.
+        skew = np.array(
+            [
+                [0.0, -lever_world[2], lever_world[1]],
+                [lever_world[2], 0.0, -lever_world[0]],
+                [-lever_world[1], lever_world[0], 0.0],
+            ]
+        )
+        jac_point = jac_world[:3] - skew @ jac_world[3:]
+        return -jac_point.T @ self.model.gravity.linear
+
+    def coriolis_matrix(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
+        """Coriolis matrix C(q, dq) [N m s/rad], shape (n, n), with C dq the Coriolis and centrifugal
+        torques and M_dot - 2 C skew-symmetric (Pinocchio's choice)."""
+        return pin.computeCoriolisMatrix(self.model, self.data, q, dq).copy()
 
     def joint_origin(self, q: np.ndarray, joint: int) -> np.ndarray:
         """World position [m] of the origin of joint `joint` (0-based) at q; e.g. the shoulder."""

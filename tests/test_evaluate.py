@@ -116,10 +116,12 @@ def test_evaluator_and_table_for_one_and_three_goals(n_goals):
 
 
 def test_the_table_warns_of_clipping_and_speed_excess_that_success_would_hide():
-    """joint_pd_ik at 100 Hz runs unstable (its gains are for 1 kHz): the row says so."""
+    """A policy slamming every joint at full torque clips all its steps and overruns the speed
+    limits (as the report's joint_pd_ik did at 100 Hz before its gains were designed per rate): the
+    row says so."""
     results = evaluate(
         lambda: gym.make("IiwaReach-v0", control_freq=100, deadlines=[0.5, 1.0]),
-        {"joint_pd_ik": lambda env: make_policy("joint_pd_ik", env)},
+        {"slam": lambda env: lambda obs: np.ones(7, dtype=np.float32)},
         seeds=[0],
     )
     assert results[0].clipped_fraction > 0.01 and max(results[0].peak_speed_fraction) > 1.0

@@ -1,0 +1,92 @@
+"""The reference of the Cartesian laws: an end-effector path through the goals and the joint posture
+that goes with it, chosen so that no joint has to reach its limit.
+
+Each segment is first tried as the report's straight line (a quintic in Cartesian space). Its joint
+posture comes from IK continued along the line (`LINE_SAMPLES` points, each solved from the previous
+with the null posture). If that posture comes within `LIMIT_MARGIN_FRACTION` of a joint limit, the
+line would drive a redundant law into the limit (measured: `resolved_rate` pinned joint 2 at 120 deg
+in 4 of 500 random-goal episodes), and the segment follows the end-effector image of the joint
+quintic between the goals' IK solutions instead, a path whose joints stay inside their limits.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.ik import solve_ik
+from baselines.trajectory import WaypointPlan, quintic
+from iiwa_env.robot import RobotModel
+
+LINE_SAMPLES = 21
+"""IK points along a straight segment (ends included) to check it and to interpolate its posture."""
+
+LIMIT_MARGIN_FRACTION = 0.05
+"""A straight segment is kept only if its IK posture stays this fraction of each joint's range away
+from the limits."""
+
+
+class CartesianPlan:
+    """End-effector reference and null-space posture through timed goals.
+
+    Args:
+        model: the arm's model; q0: start configuration [rad]; goals: (k, 3) [m];
+        deadlines_s: (k,) [s]; joint_waypoints: (k + 1, n) [q0, IK(goal 1), ...] [rad];
+        q_null: the IK null posture [rad].
+    """
+
+    def __init__(
+        self,
+        model: RobotModel,
+        q0: np.ndarray,
+        goals: np.ndarray,
+        deadlines_s: np.ndarray,
+        joint_waypoints: np.ndarray,
+        q_null: np.ndarray,
+    ) -> None:
+        self.model = model
+        self.times_s = np.concatenate([[0.0], deadlines_s])
+        self.points = np.vstack([model.fk(q0), goals])
+        self.joint_plan = WaypointPlan(self.times_s, joint_waypoints)
+        lower, upper = model.spec.position_limits
+        margin = LIMIT_MARGIN_FRACTION * (upper - lower)
+        self.line_postures: list[np.ndarray | None] = []
+        q = q0
+        for k in range(len(goals)):
+            postures = self._line_posture(self.points[k], self.points[k + 1], q, q_null)
+            clear = postures is not None and bool(np.all((postures > lower + margin) & (postures < upper - margin)))
+            self.line_postures.append(postures if clear else None)
+            q = joint_waypoints[k + 1]
+
+    @property
+    def straight_segments(self) -> list[bool]:
+        """Which segments follow the straight line (the others follow the joint path's image)."""
+        return [postures is not None for postures in self.line_postures]
+
+    def _line_posture(self, p0: np.ndarray, p1: np.ndarray, q: np.ndarray, q_null: np.ndarray) -> np.ndarray | None:
+        postures = [q]
+        for blend in np.linspace(0.0, 1.0, LINE_SAMPLES)[1:]:
+            result = solve_ik(self.model, p0 + blend * (p1 - p0), q_init=postures[-1], q_null=q_null, max_restarts=0)
+            if not result.converged:
+                return None
+            postures.append(result.q)
+        return np.array(postures)
+
+    def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(p_des [m], pdot_des [m/s], q_post [rad], dq_post [rad/s]) at t_s."""
+        k = min(max(int(np.searchsorted(self.times_s, t_s, side="right")) - 1, 0), len(self.times_s) - 2)
+        t0, t1 = self.times_s[k], self.times_s[k + 1]
+        postures = self.line_postures[k]
+        if postures is None:
+            q_post, dq_post, _ = self.joint_plan.sample(t_s)
+            p_des, jac = self.model.fk_and_jacobian(q_post)
+            return p_des, jac @ dq_post, q_post, dq_post
+        # The blend b(t) of the quintic runs from 0 to 1 along the line; the posture is piecewise
+        # linear in b between the IK samples, so it moves in phase with the reference.
+        blend, blend_rate, _ = quintic(t_s - t0, t1 - t0, np.zeros(1), np.ones(1))
+        p_des = self.points[k] + blend[0] * (self.points[k + 1] - self.points[k])
+        pdot_des = blend_rate[0] * (self.points[k + 1] - self.points[k])
+        position = blend[0] * (LINE_SAMPLES - 1)
+        i = min(int(position), LINE_SAMPLES - 2)
+        slope = (postures[i + 1] - postures[i]) * (LINE_SAMPLES - 1)
+        q_post = postures[i] + (position - i) / (LINE_SAMPLES - 1) * slope
+        return p_des, pdot_des, q_post, slope * blend_rate[0]
