@@ -71,6 +71,8 @@ class EpisodeResult:
         torque_sq_integral: integral of |tau|^2 dt [N^2 m^2 s] (not the reward's effort term).
         clipped_fraction: fraction of steps with a torque at or beyond its limit.
         peak_speed_fraction: max |dq| / dq_max per joint.
+        limit_clearance_rad: the smallest distance of any joint to its position limits [rad].
+        at_limit_fraction: fraction of steps with a joint at its position limit (within 1e-3 rad).
         wall_time_s: wall time of the episode [s]; sim_time_s: simulated time [s].
         median_compute_us: median policy time per step [us].
     """
@@ -84,6 +86,8 @@ class EpisodeResult:
     torque_sq_integral: float
     clipped_fraction: float
     peak_speed_fraction: list[float]
+    limit_clearance_rad: float
+    at_limit_fraction: float
     wall_time_s: float
     sim_time_s: float
     median_compute_us: float
@@ -124,7 +128,7 @@ def run_episode(
     # The loop only records; metrics and references are computed after it, so wall_time_s is the
     # episode's own cost (policy + env), not the evaluator's.
     compute_s: list[float] = []
-    times, qs, dqs_list, ps, taus_list, clipped = [], [], [], [], [], []
+    times, qs, dqs_list, ps, taus_list, clipped, at_limit = [], [], [], [], [], [], []
     wall_start = time.perf_counter()
     done = False
     while not done:
@@ -139,6 +143,7 @@ def run_episode(
         ps.append(info["ee_pos"])
         taus_list.append(info["tau"])
         clipped.append(info["torque_clipped"])
+        at_limit.append(info["joints_at_position_limit"])
     wall_time_s = time.perf_counter() - wall_start
     last_deadline_s = float(base.task.deadlines[-1])
     if not terminated and info["time_s"] < last_deadline_s - 1e-9:
@@ -184,6 +189,10 @@ def run_episode(
         torque_sq_integral=float(np.sum(taus**2) * dt),
         clipped_fraction=float(np.mean(saturated)),
         peak_speed_fraction=(np.max(np.abs(dqs), axis=0) / dq_max).tolist(),
+        limit_clearance_rad=float(
+            np.min(np.minimum(np.array(qs) - spec.position_limits[0], spec.position_limits[1] - np.array(qs)))
+        ),
+        at_limit_fraction=float(np.mean(np.any(np.array(at_limit), axis=1))),
         wall_time_s=wall_time_s,
         sim_time_s=float(len(taus) * dt),
         median_compute_us=float(np.median(compute_s) * 1e6),
@@ -266,6 +275,9 @@ def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
                 "real_time_factor": float(sum(r.sim_time_s for r in mine) / sum(r.wall_time_s for r in mine)),
                 "episodes_clipping": sum(r.clipped_fraction > CLIPPING_WARNING_FRACTION for r in mine),
                 "episodes_over_speed": sum(max(r.peak_speed_fraction) > 1.0 for r in mine),
+                "episodes_at_limit": sum(r.at_limit_fraction > 0.0 for r in mine),
+                "limit_clearance_deg": float(np.rad2deg(min(r.limit_clearance_rad for r in mine))),
+                "worst_seed": mine[int(np.argmax(errors_mm.max(axis=1)))].seed,
             }
         )
     return rows
@@ -285,6 +297,8 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
         "clipped steps",
         "peak tau / limit",
         "peak speed / limit",
+        "limit clearance deg",
+        "worst seed",
         "compute us/step",
         "real-time factor",
         "warnings",
@@ -307,6 +321,8 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
             f"{100 * r['clipped_fraction']:.2f} %",
             f"{r['peak_tau_fraction']:.2f}",
             f"{r['peak_speed_fraction']:.2f}",
+            f"{r.get('limit_clearance_deg', nan):.1f}",
+            str(r.get("worst_seed")),
             f"{r['compute_us']:.0f}",
             f"{r['real_time_factor']:.1f}",
             _warnings(r),
@@ -316,7 +332,7 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
         lines += [
             "",
             f"warnings: episodes that clipped a torque in more than {100 * CLIPPING_WARNING_FRACTION:g} % of their "
-            "steps, or ran a joint past its speed limit (a safety stop on the real arm)",
+            "steps, ran a joint past its speed limit (a safety stop on the real arm) or into its position limit",
         ]
     return "\n".join(lines)
 
@@ -327,4 +343,6 @@ def _warnings(row: dict[str, Any]) -> str:
         parts.append(f"{row['episodes_clipping']} clipping ⚠")
     if row.get("episodes_over_speed"):
         parts.append(f"{row['episodes_over_speed']} over speed ⚠")
+    if row.get("episodes_at_limit"):
+        parts.append(f"{row['episodes_at_limit']} at a position limit ⚠")
     return ", ".join(parts)

@@ -42,6 +42,7 @@ class MomentumObserver:
         self._model_rate = self._zero.copy()
         self._beta = self._zero.copy()
         self.estimate_nm = self._zero.copy()
+        self.momentum = self._zero.copy()
         self._commands: deque[np.ndarray] = deque()
         self._started = False
 
@@ -56,6 +57,7 @@ class MomentumObserver:
     def update(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """The estimate at the state (q, dq) just observed (the previous period's torque is known)."""
         p = self.model.mass_matrix(q) @ dq
+        self.momentum = p
         if not self._started:
             self._p0 = p
             self._integral = self._zero.copy()
@@ -65,6 +67,11 @@ class MomentumObserver:
             self.estimate_nm = self.bandwidth_per_s * (p - self._p0 - self._integral)
         self._beta = self.model.coriolis_matrix(q, dq).T @ dq - self.model.gravity(q)
         return self.estimate_nm
+
+    @property
+    def beta(self) -> np.ndarray:
+        """C(q, dq)^T dq - g(q) [N m] at the last update's state, with the model as it was then."""
+        return self._beta
 
     def commanded(self, tau_nm: np.ndarray) -> None:
         """Record the torque commanded at the last update's state; it acts `delay_steps` later."""
@@ -118,19 +125,22 @@ class PayloadEstimator:
         self._regressor = self._zero.copy()
         self._started = False
 
-    def _derivatives(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(d p / d m, d (C^T dq - g) / d m) at (q, dq): exact differences, the model being linear in m."""
+    def _derivatives(
+        self, q: np.ndarray, dq: np.ndarray, p: np.ndarray, beta: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """(d p / d m, d (C^T dq - g) / d m) at (q, dq), from the terms (p, beta) at the current
+        estimate and the same at one more kilogram: exact, the model being linear in m."""
         model, payload_kg = self.model, self.model.payload_kg
-        terms = []
-        for mass in (payload_kg + 1.0, payload_kg):
-            model.set_payload_kg(mass)
-            terms.append((model.mass_matrix(q) @ dq, model.coriolis_matrix(q, dq).T @ dq - model.gravity(q)))
-        (p1, b1), (p0, b0) = terms
-        return p1 - p0, b1 - b0
+        model.set_payload_kg(payload_kg + 1.0)
+        p1 = model.mass_matrix(q) @ dq
+        beta1 = model.coriolis_matrix(q, dq).T @ dq - model.gravity(q)
+        model.set_payload_kg(payload_kg)
+        return p1 - p, beta1 - beta
 
-    def update(self, q: np.ndarray, dq: np.ndarray, residual_nm: np.ndarray) -> float:
-        """The payload estimate [kg] after one period, from the observer's residual at (q, dq)."""
-        dp, dbeta = self._derivatives(q, dq)
+    def update(self, q: np.ndarray, dq: np.ndarray, observer: MomentumObserver) -> float:
+        """The payload estimate [kg] after one period, from the observer just updated at (q, dq)."""
+        residual_nm = observer.estimate_nm
+        dp, dbeta = self._derivatives(q, dq, observer.momentum, observer.beta)
         if not self._started:
             self._p0, self._integral, self._started = dp, self._zero.copy(), True
         else:

@@ -307,7 +307,7 @@ class ScriptedPolicy:
         if self.observer is None:
             return self.actuation.action(self.torques(q, dq, t_s), q, dq)
         disturbance_nm = self.observer.update(q, dq)
-        self.payload.update(q, dq, disturbance_nm)
+        self.payload.update(q, dq, self.observer)
         action = self.actuation.action(self.torques(q, dq, t_s) - disturbance_nm, q, dq)
         self.observer.commanded(self.actuation.torque(action, q, dq))
         return action

@@ -106,6 +106,7 @@ class RobotModel:
         if not self.model.existFrame(spec.ee_frame):
             raise ValueError(f"frame {spec.ee_frame!r} is not in {spec.urdf_path}")
         self.ee_frame_id = self.model.getFrameId(spec.ee_frame)
+        self._lower_triangle = np.tril_indices(spec.n_joints, -1)
         self._ee_joint = self.model.frames[self.ee_frame_id].parentJoint
         self._ee_body_inertia = self.model.inertias[self._ee_joint].copy()
         self.payload_kg = 0.0
@@ -157,8 +158,11 @@ class RobotModel:
 
     def mass_matrix(self, q: np.ndarray) -> np.ndarray:
         """Joint-space inertia matrix M(q) [kg m^2], symmetric, shape (n, n)."""
-        mass = pin.crba(self.model, self.data, q)
-        return np.triu(mass) + np.triu(mass, 1).T
+        # crba fills the upper triangle; mirroring it through precomputed indices costs a fifth of
+        # np.triu's (which builds masks at every call: 30 % of a robust policy's step, profiled).
+        mass = pin.crba(self.model, self.data, q).copy()
+        mass[self._lower_triangle] = mass.T[self._lower_triangle]
+        return mass
 
     def payload_gravity_per_kg(self, q: np.ndarray) -> np.ndarray:
         """d g(q) / d payload_kg [N m/kg]: the gravity torque of 1 kg at the end-effector link's centre

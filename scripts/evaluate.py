@@ -39,6 +39,19 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--policies", nargs="+", default=list(POLICIES), help=f"any of {', '.join(POLICIES)}")
     parser.add_argument("--episodes", type=int, default=50, help="random-goal episodes per policy (0: none)")
     parser.add_argument("--fixed-episodes", type=int, default=1, help="episodes on the report's goals per policy")
+    parser.add_argument(
+        "--robust",
+        choices=("off", "on", "both"),
+        default="off",
+        help="score each law as the report's (off), its robust variant (on, rows '<law>+robust') or both",
+    )
+    parser.add_argument(
+        "--loop-delay-s",
+        type=float,
+        default=0.0,
+        help="expected loop delay the laws design their gains for [s] (the env's own delay is set with "
+        "--env-kwargs '{\"action_delay\": steps}')",
+    )
     parser.add_argument("--model", action="append", default=[], help="a trained agent (folder or .zip); repeatable")
     parser.add_argument(
         "--algo",
@@ -70,7 +83,25 @@ def main(argv: list[str] | None = None) -> int:
     env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
     check_env_kwargs(args.env_id, env_kwargs, PROG)
     out = make_out_dir(args.out, PROG)
-    factories = {name: (lambda env, name=name: make_policy(name, env)) for name in args.policies}
+    if not 0.0 <= args.loop_delay_s <= 1.0:
+        fail(PROG, f"--loop-delay-s must be a delay in [0, 1] s, got {args.loop_delay_s}")
+    variants = {"off": (False,), "on": (True,), "both": (False, True)}[args.robust]
+    factories = {
+        f"{name}+robust" if robust else name: (
+            lambda env, name=name, robust=robust: make_policy(name, env, robust=robust, loop_delay_s=args.loop_delay_s)
+        )
+        for name in args.policies
+        for robust in variants
+    }
+    if args.policies:
+        probe = gym.make(args.env_id, **env_kwargs)
+        try:
+            for name in args.policies:
+                make_policy(name, probe, loop_delay_s=args.loop_delay_s)
+        except ValueError as error:
+            fail(PROG, str(error))
+        finally:
+            probe.close()
     overrides: dict[str, dict] = {}
     for i, model_path in enumerate(args.model):
         try:
@@ -134,7 +165,9 @@ def main(argv: list[str] | None = None) -> int:
     if not args.no_plots:
         for name in args.policies:
             env = gym.make(args.env_id, **fixed_kwargs)
-            result = run_episode(env, make_policy(name, env), seed=args.seed, record=True)
+            result = run_episode(
+                env, make_policy(name, env, loop_delay_s=args.loop_delay_s), seed=args.seed, record=True
+            )
             env.close()
             plot_episode(result.trace, out / "figures", name)
     print(f"wrote {out / 'results.json'}, {out / 'results.csv'}" + ("" if args.no_plots else f", {out / 'figures'}/"))

@@ -1,10 +1,13 @@
-"""How the three baselines survive a model that is wrong: payload, friction, sensor noise, delay.
+"""How the baselines, as the report wrote them and robust, survive a model that is wrong.
 
-    python scripts/robustness.py --out docs/robustness          # figures, table.md, results.json
+    python scripts/robustness.py --episodes 20 --combined-episodes 60 --workers 2 --out docs/robustness
     python scripts/robustness.py --quick --out /tmp/robustness
 
-Each sweep varies one model-mismatch option of IiwaReach-v0 (the report's goals, start noise
-0.02 rad) while the controllers keep the nominal Pinocchio model, over --episodes seeded episodes.
+Each sweep varies one thing the controllers' Pinocchio model does not know (payload, friction, sensor
+noise, loop delay) or the control rate, over --episodes seeded random-goal episodes of IiwaReach-v0
+(seeds --seed...), for every law with and without its robust compensation; the combined sweep draws
+every mismatch at each reset from a range. The delay sweeps tell the laws the delay they face
+(`make_policy(..., loop_delay_s=...)`), as a user who measured the loop would.
 """
 
 from __future__ import annotations
@@ -26,49 +29,98 @@ import matplotlib.pyplot as plt
 
 import iiwa_env  # noqa: F401
 from baselines import POLICIES, make_policy
-from baselines.evaluate import run_episode
+from baselines.evaluate import CLIPPING_WARNING_FRACTION, run_episode
 from baselines.parallel import run_jobs
 
 SWEEPS = {
-    "payload_mass": ("payload at the flange [kg]", [0.0, 1.0, 2.0, 3.0, 4.0, 5.0]),
+    "payload_mass": ("payload at the flange [kg]", [0.0, 2.0, 5.0, 8.0, 11.0, 14.0]),
     "joint_friction": ("Coulomb friction on every joint [N m]", [0.0, 0.5, 1.0, 2.0, 5.0]),
     "obs_noise_std": ("noise on observed q [rad] and dq [rad/s]", [0.0, 1e-4, 1e-3, 3e-3, 1e-2]),
-    "action_delay": ("action delay [ms] (control steps at 1 kHz)", [0, 1, 2, 5, 10]),
+    "loop_delay_ms": ("loop delay at 1 kHz [ms], known to the laws", [0, 1, 2, 3, 5, 8]),
+    "control_freq": ("control rate [Hz]", [100, 200, 500, 1000]),
 }
 QUICK_SWEEPS = {name: (label, values[:: max(len(values) // 3, 1)]) for name, (label, values) in SWEEPS.items()}
 
+COMBINED = "combined"
+COMBINED_KWARGS = {
+    "payload_mass": (0.0, 14.0),
+    "joint_friction": (0.0, 1.0),
+    "obs_noise_std": 0.001,
+    "action_delay": (0, 3),
+}
+"""The combined sweep's env: each mismatch drawn at every reset (delay in 1 kHz steps, 0-3 ms)."""
+COMBINED_LOOP_DELAY_S = 0.003
+"""The delay the laws design for in the combined sweep: the largest they may face."""
 
-def sweep_point(option: str, value: float, name: str, episodes: int) -> dict:
-    """One point of a sweep: `episodes` seeded episodes of policy `name` with `option` = `value`."""
-    env = gym.make("IiwaReach-v0", init_qpos_noise=0.02, **{option: value})
-    policy = make_policy(name, env)
-    results = [run_episode(env, policy, seed=seed) for seed in range(episodes)]
+VARIANTS = {"off": (False,), "on": (True,), "both": (False, True)}
+
+
+def point_settings(option: str, value: float) -> tuple[dict, float]:
+    """(env keyword arguments, the loop delay the laws design for [s]) of one sweep point."""
+    if option == COMBINED:
+        return dict(COMBINED_KWARGS), COMBINED_LOOP_DELAY_S
+    if option == "loop_delay_ms":
+        return {"action_delay": int(value)}, value / 1000.0
+    if option == "control_freq":
+        return {"control_freq": int(value)}, 0.0
+    return {option: value}, 0.0
+
+
+def sweep_point(option: str, value: float, name: str, robust: bool, episodes: int, first_seed: int) -> dict:
+    """`episodes` seeded random-goal episodes of policy `name` (robust or not) at one sweep point."""
+    env_kwargs, loop_delay_s = point_settings(option, value)
+    env = gym.make("IiwaReach-v0", goal_sampling="random", **env_kwargs)
+    policy = make_policy(name, env, robust=robust, loop_delay_s=loop_delay_s)
+    label = f"{name}+robust" if robust else name
+    results = [run_episode(env, policy, seed=seed, name=label) for seed in range(first_seed, first_seed + episodes)]
     env.close()
     errors_mm = np.array([r.deadline_errors_m for r in results]) * 1e3
+    worst = int(np.argmax(errors_mm.max(axis=1)))
+    over_speed = [max(r.peak_speed_fraction) > 1.0 for r in results]
+    clipping = [r.clipped_fraction > CLIPPING_WARNING_FRACTION for r in results]
     return {
         "option": option,
         "value": value,
-        "policy": name,
+        "policy": label,
         "episodes": episodes,
         "success_rate": float(np.mean([r.success for r in results])),
+        "clean_success_rate": float(
+            np.mean([r.success and not s and not c for r, s, c in zip(results, over_speed, clipping, strict=True)])
+        ),
+        "median_error_mm": float(np.median(errors_mm.max(axis=1))),
         "max_error_mm": float(errors_mm.max()),
-        "mean_error_mm": float(errors_mm.mean()),
+        "worst_seed": results[worst].seed,
         "torque_sq_integral": float(np.mean([r.torque_sq_integral for r in results])),
         "clipped_fraction": float(np.mean([r.clipped_fraction for r in results])),
-        "peak_speed_fraction": float(np.max([r.peak_speed_fraction for r in results])),
+        "episodes_clipping": int(sum(clipping)),
+        "episodes_over_speed": int(sum(over_speed)),
+        "peak_speed_fraction": float(np.max([max(r.peak_speed_fraction) for r in results])),
     }
 
 
 def run_sweeps(
-    sweeps: dict, episodes: int, policies: list[str], workers: int = 1, ray_address: str | None = None
+    sweeps: dict,
+    episodes: int,
+    policies: list[str],
+    workers: int = 1,
+    ray_address: str | None = None,
+    variants: tuple[bool, ...] = (False,),
+    first_seed: int = 1000,
+    combined_episodes: int = 0,
 ) -> list[dict]:
-    """Every sweep point, one job each (Ray tasks with `workers` > 1 or a `ray_address`), in order."""
+    """Every sweep point (and the combined one with `combined_episodes` > 0), one job each (Ray tasks
+    with `workers` > 1 or a `ray_address`), in order."""
     jobs = [
-        (option, value, name, episodes)
+        (option, value, name, robust, episodes, first_seed)
         for option, (_, values) in sweeps.items()
         for value in values
         for name in policies
+        for robust in variants
     ]
+    if combined_episodes:
+        jobs += [
+            (COMBINED, 0.0, name, robust, combined_episodes, first_seed) for name in policies for robust in variants
+        ]
     progress = lambda done: tqdm(done, total=len(jobs), desc="robustness", file=sys.stderr)  # noqa: E731
     return run_jobs(sweep_point, jobs, workers, ray_address, progress)
 
@@ -98,38 +150,56 @@ def plot(rows: list[dict], sweeps: dict, out: Path) -> list[Path]:
 
 def markdown(rows: list[dict]) -> str:
     lines = [
-        "| option | value | policy | success | worst / mean deadline error mm | ∫τ² dt N²m²s | clipped steps | "
-        "peak speed / limit |",
-        "|---|---|---|---|---|---|---|---|",
+        "| sweep | value | policy | success | clean success | median / worst error mm (seed) | ∫τ² dt N²m²s | "
+        "clipped steps | episodes clipping > 1 % / over speed | peak speed / limit |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for r in rows:
+        value = "ranges" if r["option"] == COMBINED else f"{r['value']:g}"
         lines.append(
-            f"| {r['option']} | {r['value']:g} | {r['policy']} | {100 * r['success_rate']:.0f} % | "
-            f"{r['max_error_mm']:.2f} / {r['mean_error_mm']:.2f} | {r['torque_sq_integral']:.0f} | "
-            f"{100 * r['clipped_fraction']:.1f} % | {r['peak_speed_fraction']:.2f} |"
+            f"| {r['option']} | {value} | {r['policy']} | {100 * r['success_rate']:.0f} % "
+            f"({r['episodes']}) | {100 * r['clean_success_rate']:.0f} % | {r['median_error_mm']:.2f} / "
+            f"{r['max_error_mm']:.2f} ({r['worst_seed']}) | {r['torque_sq_integral']:.0f} | "
+            f"{100 * r['clipped_fraction']:.2f} % | {r['episodes_clipping']} / {r['episodes_over_speed']} | "
+            f"{r['peak_speed_fraction']:.2f} |"
         )
     return "\n".join(lines)
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--episodes", type=int, default=3, help="seeded episodes per point")
+    parser.add_argument("--episodes", type=int, default=3, help="seeded random-goal episodes per point")
+    parser.add_argument("--combined-episodes", type=int, default=0, help="episodes of the combined sweep (0: none)")
+    parser.add_argument("--seed", type=int, default=1000, help="first seed of every point")
     parser.add_argument("--policies", nargs="+", default=list(POLICIES))
+    parser.add_argument("--robust", choices=tuple(VARIANTS), default="both", help="which variants of each law")
     parser.add_argument("--quick", action="store_true", help="three points per sweep, one episode")
     parser.add_argument("--out", default="results/robustness")
     add_scale_arguments(parser)
     args = parser.parse_args(argv)
-    check_scale_arguments(args, "robustness.py")
+    prog = "robustness.py"
+    check_scale_arguments(args, prog)
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
-        fail("robustness.py", f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
+        fail(prog, f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
     if args.episodes < 1:
-        fail("robustness.py", "--episodes must be >= 1")
+        fail(prog, "--episodes must be >= 1")
+    if args.combined_episodes < 0 or args.seed < 0:
+        fail(prog, "--combined-episodes and --seed must be >= 0")
     sweeps = QUICK_SWEEPS if args.quick else SWEEPS
     episodes = 1 if args.quick else args.episodes
-    out = make_out_dir(args.out, "robustness.py")
+    out = make_out_dir(args.out, prog)
     start = time.perf_counter()
-    rows = run_sweeps(sweeps, episodes, args.policies, args.workers, args.ray_address)
+    rows = run_sweeps(
+        sweeps,
+        episodes,
+        args.policies,
+        args.workers,
+        args.ray_address,
+        VARIANTS[args.robust],
+        args.seed,
+        args.combined_episodes,
+    )
     wall_s = time.perf_counter() - start
     n_episodes = sum(r["episodes"] for r in rows)
     table = markdown(rows)

@@ -79,7 +79,7 @@ def run_script(script: str, *args: str, timeout: int = 600) -> subprocess.Comple
 
 
 def test_robustness_quick_on_local_ray_equals_the_serial_run(tmp_path):
-    common = ["--quick", "--policies", "joint_pd_ik"]
+    common = ["--quick", "--policies", "joint_pd_ik", "--robust", "off"]
     serial = run_script("robustness.py", *common, "--out", str(tmp_path / "serial"))
     parallel = run_script("robustness.py", *common, "--workers", "2", "--out", str(tmp_path / "ray"))
     assert serial.returncode == 0, serial.stderr[-2000:]

@@ -71,10 +71,12 @@ def test_robustness_script_writes_table_and_figures(tmp_path):
     done = run_named("robustness.py", "--quick", "--policies", "joint_pd_ik", "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
     rows = json.loads((tmp_path / "results.json").read_text())
-    assert {r["option"] for r in rows} == {"payload_mass", "joint_friction", "obs_noise_std", "action_delay"}
-    nominal = [r for r in rows if r["value"] == 0]
-    assert all(r["success_rate"] == 1.0 for r in nominal)
-    assert len(list(tmp_path.glob("robustness_*.png"))) == 4
+    sweeps = {"payload_mass", "joint_friction", "obs_noise_std", "loop_delay_ms", "control_freq"}
+    assert {r["option"] for r in rows} == sweeps
+    assert {r["policy"] for r in rows} == {"joint_pd_ik", "joint_pd_ik+robust"}
+    nominal = [r for r in rows if r["value"] == 0 or (r["option"] == "control_freq" and r["value"] == 1000)]
+    assert len(nominal) == 2 * len(sweeps) and all(r["success_rate"] == 1.0 for r in nominal)
+    assert len(list(tmp_path.glob("robustness_*.png"))) == len(sweeps)
 
 
 @pytest.mark.parametrize(

@@ -1,0 +1,178 @@
+"""Gains for a control rate and a loop delay, the momentum observer and payload estimate, the
+Cartesian plan and the joint-limit band: each checked against an independent source (polynomial
+roots, PyBullet's dynamics, Pinocchio's RNEA, the report's straight quintic)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from baselines import controllers, make_policy
+from baselines.evaluate import run_episode
+from baselines.loop_design import LoopTiming, delay_stability_bound
+from baselines.observer import MomentumObserver, PayloadEstimator
+from baselines.policies import IIWA_VELOCITY_GAINS_NMS, JointPDOnIK
+from baselines.trajectory import WaypointPlan
+from iiwa_env.robot import IIWA14, RobotModel
+
+
+def spectral_radius(a: float, n: int) -> float:
+    """Largest root modulus of z^(n+1) - z^n + a, the loop v[k+1] = v[k] - a v[k-n]."""
+    coefficients = np.zeros(n + 2)
+    coefficients[0], coefficients[1] = 1.0, -1.0
+    coefficients[-1] += a
+    return float(np.max(np.abs(np.roots(coefficients))))
+
+
+@given(st.integers(min_value=0, max_value=12))
+def test_the_delay_bound_is_where_the_delayed_loop_loses_stability(n):
+    bound = delay_stability_bound(n)
+    assert spectral_radius(0.98 * bound, n) < 1.0 < spectral_radius(1.02 * bound, n)
+
+
+def test_designed_bandwidths_follow_the_period_and_the_delay():
+    nominal = LoopTiming(1e-3)
+    assert nominal.velocity_bandwidth_per_s == pytest.approx(600.0)
+    assert LoopTiming(1e-2).velocity_bandwidth_per_s == pytest.approx(60.0)
+    delayed = LoopTiming(1e-3, 0.005)
+    assert delayed.delay_steps == pytest.approx(5.0)
+    assert delayed.velocity_bandwidth_per_s == pytest.approx(0.3 * 2 * np.sin(np.pi / 22) / 1e-3)
+    for bad in (-0.001, float("nan"), 2.0, "0.004"):
+        with pytest.raises(ValueError, match="loop_delay_s"):
+            LoopTiming(1e-3, bad)
+
+
+def test_the_report_gains_are_kept_only_where_they_are_stable():
+    env = gym.make("IiwaReach-v0")
+    assert not make_policy("joint_pd_ik", env).gains.inertia_weighted
+    for kwargs, delay in (({"control_freq": 100}, 0.0), ({}, 0.005)):
+        slow = gym.make("IiwaReach-v0", **kwargs)
+        assert make_policy("joint_pd_ik", slow, loop_delay_s=delay).gains.inertia_weighted
+        with pytest.raises(ValueError, match="unstable at control_freq"):
+            make_policy("joint_pd_ik", slow, loop_delay_s=delay, kd=IIWA_VELOCITY_GAINS_NMS, inertia_weighted=False)
+        slow.close()
+    with pytest.raises(ValueError, match="position loop of only"):
+        make_policy("impedance", gym.make("IiwaReach-v0", control_freq=100), loop_delay_s=0.008)
+    with pytest.raises(ValueError, match="robust must be True or False"):
+        make_policy("impedance", env, robust="yes")
+    env.close()
+
+
+@pytest.mark.parametrize("control_freq", [100, 200, 500])
+def test_every_law_reaches_random_goals_at_slower_rates(control_freq):
+    env = gym.make("IiwaReach-v0", control_freq=control_freq, goal_sampling="random")
+    for name in ("joint_pd_ik", "resolved_rate", "impedance"):
+        policy = make_policy(name, env)
+        for seed in (1000, 1003):
+            result = run_episode(env, policy, seed=seed)
+            assert result.success and max(result.deadline_errors_m) < 2e-3, (name, seed, result.deadline_errors_m)
+            assert max(result.peak_speed_fraction) < 1.0 and result.clipped_fraction < 0.01, (name, seed)
+    env.close()
+
+
+def test_the_observer_reads_zero_when_the_model_is_right_while_the_arm_swings(make_env):
+    """PyBullet integrates the arm under arbitrary torques; the observer's own model (Pinocchio's M, C,
+    g) must then explain the momentum change, leaving only integration error."""
+    env = make_env()
+    observer = MomentumObserver(env.model, env.dt, bandwidth_per_s=50.0)
+    obs, _ = env.reset(seed=3)
+    observer.reset()
+    phases = np.random.default_rng(0).uniform(0.0, 2.0 * np.pi, 7)
+    kp, kd = np.array([600.0, 1500.0, 200.0, 500.0, 30.0, 30.0, 3.0]), np.array(IIWA_VELOCITY_GAINS_NMS)
+    worst, fastest = 0.0, 0.0
+    for k in range(2000):
+        q, dq = env.obs_layout.joint_state(obs)
+        residual = observer.update(q, dq)
+        if k > 200:
+            worst = max(worst, float(np.max(np.abs(residual))))
+        fastest = max(fastest, float(np.max(np.abs(dq))))
+        q_target = 0.6 * np.sin(2.0 * np.pi * k / 1000.0 + phases)
+        tau = controllers.joint_pd(env.model, q, dq, q_target, np.zeros(7), kp, kd)
+        action = env.actuation.action(tau, q, dq)
+        observer.commanded(env.actuation.torque(action, q, dq))
+        obs, *_ = env.step(action)
+    assert fastest > 1.0, "the arm did not move: the test exercised nothing"
+    assert worst < 0.5, worst  # N m, against joint torques of tens of N m
+
+
+def test_the_observer_finds_an_unknown_payload_and_the_estimate_its_mass(make_env):
+    """Held still at a bent posture with the nominal g(q), a 5 kg payload's weight appears in the
+    residual as -(g_true - g_nominal), the torques Pinocchio's RNEA gives the heavier model."""
+    env = make_env(payload_mass=5.0)
+    model = RobotModel(IIWA14)
+    observer = MomentumObserver(model, env.dt, bandwidth_per_s=100.0)
+    estimator = PayloadEstimator(model, env.dt, observer_bandwidth_per_s=100.0, rate_per_s=5.0)
+    obs, info = env.reset(seed=0)
+    policy = JointPDOnIK(env)
+    policy.reset(obs, info)
+    observer.reset()
+    estimator.reset()
+    for _ in range(6000):
+        q, dq = env.obs_layout.joint_state(obs)
+        observer.update(q, dq)
+        estimator.update(q, dq, observer)
+        action = policy(obs)
+        observer.commanded(env.actuation.torque(action, q, dq))
+        obs, *_ = env.step(action)
+    assert model.payload_kg == pytest.approx(5.0, rel=0.01)
+
+
+def test_payload_gravity_per_kg_matches_a_heavier_pinocchio_model(model):
+    heavy = RobotModel(IIWA14)
+    heavy.set_payload_kg(2.5)
+    rng = np.random.default_rng(4)
+    lower, upper = IIWA14.position_limits
+    for _ in range(20):
+        q = rng.uniform(lower, upper)
+        np.testing.assert_allclose(
+            heavy.gravity(q) - model.gravity(q), 2.5 * model.payload_gravity_per_kg(q), atol=1e-9
+        )
+
+
+@pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])
+def test_robust_variants_hold_the_rated_payload(name):
+    env = gym.make("IiwaReach-v0", goal_sampling="random", payload_mass=14.0)
+    nominal = run_episode(env, make_policy(name, env), seed=1002)
+    robust_policy = make_policy(name, env, robust=True)
+    robust = run_episode(env, robust_policy, seed=1002)
+    env.close()
+    assert not nominal.success  # 14 kg the model does not know: 4-60 cm off
+    assert robust.success and max(robust.deadline_errors_m) < 2e-3, robust.deadline_errors_m
+    assert max(robust.peak_speed_fraction) < 1.0 and robust.clipped_fraction < 0.01
+    assert robust_policy.model.payload_kg == pytest.approx(14.0, rel=0.01)
+
+
+@given(st.lists(st.floats(min_value=-1.0, max_value=1.0), min_size=7, max_size=7))
+def test_the_velocity_band_keeps_joints_off_their_limits(fractions):
+    lower, upper = IIWA14.position_limits
+    q = 0.5 * (lower + upper) + 0.5 * (upper - lower) * np.array(fractions)
+    low, high = controllers.velocity_band(q, IIWA14.position_limits, IIWA14.velocity_limits, 2.0, 0.1)
+    assert np.all(low <= high)
+    inside = (q > lower + 0.1) & (q < upper - 0.1)
+    assert np.all((low[inside] <= 0.0) & (high[inside] >= 0.0))
+    assert np.all(high[q >= upper - 0.1] <= 0.0) and np.all(low[q <= lower + 0.1] >= 0.0)
+    assert np.any(~inside) or np.all(inside)
+
+
+def test_a_clear_segment_is_the_report_line_and_a_blocked_one_the_joint_path(make_env):
+    env = make_env(goal_sampling="random")
+    policy = make_policy("resolved_rate", env)
+    kinds = set()
+    for seed in range(1000, 1030):
+        obs, info = env.reset(seed=seed)
+        policy.reset(obs, info)
+        plan = policy.ee_plan
+        line = WaypointPlan(plan.times_s, plan.points)
+        for k, straight in enumerate(plan.straight_segments):
+            kinds.add(straight)
+            t = 0.5 * (plan.times_s[k] + plan.times_s[k + 1])
+            p_des, pdot_des, q_post, _ = plan.sample(t)
+            if straight:
+                reference = line.sample(t)
+                assert np.array_equal(p_des, reference[0]) and np.array_equal(pdot_des, reference[1])
+            else:
+                np.testing.assert_allclose(p_des, env.model.fk(q_post), atol=1e-12)
+    assert kinds == {True, False}, "30 episodes should exercise both kinds of segment"
