@@ -36,7 +36,12 @@ PROG = "evaluate.py"
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--policies", nargs="+", default=list(POLICIES), help=f"any of {', '.join(POLICIES)}")
+    parser.add_argument(
+        "--policies",
+        nargs="*",
+        default=list(POLICIES),
+        help=f"any of {', '.join(POLICIES)} (none: score only the --model agents)",
+    )
     parser.add_argument("--episodes", type=int, default=50, help="random-goal episodes per policy (0: none)")
     parser.add_argument("--fixed-episodes", type=int, default=1, help="episodes on the report's goals per policy")
     parser.add_argument(
@@ -75,6 +80,8 @@ def main(argv: list[str] | None = None) -> int:
         fail(PROG, f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
     if args.episodes < 0 or args.fixed_episodes < 0 or args.episodes + args.fixed_episodes == 0:
         fail(PROG, "--episodes and --fixed-episodes must be >= 0, and not both 0")
+    if not args.policies and not args.model:
+        fail(PROG, "nothing to score: give --policies or --model")
     if len(args.algo) > len(args.model):
         fail(PROG, "more --algo than --model arguments")
     if args.seed < 0:
