@@ -144,14 +144,21 @@ def cartesian_impedance(
             tau += posture_torque
         return tau
     mass = model.mass_matrix(q)
-    values, vectors = np.linalg.eigh(jac @ np.linalg.solve(mass, jac.T))
-    force = vectors @ ((vectors.T @ force) / np.maximum(values, 1e-3 * values[-1]))
+    values, vectors = end_effector_mobility(jac, mass)
+    force = vectors @ ((vectors.T @ force) / values)
     joint_torque = -joint_damping_gain * dq
     if brake is not None:
         joint_torque = joint_torque - brake
     if posture_torque is not None:
         joint_torque = joint_torque + posture_torque
     return jac.T @ force + model.gravity(q) + mass @ joint_torque
+
+
+def end_effector_mobility(jac: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Eigenvalues [1/kg] (floored at 1e-3 of the largest, so its inverse Lambda stays finite at a
+    singularity) and eigenvectors of the end effector's mobility J M^-1 J^T."""
+    values, vectors = np.linalg.eigh(jac @ np.linalg.solve(mass, jac.T))
+    return np.maximum(values, 1e-3 * values[-1]), vectors
 
 
 def velocity_band(

@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from iiwa_env import validation
-from iiwa_env.robot import RobotModel
+from iiwa_env.robot import RobotModel, workspace_configurations
 
 LOOP_GAIN_FRACTION = 0.3
 """Designed loop gain w dt as a fraction of `delay_stability_bound`: 0.6 per period at 1 kHz without
@@ -45,13 +45,6 @@ MIN_POSITION_BANDWIDTH_PER_S = 10.0
 def delay_stability_bound(delay_steps: float) -> float:
     """Largest stable a = w dt of v[k+1] = v[k] - a v[k-n] for a delay of n >= 0 control periods."""
     return 2.0 * math.sin(math.pi / (2.0 * (2.0 * delay_steps + 1.0)))
-
-
-def workspace_configurations(model: RobotModel, count: int = 32) -> list[np.ndarray]:
-    """q = 0 (where the iiwa's coaxial joints are lightest) and `count` seeded in-limit configurations."""
-    lower, upper = model.spec.position_limits
-    rng = np.random.default_rng(0)
-    return [np.zeros(model.n_joints), *(rng.uniform(lower, upper) for _ in range(count))]
 
 
 @dataclass(frozen=True)

@@ -72,6 +72,13 @@ def _diagonal(values: np.ndarray | float, n: int) -> np.ndarray:
     return np.diag(np.broadcast_to(np.asarray(values, dtype=np.float64), (n,)))
 
 
+def _joint_feedback(model: RobotModel, q: np.ndarray, gains: np.ndarray, inertia_weighted: bool) -> np.ndarray:
+    """The joint velocity-feedback matrix [N m s/rad] of per-joint gains at q: diag(gains), times M(q)
+    when the gains are per unit inertia."""
+    matrix = _diagonal(gains, model.n_joints)
+    return model.mass_matrix(q) @ matrix if inertia_weighted else matrix
+
+
 @dataclass(frozen=True)
 class JointPDGains:
     """Gains of `joint_pd_ik`: stiffness kp [N m/rad] and velocity gain kd [N m s/rad] per joint
@@ -90,8 +97,7 @@ class JointPDGains:
 
     def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
         """The velocity-feedback matrix [N m s/rad] at q (for the stability check)."""
-        gains = _diagonal(self.kd, model.n_joints)
-        return model.mass_matrix(q) @ gains if self.inertia_weighted else gains
+        return _joint_feedback(model, q, self.kd, self.inertia_weighted)
 
 
 @dataclass(frozen=True)
@@ -117,8 +123,7 @@ class ResolvedRateGains:
         return cls(task_gain=task_gain, kd=np.full(n_joints, w), inertia_weighted=True)
 
     def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
-        gains = _diagonal(self.kd, model.n_joints)
-        return model.mass_matrix(q) @ gains if self.inertia_weighted else gains
+        return _joint_feedback(model, q, self.kd, self.inertia_weighted)
 
 
 @dataclass(frozen=True)
@@ -171,14 +176,13 @@ class ImpedanceGains:
         if not self.inertia_weighted:
             return jac.T @ np.diag(self.cartesian_damping) @ jac + joint
         mass = model.mass_matrix(q)
-        values, vectors = np.linalg.eigh(jac @ np.linalg.solve(mass, jac.T))
-        inertia_ee = vectors @ np.diag(1.0 / np.maximum(values, 1e-3 * values[-1])) @ vectors.T
+        values, vectors = controllers.end_effector_mobility(jac, mass)
+        inertia_ee = vectors @ np.diag(1.0 / values) @ vectors.T
         return jac.T @ inertia_ee @ np.diag(self.cartesian_damping) @ jac + mass @ joint
 
     def brake_damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
         """The speed brake's gain as a matrix at q (acting only above the speed threshold)."""
-        gains = _diagonal(self.speed_gain, model.n_joints)
-        return model.mass_matrix(q) @ gains if self.inertia_weighted else gains
+        return _joint_feedback(model, q, self.speed_gain, self.inertia_weighted)
 
 
 def plan_joint_waypoints(
@@ -227,7 +231,6 @@ class ScriptedPolicy:
         self.dq_max = np.asarray(base.spec_robot.velocity_limits)
         self.position_limits = np.asarray(base.spec_robot.position_limits)
         self.timing = LoopTiming(base.dt, loop_delay_s)
-        self.robust = robust
         self.gains = self.gains_for_timing() if gains is None else gains
         self.check_stable(self.gains)
         self.observer: MomentumObserver | None = None
@@ -240,6 +243,11 @@ class ScriptedPolicy:
             self.observer = MomentumObserver(self.model, self.timing.control_dt_s, bandwidth, delay_steps)
             self.payload = PayloadEstimator(self.model, self.timing.control_dt_s, bandwidth, PAYLOAD_RATE_PER_S)
         self.deadlines_s: np.ndarray | None = None
+
+    @property
+    def robust(self) -> bool:
+        """Whether the law compensates unmodelled torques (it has an observer)."""
+        return self.observer is not None
 
     def gains_for_timing(self) -> Any:
         """The report's gains if they are stable at this timing, else the gains designed for it."""

@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from iiwa_env import validation
-from iiwa_env.robot import RobotModel
+from iiwa_env.robot import RobotModel, workspace_configurations
 
 DAMPING_STABILITY_BOUND = 2.0
 """The explicit damping term -D dq, applied once per physics step of dt, is stable only while
@@ -28,9 +28,7 @@ PHYSICS_DT_S = 1e-3
 def damping_stability_margin(model: RobotModel, damping_nms: np.ndarray, dt_s: float = PHYSICS_DT_S) -> float:
     """max over q of dt * max eig(M(q)^-1 D), over q = 0 (where the iiwa's coaxial joints are
     lightest) and 32 fixed in-limit configurations; the damping is stable below 2."""
-    lower, upper = model.spec.position_limits
-    rng = np.random.default_rng(0)
-    configurations = [np.zeros(model.n_joints), *(rng.uniform(lower, upper) for _ in range(32))]
+    configurations = workspace_configurations(model)
     sqrt_d = np.sqrt(damping_nms)
     with np.errstate(over="ignore"):
         if not np.all(np.isfinite(sqrt_d * sqrt_d * 1e3)):  # too large to form M^-1 D: far past any bound

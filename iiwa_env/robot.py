@@ -192,6 +192,14 @@ class RobotModel:
         return self.data.oMi[joint + 1].translation.copy()
 
 
+def workspace_configurations(model: RobotModel, count: int = 32) -> list[np.ndarray]:
+    """q = 0 (where the iiwa's coaxial joints are lightest) and `count` seeded in-limit configurations:
+    the sample over which loop gains are bounded (the env's damping check, the baselines' gain design)."""
+    lower, upper = model.spec.position_limits
+    rng = np.random.default_rng(0)
+    return [np.zeros(model.n_joints), *(rng.uniform(lower, upper) for _ in range(count))]
+
+
 ROBOTS: dict[str, RobotSpec] = {"iiwa14": IIWA14}
 """The catalogue of arms by name (`robot="iiwa14"` in the env)."""
 
