@@ -8,11 +8,14 @@ the task and the controllers share. PyBullet loads the same file in `iiwa_env.si
 from __future__ import annotations
 
 import os
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
 import pybullet_data
+
+from iiwa_env.urdf_paths import resolved_urdf
 
 
 def _frozen(values: object) -> np.ndarray:
@@ -200,8 +203,47 @@ def workspace_configurations(model: RobotModel, count: int = 32) -> list[np.ndar
     return [np.zeros(model.n_joints), *(rng.uniform(lower, upper) for _ in range(count))]
 
 
-ROBOTS: dict[str, RobotSpec] = {"iiwa14": IIWA14}
-"""The catalogue of arms by name (`robot="iiwa14"` in the env)."""
+ROBOTS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "robots")
+"""The project's own URDFs."""
+
+
+def iiwa14_cad() -> RobotSpec:
+    """The iiwa 14 R820 with CAD-derived link inertia (`robots/iiwa14_cad.urdf`: lbr-stack's numbers,
+    MIT licence, on pybullet_data's kinematics, frames and end effector), with `IIWA14`'s datasheet
+    limits. Its meshes are pybullet_data's, referenced as package:// URIs and resolved into a cached
+    copy (`iiwa_env.urdf_paths`)."""
+    data = pybullet_data.getDataPath()
+    return RobotSpec(
+        name="KUKA LBR iiwa 14 R820 (CAD inertia)",
+        urdf_path=resolved_urdf(os.path.join(ROBOTS_DIR, "iiwa14_cad.urdf"), (data,)),
+        ee_frame=IIWA14.ee_frame,
+        torque_limits=IIWA14.torque_limits,
+        velocity_limits=IIWA14.velocity_limits,
+        position_limits=IIWA14.position_limits,
+        mesh_dirs=(data,),
+    )
+
+
+class RobotCatalogue(Mapping):
+    """Read-only name -> `RobotSpec`, each spec built when it is asked for (so an arm whose package or
+    cached URDF is missing costs nothing until it is used)."""
+
+    def __init__(self, factories: dict[str, Callable[[], RobotSpec]]) -> None:
+        self._factories = dict(factories)
+
+    def __getitem__(self, name: str) -> RobotSpec:
+        return self._factories[name]()
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._factories)
+
+    def __len__(self) -> int:
+        return len(self._factories)
+
+
+ROBOTS = RobotCatalogue({"iiwa14": lambda: IIWA14, "iiwa14_cad": iiwa14_cad})
+"""The catalogue of arms by name (`robot="iiwa14"` in the env): "iiwa14" (pybullet_data's model,
+placeholder inertia, links 1-7 17.5 kg) and "iiwa14_cad" (CAD inertia, 22.85 kg)."""
 
 
 def resolve_robot(robot: RobotSpec | str) -> RobotSpec:

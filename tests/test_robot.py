@@ -2,11 +2,16 @@
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 import numpy as np
+import pybullet_data
 import pytest
 
-from iiwa_env.robot import IIWA14, RobotModel, RobotSpec
+from iiwa_env.robot import IIWA14, ROBOTS, ROBOTS_DIR, RobotModel, RobotSpec
 from iiwa_env.sim import BulletSim
+from iiwa_env.urdf_paths import CACHE_ENV, resolved_urdf
 
 
 def random_states(n: int, seed: int = 0):
@@ -77,3 +82,55 @@ def test_pinocchio_matches_pybullet_on_the_simulated_body(model):
             np.testing.assert_allclose(model.fk(q), sim.ee_position(), atol=1e-6)
     finally:
         sim.close()
+
+
+CATALOGUE = sorted(ROBOTS)
+
+
+def test_catalogue_names_and_the_cad_arm_keeps_the_iiwa_kinematics_and_limits():
+    assert {"iiwa14", "iiwa14_cad"} <= set(CATALOGUE)
+    cad, plain = RobotModel(ROBOTS["iiwa14_cad"]), RobotModel(IIWA14)
+    for q, _, _ in random_states(200, seed=4):
+        np.testing.assert_allclose(cad.fk(q), plain.fk(q), atol=1e-9)
+        np.testing.assert_allclose(cad.jacobian(q), plain.jacobian(q), atol=1e-9)
+    for attr in ("torque_limits", "velocity_limits", "position_limits"):
+        np.testing.assert_array_equal(getattr(ROBOTS["iiwa14_cad"], attr), getattr(IIWA14, attr))
+    masses = lambda m: [m.model.inertias[j].mass for j in range(1, 8)]  # noqa: E731
+    # lbr-stack's CAD values (22.85 kg for links 1-7) against pybullet_data's placeholders (17.5 kg)
+    assert sum(masses(cad)) == pytest.approx(22.8496, abs=1e-3)
+    assert sum(masses(plain)) == pytest.approx(17.5)
+    # and the dynamics really differ: the CAD arm's shoulder carries more at the bent posture
+    q = np.array([0.3, 0.9, -0.2, -1.1, 0.4, 0.7, 0.1])
+    assert abs(cad.gravity(q)[1]) > 1.1 * abs(plain.gravity(q)[1])
+
+
+@pytest.mark.parametrize("name", CATALOGUE)
+def test_pinocchio_matches_pybullet_on_every_catalogue_arm(name):
+    """Independent sources per arm: RNEA against PyBullet's inverse dynamics, and one PyBullet step
+    from a moving state against Pinocchio's forward dynamics (ABA)."""
+    spec = ROBOTS[name]
+    model, sim = RobotModel(spec), BulletSim(spec)
+    try:
+        for q, dq, ddq in random_states(30, seed=5):
+            sim.reset_state(q, dq)
+            np.testing.assert_allclose(model.rnea(q, dq, ddq), sim.inverse_dynamics(q, dq, ddq), atol=1e-9)
+            tau = 0.1 * spec.torque_limits * np.sin(np.arange(spec.n_joints) + q[0])
+            sim.step(tau)
+            _, dq1 = sim.joint_state()
+            np.testing.assert_allclose((dq1 - dq) / sim.time_step_s, model.aba(q, dq, tau), rtol=1e-7, atol=1e-6)
+    finally:
+        sim.close()
+
+
+def test_resolved_urdf_has_absolute_mesh_paths_and_names_a_missing_package(tmp_path, monkeypatch):
+    monkeypatch.setenv(CACHE_ENV, str(tmp_path / "cache"))
+    source = os.path.join(ROBOTS_DIR, "iiwa14_cad.urdf")
+    assert 'filename="package://' in Path(source).read_text()
+    path = resolved_urdf(source, (pybullet_data.getDataPath(),))
+    assert path.startswith(str(tmp_path / "cache"))
+    text = Path(path).read_text()
+    assert 'filename="package://' not in text
+    assert text.count(pybullet_data.getDataPath()) == 16  # 8 links x (visual, collision)
+    assert resolved_urdf(source, (pybullet_data.getDataPath(),)) == path  # written once per content
+    with pytest.raises(ValueError, match=r"package://kuka_iiwa/meshes/link_0\.obj"):
+        resolved_urdf(source, (str(tmp_path),))
