@@ -3,6 +3,7 @@
     python scripts/evaluate.py                       # all three baselines, 50 random-goal episodes
     python scripts/evaluate.py --policies impedance --episodes 10 --out results/impedance
     python scripts/evaluate.py --model runs/sac --fixed-episodes 20 --env-kwargs '{"init_qpos_noise": 0.02}'
+    python scripts/evaluate.py --robot all          # the same tables for every arm of iiwa_env.robot.ROBOTS
 
 Prints a Markdown table per goal set and writes results.json, results.csv and the report's figures
 (desired vs actual joint and end-effector positions and velocities) to --out.
@@ -30,6 +31,7 @@ import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
 from baselines.evaluate import evaluate, markdown_table, run_episode, summarize
 from baselines.plots import plot_episode
+from iiwa_env.robot import ROBOTS
 
 PROG = "evaluate.py"
 
@@ -67,6 +69,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=0, help="first seed of the random-goal episodes")
     parser.add_argument("--env-id", default="IiwaReach-v0")
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict of env keyword arguments")
+    parser.add_argument(
+        "--robot",
+        default=None,
+        help=f"an arm of iiwa_env.robot.ROBOTS ({', '.join(ROBOTS)}) or 'all' (one set of tables and one "
+        "output subfolder per arm); default: the env's",
+    )
     parser.add_argument("--out", default="results", help="output folder")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
     add_scale_arguments(parser)
@@ -88,10 +96,24 @@ def main(argv: list[str] | None = None) -> int:
         fail(PROG, f"--seed must be >= 0, got {args.seed}")
     check_scale_arguments(args, PROG)
     env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
-    check_env_kwargs(args.env_id, env_kwargs, PROG)
-    out = make_out_dir(args.out, PROG)
+    if args.robot is not None and args.robot != "all" and args.robot not in ROBOTS:
+        fail(PROG, f"unknown robot {args.robot!r}; known: {', '.join(ROBOTS)}, or all")
+    if args.robot is not None and "robot" in env_kwargs:
+        fail(PROG, "give the arm with --robot or in --env-kwargs, not both")
     if not 0.0 <= args.loop_delay_s <= 1.0:
         fail(PROG, f"--loop-delay-s must be a delay in [0, 1] s, got {args.loop_delay_s}")
+    robots = [None] if args.robot is None else list(ROBOTS) if args.robot == "all" else [args.robot]
+    out = make_out_dir(args.out, PROG)
+    for robot in robots:
+        arm_kwargs = env_kwargs if robot is None else {**env_kwargs, "robot": robot}
+        arm_out = out if len(robots) == 1 else make_out_dir(str(out / robot), PROG)
+        score_arm(args, arm_kwargs, arm_out, "" if robot is None else f"{robot}: ")
+    return 0
+
+
+def score_arm(args: argparse.Namespace, env_kwargs: dict, out, label: str) -> None:
+    """Score the policies and agents of `args` on one arm's env; print its tables and write its outputs."""
+    check_env_kwargs(args.env_id, env_kwargs, PROG)
     variants = {"off": (False,), "on": (True,), "both": (False, True)}[args.robust]
     factories = {
         f"{name}+robust" if robust else name: (
@@ -141,8 +163,8 @@ def main(argv: list[str] | None = None) -> int:
             )
 
     titles = {
-        "report_goals": f"{args.env_id}, the report's goals ({args.fixed_episodes} seeded episodes)",
-        "random_goals": f"{args.env_id}, "
+        "report_goals": f"{label}{args.env_id}, the report's goals ({args.fixed_episodes} seeded episodes)",
+        "random_goals": f"{label}{args.env_id}, "
         f"{args.episodes} seeded random-goal episodes (seeds {args.seed}..{args.seed + args.episodes - 1})",
     }
     summaries = {key: summarize(results) for key, results in report.items()}
@@ -178,7 +200,6 @@ def main(argv: list[str] | None = None) -> int:
             env.close()
             plot_episode(result.trace, out / "figures", name)
     print(f"wrote {out / 'results.json'}, {out / 'results.csv'}" + ("" if args.no_plots else f", {out / 'figures'}/"))
-    return 0
 
 
 if __name__ == "__main__":

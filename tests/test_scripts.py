@@ -38,6 +38,25 @@ def test_evaluate_script_random_goals_only(tmp_path):
     assert set(summary) == {"random_goals"} and summary["random_goals"][0]["episodes"] == 1
 
 
+def test_evaluate_script_scores_every_arm_into_its_own_folder(tmp_path):
+    env_kwargs = json.dumps({"deadlines": [1.0, 2.0]})
+    args = ["--robot", "all", "--episodes", "1", "--fixed-episodes", "0", "--policies", "joint_pd_ik", "--no-plots"]
+    done = run_script(*args, "--env-kwargs", env_kwargs, "--out", str(tmp_path))
+    assert done.returncode == 0, done.stderr
+    for arm in ("iiwa14", "iiwa14_cad"):
+        assert f"**{arm}: IiwaReach-v0, 1 seeded random-goal episodes" in done.stdout
+        results = json.loads((tmp_path / arm / "results.json").read_text())
+        assert results["env_kwargs"]["robot"] == arm
+    # the same seed and law on two inertias: the effort differs (the CAD links are heavier)
+    effort = {
+        arm: json.loads((tmp_path / arm / "results.json").read_text())["summary"]["random_goals"][0][
+            "torque_sq_integral"
+        ]
+        for arm in ("iiwa14", "iiwa14_cad")
+    }
+    assert effort["iiwa14_cad"] > 1.2 * effort["iiwa14"]
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
@@ -46,6 +65,8 @@ def test_evaluate_script_random_goals_only(tmp_path):
         (["--env-kwargs", '{"control_freq": 7}'], "divisor"),
         (["--episodes", "0", "--fixed-episodes", "0"], "not both 0"),
         (["--fixed-episodes", "-1"], "must be >= 0"),
+        (["--robot", "iiwa"], "unknown robot 'iiwa'; known: iiwa14, iiwa14_cad"),
+        (["--robot", "iiwa14", "--env-kwargs", '{"robot": "iiwa14"}'], "not both"),
     ],
 )
 def test_evaluate_script_bad_arguments_are_one_clear_line(args, message):
