@@ -1,0 +1,252 @@
+"""Learning from the scripted baselines: DAgger into a Stable-Baselines3 actor (needs the `rl` extra).
+
+The expert is a scripted policy on the learner's own env (`make_policy(name, env)` on IiwaReachRL-v0:
+100 Hz, background g(q) and damping, scaled torque actions), so its labels are actions of the very
+action space the agent has. Round 0 rolls out the expert; every later round rolls out a mixture that
+takes the expert's action with probability `beta` (halved each round) and the learner's otherwise, and
+labels every visited state with the expert's action (DAgger, Ross et al. 2011): the learner is taught
+what to do in the states its own mistakes lead to, which plain behaviour cloning never shows it.
+
+The learner is the actor of an SB3 `PPO` MlpPolicy, fitted by weighted least squares on its mean
+action, with observations normalised by a `VecNormalize` whose statistics come from the expert's
+round. `save_run` writes what `baselines.agents.load_agent` reads (model.zip, vecnormalize.pkl,
+config.json), so a clone is scored like any trained agent and `scripts/train.py --resume` can fine-tune
+it with PPO.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import time
+from collections.abc import Callable
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
+
+import iiwa_env  # noqa: F401  (registers the env ids)
+from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, training_interface
+from baselines.policies import make_policy
+from baselines.training import DEADLINE_LOG
+
+TRAIN_SEED_BASE = 10_000_000
+"""Episode seeds of the demonstrations start here (per run seed, 1,000,000 apart), and those of the
+in-training evaluations at twice it: far from the scoring seeds of scripts/evaluate.py."""
+
+
+@dataclass(frozen=True)
+class DaggerConfig:
+    """One DAgger run. `rounds` x `episodes_per_round` episodes of the env; after each round the actor
+    is refitted on everything gathered so far for `epochs` passes."""
+
+    expert: str = "joint_pd_ik"
+    expert_gains: dict | None = None
+    rounds: int = 8
+    episodes_per_round: int = 60
+    updates_per_round: int = 2000
+    beta_decay: float = 0.5
+    batch_size: int = 2048
+    learning_rate: float = 1e-3
+    net_arch: tuple[int, ...] = (256, 256)
+    log_std_init: float = -2.0
+    eval_episodes: int = 20
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        for name in ("rounds", "episodes_per_round", "updates_per_round", "batch_size"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be an integer >= 1, got {getattr(self, name)}")
+        if not 0.0 <= self.beta_decay <= 1.0:
+            raise ValueError(f"beta_decay must be in [0, 1], got {self.beta_decay}")
+        if not self.learning_rate > 0:
+            raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
+        if self.eval_episodes < 0 or self.seed < 0:
+            raise ValueError("eval_episodes and seed must be >= 0")
+
+
+class Learner:
+    """The PPO actor being fitted and the normaliser in front of it, as a policy for `rollout`."""
+
+    def __init__(self, model: PPO, normalizer: VecNormalize) -> None:
+        self.model = model
+        self.normalizer = normalizer
+
+    def mean_action(self, obs_norm: torch.Tensor) -> torch.Tensor:
+        """The actor's mean action for normalised observations (what `predict(deterministic=True)` gives
+        before clipping)."""
+        policy = self.model.policy
+        latent = policy.mlp_extractor.forward_actor(policy.extract_features(obs_norm))
+        return policy.action_net(latent)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        action, _ = self.model.predict(self.normalizer.normalize_obs(obs), deterministic=True)
+        return np.clip(action, -1.0, 1.0)
+
+
+def rollout(
+    env: Any, expert: Any, learner: Callable[[np.ndarray], np.ndarray] | None, beta: float, rng, seed: int
+) -> tuple[np.ndarray, np.ndarray, dict]:
+    """One episode: each step takes the expert's action with probability `beta` (always without a
+    learner), else the learner's. Returns the observations, the expert's action at each, and the last info."""
+    obs, info = env.reset(seed=seed)
+    expert.reset(obs, info)
+    observations, labels = [], []
+    done = False
+    while not done:
+        label = expert(obs)
+        observations.append(obs)
+        labels.append(label)
+        act = label if learner is None or rng.random() < beta else learner(obs)
+        obs, _, terminated, truncated, info = env.step(act)
+        done = terminated or truncated
+    return np.asarray(observations, dtype=np.float32), np.asarray(labels, dtype=np.float32), info
+
+
+def fit_actor(learner: Learner, obs: np.ndarray, actions: np.ndarray, config: DaggerConfig, rng) -> float:
+    """`config.updates_per_round` Adam steps of weighted least squares of the actor's mean on the
+    expert's actions, on minibatches drawn from all data (each joint weighted by 1 / its action variance,
+    so the wrist counts as much as the shoulder). Returns the mean loss of the last 100 steps."""
+    obs_norm = torch.as_tensor(learner.normalizer.normalize_obs(obs), dtype=torch.float32)
+    target = torch.as_tensor(actions, dtype=torch.float32)
+    weight = 1.0 / (target.var(dim=0) + 1e-4)
+    optimizer = torch.optim.Adam(learner.model.policy.parameters(), lr=config.learning_rate)
+    losses = []
+    for _ in range(config.updates_per_round):
+        batch = torch.as_tensor(rng.integers(0, len(obs_norm), size=config.batch_size))
+        loss = ((learner.mean_action(obs_norm[batch]) - target[batch]) ** 2 * weight).mean()
+        optimizer.zero_grad()
+        loss.backward()
+        optimizer.step()
+        losses.append(loss.item())
+    return float(np.mean(losses[-100:]))
+
+
+def score(env: Any, learner: Learner, seeds: list[int]) -> tuple[float, np.ndarray]:
+    """Success rate and mean deadline errors [m] of the learner alone on `seeds`."""
+    successes, errors = [], []
+    for seed in seeds:
+        obs, _ = env.reset(seed=seed)
+        done = False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(learner(obs))
+            done = terminated or truncated
+        successes.append(bool(info["is_success"]))
+        errors.append(info["deadline_errors"])
+    return float(np.mean(successes)), np.mean(errors, axis=0)
+
+
+def make_learner(env_id: str, env_kwargs: dict, config: DaggerConfig) -> Learner:
+    """A fresh PPO model (its actor is what DAgger fits) and an unfitted observation normaliser."""
+    vec = VecNormalize(DummyVecEnv([lambda: gym.make(env_id, **env_kwargs)]), norm_reward=False, training=False)
+    arch = list(config.net_arch)
+    model = PPO(
+        "MlpPolicy",
+        vec,
+        seed=config.seed,
+        device="cpu",
+        policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "log_std_init": config.log_std_init},
+    )
+    return Learner(model, vec)
+
+
+def train_dagger(
+    env_id: str,
+    env_kwargs: dict,
+    config: DaggerConfig,
+    out: Path,
+    max_wall_s: float | None = None,
+    log: Callable[[str], None] = print,
+) -> Learner:
+    """Run DAgger (see the module docstring) and write the run to `out` after every round, with one row
+    per round in `out/eval/deadline_log.csv` (env steps, wall minutes, the learner's success and mean
+    deadline errors on `config.eval_episodes` seeded episodes). Stops early once `max_wall_s` has passed."""
+    start = time.perf_counter()
+    rng = np.random.default_rng(config.seed)
+    env = gym.make(env_id, **env_kwargs)
+    expert = make_policy(config.expert, env, **(config.expert_gains or {}))
+    learner = make_learner(env_id, env_kwargs, config)
+    data_obs: list[np.ndarray] = []
+    data_act: list[np.ndarray] = []
+    train_seed = TRAIN_SEED_BASE + config.seed * 1_000_000
+    eval_seeds = [2 * TRAIN_SEED_BASE + config.seed * 1_000_000 + i for i in range(config.eval_episodes)]
+    env_steps = 0
+    (out / "eval").mkdir(parents=True, exist_ok=True)
+    log_path = out / "eval" / DEADLINE_LOG
+    log_path.unlink(missing_ok=True)
+    try:
+        for round_index in range(config.rounds):
+            beta = config.beta_decay**round_index
+            driver = None if round_index == 0 else learner
+            expert_success = []
+            for _ in range(config.episodes_per_round):
+                obs, act, info = rollout(env, expert, driver, beta, rng, train_seed)
+                train_seed += 1
+                env_steps += len(obs)
+                data_obs.append(obs)
+                data_act.append(act)
+                expert_success.append(bool(info["is_success"]))
+            all_obs, all_act = np.concatenate(data_obs), np.concatenate(data_act)
+            if round_index == 0:  # the normaliser's statistics: the expert's own states
+                learner.normalizer.obs_rms.mean = all_obs.mean(axis=0).astype(np.float64)
+                learner.normalizer.obs_rms.var = all_obs.var(axis=0).astype(np.float64)
+                learner.normalizer.obs_rms.count = float(len(all_obs))
+            loss = fit_actor(learner, all_obs, all_act, config, rng)
+            success, errors = score(env, learner, eval_seeds) if eval_seeds else (float("nan"), np.full(2, np.nan))
+            wall_min = (time.perf_counter() - start) / 60.0
+            _append_row(log_path, env_steps, wall_min, success, errors)
+            save_run(learner, out, env_id, env_kwargs, config, env_steps, wall_min * 60.0)
+            log(
+                f"round {round_index}: beta {beta:.3f}, {len(all_obs)} samples, driver success "
+                f"{np.mean(expert_success):.0%}, loss {loss:.4f}, learner {success:.0%} of {len(eval_seeds)}, "
+                f"errors {np.round(1e3 * errors, 1)} mm, {wall_min:.1f} min"
+            )
+            if max_wall_s is not None and time.perf_counter() - start > max_wall_s:
+                log(f"stopped after round {round_index}: wall time limit")
+                break
+    finally:
+        env.close()
+    return learner
+
+
+def _append_row(path: Path, env_steps: int, wall_min: float, success: float, errors: np.ndarray) -> None:
+    new = not path.is_file()
+    with path.open("a", newline="") as handle:
+        writer = csv.writer(handle)
+        if new:
+            writer.writerow(
+                ["timesteps", "wall_minutes", "success_rate", *[f"goal{i + 1}_error_m" for i in range(len(errors))]]
+            )
+        writer.writerow([env_steps, wall_min, success, *np.asarray(errors).tolist()])
+
+
+def save_run(
+    learner: Learner, out: Path, env_id: str, env_kwargs: dict, config: DaggerConfig, env_steps: int, wall_s: float
+) -> None:
+    """model.zip, vecnormalize.pkl and config.json in the layout of scripts/train.py."""
+    learner.model.save(str(out / "model.zip"))
+    learner.normalizer.save(str(out / VECNORMALIZE_NAME))
+    probe = gym.make(env_id, **env_kwargs)
+    interface = training_interface(probe)
+    probe.close()
+    config_json = {
+        "algo": "ppo",
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "env_kwargs_resolved": {**gym.spec(env_id).kwargs, **env_kwargs},
+        **interface,
+        "her": False,
+        "timesteps": int(env_steps),
+        "seed": config.seed,
+        "n_envs": 1,
+        "wall_time_s": wall_s,
+        "normalize": True,
+        "method": "dagger",
+        "dagger": asdict(config),
+    }
+    (out / CONFIG_NAME).write_text(json.dumps(config_json, indent=1))

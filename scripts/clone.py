@@ -1,0 +1,95 @@
+"""Train an agent by DAgger on a scripted baseline's actions (baselines.cloning), in the output layout
+of scripts/train.py, so that evaluate.py --model scores it and train.py --resume fine-tunes it.
+
+    python scripts/clone.py --expert joint_pd_ik --env-kwargs '{"goal_sampling": "random"}' \
+        --rounds 8 --episodes-per-round 60 --out runs/dagger
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from cli_common import fail, make_out_dir, parse_env_kwargs
+
+PROG = "clone.py"
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    parser.add_argument(
+        "--expert", default="joint_pd_ik", help="scripted policy: joint_pd_ik, resolved_rate, impedance"
+    )
+    parser.add_argument("--expert-gains", default="{}", help="JSON dict of the expert's gains (make_policy keywords)")
+    parser.add_argument("--env-id", default="IiwaReachRL-v0")
+    parser.add_argument("--env-kwargs", default="{}", help="JSON dict added to the registered kwargs")
+    parser.add_argument("--rounds", type=int, default=8)
+    parser.add_argument("--episodes-per-round", type=int, default=60)
+    parser.add_argument("--updates-per-round", type=int, default=2000, help="gradient steps after each round")
+    parser.add_argument("--beta-decay", type=float, default=0.5, help="expert share: beta_decay ** round")
+    parser.add_argument("--net-arch", default="256,256", help="hidden layer sizes of actor and critic")
+    parser.add_argument("--eval-episodes", type=int, default=20, help="learner-only episodes after each round")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1, help="torch threads")
+    parser.add_argument("--max-wall-minutes", type=float, default=None, help="stop after the round that passes it")
+    parser.add_argument("--out", default=None, help="output folder (default runs/dagger)")
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    try:
+        import stable_baselines3  # noqa: F401
+    except ImportError:
+        fail(PROG, 'stable-baselines3 is not installed: pip install torch==2.13.0 && pip install -e ".[rl]"')
+    import gymnasium as gym
+    import torch
+
+    import iiwa_env  # noqa: F401
+    from baselines.cloning import DaggerConfig, train_dagger
+    from baselines.policies import POLICIES, make_policy
+
+    if args.expert not in POLICIES:
+        fail(PROG, f"unknown expert {args.expert!r}; known: {', '.join(POLICIES)}")
+    if args.threads < 1:
+        fail(PROG, f"--threads must be >= 1, got {args.threads}")
+    if args.max_wall_minutes is not None and not args.max_wall_minutes > 0:
+        fail(PROG, f"--max-wall-minutes must be > 0, got {args.max_wall_minutes}")
+    try:
+        net_arch = tuple(int(size) for size in args.net_arch.split(","))
+    except ValueError:
+        fail(PROG, f"--net-arch must be comma-separated integers, got {args.net_arch!r}")
+    env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
+    try:
+        config = DaggerConfig(
+            expert=args.expert,
+            expert_gains=parse_env_kwargs(args.expert_gains, PROG),
+            rounds=args.rounds,
+            episodes_per_round=args.episodes_per_round,
+            updates_per_round=args.updates_per_round,
+            beta_decay=args.beta_decay,
+            net_arch=net_arch,
+            eval_episodes=args.eval_episodes,
+            seed=args.seed,
+        )
+        probe = gym.make(args.env_id, **env_kwargs)
+        try:
+            make_policy(args.expert, probe, **(config.expert_gains or {}))
+        finally:
+            probe.close()
+    except (ValueError, TypeError, RuntimeError, gym.error.Error) as error:
+        fail(PROG, str(error))
+    torch.set_num_threads(args.threads)
+    out = make_out_dir(str(args.out or ROOT / "runs" / "dagger"), PROG)
+    start = time.perf_counter()
+    max_wall_s = None if args.max_wall_minutes is None else 60.0 * args.max_wall_minutes
+    train_dagger(args.env_id, env_kwargs, config, out, max_wall_s=max_wall_s, log=lambda line: print(line, flush=True))
+    print(f"trained by DAgger on {args.expert} in {time.perf_counter() - start:.0f} s; wrote {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

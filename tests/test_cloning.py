@@ -1,0 +1,90 @@
+"""DAgger on the scripted baselines (baselines.cloning, scripts/clone.py): labels, fit, and the run's files
+scored as an agent. Needs the `rl` extra (CI installs it)."""
+
+from __future__ import annotations
+
+import csv
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+
+import iiwa_env  # noqa: F401
+from baselines.agents import load_agent
+from baselines.cloning import DaggerConfig, fit_actor, make_learner, rollout, train_dagger
+from baselines.evaluate import run_episode
+from baselines.policies import make_policy
+
+ROOT = Path(__file__).resolve().parents[1]
+SHORT = {"goal_sampling": "random", "deadlines": [0.3, 0.6]}  # 60 decisions per episode at 100 Hz
+
+
+def test_rollout_labels_every_visited_state_with_the_experts_action():
+    env = gym.make("IiwaReachRL-v0", **SHORT)
+    expert = make_policy("joint_pd_ik", env)
+    rng = np.random.default_rng(0)
+    wrong = lambda obs: -np.ones(7, dtype=np.float32)  # noqa: E731  (a learner that drives elsewhere)
+    obs, labels, _ = rollout(env, expert, wrong, 0.0, rng, seed=5)
+    obs_expert, labels_expert, _ = rollout(env, expert, None, 1.0, rng, seed=5)
+    assert len(obs) == len(labels) == 60
+    assert np.abs(obs - obs_expert).max() > 0.01  # the learner really drove
+    # the labels are the expert's answers at the learner's states (its plan is fixed at reset)
+    _, info = env.reset(seed=5)
+    expert.reset(obs[0], info)
+    np.testing.assert_array_equal(np.array([expert(o) for o in obs]), labels)
+    assert np.abs(labels).max() > 0.05 and not np.allclose(labels, labels_expert)
+    env.close()
+
+
+def test_fit_brings_the_actor_to_the_experts_actions():
+    env = gym.make("IiwaReachRL-v0", **SHORT)
+    expert = make_policy("joint_pd_ik", env)
+    rng = np.random.default_rng(1)
+    batches = [rollout(env, expert, None, 1.0, rng, seed) for seed in range(4)]
+    env.close()
+    obs, act = np.concatenate([b[0] for b in batches]), np.concatenate([b[1] for b in batches])
+    config = DaggerConfig(updates_per_round=300, batch_size=64, net_arch=(64, 64))
+    learner = make_learner("IiwaReachRL-v0", SHORT, config)
+    learner.normalizer.obs_rms.mean, learner.normalizer.obs_rms.var = obs.mean(0), obs.var(0)
+    before = np.mean((np.array([learner(o) for o in obs]) - act) ** 2)
+    fit_actor(learner, obs, act, config, rng)
+    after = np.mean((np.array([learner(o) for o in obs]) - act) ** 2)
+    assert after < 0.1 * before, (before, after)
+
+
+def test_a_dagger_run_is_loaded_and_scored_like_a_trained_agent(tmp_path):
+    config = DaggerConfig(rounds=2, episodes_per_round=2, updates_per_round=20, net_arch=(32, 32), eval_episodes=2)
+    lines: list[str] = []
+    train_dagger("IiwaReachRL-v0", SHORT, config, tmp_path, log=lines.append)
+    assert len(lines) == 2 and lines[1].startswith("round 1: beta 0.500, 240 samples")
+    with (tmp_path / "eval" / "deadline_log.csv").open() as handle:
+        rows = list(csv.DictReader(handle))
+    assert [int(r["timesteps"]) for r in rows] == [120, 240] and float(rows[1]["wall_minutes"]) > 0
+    agent = load_agent(tmp_path)
+    assert agent.name == f"ppo:{tmp_path.name}" and agent.vec_normalize is not None
+    env = gym.make("IiwaReach-v0", **SHORT)
+    result = run_episode(env, agent.bind(env), seed=3)
+    env.close()
+    assert len(result.deadline_errors_m) == 2 and np.isfinite(result.deadline_errors_m).all()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--expert", "lqr"], "unknown expert 'lqr'"),
+        (["--rounds", "0"], "rounds must be an integer >= 1"),
+        (["--net-arch", "a,b"], "--net-arch must be comma-separated integers"),
+        (["--expert-gains", '{"kd": 1e9}'], "unstable"),
+    ],
+)
+def test_clone_script_bad_arguments_are_one_clear_line(args, message):
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "clone.py"), *args], capture_output=True, text=True, timeout=300
+    )
+    assert done.returncode == 2
+    assert message in done.stderr and "Traceback" not in done.stderr
