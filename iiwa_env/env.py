@@ -241,6 +241,7 @@ class IiwaReachEnv(gym.Env):
         # Flags of the state (q, dq): beyond half_width from centre = at a position or speed limit.
         self._state_centre = np.concatenate([(lower + upper) / 2.0, np.zeros(n)])
         self._state_half_width = np.concatenate([(upper - lower) / 2.0 - POSITION_LIMIT_MARGIN_RAD, self._dq_max_radps])
+        self._half_range_rad = (upper - lower) / 2.0
         self._dynamics = self.perturbations.sample(self.np_random)
         self._delayed_actions: collections.deque[np.ndarray] = collections.deque()
         self._obs_noise_std = 0.0
@@ -320,7 +321,8 @@ class IiwaReachEnv(gym.Env):
         deviation = np.abs(self._state - self._state_centre)
         n = self._n_joints
         speed_fraction = deviation[n:] / self._dq_max_radps if self.task.reward.speed_weight else None
-        terms = self.task.reward_terms(distance_m, tau_normalised, speed_fraction)
+        clearance_rad = self._half_range_rad - deviation[:n] if self.task.reward.limit_weight else None
+        terms = self.task.reward_terms(distance_m, tau_normalised, speed_fraction, clearance_rad)
         if self._step_count == self.task.deadline_steps_list[goal_index]:
             self._deadline_errors = np.append(self._deadline_errors, distance_m)
             # Read-only: every info until the next deadline holds this array, and success is judged on it.

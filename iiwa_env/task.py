@@ -113,7 +113,10 @@ class RewardConfig:
     - `reward_precision` = -precision_weight * (1 - exp(-distance / precision_scale_m)): steep within a
       few precision_scale_m [m] of the goal, where -distance alone is nearly flat;
     - `reward_speed` = -speed_weight * sum_j max(0, |dq_j| / dq_max_j - speed_threshold): zero below
-      `speed_threshold` of every joint's speed limit dq_max, growing linearly above it.
+      `speed_threshold` of every joint's speed limit dq_max, growing linearly above it;
+    - `reward_limit` = -limit_weight * sum_j max(0, 1 - c_j / limit_margin_rad), c_j the joint's distance
+      to its nearer position limit [rad] after the step: zero farther than `limit_margin_rad` from
+      both limits, -limit_weight per joint at a limit.
 
     `reward_type="sparse"`: `reward_sparse` = -1 while the distance exceeds the task's success
     tolerance, else 0.
@@ -127,6 +130,8 @@ class RewardConfig:
     precision_scale_m: float = 0.01
     speed_weight: float = 0.0
     speed_threshold: float = 0.8
+    limit_weight: float = 0.0
+    limit_margin_rad: float = 0.1745
 
     def __post_init__(self) -> None:
         checked = {
@@ -141,6 +146,10 @@ class RewardConfig:
             "speed_weight": validation.real("speed_weight", self.speed_weight, "a number >= 0", _non_negative),
             "speed_threshold": validation.real(
                 "speed_threshold", self.speed_threshold, "a fraction of the speed limits > 0", _positive
+            ),
+            "limit_weight": validation.real("limit_weight", self.limit_weight, "a number >= 0", _non_negative),
+            "limit_margin_rad": validation.real(
+                "limit_margin_rad", self.limit_margin_rad, "an angle > 0 rad", _positive
             ),
         }
         for name, value in checked.items():
@@ -262,12 +271,17 @@ class ReachTask:
         return errors.shape == (self.n_goals,) and bool(np.all(errors <= self.success_tolerance))
 
     def reward_terms(
-        self, distance_m: float, tau_normalised: np.ndarray, speed_fraction: np.ndarray | None = None
+        self,
+        distance_m: float,
+        tau_normalised: np.ndarray,
+        speed_fraction: np.ndarray | None = None,
+        limit_clearance_rad: np.ndarray | None = None,
     ) -> dict[str, float]:
         """Reward terms of one step (`RewardConfig` defines them); they sum to the reward.
 
         tau_normalised: applied torques over their limits; speed_fraction: |dq| over the speed
-        limits after the step (needed only when speed_weight > 0).
+        limits after the step (needed only when speed_weight > 0); limit_clearance_rad: each joint's
+        distance to its nearer position limit after the step (needed only when limit_weight > 0).
         """
         r = self.reward
         if r.reward_type == "sparse":
@@ -284,20 +298,26 @@ class ReachTask:
                 raise ValueError("speed_weight > 0 needs the joint speeds as fractions of their limits")
             excess = np.maximum(speed_fraction - r.speed_threshold, 0.0)
             speed = -r.speed_weight * float(excess.sum())
-        return {
+        terms = {
             "reward_distance": -float(distance_m),
             "reward_effort": effort,
             "reward_precision": precision,
             "reward_speed": speed,
         }
+        if r.limit_weight:
+            if limit_clearance_rad is None:
+                raise ValueError("limit_weight > 0 needs the joints' distances to their position limits")
+            closeness = np.maximum(1.0 - limit_clearance_rad / r.limit_margin_rad, 0.0)
+            terms["reward_limit"] = -r.limit_weight * float(closeness.sum())
+        return terms
 
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Mapping | Sequence | None
     ) -> np.ndarray | float:
         """Reward for achieved vs desired goals of shape (3,) or (batch, 3), for HER relabelling.
 
-        Uses `reward_effort` and `reward_speed` from `info` (a dict, or one dict per batch row) for
-        the dense reward: neither depends on the goal. On the env's own observations it gives back
+        Uses `reward_effort`, `reward_speed` and `reward_limit` from `info` (a dict, or one dict per batch
+        row) for the dense reward: none depends on the goal. On the env's own observations it gives back
         the step reward to the bit (the same operations in the same order, `math.expm1` included).
         """
         r = self.reward
@@ -311,7 +331,8 @@ class ReachTask:
         expm1 = np.array([math.expm1(x) for x in scaled], dtype=np.float64).reshape(distance.shape)
         precision = -r.precision_weight * -expm1
         # Summed in the order the env sums the step's terms, so the bits agree.
-        return -distance + effort + precision + speed
+        total = -distance + effort + precision + speed
+        return total + _term_from_info(info, "reward_limit", distance.shape) if r.limit_weight else total
 
 
 def goal_distance(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:

@@ -137,6 +137,29 @@ def test_speed_term_penalises_each_joint_above_its_threshold(make_env):
     assert info["reward_speed"] == 0.0 and abs(default.qvel[1]) > 0.5 * limits[1]
 
 
+def test_limit_term_penalises_each_joint_within_its_margin_of_a_position_limit(make_env):
+    """reward_limit = -w * sum(max(0, 1 - c / margin)), c each joint's distance to its nearer limit,
+    recomputed from the env's joint positions and the datasheet ranges as joint 4 is driven into its stop."""
+    env = make_env(gravity_compensation=True, limit_weight=2.0, limit_margin_rad=0.3)
+    env.reset(seed=0)
+    lower, upper = iiwa_env.IIWA14.position_limits
+    action = np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0], dtype=np.float32)
+    seen = []
+    for _ in range(3000):
+        _, reward, _, _, info = env.step(action)
+        clearance = np.minimum(env.qpos - lower, upper - env.qpos)
+        expected = -2.0 * np.sum(np.maximum(1.0 - clearance / 0.3, 0.0))
+        assert info["reward_limit"] == pytest.approx(expected, rel=1e-12, abs=1e-15)
+        terms = ("reward_distance", "reward_effort", "reward_precision", "reward_speed", "reward_limit")
+        assert reward == sum(info[term] for term in terms)
+        seen.append(info["reward_limit"])
+    assert seen[0] == 0.0  # q = 0 is far from every limit
+    assert min(seen) < -1.5 and info["joints_at_position_limit"][3]  # joint 4 reached its stop
+    default = make_env()  # weight 0 by default: no limit term at all, the reward as before
+    default.reset(seed=0)
+    assert "reward_limit" not in default.step(np.zeros(7, dtype=np.float32))[4]
+
+
 def test_sparse_reward_is_minus_one_outside_tolerance(make_env):
     env = make_env(reward_type="sparse")
     env.reset(seed=0)
@@ -146,7 +169,13 @@ def test_sparse_reward_is_minus_one_outside_tolerance(make_env):
 
 def test_goal_dict_compute_reward_is_batched_and_reproduces_step_reward(make_env):
     env = make_env(
-        obs_mode="goal_dict", effort_weight=0.2, precision_weight=1.0, speed_weight=2.0, speed_threshold=0.01
+        obs_mode="goal_dict",
+        effort_weight=0.2,
+        precision_weight=1.0,
+        speed_weight=2.0,
+        speed_threshold=0.01,
+        limit_weight=1.0,
+        limit_margin_rad=3.0,
     )
     obs, _ = env.reset(seed=0)
     achieved, desired, infos, rewards = [], [], [], []
@@ -161,6 +190,7 @@ def test_goal_dict_compute_reward_is_batched_and_reproduces_step_reward(make_env
     assert batch.shape == (5,)
     np.testing.assert_array_equal(batch, rewards)
     assert all(info["reward_speed"] < 0.0 for info in infos[1:])  # the speed term is in the sum
+    assert all(info["reward_limit"] < 0.0 for info in infos)  # and the limit term (3 rad margin: always on)
     assert not hasattr(make_env(), "compute_reward")
 
 

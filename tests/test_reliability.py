@@ -147,6 +147,8 @@ ARGUMENTS = [
     "precision_scale_m",
     "speed_weight",
     "speed_threshold",
+    "limit_weight",
+    "limit_margin_rad",
 ]
 VALID_EXAMPLES = {  # one valid value each, mixed in so every argument also builds envs
     "goals": [[0.5, 0.2, 0.8]],
@@ -176,6 +178,8 @@ VALID_EXAMPLES = {  # one valid value each, mixed in so every argument also buil
     "precision_scale_m": 0.02,
     "speed_weight": 2.0,
     "speed_threshold": 0.5,
+    "limit_weight": 1.0,
+    "limit_margin_rad": 0.2,
 }
 SHORT = {"goals": [[0.5, 0.2, 0.8], [0.3, 0.5, 0.9]], "deadlines": [0.02, 0.04]}
 
