@@ -17,7 +17,8 @@ DEADLINE_LOG = "deadline_log.csv"
 
 class DeadlineEvalCallback(EvalCallback):
     """SB3's EvalCallback (with `n_goals`, the goals per episode) that also logs each evaluation's
-    success rate and mean end-effector error at every deadline [m] to `<log_path>/deadline_log.csv`
+    wall minutes since training started, success rate and mean end-effector error at every deadline [m]
+    to `<log_path>/deadline_log.csv`
     (read by scripts/learning_curve.py), and saves the VecNormalize statistics next to each new best
     model (`best/vecnormalize.pkl`), without which a model trained on normalised observations
     cannot be scored."""
@@ -26,6 +27,11 @@ class DeadlineEvalCallback(EvalCallback):
         super().__init__(*args, **kwargs)
         self.n_goals = int(n_goals)
         self._deadline_errors: list[np.ndarray] = []
+        self._start = time.perf_counter()
+
+    def _on_training_start(self) -> None:
+        super()._on_training_start()
+        self._start = time.perf_counter()
 
     def _log_success_callback(self, locals_: dict[str, Any], globals_: dict[str, Any]) -> None:
         super()._log_success_callback(locals_, globals_)
@@ -56,9 +62,15 @@ class DeadlineEvalCallback(EvalCallback):
             writer = csv.writer(handle)
             if new:
                 writer.writerow(
-                    ["timesteps", "success_rate", *[f"goal{i + 1}_error_m" for i in range(errors.shape[1])]]
+                    [
+                        "timesteps",
+                        "wall_minutes",
+                        "success_rate",
+                        *[f"goal{i + 1}_error_m" for i in range(errors.shape[1])],
+                    ]
                 )
-            writer.writerow([self.num_timesteps, success, *np.mean(errors, axis=0).tolist()])
+            wall_minutes = (time.perf_counter() - self._start) / 60.0
+            writer.writerow([self.num_timesteps, wall_minutes, success, *np.mean(errors, axis=0).tolist()])
 
 
 class WallTimeLimit(BaseCallback):

@@ -87,15 +87,18 @@ def test_train_save_load_and_score_on_the_report_env(tmp_path, algo, yml):
     assert "successes" in evaluations.files  # EvalCallback saw is_success at the episode ends
     assert list((out / "tb").rglob("events.out.tfevents.*"))
     log = (out / "eval" / "deadline_log.csv").read_text().splitlines()
-    assert log[0] == "timesteps,success_rate,goal1_error_m,goal2_error_m" and len(log) >= 2
-    curve = subprocess.run(
-        [sys.executable, str(ROOT / "scripts" / "learning_curve.py"), str(out), "--out", str(tmp_path / "curve.png")],
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert curve.returncode == 0, curve.stderr
-    assert (tmp_path / "curve.png").stat().st_size > 5_000
+    assert log[0] == "timesteps,wall_minutes,success_rate,goal1_error_m,goal2_error_m" and len(log) >= 2
+    assert 0.0 < float(log[1].split(",")[1]) < 5.0  # minutes since training started
+    for axis in ("timesteps", "wall_minutes"):
+        figure = tmp_path / f"curve_{axis}.png"
+        curve = subprocess.run(
+            [sys.executable, str(ROOT / "scripts" / "learning_curve.py"), str(out), "--x", axis, "--out", str(figure)],
+            capture_output=True,
+            text=True,
+            timeout=120,
+        )
+        assert curve.returncode == 0, curve.stderr
+        assert figure.stat().st_size > 5_000
     config = json.loads((out / "config.json").read_text())
     assert config["algo"] == algo and config["timesteps"] >= 256
     assert config["env_kwargs_resolved"]["control_freq"] == 100
