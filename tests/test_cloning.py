@@ -29,14 +29,14 @@ def test_rollout_labels_every_visited_state_with_the_experts_action():
     expert = make_policy("joint_pd_ik", env)
     rng = np.random.default_rng(0)
     wrong = lambda obs: -np.ones(7, dtype=np.float32)  # noqa: E731  (a learner that drives elsewhere)
-    obs, labels, _ = rollout(env, expert, wrong, 0.0, rng, seed=5)
-    obs_expert, labels_expert, _ = rollout(env, expert, None, 1.0, rng, seed=5)
-    assert len(obs) == len(labels) == 60
-    assert np.abs(obs - obs_expert).max() > 0.01  # the learner really drove
+    visited, labels, _ = rollout(env, expert, wrong, 0.0, rng, seed=5)
+    visited_by_expert, labels_expert, _ = rollout(env, expert, None, 1.0, rng, seed=5)
+    assert len(visited) == len(labels) == 60
+    assert np.abs(visited - visited_by_expert).max() > 0.01  # the learner really drove
     # the labels are the expert's answers at the learner's states (its plan is fixed at reset)
     _, info = env.reset(seed=5)
-    expert.reset(obs[0], info)
-    np.testing.assert_array_equal(np.array([expert(o) for o in obs]), labels)
+    expert.reset(visited[0], info)
+    np.testing.assert_array_equal(np.array([expert(o) for o in visited]), labels)
     assert np.abs(labels).max() > 0.05 and not np.allclose(labels, labels_expert)
     env.close()
 
