@@ -113,3 +113,15 @@ def test_scripts_answer_bad_arguments_with_one_line(script, args, message):
     done = run_named(script, *args)
     assert done.returncode == 2
     assert message in done.stderr and "Traceback" not in done.stderr
+
+
+def test_learning_curve_against_wall_time_needs_the_column(tmp_path):
+    run = tmp_path / "old_run" / "eval"
+    run.mkdir(parents=True)
+    (run / "deadline_log.csv").write_text("timesteps,success_rate,goal1_error_m,goal2_error_m\n1000,0.5,0.01,0.02\n")
+    done = run_named("learning_curve.py", str(run.parent), "--x", "wall_minutes", "--out", str(tmp_path / "c.png"))
+    assert done.returncode == 2 and "Traceback" not in done.stderr
+    assert "old_run: no wall_minutes column in the evaluation log" in done.stderr
+    done = run_named("learning_curve.py", str(run.parent), "--out", str(tmp_path / "c.png"))
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "c.png").stat().st_size > 5_000
