@@ -48,15 +48,24 @@ def resolved_urdf(urdf_path: str | os.PathLike, package_roots: tuple[str, ...]) 
     """The path of a cached copy of `urdf_path` whose `package://` URIs are absolute paths under
     `package_roots` (see `resolve_uris`). The copy is named by a hash of its text, so it is written
     once per content and a changed source or package location gets a new file; writing is atomic,
-    so processes that resolve the same URDF at once do not see a partial file."""
+    so processes that resolve the same URDF at once do not see a partial file. Where the cache cannot
+    be written, the system's temporary folder is used."""
     text = resolve_uris(Path(urdf_path).read_text(), package_roots)
     digest = hashlib.sha256(text.encode()).hexdigest()[:16]
-    folder = cache_dir() / "urdf"
-    target = folder / f"{Path(urdf_path).stem}-{digest}.urdf"
-    if target.is_file():
-        return str(target)
-    folder.mkdir(parents=True, exist_ok=True)
-    handle, temporary = tempfile.mkstemp(dir=folder, suffix=".tmp")
+    name = f"{Path(urdf_path).stem}-{digest}.urdf"
+    for folder in (cache_dir() / "urdf", Path(tempfile.gettempdir()) / "iiwa-reach" / "urdf"):
+        if (folder / name).is_file():
+            return str(folder / name)
+        try:  # a read-only home (some CI sandboxes): fall back to the temporary folder
+            folder.mkdir(parents=True, exist_ok=True)
+            return _write_atomically(folder / name, text)
+        except OSError:
+            continue
+    raise OSError(f"cannot write the resolved copy of {urdf_path} to {cache_dir()} or the temporary folder")
+
+
+def _write_atomically(target: Path, text: str) -> str:
+    handle, temporary = tempfile.mkstemp(dir=target.parent, suffix=".tmp")
     with os.fdopen(handle, "w") as stream:
         stream.write(text)
     os.replace(temporary, target)

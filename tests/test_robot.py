@@ -134,3 +134,8 @@ def test_resolved_urdf_has_absolute_mesh_paths_and_names_a_missing_package(tmp_p
     assert resolved_urdf(source, (pybullet_data.getDataPath(),)) == path  # written once per content
     with pytest.raises(ValueError, match=r"package://kuka_iiwa/meshes/link_0\.obj"):
         resolved_urdf(source, (str(tmp_path),))
+    blocked = tmp_path / "file"  # a cache path that cannot be a folder: the temporary folder is used
+    blocked.write_text("")
+    monkeypatch.setenv(CACHE_ENV, str(blocked))
+    fallback = resolved_urdf(source, (pybullet_data.getDataPath(),))
+    assert Path(fallback).read_text() == text and not fallback.startswith(str(blocked))
