@@ -32,6 +32,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, training_interface
+from baselines.evaluate import run_episode
 from baselines.policies import make_policy
 from baselines.training import DEADLINE_LOG
 
@@ -128,17 +129,9 @@ def fit_actor(learner: Learner, obs: np.ndarray, actions: np.ndarray, config: Da
 
 
 def score(env: Any, learner: Learner, seeds: list[int]) -> tuple[float, np.ndarray]:
-    """Success rate and mean deadline errors [m] of the learner alone on `seeds`."""
-    successes, errors = [], []
-    for seed in seeds:
-        obs, _ = env.reset(seed=seed)
-        done = False
-        while not done:
-            obs, _, terminated, truncated, info = env.step(learner(obs))
-            done = terminated or truncated
-        successes.append(bool(info["is_success"]))
-        errors.append(info["deadline_errors"])
-    return float(np.mean(successes)), np.mean(errors, axis=0)
+    """Success rate and mean deadline errors [m] of the learner alone on `seeds` (the evaluator's episodes)."""
+    results = [run_episode(env, learner, seed=seed) for seed in seeds]
+    return float(np.mean([r.success for r in results])), np.mean([r.deadline_errors_m for r in results], axis=0)
 
 
 def make_learner(env_id: str, env_kwargs: dict, config: DaggerConfig) -> Learner:
@@ -169,6 +162,8 @@ def train_dagger(
     start = time.perf_counter()
     rng = np.random.default_rng(config.seed)
     env = gym.make(env_id, **env_kwargs)
+    interface = training_interface(env)
+    no_errors = np.full(env.unwrapped.task.n_goals, np.nan)
     expert = make_policy(config.expert, env, **(config.expert_gains or {}))
     learner = make_learner(env_id, env_kwargs, config)
     data_obs: list[np.ndarray] = []
@@ -197,10 +192,10 @@ def train_dagger(
                 learner.normalizer.obs_rms.var = all_obs.var(axis=0).astype(np.float64)
                 learner.normalizer.obs_rms.count = float(len(all_obs))
             loss = fit_actor(learner, all_obs, all_act, config, rng)
-            success, errors = score(env, learner, eval_seeds) if eval_seeds else (float("nan"), np.full(2, np.nan))
+            success, errors = score(env, learner, eval_seeds) if eval_seeds else (float("nan"), no_errors)
             wall_min = (time.perf_counter() - start) / 60.0
             _append_row(log_path, env_steps, wall_min, success, errors)
-            save_run(learner, out, env_id, env_kwargs, config, env_steps, wall_min * 60.0)
+            save_run(learner, out, env_id, env_kwargs, interface, config, env_steps, wall_min * 60.0)
             log(
                 f"round {round_index}: beta {beta:.3f}, {len(all_obs)} samples, driver success "
                 f"{np.mean(expert_success):.0%}, loss {loss:.4f}, learner {success:.0%} of {len(eval_seeds)}, "
@@ -226,14 +221,19 @@ def _append_row(path: Path, env_steps: int, wall_min: float, success: float, err
 
 
 def save_run(
-    learner: Learner, out: Path, env_id: str, env_kwargs: dict, config: DaggerConfig, env_steps: int, wall_s: float
+    learner: Learner,
+    out: Path,
+    env_id: str,
+    env_kwargs: dict,
+    interface: dict[str, Any],
+    config: DaggerConfig,
+    env_steps: int,
+    wall_s: float,
 ) -> None:
-    """model.zip, vecnormalize.pkl and config.json in the layout of scripts/train.py."""
+    """model.zip, vecnormalize.pkl and config.json in the layout of scripts/train.py (`interface`: the
+    training env's `training_interface`)."""
     learner.model.save(str(out / "model.zip"))
     learner.normalizer.save(str(out / VECNORMALIZE_NAME))
-    probe = gym.make(env_id, **env_kwargs)
-    interface = training_interface(probe)
-    probe.close()
     config_json = {
         "algo": "ppo",
         "env_id": env_id,

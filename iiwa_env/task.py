@@ -332,7 +332,9 @@ class ReachTask:
         precision = -r.precision_weight * -expm1
         # Summed in the order the env sums the step's terms, so the bits agree.
         total = -distance + effort + precision + speed
-        return total + _term_from_info(info, "reward_limit", distance.shape) if r.limit_weight else total
+        if r.limit_weight:  # added only when the step has the term, so the other rewards keep their bits
+            total = total + _term_from_info(info, "reward_limit", distance.shape)
+        return total
 
 
 def goal_distance(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:
