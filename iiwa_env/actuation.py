@@ -43,7 +43,8 @@ def damping_stability_margin(model: RobotModel, damping_nms: np.ndarray, dt_s: f
 
 @dataclass(frozen=True)
 class Actuation:
-    """The action-to-torque map of one env (see the module docstring).
+    """The action-to-torque map of one env (see the module docstring). The torque methods take one
+    arm's (n,) arrays or a batch of arms' (batch, n) rows.
 
     Args:
         model: the arm's Pinocchio model (its spec gives the torque limits; g(q) comes from it).
@@ -107,7 +108,7 @@ class Actuation:
         if self._has_damping:
             tau_nm = tau_nm - self.background_damping_nms * dq
         if self.gravity_compensation:
-            tau_nm = tau_nm + self.model.gravity(q)
+            tau_nm = tau_nm + (self.model.gravity(q) if q.ndim == 1 else self.model.gravity_rows(q))
         return tau_nm
 
     def background_torque(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray | float:

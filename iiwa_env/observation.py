@@ -134,16 +134,38 @@ class ObsLayout:
             obs += saturated_error(gx - ex, gy - ey, gz - ez, self.error_scale_m)
         return np.array(obs, dtype=np.float32)
 
+    def pack_rows(
+        self,
+        q: np.ndarray,
+        dq: np.ndarray,
+        p_world_ee: np.ndarray,
+        p_world_goal: np.ndarray,
+        time_left_s: np.ndarray,
+        goal_index: np.ndarray,
+    ) -> np.ndarray:
+        """`pack` for a batch of arms, one per row: (batch, size) float32 from float64 arrays q, dq
+        (batch, n) [rad, rad/s], positions (batch, 3) [m], time left and goal index (batch,).
+
+        The same float64 operations as `pack` element by element (IEEE-exact), so each row equals
+        `pack` of that arm to the bit."""
+        e_world_goal = p_world_goal - p_world_ee
+        columns = [q, dq, p_world_ee, p_world_goal, e_world_goal, time_left_s[:, None], goal_index[:, None]]
+        if self.error_scale_m is not None:
+            dx, dy, dz = e_world_goal[:, 0], e_world_goal[:, 1], e_world_goal[:, 2]
+            k = 1.0 / (np.sqrt(dx * dx + dy * dy + dz * dz) + self.error_scale_m)
+            columns.append(e_world_goal * k[:, None])
+        return np.concatenate(columns, axis=1, dtype=np.float32)
+
     def to_goal_dict(self, flat: np.ndarray) -> dict[str, np.ndarray]:
-        """The goal-dict form of a flat observation (new arrays)."""
+        """The goal-dict form of a flat observation, or of a batch of them along the last axis (new arrays)."""
         return {
-            "observation": flat[self.goal_dict_observation],
-            "achieved_goal": flat[self.p_world_ee].copy(),
-            "desired_goal": flat[self.p_world_goal].copy(),
+            "observation": flat[..., self.goal_dict_observation],
+            "achieved_goal": flat[..., self.p_world_ee].copy(),
+            "desired_goal": flat[..., self.p_world_goal].copy(),
         }
 
     def observation(self, flat: np.ndarray) -> Any:
-        """The observation in this layout's mode, from a flat one made by `pack`."""
+        """The observation in this layout's mode, from a flat one made by `pack` (or rows of `pack_rows`)."""
         return flat if self.mode == "flat" else self.to_goal_dict(flat)
 
     def with_error_features(self, obs: np.ndarray, scale_m: float) -> np.ndarray:

@@ -132,6 +132,15 @@ class RobotModel:
         pin.forwardKinematics(self.model, self.data, q)
         return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation.copy()
 
+    def fk_rows(self, q: np.ndarray) -> np.ndarray:
+        """`fk` of each row of q (batch, n) [rad]: end-effector positions (batch, 3) [m]."""
+        model, data, frame = self.model, self.data, self.ee_frame_id
+        p_world_ee = np.empty((q.shape[0], 3))
+        for row, q_row in enumerate(q):
+            pin.forwardKinematics(model, data, q_row)
+            p_world_ee[row] = pin.updateFramePlacement(model, data, frame).translation
+        return p_world_ee
+
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Linear end-effector Jacobian, world-aligned, shape (3, n) [m/rad]."""
         jac = pin.computeFrameJacobian(
@@ -150,6 +159,14 @@ class RobotModel:
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity torques g(q) [N m] = rnea(q, 0, 0), shape (n,)."""
         return pin.computeGeneralizedGravity(self.model, self.data, q).copy()
+
+    def gravity_rows(self, q: np.ndarray) -> np.ndarray:
+        """`gravity` of each row of q (batch, n) [rad]: g (batch, n) [N m]."""
+        model, data = self.model, self.data
+        g_nm = np.empty(q.shape)
+        for row, q_row in enumerate(q):
+            g_nm[row] = pin.computeGeneralizedGravity(model, data, q_row)  # a view of data.g: copied here
+        return g_nm
 
     def rnea(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Inverse dynamics M(q) ddq + C(q, dq) dq + g(q) [N m], shape (n,)."""

@@ -1,4 +1,4 @@
-"""PyBullet simulation of one fixed-base arm, torque-controlled, with its own physics client.
+"""PyBullet simulation of fixed-base arms, one or several in one world, torque-controlled.
 
 Every `BulletSim` connects its own physics server and passes its id to every call (never the
 module-global default client), so any number of them can live in one process without sharing state.
@@ -18,8 +18,10 @@ The setup removes the defaults that make PyBullet disagree with a rigid-body mod
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 import pybullet
@@ -38,8 +40,79 @@ GOAL_COLOURS_RGBA = (
 )
 
 
+ARM_SPACING_M = 3.0
+"""Distance between neighbouring arms' bases in a world of several [m] (the iiwa reaches 1.3 m)."""
+
+
+@dataclass(frozen=True)
+class ArmBody:
+    """One arm loaded in a PyBullet world: its body id, revolute joint indices, end-effector link
+    and that link's URDF mass and inertia (which a payload is added to)."""
+
+    robot_id: int
+    joint_indices: list[int]
+    ee_link_index: int
+    base_position_m: tuple[float, float, float]
+    ee_link_mass_kg: float
+    ee_link_inertia: list[float]
+
+
+def _load_arm(cid: int, spec: RobotSpec, base_position_m: tuple[float, float, float]) -> ArmBody:
+    """Load `spec`'s URDF as a fixed-base body at `base_position_m` and remove PyBullet's defaults
+    (see the module docstring); its links collide with nothing."""
+    robot_id = pybullet.loadURDF(
+        spec.urdf_path,
+        basePosition=list(base_position_m),
+        useFixedBase=True,
+        flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
+        physicsClientId=cid,
+    )
+    n_links = pybullet.getNumJoints(robot_id, physicsClientId=cid)
+    joint_infos = [pybullet.getJointInfo(robot_id, j, physicsClientId=cid) for j in range(n_links)]
+    joint_indices = [info[0] for info in joint_infos if info[2] == pybullet.JOINT_REVOLUTE]
+    if len(joint_indices) != spec.n_joints:
+        raise ValueError(f"{spec.urdf_path} has {len(joint_indices)} revolute joints, the spec says {spec.n_joints}")
+    link_names = [info[12].decode() for info in joint_infos]
+    if spec.ee_frame not in link_names:
+        raise ValueError(f"link {spec.ee_frame!r} is not in {spec.urdf_path}")
+    ee_link_index = link_names.index(spec.ee_frame)
+    for link in range(-1, n_links):
+        # Two calls on purpose: with maxJointVelocity in the same call, pybullet 3.2.7 silently
+        # keeps the URDF's joint damping (0.5 N m s/rad here). tests/test_sim.py catches that.
+        pybullet.changeDynamics(
+            robot_id, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0, physicsClientId=cid
+        )
+        pybullet.changeDynamics(robot_id, link, maxJointVelocity=MAX_JOINT_SPEED_RADPS, physicsClientId=cid)
+        # No contacts anywhere (the docstring's free space): group and mask 0 keep every link out
+        # of the collision pairs, also between the arms of one world.
+        pybullet.setCollisionFilterGroupMask(robot_id, link, 0, 0, physicsClientId=cid)
+    pybullet.setJointMotorControlArray(
+        robot_id,
+        joint_indices,
+        pybullet.VELOCITY_CONTROL,
+        targetVelocities=[0.0] * spec.n_joints,
+        forces=[0.0] * spec.n_joints,
+        physicsClientId=cid,
+    )
+    ee_dynamics = pybullet.getDynamicsInfo(robot_id, ee_link_index, physicsClientId=cid)
+    return ArmBody(robot_id, joint_indices, ee_link_index, base_position_m, ee_dynamics[0], list(ee_dynamics[2]))
+
+
+def arm_base_positions(n_arms: int, spacing_m: float = ARM_SPACING_M) -> list[tuple[float, float, float]]:
+    """Base positions [m] of `n_arms` arms on a square grid in the z = 0 plane, arm 0 at the origin."""
+    columns = max(1, math.ceil(math.sqrt(n_arms)))
+    return [(spacing_m * (i % columns), spacing_m * (i // columns), 0.0) for i in range(n_arms)]
+
+
 class BulletSim:
-    """One arm in one PyBullet world stepped at `time_step_s`, `steps_per_call` steps per `step`.
+    """`n_arms` copies of one arm in one PyBullet world stepped at `time_step_s`, `steps_per_call`
+    steps per `step`.
+
+    Arm 0 stands at the origin and is the arm of the single-arm methods (`step`, `joint_state`,
+    `reset_state`, ...); the `*_rows` methods and the `arm=` arguments address every arm of a world
+    of several, whose bases stand `ARM_SPACING_M` apart. The arms never touch (no collision pairs)
+    and PyBullet solves each fixed-base arm as its own island, so each arm's motion is the one it
+    would have alone in a world, to the bit (tests/test_sim.py).
 
     Args:
         spec: the robot to load.
@@ -48,14 +121,26 @@ class BulletSim:
             zero-order hold done inside PyBullet through its numSubSteps, bit-identical to calling
             `step` that many times with steps_per_call=1, and faster).
         gui: open PyBullet's GUI window instead of the headless DIRECT mode. Needs a display.
+        n_arms: arms in the world (>= 1).
     """
 
-    def __init__(self, spec: RobotSpec, time_step_s: float = 1e-3, gui: bool = False, steps_per_call: int = 1) -> None:
+    def __init__(
+        self,
+        spec: RobotSpec,
+        time_step_s: float = 1e-3,
+        gui: bool = False,
+        steps_per_call: int = 1,
+        n_arms: int = 1,
+    ) -> None:
         if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
             raise RuntimeError(
                 "render_mode='human' needs a display (PyBullet GUI), but DISPLAY is not set; "
                 "use render_mode='rgb_array' for headless rendering"
             )
+        if steps_per_call < 1:
+            raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
+        if not isinstance(n_arms, int) or n_arms < 1:
+            raise ValueError(f"n_arms must be a whole number >= 1, got {n_arms!r}")
         self.spec = spec
         self.time_step_s = float(time_step_s)
         self._cid = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
@@ -64,77 +149,53 @@ class BulletSim:
         self._open = True
         cid = self._cid
         pybullet.setGravity(0.0, 0.0, GRAVITY_MPS2, physicsClientId=cid)
-        if steps_per_call < 1:
-            raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
         self.steps_per_call = int(steps_per_call)
         pybullet.setPhysicsEngineParameter(
             fixedTimeStep=self.time_step_s * self.steps_per_call,
             numSubSteps=self.steps_per_call if self.steps_per_call > 1 else 0,
             physicsClientId=cid,
         )
-        self.robot_id = pybullet.loadURDF(
-            spec.urdf_path,
-            basePosition=[0.0, 0.0, 0.0],
-            useFixedBase=True,
-            flags=pybullet.URDF_USE_INERTIA_FROM_FILE,
-            physicsClientId=cid,
-        )
-        n_links = pybullet.getNumJoints(self.robot_id, physicsClientId=cid)
-        joint_infos = [pybullet.getJointInfo(self.robot_id, j, physicsClientId=cid) for j in range(n_links)]
-        self.joint_indices = [info[0] for info in joint_infos if info[2] == pybullet.JOINT_REVOLUTE]
-        if len(self.joint_indices) != spec.n_joints:
-            raise ValueError(
-                f"{spec.urdf_path} has {len(self.joint_indices)} revolute joints, the spec says {spec.n_joints}"
-            )
-        link_names = [info[12].decode() for info in joint_infos]
-        if spec.ee_frame not in link_names:
-            raise ValueError(f"link {spec.ee_frame!r} is not in {spec.urdf_path}")
-        self.ee_link_index = link_names.index(spec.ee_frame)
+        try:
+            self.arms = [_load_arm(cid, spec, base) for base in arm_base_positions(n_arms)]
+        except Exception:
+            self.close()
+            raise
         self._n = spec.n_joints
-        for link in range(-1, n_links):
-            # Two calls on purpose: with maxJointVelocity in the same call, pybullet 3.2.7 silently
-            # keeps the URDF's joint damping (0.5 N m s/rad here). tests/test_sim.py catches that.
-            pybullet.changeDynamics(
-                self.robot_id, link, linearDamping=0.0, angularDamping=0.0, jointDamping=0.0, physicsClientId=cid
-            )
-            pybullet.changeDynamics(self.robot_id, link, maxJointVelocity=MAX_JOINT_SPEED_RADPS, physicsClientId=cid)
-        pybullet.setJointMotorControlArray(
-            self.robot_id,
-            self.joint_indices,
-            pybullet.VELOCITY_CONTROL,
-            targetVelocities=[0.0] * self._n,
-            forces=[0.0] * self._n,
-            physicsClientId=cid,
-        )
+        arm = self.arms[0]
+        self.robot_id, self.joint_indices, self.ee_link_index = arm.robot_id, arm.joint_indices, arm.ee_link_index
         self._marker_ids: list[int] = []
-        ee_dynamics = pybullet.getDynamicsInfo(self.robot_id, self.ee_link_index, physicsClientId=cid)
-        self._ee_link_mass_kg, self._ee_link_inertia = ee_dynamics[0], list(ee_dynamics[2])
 
-    def set_payload_mass(self, payload_kg: float) -> None:
-        """Add a point mass [kg] at the end-effector link's centre of mass (0 restores the URDF).
+    @property
+    def n_arms(self) -> int:
+        """Arms in this world."""
+        return len(self.arms)
+
+    def set_payload_mass(self, payload_kg: float, arm: int = 0) -> None:
+        """Add a point mass [kg] at the end-effector link's centre of mass of `arm` (0 restores the URDF).
 
         The inertia about the centre of mass is set again in a second call on purpose: a new mass
         makes pybullet 3.2.7 recompute it from the collision mesh (tests/test_robustness.py).
         """
-        cid = self.client_id
-        mass_kg = self._ee_link_mass_kg + float(payload_kg)
-        pybullet.changeDynamics(self.robot_id, self.ee_link_index, mass=mass_kg, physicsClientId=cid)
+        cid, body = self.client_id, self.arms[arm]
+        mass_kg = body.ee_link_mass_kg + float(payload_kg)
+        pybullet.changeDynamics(body.robot_id, body.ee_link_index, mass=mass_kg, physicsClientId=cid)
         pybullet.changeDynamics(
-            self.robot_id, self.ee_link_index, localInertiaDiagonal=self._ee_link_inertia, physicsClientId=cid
+            body.robot_id, body.ee_link_index, localInertiaDiagonal=body.ee_link_inertia, physicsClientId=cid
         )
 
-    def set_joint_damping(self, damping: np.ndarray) -> None:
-        """Viscous damping per joint [N m s/rad] (0 in the nominal setup)."""
-        cid = self.client_id
-        for j, d in zip(self.joint_indices, damping, strict=True):
-            pybullet.changeDynamics(self.robot_id, j, jointDamping=float(d), physicsClientId=cid)
+    def set_joint_damping(self, damping: np.ndarray, arm: int = 0) -> None:
+        """Viscous damping per joint [N m s/rad] of `arm` (0 in the nominal setup)."""
+        cid, body = self.client_id, self.arms[arm]
+        for j, d in zip(body.joint_indices, damping, strict=True):
+            pybullet.changeDynamics(body.robot_id, j, jointDamping=float(d), physicsClientId=cid)
 
-    def set_joint_friction(self, friction_nm: np.ndarray) -> None:
-        """Coulomb friction per joint [N m], as PyBullet models it: a velocity motor with target 0 and
-        that maximum force, solved with the other constraints (approximate; 0 switches it off)."""
+    def set_joint_friction(self, friction_nm: np.ndarray, arm: int = 0) -> None:
+        """Coulomb friction per joint [N m] of `arm`, as PyBullet models it: a velocity motor with target
+        0 and that maximum force, solved with the other constraints (approximate; 0 switches it off)."""
+        body = self.arms[arm]
         pybullet.setJointMotorControlArray(
-            self.robot_id,
-            self.joint_indices,
+            body.robot_id,
+            body.joint_indices,
             pybullet.VELOCITY_CONTROL,
             targetVelocities=[0.0] * self._n,
             forces=[float(f) for f in friction_nm],
@@ -153,11 +214,33 @@ class BulletSim:
         """False once `close` has run."""
         return self._open
 
-    def reset_state(self, q: np.ndarray, dq: np.ndarray) -> None:
-        """Set joint positions [rad] and velocities [rad/s] directly (no dynamics)."""
+    def reset_state(self, q: np.ndarray, dq: np.ndarray, arm: int = 0) -> None:
+        """Set `arm`'s joint positions [rad] and velocities [rad/s] directly (no dynamics)."""
+        cid, body = self.client_id, self.arms[arm]
+        for j, qj, dqj in zip(body.joint_indices, q, dq, strict=True):
+            pybullet.resetJointState(body.robot_id, j, float(qj), float(dqj), physicsClientId=cid)
+
+    def step_rows(self, tau_nm: np.ndarray) -> None:
+        """Apply joint torques tau_nm (n_arms, n) [N m], row i to arm i, and advance the whole world
+        by `steps_per_call` physics steps in one `stepSimulation`."""
         cid = self.client_id
-        for j, qj, dqj in zip(self.joint_indices, q, dq, strict=True):
-            pybullet.resetJointState(self.robot_id, j, float(qj), float(dqj), physicsClientId=cid)
+        torque_control = pybullet.TORQUE_CONTROL
+        for body, tau_row in zip(self.arms, tau_nm.tolist(), strict=True):
+            pybullet.setJointMotorControlArray(
+                body.robot_id, body.joint_indices, torque_control, forces=tau_row, physicsClientId=cid
+            )
+        pybullet.stepSimulation(physicsClientId=cid)
+
+    def joint_states_rows(self) -> np.ndarray:
+        """Every arm's joint state as rows (n_arms, 2 n): q [rad] then dq [rad/s]."""
+        cid = self.client_id
+        rows = []
+        for body in self.arms:
+            q, dq, _, _ = zip(
+                *pybullet.getJointStates(body.robot_id, body.joint_indices, physicsClientId=cid), strict=True
+            )
+            rows.append(q + dq)
+        return np.array(rows)
 
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques tau [N m] for `steps_per_call` physics steps.

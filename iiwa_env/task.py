@@ -221,6 +221,20 @@ class ReachTask:
                 f"deadlines {self.deadlines.tolist()} fall in the same control step of {self.control_dt_s} s"
             )
 
+    def copy(self) -> ReachTask:
+        """A task with the same settings and goals, and state of its own (one per arm of a vector env)."""
+        task = ReachTask(
+            self.model,
+            self.fixed_goals,
+            self.deadlines,
+            self.goal_sampling,
+            self.success_tolerance,
+            self.reward,
+            self.control_dt_s,
+        )
+        task.set_goals(self.goals)
+        return task
+
     @property
     def n_goals(self) -> int:
         """Number of goals (and deadlines) per episode."""
@@ -310,6 +324,45 @@ class ReachTask:
             closeness = np.maximum(1.0 - limit_clearance_rad / r.limit_margin_rad, 0.0)
             terms["reward_limit"] = -r.limit_weight * float(closeness.sum())
         return terms
+
+    def reward_terms_rows(
+        self,
+        distance_m: np.ndarray,
+        tau_normalised: np.ndarray,
+        speed_fraction: np.ndarray | None = None,
+        limit_clearance_rad: np.ndarray | None = None,
+    ) -> dict[str, np.ndarray]:
+        """`reward_terms` for a batch of arms: distances (batch,), the other arguments (batch, n);
+        each term a (batch,) float64 array. Each row equals `reward_terms` of that arm to the bit
+        (`np.vecdot` is the row-wise `dot`, `math.expm1` is applied element by element)."""
+        r = self.reward
+        if r.reward_type == "sparse":
+            return {"reward_sparse": -(distance_m > self.success_tolerance).astype(np.float64)}
+        zeros = np.zeros(distance_m.shape)
+        effort = zeros
+        if r.effort_weight:
+            effort = -r.effort_weight * np.vecdot(tau_normalised, tau_normalised) / tau_normalised.shape[-1]
+        precision = zeros
+        if r.precision_weight:
+            expm1 = [math.expm1(x) for x in (-distance_m / r.precision_scale_m).tolist()]
+            precision = -r.precision_weight * -np.array(expm1)
+        speed = zeros
+        if r.speed_weight:
+            if speed_fraction is None:
+                raise ValueError("speed_weight > 0 needs the joint speeds as fractions of their limits")
+            speed = -r.speed_weight * np.maximum(speed_fraction - r.speed_threshold, 0.0).sum(axis=-1)
+        terms = {
+            "reward_distance": -distance_m,
+            "reward_effort": effort,
+            "reward_precision": precision,
+            "reward_speed": speed,
+        }
+        if r.limit_weight:
+            if limit_clearance_rad is None:
+                raise ValueError("limit_weight > 0 needs the joints' distances to their position limits")
+            closeness = np.maximum(1.0 - limit_clearance_rad / r.limit_margin_rad, 0.0)
+            terms["reward_limit"] = -r.limit_weight * closeness.sum(axis=-1)
+        return {name: value if value is not zeros else zeros.copy() for name, value in terms.items()}
 
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Mapping | Sequence | None
