@@ -80,4 +80,9 @@ for _env_id, _kwargs in _REGISTRATIONS:
         # No max_episode_steps: the env truncates itself at its last deadline, whatever the deadlines
         # and control_freq (a TimeLimit of the defaults' horizon would cut longer tasks short).
         # A plain dict: gymnasium deep-copies the kwargs at every make, which a mappingproxy refuses.
-        register(id=_env_id, entry_point="iiwa_env.env:IiwaReachEnv", kwargs=dict(_kwargs))
+        register(
+            id=_env_id,
+            entry_point="iiwa_env.env:IiwaReachEnv",
+            vector_entry_point="iiwa_env.vector_env:IiwaReachVectorEnv",
+            kwargs=dict(_kwargs),
+        )

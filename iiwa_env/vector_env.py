@@ -1,0 +1,403 @@
+"""IiwaReachVectorEnv: N arms of the reaching task in one PyBullet world, stepped as one batch.
+
+`gym.make_vec("IiwaReach-v0", num_envs=N, vectorization_mode="vector_entry_point")` returns it.
+Each arm is one `IiwaReachEnv` episode: its own goals, deadlines, perturbations, seed stream and
+episode clock. The world advances every arm with one `stepSimulation` per physics step; the
+observations, rewards and infos are built as (N, ...) arrays by the same layout, actuation and
+task objects the single env uses, row by row to the same bits (tests/test_vector_env.py).
+"""
+
+from __future__ import annotations
+
+import collections
+from typing import Any, ClassVar
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from iiwa_env.env import PHYSICS_HZ, POSITION_LIMIT_MARGIN_RAD, IiwaReachEnv
+from iiwa_env.perturbations import Dynamics
+from iiwa_env.sim import BulletSim
+from iiwa_env.task import ReachTask, goal_distance
+
+AUTORESET_MODES = tuple(AutoresetMode)
+
+
+class IiwaReachVectorEnv(VectorEnv):
+    """`num_envs` arms of `IiwaReachEnv` in one physics world (a `gymnasium.vector.VectorEnv`).
+
+    Args:
+        num_envs: arms (>= 1).
+        autoreset_mode: `AutoresetMode` (or its value): NEXT_STEP (Gymnasium's default: the step
+            after an arm's episode ends resets it, ignoring its action, with reward 0), SAME_STEP
+            (the ending step resets it and returns the last observation and info in
+            `info["final_obs"]`, `info["final_info"]`) or DISABLED (reset ended arms with
+            `reset(options={"reset_mask": mask})`).
+        **env_kwargs: every keyword of `IiwaReachEnv` except `render_mode` (which must be None:
+            render a single env); perturbation ranges are drawn per arm.
+
+    `reset(seed=s)` seeds arm i with s + i, as `SyncVectorEnv` does (or give a list of N seeds);
+    `reset(options={"reset_mask": mask})` resets only the arms where mask is True.
+
+    Infos hold one (N, ...) array per key of the single env's info with a boolean `_key` mask of
+    the arms it is valid for, as Gymnasium's vector envs do; `deadline_errors` is (N, n_goals),
+    NaN at deadlines not yet passed, and `is_success` is valid where an arm's episode ended.
+    """
+
+    metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **env_kwargs):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be a whole number of arms >= 1, got {num_envs!r}")
+        try:
+            self.autoreset_mode = AutoresetMode(autoreset_mode)
+        except ValueError:
+            raise ValueError(
+                f"autoreset_mode must be one of {[mode.value for mode in AUTORESET_MODES]}, got {autoreset_mode!r}"
+            ) from None
+        if env_kwargs.get("render_mode") is not None:
+            raise ValueError(
+                f"render_mode must be None for the vector env, got {env_kwargs['render_mode']!r}; render a single env"
+            )
+        # The single env validates every keyword and builds the parts both share; its own world is not used.
+        single = IiwaReachEnv(**env_kwargs)
+        single.close()
+        self.num_envs = n_arms = int(num_envs)
+        self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
+        self.spec_robot, self.model, self.actuation = single.spec_robot, single.model, single.actuation
+        self.obs_layout, self.perturbations, self.substeps = single.obs_layout, single.perturbations, single.substeps
+        self.terminate_on_violation, self.init_qpos_noise = single.terminate_on_violation, single.init_qpos_noise
+        self.tasks: list[ReachTask] = [single.task] + [single.task.copy() for _ in range(n_arms - 1)]
+        self.single_action_space, self.single_observation_space = single.action_space, single.observation_space
+        self.action_space = batch_space(self.single_action_space, n_arms)
+        self.observation_space = batch_space(self.single_observation_space, n_arms)
+        if self.obs_layout.mode == "goal_dict":
+            self.compute_reward = single.task.compute_reward
+        self._effort_needs_division = single._effort_needs_division
+        self.sim = BulletSim(
+            self.spec_robot,
+            time_step_s=1.0 / PHYSICS_HZ,
+            steps_per_call=1 if self.actuation.has_background_torques else self.substeps,
+            n_arms=n_arms,
+        )
+
+        task = self.tasks[0]
+        n = self._n_joints = self.spec_robot.n_joints
+        self._dt = single.dt
+        self._deadline_steps = task.deadline_steps
+        self._horizon_steps = task.horizon_steps
+        lower, upper = (np.asarray(limit) for limit in self.spec_robot.position_limits)
+        self._dq_max_radps = np.asarray(self.spec_robot.velocity_limits)
+        self._state_centre = np.concatenate([(lower + upper) / 2.0, np.zeros(n)])
+        self._state_half_width = np.concatenate([(upper - lower) / 2.0 - POSITION_LIMIT_MARGIN_RAD, self._dq_max_radps])
+        self._half_range_rad = (upper - lower) / 2.0
+        self._arange = np.arange(n_arms)
+
+        # Per-arm state.
+        self._rngs: list[np.random.Generator | None] = [None] * n_arms
+        self._seeds: list[int | None] = [None] * n_arms
+        self._steps = np.zeros(n_arms, dtype=np.int64)
+        self._goals = np.stack([t.goals for t in self.tasks])  # (N, n_goals, 3) [m]
+        self._goals_f32 = self._goals.astype(np.float32).astype(np.float64)
+        self._deadline_errors = np.full((n_arms, task.n_goals), np.nan)
+        # Nominal dynamics are constants: drawn once (without using any generator), shared by every arm.
+        nominal = self.perturbations.sample(np.random.default_rng(0)) if self.perturbations.nominal else None
+        self._dynamics: list[Dynamics | None] = [nominal] * n_arms
+        self._p_world_ee = np.zeros((n_arms, 3))
+        self._goal_index = np.zeros(n_arms, dtype=np.int64)
+        self._delays: list[collections.deque[np.ndarray]] = [collections.deque() for _ in range(n_arms)]
+        self._obs_noise_std = np.zeros(n_arms)
+        self._state = np.zeros((n_arms, 2 * n))
+        self._obs_flat = np.zeros((n_arms, self.obs_layout.size), dtype=np.float32)
+        self._ended = np.zeros(n_arms, dtype=bool)
+        self._started = False
+
+    # ------------------------------------------------------------------------------ properties
+    @property
+    def dt(self) -> float:
+        """Control period [s]: one step of every arm."""
+        return self._dt
+
+    @property
+    def np_random_seeds(self) -> tuple[int | None, ...]:
+        """The seed each arm's generator was last reset with (None where it was not seeded)."""
+        return tuple(self._seeds)
+
+    @property
+    def goals(self) -> np.ndarray:
+        """Every arm's goals of its current episode, (N, n_goals, 3) [m] (a copy)."""
+        return self._goals.copy()
+
+    # ------------------------------------------------------------------------------ gym API
+    def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None) -> tuple[Any, dict]:
+        """Start a new episode on every arm (or on `options["reset_mask"]`'s arms)."""
+        self.sim.client_id  # noqa: B018 - raises a clear error when the env is closed
+        mask = self._reset_mask(options)
+        seeds = self._arm_seeds(seed)
+        arms = np.flatnonzero(mask).tolist()
+        if not self._started and not mask.all():
+            raise ValueError("options['reset_mask'] must select every arm at the first reset")
+        for arm in arms:
+            self._reset_arm(arm, seeds[arm])
+        self._started = True
+        self._state[mask] = self.sim.joint_states_rows()[mask]
+        self._refresh_observation(mask)
+        self._ended[mask] = False
+        return self._observation(), self._reset_info(mask)
+
+    def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Apply each arm's torque action for one control period; see the class docstring."""
+        if not self._started:
+            closed = not self.sim.is_open
+            raise RuntimeError(
+                "step() called on a closed IiwaReachVectorEnv" if closed else "call reset() before step()"
+            )
+        a_clipped, torque_clipped = self._validated_clipped_actions(actions)
+        resetting = self._ended.copy()
+        if resetting.any() and self.autoreset_mode == AutoresetMode.DISABLED:
+            ended = np.flatnonzero(resetting).tolist()
+            raise RuntimeError(
+                f"arms {ended} have ended their episodes and autoreset_mode is DISABLED: "
+                "reset them with reset(options={'reset_mask': mask}) before step()"
+            )
+        stepping = ~resetting
+        any_resetting = bool(resetting.any())
+        if any_resetting:
+            a_clipped[resetting] = 0.0  # an arm about to be reset ignores its action
+            torque_clipped[resetting] = False
+        for arm, delayed in enumerate(self._delays):
+            if delayed and stepping[arm]:  # action_delay > 0: apply the action given that many steps ago
+                delayed.append(a_clipped[arm].copy())
+                a_clipped[arm] = delayed.popleft()
+        tau_nm = self.actuation.policy_torque(a_clipped)
+        goal_index = self._goal_index
+
+        if self.actuation.has_background_torques:
+            n = self._n_joints
+            state = self._state
+            for substep in range(self.substeps):
+                if substep > 0:
+                    state = self.sim.joint_states_rows()
+                tau_applied, clipped = self.actuation.applied_torque(tau_nm, state[:, :n], state[:, n:])
+                torque_clipped |= clipped
+                self.sim.step_rows(tau_applied)
+            tau_nm = tau_applied
+        else:
+            self.sim.step_rows(tau_nm)
+        tau_normalised = tau_nm / self.actuation.tau_max_nm if self._effort_needs_division else a_clipped
+
+        self._steps += stepping
+        self._state = self.sim.joint_states_rows()
+        self._refresh_observation(stepping if any_resetting else None)
+        layout = self.obs_layout
+        p_ee_f32 = self._obs_flat[:, layout.p_world_ee].astype(np.float64)
+        distance_m = goal_distance(p_ee_f32, self._goals_f32[self._arange, goal_index])
+        n = self._n_joints
+        deviation = np.abs(self._state - self._state_centre)
+        reward_config = self.tasks[0].reward
+        speed_fraction = deviation[:, n:] / self._dq_max_radps if reward_config.speed_weight else None
+        clearance_rad = self._half_range_rad - deviation[:, :n] if reward_config.limit_weight else None
+        terms = self.tasks[0].reward_terms_rows(distance_m, tau_normalised, speed_fraction, clearance_rad)
+        steps = self._steps
+        at_deadline = (steps == self._deadline_steps[goal_index]) & stepping
+        if at_deadline.any():
+            self._deadline_errors[at_deadline, goal_index[at_deadline]] = distance_m[at_deadline]
+        beyond = deviation > self._state_half_width
+        at_limit, over_speed = beyond[:, :n], beyond[:, n:]
+        terminated = over_speed.any(axis=1) & stepping if self.terminate_on_violation else np.zeros_like(stepping)
+        truncated = (steps >= self._horizon_steps) & stepping & ~terminated
+        ended = terminated | truncated
+        reward = sum(terms.values())
+
+        info: dict[str, Any] = {
+            "distance": distance_m,
+            "goal_index": goal_index,
+            "ee_pos": self._p_world_ee,
+            "tau": tau_nm,
+            "torque_clipped": torque_clipped,
+            "deadline_errors": self._deadline_errors.copy(),
+            "time_s": steps * self._dt,
+            "joints_over_speed_limit": over_speed,
+            "joints_at_position_limit": at_limit,
+            **terms,
+        }
+        valid = stepping.copy()
+        valid.setflags(write=False)  # one read-only mask shared by every step key
+        for key in list(info):
+            info["_" + key] = valid
+        if ended.any():
+            tolerance = self.tasks[0].success_tolerance
+            reached = np.all(self._deadline_errors <= tolerance, axis=1)  # NaN (not passed) compares False
+            info["is_success"], info["_is_success"] = reached & ~terminated & ended, ended.copy()
+
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
+            # As SyncVectorEnv: the ending step's info moves to final_info; the arms reset now
+            # report their reset info, and the step keys stay valid for the other arms only.
+            final_info = info
+            continuing = valid & ~ended
+            continuing.setflags(write=False)
+            info = {key: continuing if key.startswith("_") else value for key, value in info.items()}
+            del info["is_success"], info["_is_success"]
+            info["final_obs"], info["_final_obs"] = self._observation(), ended.copy()
+            info["final_info"], info["_final_info"] = final_info, ended.copy()
+            resetting = ended
+            ended = np.zeros_like(ended)
+        if resetting.any():
+            for arm in np.flatnonzero(resetting).tolist():
+                self._reset_arm(arm, None)
+            self._state[resetting] = self.sim.joint_states_rows()[resetting]
+            self._refresh_observation(resetting)
+            if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+                reward[resetting] = 0.0
+            time_s = info["time_s"].copy()  # the stepped arms' clocks, and 0 for the arms just reset
+            time_s[resetting] = 0.0
+            info = {**info, **self._reset_info(resetting), "time_s": time_s}
+            info["_time_s"] = np.ones(self.num_envs, dtype=bool)
+        self._ended = ended
+        return self._observation(), reward, terminated, truncated, info
+
+    def render(self) -> None:
+        """The vector env does not render (render_mode must be None); render a single env."""
+        return None
+
+    def close_extras(self, **kwargs: Any) -> None:
+        """Disconnect the physics server; safe to call more than once."""
+        if hasattr(self, "sim"):
+            self.sim.close()
+        self._started = False
+
+    # ------------------------------------------------------------------------------ helpers
+    def _reset_mask(self, options: dict | None) -> np.ndarray:
+        """The arms to reset: all, or `options["reset_mask"]` (a bool array of shape (N,))."""
+        if options is None or "reset_mask" not in options:
+            return np.ones(self.num_envs, dtype=bool)
+        mask = np.asarray(options["reset_mask"])
+        if mask.dtype != bool or mask.shape != (self.num_envs,):
+            raise ValueError(
+                f"options['reset_mask'] must be a bool array of shape ({self.num_envs},), "
+                f"got {mask.dtype} of shape {mask.shape}"
+            )
+        return mask.copy()
+
+    def _arm_seeds(self, seed: int | list[int | None] | None) -> list[int | None]:
+        """One seed per arm: None, seed + i for an integer seed (as SyncVectorEnv), or the list given."""
+        if seed is None:
+            return [None] * self.num_envs
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            if seed < 0:
+                raise ValueError(f"seed must be a whole number >= 0 or a list of {self.num_envs}, got {seed}")
+            return [int(seed) + i for i in range(self.num_envs)]
+        seeds = list(seed)
+        if len(seeds) != self.num_envs or not all(
+            s is None or (isinstance(s, (int, np.integer)) and not isinstance(s, bool) and s >= 0) for s in seeds
+        ):
+            raise ValueError(
+                f"seed must be a whole number >= 0 or a list of {self.num_envs} of them (or None), got {seed!r}"
+            )
+        return seeds
+
+    def _reset_arm(self, arm: int, seed: int | None) -> None:
+        """`IiwaReachEnv.reset` for one arm: start noise, goals, perturbations, in the single env's
+        order of draws from the arm's generator."""
+        if seed is not None or self._rngs[arm] is None:
+            self._rngs[arm], self._seeds[arm] = seeding.np_random(seed)
+        rng = self._rngs[arm]
+        lower, upper = self.spec_robot.position_limits
+        n = self._n_joints
+        noise = rng.uniform(-self.init_qpos_noise, self.init_qpos_noise, size=n)
+        q0 = np.clip(noise, lower, upper) if self.init_qpos_noise > 0.0 else np.zeros(n)
+        self.sim.reset_state(q0, np.zeros(n), arm=arm)
+        task = self.tasks[arm]
+        goals = task.reset(rng, self.model.fk(q0))
+        self._goals[arm] = goals
+        self._goals_f32[arm] = task.goals_f32
+        if not self.perturbations.nominal:
+            dynamics = self._dynamics[arm] = self.perturbations.sample(rng)
+            self.sim.set_payload_mass(dynamics.payload_mass, arm=arm)
+            self.sim.set_joint_damping(dynamics.joint_damping, arm=arm)
+            self.sim.set_joint_friction(dynamics.joint_friction, arm=arm)
+            self._obs_noise_std[arm] = dynamics.obs_noise_std
+            self._delays[arm] = collections.deque([np.zeros(n)] * dynamics.action_delay)
+        self._steps[arm] = 0
+        self._deadline_errors[arm] = np.nan
+
+    def _refresh_observation(self, rows: np.ndarray | None) -> None:
+        """Rebuild the flat observations from the stored joint states (only `rows`' arms when given:
+        the others keep theirs, sensor noise included)."""
+        n = self._n_joints
+        state = self._state
+        steps = self._steps
+        task = self.tasks[0]
+        goal_index = np.minimum(np.searchsorted(self._deadline_steps, steps, side="right"), task.n_goals - 1)
+        time_left_s = np.maximum(0.0, (self._deadline_steps[goal_index] - steps) * self._dt)
+        p_world_ee = self.model.fk_rows(state[:, :n])
+        sensed_state = state
+        noisy = self._obs_noise_std > 0.0
+        if rows is not None:
+            noisy &= rows
+        if noisy.any():
+            sensed_state = state.copy()
+            for arm in np.flatnonzero(noisy).tolist():
+                sensed_state[arm] += self._rngs[arm].normal(0.0, self._obs_noise_std[arm], 2 * n)
+        obs = self.obs_layout.pack_rows(
+            sensed_state[:, :n],
+            sensed_state[:, n:],
+            p_world_ee,
+            self._goals[self._arange, goal_index],
+            time_left_s,
+            goal_index.astype(np.float64),
+        )
+        if rows is None:
+            self._obs_flat, self._p_world_ee, self._goal_index = obs, p_world_ee, goal_index
+        else:
+            self._obs_flat = np.where(rows[:, None], obs, self._obs_flat)
+            self._p_world_ee = np.where(rows[:, None], p_world_ee, self._p_world_ee)
+            self._goal_index = np.where(rows, goal_index, self._goal_index)
+
+    def _observation(self) -> Any:
+        """The batch of observations in the layout's mode (new arrays)."""
+        return self.obs_layout.observation(self._obs_flat.copy())
+
+    def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
+        """The single env's reset info as (N, ...) arrays with `_key` masks of the arms in `mask`."""
+        n_arms, n = self.num_envs, self._n_joints
+        info: dict[str, Any] = {
+            "goals": self._goals.copy(),
+            "deadlines": np.tile(self.tasks[0].deadlines, (n_arms, 1)),
+            "time_s": np.zeros(n_arms),
+        }
+        dynamics: list[Dynamics] = self._dynamics  # type: ignore[assignment]  # every arm has been reset
+        info["dynamics"] = {
+            "payload_mass": np.array([d.payload_mass for d in dynamics]),
+            "joint_damping": np.array([d.joint_damping for d in dynamics]).reshape(n_arms, n),
+            "joint_friction": np.array([d.joint_friction for d in dynamics]).reshape(n_arms, n),
+            "obs_noise_std": np.array([d.obs_noise_std for d in dynamics]),
+            "action_delay": np.array([d.action_delay for d in dynamics], dtype=np.int64),
+        }
+        info["dynamics"].update({"_" + key: mask.copy() for key in list(info["dynamics"])})
+        for key in ("goals", "deadlines", "time_s", "dynamics"):
+            info["_" + key] = mask.copy()
+        return info
+
+    def _validated_clipped_actions(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
+        """The actions as float64 (N, n) clipped to [-1, 1], and which joints were clipped.
+
+        Raises ValueError on a wrong shape, non-numbers, NaN or inf (before any state changes).
+        """
+        shape = (self.num_envs, self._n_joints)
+        try:
+            raw = np.asarray(actions)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"actions must be an array of shape {shape} of real numbers: {error}") from None
+        if raw.dtype.kind not in "fiu":
+            raise ValueError(f"actions must be an array of shape {shape} of real numbers, got dtype {raw.dtype}")
+        a = raw.astype(np.float64)
+        if a.shape != shape:
+            raise ValueError(f"actions must have shape {shape}, got {a.shape}")
+        if not np.isfinite(a).all():
+            bad = np.argwhere(~np.isfinite(a)).tolist()
+            raise ValueError(f"actions hold NaN or inf at (arm, joint) {bad}; the simulation was not stepped")
+        a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
+        return a_clipped, a != a_clipped
