@@ -33,10 +33,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--n-envs", type=int, default=1)
     parser.add_argument(
         "--vec-env",
-        choices=("subproc", "dummy"),
+        choices=("subproc", "dummy", "batched"),
         default="subproc",
-        help="with --n-envs above 1: one process per env (subproc) or all in this process (dummy, "
-        "cheaper when a step costs less than a pipe round trip, as at 100 Hz)",
+        help="with --n-envs above 1: one process per env (subproc), all in this process (dummy, "
+        "cheaper when a step costs less than a pipe round trip, as at 100 Hz), or all arms in one "
+        "physics world stepped as one batch (batched: iiwa_env's vector env)",
     )
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--env-id", default="IiwaReachRL-v0")
@@ -94,10 +95,11 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecNormalize
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
     import iiwa_env  # noqa: F401
     from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, algorithm_classes, stats_path_for, training_interface
+    from baselines.sb3_vector_env import SB3VectorEnv
     from baselines.training import DeadlineEvalCallback, WallTimeLimit
 
     algos = algorithm_classes()
@@ -134,19 +136,29 @@ def main(argv: list[str] | None = None) -> int:
 
     torch.set_num_threads(args.threads)
     out = make_out_dir(str(args.out or ROOT / "runs" / args.algo), PROG)
-    vec_cls = SubprocVecEnv if args.n_envs > 1 and args.vec_env == "subproc" else DummyVecEnv
-    # "iiwa_env:<id>" makes gym.make import iiwa_env first, which SubprocVecEnv's fresh worker
-    # processes need to find the registered ids.
-    worker_env_id = args.env_id if ":" in args.env_id else f"iiwa_env:{args.env_id}"
-    env = make_vec_env(
-        worker_env_id,
-        n_envs=args.n_envs,
-        seed=args.seed,
-        env_kwargs=env_kwargs,
-        vec_env_cls=vec_cls,
-        monitor_dir=str(out / "monitor"),
-        monitor_kwargs={"info_keywords": ("is_success",)},
-    )
+    if args.vec_env == "batched":
+        # The same seeds as make_vec_env's (arm i: seed + i) and a monitor file for all arms.
+        (out / "monitor").mkdir(exist_ok=True)
+        env = VecMonitor(
+            SB3VectorEnv.make(args.env_id, args.n_envs, **env_kwargs),
+            filename=str(out / "monitor" / "batched"),
+            info_keywords=("is_success",),
+        )
+        env.seed(args.seed)
+    else:
+        vec_cls = SubprocVecEnv if args.n_envs > 1 and args.vec_env == "subproc" else DummyVecEnv
+        # "iiwa_env:<id>" makes gym.make import iiwa_env first, which SubprocVecEnv's fresh worker
+        # processes need to find the registered ids.
+        worker_env_id = args.env_id if ":" in args.env_id else f"iiwa_env:{args.env_id}"
+        env = make_vec_env(
+            worker_env_id,
+            n_envs=args.n_envs,
+            seed=args.seed,
+            env_kwargs=env_kwargs,
+            vec_env_cls=vec_cls,
+            monitor_dir=str(out / "monitor"),
+            monitor_kwargs={"info_keywords": ("is_success",)},
+        )
     eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs)
     if normalize:
         norm_kwargs = {"gamma": params.get("gamma", 0.99), "norm_reward": False}
@@ -180,6 +192,7 @@ def main(argv: list[str] | None = None) -> int:
         "timesteps": None,
         "seed": args.seed,
         "n_envs": args.n_envs,
+        "vec_env": args.vec_env,
         "wall_time_s": None,
         "hyperparams": {k: repr(v) for k, v in params.items()},
         "normalize": bool(normalize),
