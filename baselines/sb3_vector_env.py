@@ -24,8 +24,9 @@ class SB3VectorEnv(VecEnv):
     """An `IiwaReachVectorEnv` (made with autoreset_mode SAME_STEP) as an SB3 `VecEnv`.
 
     Per-step infos hold what SB3's algorithms and callbacks read: on the step an arm's episode
-    ends, `terminal_observation`, `TimeLimit.truncated` and `is_success`; otherwise they are empty
-    (the vector env's own infos, as (N, ...) arrays, hold every key of the single env's info).
+    ends, `terminal_observation`, `TimeLimit.truncated` and `is_success`; with goal-dict observations,
+    every step, the reward terms that `compute_reward` needs for hindsight relabelling. Nothing else:
+    the vector env's own infos, as (N, ...) arrays, hold every key of the single env's info.
     """
 
     def __init__(self, venv: IiwaReachVectorEnv) -> None:
@@ -38,6 +39,11 @@ class SB3VectorEnv(VecEnv):
         self.venv = venv
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
+        # Goal-dict envs: the goal-independent reward terms that compute_reward reads from infos.
+        reward = venv.tasks[0].reward
+        relabel = ["reward_effort", "reward_speed"] + (["reward_limit"] if reward.limit_weight else [])
+        goal_env = venv.obs_layout.mode == "goal_dict" and reward.reward_type == "dense"
+        self._relabel_keys = relabel if goal_env else []
 
     @classmethod
     def make(cls, env_id: str, n_envs: int, **env_kwargs: Any) -> SB3VectorEnv:
@@ -68,15 +74,28 @@ class SB3VectorEnv(VecEnv):
         obs, reward, terminated, truncated, info = self.venv.step(self._actions)
         dones = terminated | truncated
         infos: list[dict[str, Any]] = [{} for _ in range(self.num_envs)]
+        if self._relabel_keys:
+            # Hindsight relabelling recomputes rewards from these (compute_reward): the ending step's
+            # values for the arms reset in this step, as DummyVecEnv's infos hold them.
+            source = info.get("final_info", {})
+            for key in self._relabel_keys:
+                values = info[key].copy()
+                if source:
+                    ended = info["_final_info"]
+                    values[ended] = source[key][ended]
+                for arm, value in enumerate(values.tolist()):
+                    infos[arm][key] = value
         if dones.any():
             final_obs = info["final_obs"]
             for arm in np.flatnonzero(dones).tolist():
                 last = {k: v[arm] for k, v in final_obs.items()} if isinstance(final_obs, dict) else final_obs[arm]
-                infos[arm] = {
-                    "terminal_observation": last,
-                    "TimeLimit.truncated": bool(truncated[arm] and not terminated[arm]),
-                    "is_success": bool(info["final_info"]["is_success"][arm]),
-                }
+                infos[arm].update(
+                    {
+                        "terminal_observation": last,
+                        "TimeLimit.truncated": bool(truncated[arm] and not terminated[arm]),
+                        "is_success": bool(info["final_info"]["is_success"][arm]),
+                    }
+                )
         return obs, reward.astype(np.float32), dones, infos
 
     def close(self) -> None:

@@ -343,8 +343,10 @@ def test_sb3_adapter_refuses_other_autoreset_modes():
         SB3VectorEnv(IiwaReachVectorEnv(2))
 
 
-@pytest.mark.parametrize(("algo", "hyperparams"), [("ppo", "ppo"), ("sac", "sac")])
-def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams):
+@pytest.mark.parametrize(
+    ("algo", "hyperparams", "extra"), [("ppo", "ppo", ()), ("sac", "sac", ()), ("sac", "sac", ("--her",))]
+)
+def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams, extra):
     """scripts/train.py --vec-env batched --n-envs 16 trains end to end (a few thousand steps)."""
     pytest.importorskip("stable_baselines3")
     import subprocess
@@ -353,7 +355,7 @@ def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams):
     small = {
         "ppo": "IiwaReachRL-v0:\n  policy: 'MlpPolicy'\n  normalize: true\n  n_steps: 128\n  batch_size: 512\n"
         '  n_epochs: 2\n  policy_kwargs: "dict(net_arch=[32, 32])"\n',
-        "sac": "IiwaReachRL-v0:\n  policy: 'MlpPolicy'\n  learning_starts: 256\n  batch_size: 64\n"
+        "sac": "IiwaReachRL-v0:\n  policy: 'MlpPolicy'\n  learning_starts: 700\n  batch_size: 64\n"
         '  buffer_size: 5000\n  train_freq: 1\n  gradient_steps: 1\n  policy_kwargs: "dict(net_arch=[32, 32])"\n',
     }[hyperparams]
     conf = tmp_path / "hp.yml"
@@ -367,6 +369,7 @@ def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams):
             *("--algo", algo, "--hyperparams", str(conf), "--out", str(out), "--n-envs", "16"),
             *("--vec-env", "batched", "--timesteps", timesteps, "--eval-freq", "100000", "--no-progress"),
             *("--env-kwargs", json.dumps({"goal_sampling": "random", "deadlines": [0.2, 0.4]})),
+            *extra,
         ],
         capture_output=True,
         text=True,
@@ -377,3 +380,35 @@ def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams):
     assert config["vec_env"] == "batched" and config["timesteps"] >= int(timesteps)
     monitor = (out / "monitor" / "batched.monitor.csv").read_text().splitlines()
     assert len(monitor) - 2 >= 16 * (int(timesteps) // 16 // 40)  # every arm's episodes of 40 steps
+
+
+def test_sb3_adapter_gives_her_the_reward_terms_dummy_vec_env_gives():
+    """With goal-dict observations, each step's infos carry the goal-independent reward terms, as
+    DummyVecEnv's do, so hindsight relabelling through env_method("compute_reward") agrees."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    from baselines.sb3_vector_env import SB3VectorEnv
+
+    kwargs = {"obs_mode": "goal_dict", "obs_error_scale_m": None, "deadlines": (0.1, 0.2)}
+    ours = SB3VectorEnv.make("IiwaReachRL-v0", 2, **kwargs)
+    ref = make_vec_env("IiwaReachRL-v0", n_envs=2, seed=9, env_kwargs=kwargs, vec_env_cls=DummyVecEnv)
+    ours.seed(9)
+    ours.reset()
+    ref.reset()
+    rng = np.random.default_rng(2)
+    ended_steps = 0
+    for _ in range(45):  # past the end of the 20-step episodes, to check the ending steps too
+        actions = rng.uniform(-1, 1, (2, 7)).astype(np.float32)
+        obs, reward, done, infos = ours.step(actions)
+        _, ref_reward, ref_done, ref_infos = ref.step(actions)
+        assert np.array_equal(reward, ref_reward) and np.array_equal(done, ref_done)
+        for arm in range(2):
+            for key in ("reward_effort", "reward_speed"):
+                assert infos[arm][key] == ref_infos[arm][key], key
+        relabelled = ours.env_method("compute_reward", obs["achieved_goal"], obs["desired_goal"], infos, indices=[0])
+        expected = ref.env_method("compute_reward", obs["achieved_goal"], obs["desired_goal"], ref_infos, indices=[0])
+        assert np.array_equal(relabelled[0], expected[0])
+        ended_steps += int(done.sum())
+    assert ended_steps == 4
