@@ -178,6 +178,15 @@ def velocity_band(
     return low, high
 
 
+def limit_avoidance_velocity(
+    q: np.ndarray, position_limits: np.ndarray, zone_rad: float | np.ndarray, gain_per_s: float
+) -> np.ndarray:
+    """Joint velocities [rad/s] away from near position limits: gain_per_s times how deep q is inside
+    the zone of width zone_rad before each limit (zero outside the zones), for a law's null space."""
+    lower, upper = position_limits
+    return gain_per_s * (np.maximum(zone_rad - (q - lower), 0.0) - np.maximum(zone_rad - (upper - q), 0.0))
+
+
 def _band(dq_soft_limit: np.ndarray | tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
     if isinstance(dq_soft_limit, tuple):
         return dq_soft_limit

@@ -53,6 +53,13 @@ LIMIT_GAIN_PER_S = 2.0
 without it: the designed impedance drove joint 6 into its 120 deg stop at 1 rad/s, and the robust
 variant's observer then took the stop's reaction for a disturbance and pushed into it at 40 N m."""
 
+LIMIT_AVOIDANCE_ZONE_RAD = float(np.deg2rad(20.0))
+LIMIT_AVOIDANCE_GAIN_PER_S = 8.0
+"""Within LIMIT_AVOIDANCE_ZONE_RAD of a position limit, `resolved_rate`'s null space pushes the joint
+back at this rate times its depth in the zone [1/s]: the task then moves the other joints instead of
+holding this one at the velocity band's margin, which left 3 of 500 random goals unreached (seeds 1119,
+1188, 1461: joint 2 held 5 deg from its stop; 2/s fixed two of them, 8/s all three)."""
+
 POSTURE_SPEED_FRACTION = 0.3
 """The posture velocity stays within this fraction of each joint's speed limit."""
 
@@ -410,7 +417,13 @@ class ResolvedRate(CartesianPolicy):
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
         p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
         g = self.gains
-        null_velocity = self.posture_velocity(q, q_post, dq_post) if g.posture else None
+        null_velocity = controllers.limit_avoidance_velocity(
+            q, self.position_limits, LIMIT_AVOIDANCE_ZONE_RAD, LIMIT_AVOIDANCE_GAIN_PER_S
+        )
+        if g.posture:
+            null_velocity = null_velocity + self.posture_velocity(q, q_post, dq_post)
+        elif not null_velocity.any():
+            null_velocity = None  # away from every limit: the report's law
         return controllers.resolved_rate(
             self.model,
             q,
