@@ -109,6 +109,8 @@ class IiwaReachVectorEnv(VectorEnv):
         self._goal_index = np.zeros(n_arms, dtype=np.int64)
         self._delays: list[collections.deque[np.ndarray]] = [collections.deque() for _ in range(n_arms)]
         self._obs_noise_std = np.zeros(n_arms)
+        self._has_delays = not self.perturbations.nominal  # action_delay may be > 0 for some arm
+        self._has_noise = self.perturbations.noisy_observations
         self._state = np.zeros((n_arms, 2 * n))
         self._obs_flat = np.zeros((n_arms, self.obs_layout.size), dtype=np.float32)
         self._ended = np.zeros(n_arms, dtype=bool)
@@ -155,22 +157,23 @@ class IiwaReachVectorEnv(VectorEnv):
                 "step() called on a closed IiwaReachVectorEnv" if closed else "call reset() before step()"
             )
         a_clipped, torque_clipped = self._validated_clipped_actions(actions)
-        resetting = self._ended.copy()
-        if resetting.any() and self.autoreset_mode == AutoresetMode.DISABLED:
+        resetting = self._ended
+        any_resetting = bool(resetting.any())
+        if any_resetting and self.autoreset_mode == AutoresetMode.DISABLED:
             ended = np.flatnonzero(resetting).tolist()
             raise RuntimeError(
                 f"arms {ended} have ended their episodes and autoreset_mode is DISABLED: "
                 "reset them with reset(options={'reset_mask': mask}) before step()"
             )
         stepping = ~resetting
-        any_resetting = bool(resetting.any())
         if any_resetting:
             a_clipped[resetting] = 0.0  # an arm about to be reset ignores its action
             torque_clipped[resetting] = False
-        for arm, delayed in enumerate(self._delays):
-            if delayed and stepping[arm]:  # action_delay > 0: apply the action given that many steps ago
-                delayed.append(a_clipped[arm].copy())
-                a_clipped[arm] = delayed.popleft()
+        if self._has_delays:
+            for arm, delayed in enumerate(self._delays):
+                if delayed and stepping[arm]:  # action_delay > 0: apply the action given that many steps ago
+                    delayed.append(a_clipped[arm].copy())
+                    a_clipped[arm] = delayed.popleft()
         tau_nm = self.actuation.policy_torque(a_clipped)
         goal_index = self._goal_index
 
@@ -334,10 +337,10 @@ class IiwaReachVectorEnv(VectorEnv):
         time_left_s = np.maximum(0.0, (self._deadline_steps[goal_index] - steps) * self._dt)
         p_world_ee = self.model.fk_rows(state[:, :n])
         sensed_state = state
-        noisy = self._obs_noise_std > 0.0
-        if rows is not None:
+        noisy = self._obs_noise_std > 0.0 if self._has_noise else None
+        if noisy is not None and rows is not None:
             noisy &= rows
-        if noisy.any():
+        if noisy is not None and noisy.any():
             sensed_state = state.copy()
             for arm in np.flatnonzero(noisy).tolist():
                 sensed_state[arm] += self._rngs[arm].normal(0.0, self._obs_noise_std[arm], 2 * n)
@@ -396,6 +399,8 @@ class IiwaReachVectorEnv(VectorEnv):
         a = raw.astype(np.float64)
         if a.shape != shape:
             raise ValueError(f"actions must have shape {shape}, got {a.shape}")
+        if np.abs(a).max() <= 1.0:  # one probe for NaN/inf (the comparison is False) and for clipping
+            return a, np.zeros(shape, dtype=bool)
         if not np.isfinite(a).all():
             bad = np.argwhere(~np.isfinite(a)).tolist()
             raise ValueError(f"actions hold NaN or inf at (arm, joint) {bad}; the simulation was not stepped")
