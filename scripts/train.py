@@ -160,6 +160,8 @@ def main(argv: list[str] | None = None) -> int:
             monitor_kwargs={"info_keywords": ("is_success",)},
         )
     eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs)
+    if args.vec_env == "batched":
+        eval_env = VecMonitor(eval_env)  # SB3 syncs VecNormalize statistics through equal wrapper chains
     if normalize:
         norm_kwargs = {"gamma": params.get("gamma", 0.99), "norm_reward": False}
         if args.her:

@@ -367,7 +367,8 @@ def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams, ex
             sys.executable,
             str(ROOT / "scripts" / "train.py"),
             *("--algo", algo, "--hyperparams", str(conf), "--out", str(out), "--n-envs", "16"),
-            *("--vec-env", "batched", "--timesteps", timesteps, "--eval-freq", "100000", "--no-progress"),
+            *("--vec-env", "batched", "--timesteps", timesteps, "--eval-freq", "1024", "--eval-episodes", "1"),
+            "--no-progress",
             *("--env-kwargs", json.dumps({"goal_sampling": "random", "deadlines": [0.2, 0.4]})),
             *extra,
         ],
@@ -378,6 +379,7 @@ def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams, ex
     assert done.returncode == 0, done.stderr[-2000:]
     config = json.loads((out / "config.json").read_text())
     assert config["vec_env"] == "batched" and config["timesteps"] >= int(timesteps)
+    assert len((out / "eval" / "deadline_log.csv").read_text().splitlines()) >= 2  # evaluated while training
     monitor = (out / "monitor" / "batched.monitor.csv").read_text().splitlines()
     assert len(monitor) - 2 >= 16 * (int(timesteps) // 16 // 40)  # every arm's episodes of 40 steps
 
