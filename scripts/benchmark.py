@@ -38,6 +38,7 @@ from iiwa_env.sim import BulletSim
 
 REPORT_UNREACHABLE = [0.38339707, -0.95646426, 1.01716708]
 VEC_CONTROL_HZ = 100
+BATCHED_ARM_COUNTS = (1, 4, 16, 64)
 RL_BACKGROUND = ("control_freq", "gravity_compensation", "background_damping")
 """IiwaReachRL-v0's settings that change the cost of a step."""
 
@@ -167,6 +168,198 @@ def vector_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
     return out
 
 
+def world_torque_loop(sim: BulletSim) -> Callable[[], None]:
+    """The bare torque loop over every arm of sim's world: send each arm's torques, one
+    `stepSimulation`, read each arm's joint states."""
+    cid = sim.client_id
+    bodies = [(arm.robot_id, arm.joint_indices) for arm in sim.arms]
+    zeros = [0.0] * sim.spec.n_joints
+
+    def loop() -> None:
+        for body, joints in bodies:
+            pybullet.setJointMotorControlArray(body, joints, pybullet.TORQUE_CONTROL, forces=zeros, physicsClientId=cid)
+        pybullet.stepSimulation(physicsClientId=cid)
+        for body, joints in bodies:
+            pybullet.getJointStates(body, joints, physicsClientId=cid)
+
+    return loop
+
+
+def vector_stepper(vec: gym.vector.VectorEnv) -> Callable[[], None]:
+    """One zero-action step of every arm of a vector env (it resets ended arms itself)."""
+    actions = np.zeros(vec.action_space.shape, dtype=np.float32)
+    return lambda: vec.step(actions)
+
+
+def make_batched(n_arms: int, env_id: str = "IiwaReach-v0", **kwargs) -> gym.vector.VectorEnv:
+    vec = gym.make_vec(env_id, num_envs=n_arms, vectorization_mode="vector_entry_point", **kwargs)
+    vec.reset(seed=0)
+    return vec
+
+
+def batched_rates(calls: int, repeats: int, arm_counts: tuple[int, ...]) -> dict[str, dict[str, float]]:
+    """The vector env (N arms in one world) at 1 kHz against the bare torque loop over the same
+    N-arm world and the bare single-arm loop, the three measured in alternation; arm-steps per second."""
+    out = {}
+    single = BulletSim(IIWA14)
+    for n_arms in arm_counts:
+        world = BulletSim(IIWA14, n_arms=n_arms)
+        vec = make_batched(n_arms)
+        world_calls = max(calls // n_arms, 50)
+        rates = median_rates(
+            {
+                "vector env": (vector_stepper(vec), world_calls),
+                "bare world": (world_torque_loop(world), world_calls),
+                "bare single arm": (torque_loop(single), calls),
+            },
+            repeats,
+        )
+        vec_rate, world_rate, single_rate = (
+            rates["vector env"] * n_arms,
+            rates["bare world"] * n_arms,
+            rates["bare single arm"],
+        )
+        out[f"N = {n_arms}"] = {
+            "arm_steps_per_s": vec_rate,
+            "bare_world_arm_steps_per_s": world_rate,
+            "bare_single_arm_steps_per_s": single_rate,
+            "vs_bare_world": vec_rate / world_rate,
+            "vs_bare_single_arm": vec_rate / single_rate,
+            "bare_world_vs_single_arm": world_rate / single_rate,
+        }
+        vec.close()
+        world.close()
+    single.close()
+    return out
+
+
+def batched_100hz_rates(calls: int, repeats: int, n_arms: int) -> dict[str, dict[str, float]]:
+    """Simulated seconds per wall second at 100 Hz control: the vector env of n_arms, one env, and
+    PandaReach-v3 when installed, in alternation; the same for IiwaReachRL-v0's background torques."""
+    out: dict[str, dict[str, float]] = {}
+    peer = None
+    with contextlib.suppress(Exception):  # a missing peer is reported by peer_rates
+        import panda_gym  # noqa: F401
+
+        peer = gym.make("PandaReach-v3")
+        peer.reset(seed=0)
+    for label, env_id, kwargs in [
+        ("IiwaReach-v0, 100 Hz", "IiwaReach-v0", {"control_freq": VEC_CONTROL_HZ}),
+        ("IiwaReachRL-v0 (100 Hz, g(q) and damping at 1 kHz)", "IiwaReachRL-v0", {}),
+    ]:
+        vec = make_batched(n_arms, env_id, **kwargs)
+        env = gym.make(env_id, **kwargs)
+        env.reset(seed=0)
+        runs = {
+            "vector env": (vector_stepper(vec), max(calls // (10 * n_arms), 20)),
+            "single env": (stepper(env), max(calls // 10, 100)),
+        }
+        if peer is not None:
+            runs["PandaReach-v3"] = (stepper(peer), max(calls // 40, 100))
+        rates = median_rates(runs, repeats)
+        fig = {
+            "vector_env_sim_s_per_s": rates["vector env"] * n_arms / VEC_CONTROL_HZ,
+            "single_env_sim_s_per_s": rates["single env"] / VEC_CONTROL_HZ,
+        }
+        if peer is not None:
+            fig["panda_reach_sim_s_per_s"] = rates["PandaReach-v3"] * control_dt_s(peer)
+            fig["vector_env_vs_panda_reach"] = fig["vector_env_sim_s_per_s"] / fig["panda_reach_sim_s_per_s"]
+        out[f"{label}, N = {n_arms}"] = fig
+        vec.close()
+        env.close()
+    if peer is not None:
+        peer.close()
+    return out
+
+
+def _two_core_worker(args: tuple[int, int, int, object]) -> float:
+    """One process of the two-core figure: a vector env of n_arms stepped `calls` times after the
+    barrier; returns its wall seconds."""
+    n_arms, control_hz, calls, barrier = args
+    vec = make_batched(n_arms, control_freq=control_hz)
+    step = vector_stepper(vec)
+    step()
+    barrier.wait()
+    start = time.perf_counter()
+    for _ in range(calls):
+        step()
+    elapsed = time.perf_counter() - start
+    vec.close()
+    return elapsed
+
+
+def two_core_rates(calls: int, repeats: int, n_arms: int) -> dict[str, float]:
+    """Two processes of n_arms / 2 arms each at 1 kHz, started together: physics arm-steps per second
+    in total, against the bare single-arm loop measured just before and after in this process."""
+    import multiprocessing
+
+    context = multiprocessing.get_context("spawn")
+    half = n_arms // 2
+    worker_calls = max(calls // half, 50)
+    totals, singles = [], []
+    single = BulletSim(IIWA14)
+    with context.Manager() as manager, context.Pool(2) as pool:
+        for _ in range(repeats):
+            singles.append(median_rate(torque_loop(single), calls, 1))
+            barrier = manager.Barrier(2)
+            elapsed = pool.map(_two_core_worker, [(half, 1000, worker_calls, barrier)] * 2)
+            totals.append(2 * half * worker_calls / max(elapsed))
+            singles.append(median_rate(torque_loop(single), calls, 1))
+    single.close()
+    total, single_rate = statistics.median(totals), statistics.median(singles)
+    return {
+        "arms": 2 * half,
+        "arm_steps_per_s": total,
+        "bare_single_arm_steps_per_s": single_rate,
+        "ratio": total / single_rate,
+    }
+
+
+def batched_figures(calls: int, repeats: int) -> dict[str, object]:
+    """Every figure of the vector env: 1 kHz against the bare loops, 100 Hz against one env and
+    PandaReach-v3, and both cores."""
+    return {
+        "batched": batched_rates(calls, repeats, BATCHED_ARM_COUNTS),
+        "batched_100hz": batched_100hz_rates(calls, repeats, 16),
+        "two_cores": two_core_rates(calls, repeats, 16),
+    }
+
+
+def batched_markdown(figures: dict) -> list[str]:
+    lines = [
+        "",
+        "| vector env, 1 kHz | arm-steps/s | bare loop, same world | bare loop, one arm | vs same world | vs one arm "
+        "| world vs one arm |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for label, fig in figures["batched"].items():
+        lines.append(
+            f"| {label} | {fig['arm_steps_per_s']:,.0f} | {fig['bare_world_arm_steps_per_s']:,.0f} | "
+            f"{fig['bare_single_arm_steps_per_s']:,.0f} | {fig['vs_bare_world']:.2f} | "
+            f"{fig['vs_bare_single_arm']:.2f} | {fig['bare_world_vs_single_arm']:.2f} |"
+        )
+    lines += [
+        "",
+        "| 100 Hz control, simulated s per wall s (one core) | vector env | one env | PandaReach-v3 | vector / Panda |",
+    ]
+    lines.append("|---|---|---|---|---|")
+    for label, fig in figures["batched_100hz"].items():
+        panda = fig.get("panda_reach_sim_s_per_s")
+        ratio = fig.get("vector_env_vs_panda_reach")
+        lines.append(
+            f"| {label} | {fig['vector_env_sim_s_per_s']:.1f} | {fig['single_env_sim_s_per_s']:.1f} | "
+            f"{'not installed' if panda is None else f'{panda:.1f}'} | {'' if ratio is None else f'{ratio:.1f}x'} |"
+        )
+    two = figures["two_cores"]
+    lines += [
+        "",
+        f"Both cores, two processes of {two['arms'] // 2} arms each at 1 kHz: "
+        f"{two['arm_steps_per_s']:,.0f} arm-steps/s in total, **{two['ratio']:.2f}x** the bare single-arm loop "
+        f"({two['bare_single_arm_steps_per_s']:,.0f}/s).",
+    ]
+    return lines
+
+
 def policy_figures(repeats: int) -> dict[str, dict[str, float]]:
     """Per scripted policy: median compute time per step and wall time of a whole 10 s episode."""
     out = {}
@@ -210,6 +403,11 @@ def ik_figures(n_targets: int) -> dict[str, float]:
     }
 
 
+def control_dt_s(env: gym.Env) -> float:
+    """A peer env's control period [s]: its `dt`, or its simulation's (panda-gym keeps it there)."""
+    return float(getattr(env.unwrapped, "dt", None) or env.unwrapped.sim.dt)
+
+
 def peer_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
     """PandaReach-v3 and FetchReach-v4 with zero actions, when their packages are installed."""
     out = {}
@@ -224,7 +422,7 @@ def peer_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
             out[env_id] = {"error": f"{type(error).__name__}: {error}"[:200]}
             continue
         env.reset(seed=0)
-        dt = float(getattr(env.unwrapped, "dt", None) or env.unwrapped.sim.dt)
+        dt = control_dt_s(env)
         steps = median_rate(stepper(env), max(calls // 20, 200), repeats)
         out[env_id] = {"steps_per_s": steps, "sim_s_per_s": steps * dt, "control_dt_s": dt}
         env.close()
@@ -370,6 +568,9 @@ def main(argv: list[str] | None = None) -> int:
         "--ray-episodes", type=int, default=0, help="also time robustness.py's quick sweep on Ray (episodes per point)"
     )
     parser.add_argument("--ray-only", action="store_true", help="only the Ray figure")
+    parser.add_argument(
+        "--batched-only", action="store_true", help="only the vector env's figures (N arms in one world)"
+    )
     args = parser.parse_args(argv)
     if args.repeats < 1 or args.ik_targets < 1:
         fail("benchmark.py", "--repeats and --ik-targets must be >= 1")
@@ -378,6 +579,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.ray_only:
         text = "\n".join(ray_markdown(ray_figures(max(args.ray_episodes, 1)))[1:])
         print(text)
+        return 0
+
+    if args.batched_only:
+        figures = batched_figures(calls, repeats)
+        print("\n".join(batched_markdown(figures)[1:]))
+        if args.json:
+            Path(args.json).write_text(json.dumps(figures, indent=1))
         return 0
 
     figures = {
@@ -389,7 +597,8 @@ def main(argv: list[str] | None = None) -> int:
         "policies": policy_figures(1 if args.quick else 3),
         "ik": ik_figures(200 if args.quick else args.ik_targets),
     }
-    text = markdown(figures)
+    figures.update(batched_figures(calls, repeats))
+    text = markdown(figures) + "\n" + "\n".join(batched_markdown(figures))
     if args.ray_episodes:
         figures["ray"] = ray_figures(args.ray_episodes)
         text += "\n" + "\n".join(ray_markdown(figures["ray"]))
