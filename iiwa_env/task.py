@@ -397,8 +397,9 @@ def goal_distance(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.nda
     the observation, so `compute_reward` on observations gives back the step reward to the bit.
     """
     diff = np.asarray(achieved_goal, dtype=np.float64) - np.asarray(desired_goal, dtype=np.float64)
-    # Summed in a fixed order, x^2 + y^2 + z^2, so one row and a batch give the same bits.
-    return np.sqrt(diff[..., 0] * diff[..., 0] + diff[..., 1] * diff[..., 1] + diff[..., 2] * diff[..., 2])
+    # numpy sums 3 values in order, (x^2 + y^2) + z^2, as `goal_distance_scalar` does, so one row,
+    # a batch and the scalar form give the same bits (tested).
+    return np.sqrt((diff * diff).sum(axis=-1))
 
 
 def goal_distance_scalar(achieved_goal: Sequence[float], desired_goal: Sequence[float]) -> float:

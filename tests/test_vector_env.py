@@ -414,3 +414,18 @@ def test_sb3_adapter_gives_her_the_reward_terms_dummy_vec_env_gives():
         assert np.array_equal(relabelled[0], expected[0])
         ended_steps += int(done.sum())
     assert ended_steps == 4
+
+
+def test_batched_goal_distance_has_the_scalar_forms_bits():
+    """The vector env's rewards rest on this: goal_distance over rows equals goal_distance_scalar of each
+    row (float32 positions as the observation holds them, as Python floats), to the bit."""
+    from iiwa_env.task import goal_distance, goal_distance_scalar
+
+    rng = np.random.default_rng(8)
+    achieved = rng.uniform(-1.5, 1.5, (20_000, 3)).astype(np.float32).astype(np.float64)
+    desired = rng.uniform(-1.5, 1.5, (20_000, 3)).astype(np.float32).astype(np.float64)
+    desired[:100] = achieved[:100]  # zero distances too
+    batch = goal_distance(achieved, desired)
+    scalar = [goal_distance_scalar(a, d) for a, d in zip(achieved.tolist(), desired.tolist(), strict=True)]
+    assert np.array_equal(batch, np.array(scalar))
+    assert goal_distance(achieved[5], desired[5]) == scalar[5]
