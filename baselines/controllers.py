@@ -53,6 +53,8 @@ def resolved_rate(
     null_velocity: np.ndarray | None = None,
     inertia_weighted: bool = False,
     dq_band: tuple[np.ndarray, np.ndarray] | None = None,
+    dq_brake: np.ndarray | None = None,
+    speed_gain: np.ndarray | None = None,
 ) -> np.ndarray:
     """Resolved-rate control: end-effector error mapped to desired joint velocities.
 
@@ -72,6 +74,8 @@ def resolved_rate(
             priority); None: none (the report's law).
         dq_band: (low, high) joint velocities [rad/s] that dq_des is clipped to at the end
             (`velocity_band`: slowing joints near their limits); None: no clipping.
+        dq_brake, speed_gain: a `speed_brake` on the joints faster than dq_brake [rad/s] with gains
+            speed_gain [N m s/rad, or 1/s with `inertia_weighted`]; None: no brake.
     """
     p, jac = model.fk_and_jacobian(q)
     dq_des = damped_least_squares(jac, task_gain * (p_des - p) + pdot_des, pinv_damping_m * pinv_damping_m)
@@ -87,6 +91,9 @@ def resolved_rate(
     if dq_band is not None:
         dq_des = np.clip(dq_des, dq_band[0], dq_band[1])
     feedback = kd * (dq_des - dq)
+    brake = speed_brake(dq, dq_brake, speed_gain)
+    if brake is not None:
+        feedback = feedback - brake
     return model.gravity(q) + (model.mass_matrix(q) @ feedback if inertia_weighted else feedback)
 
 
@@ -126,12 +133,7 @@ def cartesian_impedance(
     """
     p, jac = model.fk_and_jacobian(q)
     force = stiffness * (p_des - p) + cartesian_damping * (pdot_des - jac @ dq)
-    brake = None
-    if dq_soft_limit is not None and speed_gain is not None:
-        low, high = _band(dq_soft_limit)
-        excess = np.maximum(dq - high, 0.0) - np.maximum(low - dq, 0.0)
-        if np.any(excess != 0.0):
-            brake = speed_gain * excess
+    brake = speed_brake(dq, dq_soft_limit, speed_gain)
     posture_torque = None
     if posture is not None:
         v_post, kd_post = posture
@@ -176,6 +178,20 @@ def velocity_band(
     high = np.minimum(dq_soft_limit, limit_gain_per_s * (upper - margin_rad - q))
     low = np.maximum(-dq_soft_limit, limit_gain_per_s * (lower + margin_rad - q))
     return low, high
+
+
+def speed_brake(
+    dq: np.ndarray,
+    dq_soft_limit: np.ndarray | tuple[np.ndarray, np.ndarray] | None,
+    speed_gain: np.ndarray | None,
+) -> np.ndarray | None:
+    """speed_gain (|dq| - dq_soft_limit)_+ sign(dq) [N m] (or outside a (low, high) band): the torque a
+    speed brake subtracts; None when no joint is beyond it or either argument is None (no brake)."""
+    if dq_soft_limit is None or speed_gain is None:
+        return None
+    low, high = _band(dq_soft_limit)
+    excess = np.maximum(dq - high, 0.0) - np.maximum(low - dq, 0.0)
+    return speed_gain * excess if np.any(excess != 0.0) else None
 
 
 def limit_avoidance_velocity(

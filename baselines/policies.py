@@ -117,7 +117,13 @@ class ResolvedRateGains:
     posture is False with the report's gains (its law, no null-space term) and True in `designed`.
     Measured on 500 random-goal episodes at 1 kHz (seeds 1000-1499): with the posture term the report's
     gains missed 7 (the elbow flipped out of the singular straight-up start and the posture pull then
-    held a joint at its 5 deg band), without it 3."""
+    held a joint at its 5 deg band), without it 3 (and none with the null-space limit avoidance).
+
+    The brake: above brake_fraction of a joint's speed limit, speed_gain * excess opposes the motion
+    (`controllers.speed_brake`; speed_gain None: none). The desired velocities stay within 0.8 of the
+    limits, but the report's weak velocity gain on joint 3 (5 N m s/rad) let coupling torques from
+    joints 1-2 carry it to 1.04x its limit in 1 of 500 random goals (seed 1408); twice the velocity
+    gains above 0.9 of the limits hold it at 0.97x, within the 1 kHz stability bound."""
 
     task_gain: float = 20.0
     kd: np.ndarray = field(default_factory=_velocity_gains)
@@ -125,13 +131,26 @@ class ResolvedRateGains:
     speed_fraction: float = 0.8
     posture: bool = False
     inertia_weighted: bool = False
+    brake_fraction: float = 0.9
+    speed_gain: np.ndarray | None = field(default_factory=lambda: 2.0 * _velocity_gains())
 
     @classmethod
     def designed(cls, n_joints: int, timing: LoopTiming) -> ResolvedRateGains:
         """Inertia-weighted velocity loop at the designed bandwidth; task gain at most the position bandwidth."""
         w = timing.velocity_bandwidth_per_s
         task_gain = min(cls.task_gain, timing.position_bandwidth_per_s)
-        return cls(task_gain=task_gain, kd=np.full(n_joints, w), posture=True, inertia_weighted=True)
+        return cls(
+            task_gain=task_gain,
+            kd=np.full(n_joints, w),
+            posture=True,
+            inertia_weighted=True,
+            speed_gain=np.full(n_joints, w),
+        )
+
+    def brake_damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The speed brake's gain as a matrix at q (acting only above brake_fraction of the limits)."""
+        gains = np.zeros(model.n_joints) if self.speed_gain is None else self.speed_gain
+        return _joint_feedback(model, q, gains, self.inertia_weighted)
 
     def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
         return _joint_feedback(model, q, self.kd, self.inertia_weighted)
@@ -437,6 +456,8 @@ class ResolvedRate(CartesianPolicy):
             null_velocity,
             g.inertia_weighted,
             self.velocity_band(q, g.speed_fraction),
+            g.brake_fraction * self.dq_max,
+            g.speed_gain,
         )
 
 

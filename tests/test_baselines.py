@@ -156,6 +156,48 @@ def test_resolved_rate_speed_cap_keeps_direction(model):
     np.testing.assert_allclose(capped / np.linalg.norm(capped), uncapped / np.linalg.norm(uncapped), atol=1e-12)
 
 
+def test_resolved_rate_speed_brake_acts_only_above_its_threshold(model):
+    q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
+    p = model.fk(q)
+    args = (np.zeros(3), 20.0, np.ones(7), 0.01, None, None, False, None)
+    dq = np.array([0.5, -2.0, 0.0, 0.0, 1.5, 0.0, -0.9])
+    plain = controllers.resolved_rate(model, q, dq, p, *args)
+    braked = controllers.resolved_rate(model, q, dq, p, *args, np.full(7, 1.0), np.full(7, 5.0))
+    np.testing.assert_allclose(braked - plain, [0.0, 5.0, 0.0, 0.0, -2.5, 0.0, 0.0], atol=1e-12)
+    slow = np.full(7, 0.9)
+    assert controllers.speed_brake(slow, np.full(7, 1.0), np.full(7, 5.0)) is None
+
+
+def test_limit_avoidance_pushes_only_joints_near_a_limit_and_away_from_it():
+    lower, upper = IIWA14.position_limits
+    zone = np.deg2rad(20.0)
+    rng = np.random.default_rng(4)
+    near = 0
+    for _ in range(500):
+        q = rng.uniform(lower, upper)
+        v = controllers.limit_avoidance_velocity(q, IIWA14.position_limits, zone, 8.0)
+        depth_low, depth_high = zone - (q - lower), zone - (upper - q)
+        inside = (depth_low > 0) | (depth_high > 0)
+        near += int(inside.sum())
+        assert np.all(v[~inside] == 0.0)
+        assert np.all(v[depth_low > 0] > 0.0) and np.all(v[depth_high > 0] < 0.0)
+        np.testing.assert_allclose(np.abs(v[inside]), 8.0 * np.maximum(depth_low, depth_high)[inside], rtol=1e-12)
+    assert near > 100  # the sample put joints into the zones, not only far from the limits
+
+
+@pytest.mark.parametrize("seed", [1119, 1408])
+def test_resolved_rate_reaches_its_former_misses_within_the_speed_limits(seed):
+    """Seed 1119 was missed by 146 mm (joint 2 held at its velocity band short of the goal) before the
+    null-space limit avoidance; seed 1408 ran joint 3 at 1.04x its speed limit before the brake."""
+    from baselines.evaluate import run_episode
+
+    env = gym.make("IiwaReach-v0", goal_sampling="random")
+    result = run_episode(env, make_policy("resolved_rate", env), seed=seed)
+    env.close()
+    assert result.success and max(result.deadline_errors_m) < 1e-3
+    assert max(result.peak_speed_fraction) < 1.0 and result.at_limit_fraction == 0.0
+
+
 @pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])
 @pytest.mark.parametrize("env_id", ["IiwaReach-v0", "IiwaReachRL-v0"])
 @pytest.mark.parametrize("obs_error_scale_m", [None, 0.01])
