@@ -106,7 +106,7 @@ class IiwaReachVectorEnv(VectorEnv):
         nominal = self.perturbations.sample(np.random.default_rng(0)) if self.perturbations.nominal else None
         self._dynamics: list[Dynamics | None] = [nominal] * n_arms
         self._p_world_ee = np.zeros((n_arms, 3))
-        self._goal_index = np.zeros(n_arms, dtype=np.int64)
+        self._update_active_goals()
         self._delays: list[collections.deque[np.ndarray]] = [collections.deque() for _ in range(n_arms)]
         self._obs_noise_std = np.zeros(n_arms)
         self._has_delays = not self.perturbations.nominal  # action_delay may be > 0 for some arm
@@ -175,7 +175,7 @@ class IiwaReachVectorEnv(VectorEnv):
                     delayed.append(a_clipped[arm].copy())
                     a_clipped[arm] = delayed.popleft()
         tau_nm = self.actuation.policy_torque(a_clipped)
-        goal_index = self._goal_index
+        goal_index, active_goal_f32 = self._goal_index, self._active_goal_f32  # the goals of this step
 
         if self.actuation.has_background_torques:
             n = self._n_joints
@@ -191,12 +191,15 @@ class IiwaReachVectorEnv(VectorEnv):
             self.sim.step_rows(tau_nm)
         tau_normalised = tau_nm / self.actuation.tau_max_nm if self._effort_needs_division else a_clipped
 
-        self._steps += stepping
+        if any_resetting:
+            self._steps += stepping
+        else:
+            self._steps += 1
         self._state = self.sim.joint_states_rows()
         self._refresh_observation(stepping if any_resetting else None)
         layout = self.obs_layout
         p_ee_f32 = self._obs_flat[:, layout.p_world_ee].astype(np.float64)
-        distance_m = goal_distance(p_ee_f32, self._goals_f32[self._arange, goal_index])
+        distance_m = goal_distance(p_ee_f32, active_goal_f32)
         n = self._n_joints
         deviation = np.abs(self._state - self._state_centre)
         reward_config = self.tasks[0].reward
@@ -209,7 +212,10 @@ class IiwaReachVectorEnv(VectorEnv):
             self._deadline_errors[at_deadline, goal_index[at_deadline]] = distance_m[at_deadline]
         beyond = deviation > self._state_half_width
         at_limit, over_speed = beyond[:, :n], beyond[:, n:]
-        terminated = over_speed.any(axis=1) & stepping if self.terminate_on_violation else np.zeros_like(stepping)
+        if self.terminate_on_violation:
+            terminated = over_speed.any(axis=1) & stepping
+        else:
+            terminated = np.zeros(self.num_envs, dtype=bool)
         truncated = (steps >= self._horizon_steps) & stepping & ~terminated
         ended = terminated | truncated
         reward = sum(terms.values())
@@ -332,9 +338,9 @@ class IiwaReachVectorEnv(VectorEnv):
         n = self._n_joints
         state = self._state
         steps = self._steps
-        task = self.tasks[0]
-        goal_index = np.minimum(np.searchsorted(self._deadline_steps, steps, side="right"), task.n_goals - 1)
-        time_left_s = np.maximum(0.0, (self._deadline_steps[goal_index] - steps) * self._dt)
+        if rows is not None or (steps >= self._switch_steps).any():  # a reset, or an arm passed a deadline
+            self._update_active_goals()
+        time_left_s = np.maximum(0.0, (self._switch_steps - steps) * self._dt)
         p_world_ee = self.model.fk_rows(state[:, :n])
         sensed_state = state
         noisy = self._obs_noise_std > 0.0 if self._has_noise else None
@@ -345,19 +351,24 @@ class IiwaReachVectorEnv(VectorEnv):
             for arm in np.flatnonzero(noisy).tolist():
                 sensed_state[arm] += self._rngs[arm].normal(0.0, self._obs_noise_std[arm], 2 * n)
         obs = self.obs_layout.pack_rows(
-            sensed_state[:, :n],
-            sensed_state[:, n:],
-            p_world_ee,
-            self._goals[self._arange, goal_index],
-            time_left_s,
-            goal_index.astype(np.float64),
+            sensed_state[:, :n], sensed_state[:, n:], p_world_ee, self._active_goal, time_left_s, self._goal_index_f64
         )
         if rows is None:
-            self._obs_flat, self._p_world_ee, self._goal_index = obs, p_world_ee, goal_index
+            self._obs_flat, self._p_world_ee = obs, p_world_ee
         else:
             self._obs_flat = np.where(rows[:, None], obs, self._obs_flat)
             self._p_world_ee = np.where(rows[:, None], p_world_ee, self._p_world_ee)
-            self._goal_index = np.where(rows, goal_index, self._goal_index)
+
+    def _update_active_goals(self) -> None:
+        """Each arm's active goal index at its step count (`ReachTask.goal_index`), the step of its
+        deadline, and that goal in float64 and float32: they change only at deadlines and resets."""
+        goal_index = np.minimum(
+            np.searchsorted(self._deadline_steps, self._steps, side="right"), self.tasks[0].n_goals - 1
+        )
+        self._goal_index, self._goal_index_f64 = goal_index, goal_index.astype(np.float64)
+        self._switch_steps = self._deadline_steps[goal_index]
+        self._active_goal = self._goals[self._arange, goal_index]
+        self._active_goal_f32 = self._goals_f32[self._arange, goal_index]
 
     def _observation(self) -> Any:
         """The batch of observations in the layout's mode (new arrays)."""
