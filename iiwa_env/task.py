@@ -306,23 +306,14 @@ class ReachTask:
         precision = 0.0
         if r.precision_weight:
             precision = -r.precision_weight * -math.expm1(-distance_m / r.precision_scale_m)
-        speed = 0.0
-        if r.speed_weight:
-            if speed_fraction is None:
-                raise ValueError("speed_weight > 0 needs the joint speeds as fractions of their limits")
-            excess = np.maximum(speed_fraction - r.speed_threshold, 0.0)
-            speed = -r.speed_weight * float(excess.sum())
         terms = {
             "reward_distance": -float(distance_m),
             "reward_effort": effort,
             "reward_precision": precision,
-            "reward_speed": speed,
+            "reward_speed": float(self._speed_term(speed_fraction)) if r.speed_weight else 0.0,
         }
         if r.limit_weight:
-            if limit_clearance_rad is None:
-                raise ValueError("limit_weight > 0 needs the joints' distances to their position limits")
-            closeness = np.maximum(1.0 - limit_clearance_rad / r.limit_margin_rad, 0.0)
-            terms["reward_limit"] = -r.limit_weight * float(closeness.sum())
+            terms["reward_limit"] = float(self._limit_term(limit_clearance_rad))
         return terms
 
     def reward_terms_rows(
@@ -338,31 +329,37 @@ class ReachTask:
         r = self.reward
         if r.reward_type == "sparse":
             return {"reward_sparse": -(distance_m > self.success_tolerance).astype(np.float64)}
-        zeros = np.zeros(distance_m.shape)
-        effort = zeros
+        shape = distance_m.shape
+        effort = np.zeros(shape)
         if r.effort_weight:
             effort = -r.effort_weight * np.vecdot(tau_normalised, tau_normalised) / tau_normalised.shape[-1]
-        precision = zeros
+        precision = np.zeros(shape)
         if r.precision_weight:
             expm1 = [math.expm1(x) for x in (-distance_m / r.precision_scale_m).tolist()]
             precision = -r.precision_weight * -np.array(expm1)
-        speed = zeros
-        if r.speed_weight:
-            if speed_fraction is None:
-                raise ValueError("speed_weight > 0 needs the joint speeds as fractions of their limits")
-            speed = -r.speed_weight * np.maximum(speed_fraction - r.speed_threshold, 0.0).sum(axis=-1)
         terms = {
             "reward_distance": -distance_m,
             "reward_effort": effort,
             "reward_precision": precision,
-            "reward_speed": speed,
+            "reward_speed": self._speed_term(speed_fraction) if r.speed_weight else np.zeros(shape),
         }
         if r.limit_weight:
-            if limit_clearance_rad is None:
-                raise ValueError("limit_weight > 0 needs the joints' distances to their position limits")
-            closeness = np.maximum(1.0 - limit_clearance_rad / r.limit_margin_rad, 0.0)
-            terms["reward_limit"] = -r.limit_weight * closeness.sum(axis=-1)
-        return {name: value if value is not zeros else zeros.copy() for name, value in terms.items()}
+            terms["reward_limit"] = self._limit_term(limit_clearance_rad)
+        return terms
+
+    def _speed_term(self, speed_fraction: np.ndarray | None) -> np.ndarray:
+        """The speed term over the last axis: one arm's (n,) speed fractions or rows of them."""
+        if speed_fraction is None:
+            raise ValueError("speed_weight > 0 needs the joint speeds as fractions of their limits")
+        r = self.reward
+        return -r.speed_weight * np.maximum(speed_fraction - r.speed_threshold, 0.0).sum(axis=-1)
+
+    def _limit_term(self, limit_clearance_rad: np.ndarray | None) -> np.ndarray:
+        """The limit term over the last axis: one arm's (n,) clearances [rad] or rows of them."""
+        if limit_clearance_rad is None:
+            raise ValueError("limit_weight > 0 needs the joints' distances to their position limits")
+        r = self.reward
+        return -r.limit_weight * np.maximum(1.0 - limit_clearance_rad / r.limit_margin_rad, 0.0).sum(axis=-1)
 
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Mapping | Sequence | None

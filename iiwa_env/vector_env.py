@@ -175,7 +175,8 @@ class IiwaReachVectorEnv(VectorEnv):
                     delayed.append(a_clipped[arm].copy())
                     a_clipped[arm] = delayed.popleft()
         tau_nm = self.actuation.policy_torque(a_clipped)
-        goal_index, active_goal_f32 = self._goal_index, self._active_goal_f32  # the goals of this step
+        # The goals of this step, and the step of their deadline.
+        goal_index, active_goal_f32, deadline_step = self._goal_index, self._active_goal_f32, self._switch_steps
 
         if self.actuation.has_background_torques:
             n = self._n_joints
@@ -207,7 +208,7 @@ class IiwaReachVectorEnv(VectorEnv):
         clearance_rad = self._half_range_rad - deviation[:, :n] if reward_config.limit_weight else None
         terms = self.tasks[0].reward_terms_rows(distance_m, tau_normalised, speed_fraction, clearance_rad)
         steps = self._steps
-        at_deadline = (steps == self._deadline_steps[goal_index]) & stepping
+        at_deadline = (steps == deadline_step) & stepping
         if at_deadline.any():
             self._deadline_errors[at_deadline, goal_index[at_deadline]] = distance_m[at_deadline]
         beyond = deviation > self._state_half_width

@@ -99,6 +99,20 @@ def assert_same(ours, theirs, what: str) -> None:
     assert np.array_equal(np.asarray(ours), np.asarray(theirs), equal_nan=True), what
 
 
+def assert_same_step(result: tuple, expected: tuple, step: int) -> tuple[dict, dict]:
+    """One step's results equal: observations, rewards, terminations, truncations, and every step info
+    key with its mask (where the reference has it); returns both infos."""
+    for k, part in enumerate(("obs", "reward", "terminated", "truncated")):
+        assert_same(result[k], expected[k], f"step {step} {part}")
+    info, ref_info = result[4], expected[4]
+    for key in STEP_INFO_KEYS:
+        if key in ref_info:
+            valid = ref_info["_" + key]
+            assert_same(info["_" + key], valid, f"step {step} mask of {key}")
+            assert_same(np.asarray(info[key])[valid], np.asarray(ref_info[key])[valid], f"step {step} {key}")
+    return info, ref_info
+
+
 def actions_at(rng: np.random.Generator, step: int) -> np.ndarray:
     """Random torques, gentle and saturating in turns (joints reach their limits and speeds), and
     gentler on arm 0 than on the others (so a speed-limit termination ends their episodes apart)."""
@@ -122,14 +136,7 @@ def test_each_arm_equals_a_single_env_bit_for_bit(name):
     for step in range(steps):
         actions = actions_at(rng, step)
         result, expected = ours.step(actions), ref.step(actions)
-        for k, part in enumerate(("obs", "reward", "terminated", "truncated")):
-            assert_same(result[k], expected[k], f"step {step} {part}")
-        info, ref_info = result[4], expected[4]
-        for key in STEP_INFO_KEYS:
-            if key in ref_info:
-                valid = ref_info["_" + key]
-                assert_same(info["_" + key], valid, f"step {step} mask of {key}")
-                assert_same(np.asarray(info[key])[valid], np.asarray(ref_info[key])[valid], f"step {step} {key}")
+        info, ref_info = assert_same_step(result, expected, step)
         if "dynamics" in ref_info:
             reset_arms = ref_info["_dynamics"]
             for key, value in ref_info["dynamics"].items():
@@ -167,20 +174,13 @@ def test_same_step_autoreset_equals_sync_vector_env_in_that_mode(name):
     for step in range(steps):
         actions = actions_at(rng, step)
         result, expected = ours.step(actions), ref.step(actions)
-        for k, part in enumerate(("obs", "reward", "terminated", "truncated")):
-            assert_same(result[k], expected[k], f"step {step} {part}")
-        info, ref_info = result[4], expected[4]
+        info, ref_info = assert_same_step(result, expected, step)
         if "final_obs" in ref_info:
             assert_same(info["_final_obs"], ref_info["_final_obs"], f"step {step} mask of final_obs")
             for arm in np.flatnonzero(ref_info["_final_obs"]):
                 theirs, batch = ref_info["final_obs"][arm], info["final_obs"]  # SyncVectorEnv: one object per arm
                 mine = {k: v[arm] for k, v in batch.items()} if isinstance(batch, dict) else batch[arm]
                 assert_same(mine, theirs, f"step {step} final obs of arm {arm}")
-        for key in STEP_INFO_KEYS:
-            if key in ref_info:
-                valid = ref_info["_" + key]
-                assert_same(info["_" + key], valid, f"step {step} mask of {key}")
-                assert_same(np.asarray(info[key])[valid], np.asarray(ref_info[key])[valid], f"step {step} {key}")
         if "final_info" in ref_info:
             finals += int(ref_info["_final_info"].sum())
             ended = ref_info["_final_info"]
