@@ -14,6 +14,10 @@ from baselines.linalg import damped_least_squares, null_space_projector
 from iiwa_env.robot import RobotModel
 from iiwa_env.task import Workspace
 
+OUT_OF_REACH_SLACK_M = 0.005
+"""For a target beyond the reach sphere, restarts stop once the error is within this of the distance
+from the target to the sphere [m] (the least error any configuration can have)."""
+
 
 @dataclass(frozen=True)
 class IKResult:
@@ -55,8 +59,9 @@ def solve_ik(
     limits. With `q_null`, the step also moves along the exact null space of J towards q_null
     (gain `null_gain`), the report's posture term; the position error still reaches `tol`.
     When progress stalls (a joint pinned at a limit, a local minimum) the solver restarts from a
-    random in-limit configuration drawn from `seed`; a target beyond the arm's reach sphere is
-    answered without restarts.
+    random in-limit configuration drawn from `seed`, also for a target beyond the arm's reach sphere
+    (a singular start, such as the iiwa's straight-up q = 0, cannot move toward some directions at
+    all), until the error is within `OUT_OF_REACH_SLACK_M` of the target's distance beyond the sphere.
 
     Args:
         model: the arm's Pinocchio model.
@@ -87,7 +92,11 @@ def solve_ik(
         q_null = np.asarray(q_null, dtype=np.float64)
         if q_null.shape != (n,):
             raise ValueError(f"q_null must have shape ({n},), got {q_null.shape}")
-    in_reach = Workspace.of(model).within_reach(p_target)
+    workspace = Workspace.of(model)
+    # No configuration comes closer than the target's distance beyond the reach sphere: once an attempt
+    # is within OUT_OF_REACH_SLACK_M of that floor, restarts cannot improve it much.
+    floor_m = max(0.0, float(np.linalg.norm(p_target - workspace.p_world_shoulder)) - workspace.max_reach_m)
+    good_enough_m = tol if floor_m == 0.0 else floor_m + OUT_OF_REACH_SLACK_M
     rng = np.random.default_rng(seed)
 
     best_q, best_error = q.copy(), np.inf
@@ -98,7 +107,7 @@ def solve_ik(
         iterations += used
         if error < best_error:
             best_q, best_error = q, error
-        if best_error <= tol or not in_reach or restarts >= max_restarts:
+        if best_error <= good_enough_m or restarts >= max_restarts:
             break
         restarts += 1
         q = rng.uniform(lower, upper)

@@ -24,9 +24,6 @@ from baselines.trajectory import WaypointPlan
 from iiwa_env import validation
 from iiwa_env.robot import RobotModel
 
-REPORT_NULL_POSTURE = (1.0, 1.0, -1.0, -1.0, 1.0, 1.0, 1.0)
-"""The report's null-space posture q_null [rad] (7 values; the report's text lists 6 by a typo)."""
-
 IIWA_VELOCITY_GAINS_NMS = (15.0, 250.0, 5.0, 40.0, 2.0, 2.3, 0.27)
 """Joint velocity gains of the iiwa [N m s/rad]: 0.3 / (dt max M^-1_ii) at dt = 1 ms, with the largest
 inverse inertia of each joint over the workspace (at the straight-up q = 0, where joints 1, 3, 5, 7
@@ -239,8 +236,9 @@ class ScriptedPolicy:
 
     Args:
         env: an `IiwaReachEnv`, wrapped or not.
-        gains: an instance of the subclass's `gains_cls`; default: the report's gains where they are
-            stable at the env's control period and `loop_delay_s`, else the gains `designed` for them.
+        gains: an instance of the subclass's `gains_cls`; default: on the iiwa, the report's gains where
+            they are stable at the env's control period and `loop_delay_s`, else (and on every other arm)
+            the gains `designed` for them.
         robust: subtract a momentum observer's estimate of the torques the model does not know
             (payload, friction, model error) from the law's torques.
         loop_delay_s: the delay from observation to applied torque the gains are designed for [s].
@@ -258,6 +256,7 @@ class ScriptedPolicy:
         self.n_joints = self.model.n_joints
         self.obs_layout = base.obs_layout
         self.actuation = base.actuation
+        self.spec_robot = base.spec_robot
         self.dq_max = np.asarray(base.spec_robot.velocity_limits)
         self.position_limits = np.asarray(base.spec_robot.position_limits)
         self.timing = LoopTiming(base.dt, loop_delay_s)
@@ -280,10 +279,13 @@ class ScriptedPolicy:
         return self.observer is not None
 
     def gains_for_timing(self) -> Any:
-        """The report's gains if they are stable at this timing, else the gains designed for it."""
-        report = self.gains_cls()
-        if self.stable(report):
-            return report
+        """On the arm the report tuned its gains for (`RobotSpec.report_tuned`, the iiwa 14), those gains
+        if they are stable at this timing; otherwise, and on every other arm, the gains designed for the
+        timing from the arm's own mass matrix."""
+        if self.spec_robot.report_tuned:
+            report = self.gains_cls()
+            if self.stable(report):
+                return report
         self.timing.check_designable(self.name)
         return self.gains_cls.designed(self.n_joints, self.timing)
 
@@ -361,10 +363,10 @@ class JointPDOnIK(ScriptedPolicy):
     gains_cls = JointPDGains
 
     def __init__(
-        self, env: Any, gains: JointPDGains | None = None, q_null: Any = REPORT_NULL_POSTURE, **options: Any
+        self, env: Any, gains: JointPDGains | None = None, q_null: Any = None, **options: Any
     ) -> None:
         super().__init__(env, gains, **options)
-        self.q_null = np.asarray(q_null, dtype=np.float64)
+        self.q_null = np.array(self.spec_robot.q_null if q_null is None else q_null, dtype=np.float64)
         self.joint_plan: WaypointPlan | None = None
 
     def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
@@ -391,9 +393,9 @@ class CartesianPolicy(ScriptedPolicy):
     Raises `ValueError` at reset when a goal has no IK solution (out of reach).
     """
 
-    def __init__(self, env: Any, gains: Any = None, q_null: Any = REPORT_NULL_POSTURE, **options: Any) -> None:
+    def __init__(self, env: Any, gains: Any = None, q_null: Any = None, **options: Any) -> None:
         super().__init__(env, gains, **options)
-        self.q_null = np.asarray(q_null, dtype=np.float64)
+        self.q_null = np.array(self.spec_robot.q_null if q_null is None else q_null, dtype=np.float64)
         self.ee_plan: CartesianPlan | None = None
         self.limit_margin_rad = np.full(self.n_joints, LIMIT_MARGIN_RAD)
 

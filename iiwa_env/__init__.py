@@ -1,4 +1,4 @@
-"""iiwa_env: a Gymnasium environment of a torque-controlled KUKA LBR iiwa 14 in PyBullet.
+"""iiwa_env: Gymnasium environments of torque-controlled arms in PyBullet, the KUKA LBR iiwa 14 first.
 
 Importing the package registers the environment ids with Gymnasium::
 
@@ -6,6 +6,7 @@ Importing the package registers the environment ids with Gymnasium::
     import iiwa_env  # noqa: F401
 
     env = gym.make("IiwaReach-v0")
+    env = gym.make("ArmReach-v0", robot="panda")  # the arms of iiwa_env.robot.ROBOTS
 """
 
 from types import MappingProxyType
@@ -15,13 +16,14 @@ from gymnasium.envs.registration import register, registry
 from iiwa_env.actuation import Actuation
 from iiwa_env.env import IiwaReachEnv
 from iiwa_env.observation import ObsLayout, ObsParts
-from iiwa_env.robot import IIWA14, RobotModel, RobotSpec
+from iiwa_env.robot import IIWA14, ROBOTS, RobotModel, RobotSpec
 from iiwa_env.task import ReachTask, RewardConfig
 
 __all__ = [
     "ENV_IDS",
     "IIWA14",
     "RL_KWARGS",
+    "ROBOTS",
     "Actuation",
     "IiwaReachEnv",
     "ObsLayout",
@@ -71,10 +73,13 @@ report goals to 0.03 mm here. Agents trained here are scored on IiwaReach-v0 its
 `baselines.agents.AgentPolicy.bind`, which adds the same g(q) and damping at every 1 kHz step.
 """
 
-ENV_IDS = ("IiwaReach-v0", "IiwaReachRL-v0")
-"""Every id this package registers: the report's task with the env's defaults, and its RL setup."""
+ENV_IDS = ("IiwaReach-v0", "IiwaReachRL-v0", "ArmReach-v0")
+"""Every id this package registers: the report's task with the env's defaults, its RL setup, and the
+same task on any arm (`gym.make("ArmReach-v0", robot="panda")`: a name of `iiwa_env.robot.ROBOTS` or a
+`RobotSpec`; the iiwa 14 by default, where it is IiwaReach-v0). On each arm the episode starts at its
+`RobotSpec.q_start` and the fixed goals are its `default_goals_m`."""
 
-_REGISTRATIONS = (("IiwaReach-v0", {}), ("IiwaReachRL-v0", RL_KWARGS))
+_REGISTRATIONS = (("IiwaReach-v0", {}), ("IiwaReachRL-v0", RL_KWARGS), ("ArmReach-v0", {"robot": "iiwa14"}))
 for _env_id, _kwargs in _REGISTRATIONS:
     if _env_id not in registry:
         # No max_episode_steps: the env truncates itself at its last deadline, whatever the deadlines

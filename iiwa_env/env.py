@@ -20,7 +20,6 @@ from iiwa_env.sim import MAX_JOINT_SPEED_RADPS, BulletSim
 from iiwa_env.task import ReachTask, RewardConfig, goal_distance_scalar
 
 PHYSICS_HZ = 1000
-REPORT_GOALS_M = ((0.7, 0.2, 0.7), (0.3, 0.5, 0.9))
 REPORT_DEADLINES_S = (5.0, 10.0)
 POSITION_LIMIT_MARGIN_RAD = 1e-3
 """A joint within this of its range's end counts as at its position limit in info."""
@@ -80,7 +79,8 @@ class IiwaReachEnv(gym.Env):
 
     ## Starting State
 
-    q = 0 plus uniform noise in [-init_qpos_noise, init_qpos_noise] rad on each joint (kept within
+    The arm's start posture (`RobotSpec.q_start`: q = 0 on the iiwa) plus uniform noise in
+    [-init_qpos_noise, init_qpos_noise] rad on each joint (kept within
     the joint limits), dq = 0. Goals are the fixed ones, or with `goal_sampling="random"` drawn at
     each reset from the env's generator: end-effector positions of uniform random in-limit
     configurations that lie 0.45-0.81 m from the shoulder, above it, at least 0.2 m from the base's
@@ -108,7 +108,7 @@ class IiwaReachEnv(gym.Env):
 
     | argument | default | meaning |
     |----------|---------|---------|
-    | `goals` | report's two goals | (n_goals, 3) positions [m]; a fixed goal out of reach is a `ValueError` |
+    | `goals` | the arm's (goals) | (n_goals, 3) positions [m]; a fixed goal out of reach is a `ValueError` |
     | `deadlines` | (5.0, 10.0) | one per goal, strictly increasing [s] |
     | `goal_sampling` | "fixed" | "fixed" or "random" |
     | `control_freq` | 1000 | env steps per second [Hz]; must divide 1000 |
@@ -130,6 +130,8 @@ class IiwaReachEnv(gym.Env):
     | `robot` | `IIWA14` | the `RobotSpec` of the arm, or a name of `iiwa_env.robot.ROBOTS` |
     | `reward` | None | a `RewardConfig`, or its fields as keywords (`reward_type`, `effort_weight`, ...) |
 
+    (goals) the arm's `RobotSpec.default_goals_m`: the report's two goals on the iiwa.
+
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
     at each reset from the env's generator (`iiwa_env.perturbations`).
 
@@ -142,7 +144,7 @@ class IiwaReachEnv(gym.Env):
 
     def __init__(
         self,
-        goals: Any = REPORT_GOALS_M,
+        goals: Any = None,
         deadlines: Any = REPORT_DEADLINES_S,
         goal_sampling: str = "fixed",
         control_freq: int = 1000,
@@ -198,7 +200,7 @@ class IiwaReachEnv(gym.Env):
         self.substeps = PHYSICS_HZ // control_freq
         self.task = ReachTask(
             self.model,
-            goals=goals,
+            goals=robot.default_goals_m if goals is None else goals,
             deadlines=deadlines,
             goal_sampling=goal_sampling,
             success_tolerance=success_tolerance,
@@ -272,14 +274,11 @@ class IiwaReachEnv(gym.Env):
 
     # ------------------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
-        """Start an episode: q = 0 (+ noise), dq = 0, goals fixed or drawn from the env's generator."""
+        """Start an episode: the arm's q_start (+ noise), dq = 0, goals fixed or drawn from the env's generator."""
         super().reset(seed=seed)
         self.sim.client_id  # noqa: B018 - raises a clear error when the env is closed
-        lower, upper = self.spec_robot.position_limits
-        n = self.spec_robot.n_joints
-        noise = self.np_random.uniform(-self.init_qpos_noise, self.init_qpos_noise, size=n)
-        q0 = np.clip(noise, lower, upper) if self.init_qpos_noise > 0.0 else np.zeros(n)
-        dq0 = np.zeros(n)
+        q0 = self.spec_robot.start_configuration(self.np_random, self.init_qpos_noise)
+        dq0 = np.zeros(self.spec_robot.n_joints)
         self.sim.reset_state(q0, dq0)
         goals = self.task.reset(self.np_random, self.model.fk(q0))
         self._apply_dynamics()

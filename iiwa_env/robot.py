@@ -25,6 +25,13 @@ def _frozen(values: object) -> np.ndarray:
     return array
 
 
+REPORT_GOALS_M = ((0.7, 0.2, 0.7), (0.3, 0.5, 0.9))
+"""The report's two goals [m] in the iiwa's base frame (reached at 5 s and 10 s)."""
+
+REPORT_NULL_POSTURE = (1.0, 1.0, -1.0, -1.0, 1.0, 1.0, 1.0)
+"""The report's null-space posture q_null [rad] of the iiwa (7 values; the report's text lists 6 by a typo)."""
+
+
 @dataclass(frozen=True)
 class RobotSpec:
     """What the simulator and the model need to know of one serial arm.
@@ -38,6 +45,18 @@ class RobotSpec:
         position_limits: (lower, upper) joint ranges [rad], shape (2, n).
         mesh_dirs: folders that the URDF's mesh paths are relative to (its `package://` roots);
             empty: the URDF's own folder.
+        q_start: the episode's start posture [rad], shape (n,), inside the position limits and away
+            from singularities (default zeros: the report's straight-up iiwa).
+        q_null: the preferred posture of the baselines' IK and null-space terms [rad], shape (n,)
+            (default q_start).
+        default_goals_m: the fixed goals of the task on this arm [m], shape (n_goals, 3) (default:
+            the report's two goals).
+        rated_payload_kg: the datasheet's rated payload [kg] (0: not stated).
+        max_reach_m: the largest distance of the end effector from the reach centre over the joint
+            ranges [m] (`iiwa_env.task.Workspace`), where the chain-length bound is loose (arms with
+            offsets between their joints); None: that bound, which is tight on the iiwa.
+        report_tuned: whether the report's hand-tuned gains were made for this arm (the iiwa 14);
+            every other arm gets the gains designed from its own mass matrix.
     """
 
     name: str
@@ -47,11 +66,17 @@ class RobotSpec:
     velocity_limits: np.ndarray = field(repr=False)
     position_limits: np.ndarray = field(repr=False)
     mesh_dirs: tuple[str, ...] = ()
+    q_start: np.ndarray | None = field(default=None, repr=False)
+    q_null: np.ndarray | None = field(default=None, repr=False)
+    default_goals_m: np.ndarray = field(default=REPORT_GOALS_M, repr=False)
+    rated_payload_kg: float = 0.0
+    max_reach_m: float | None = None
+    report_tuned: bool = False
 
     def __post_init__(self) -> None:
         if not self.mesh_dirs:
             object.__setattr__(self, "mesh_dirs", (os.path.dirname(self.urdf_path),))
-        for attr in ("torque_limits", "velocity_limits", "position_limits"):
+        for attr in ("torque_limits", "velocity_limits", "position_limits", "default_goals_m"):
             object.__setattr__(self, attr, _frozen(getattr(self, attr)))
         n = self.torque_limits.shape[0]
         if self.torque_limits.shape != (n,) or self.velocity_limits.shape != (n,):
@@ -60,6 +85,16 @@ class RobotSpec:
             raise ValueError(f"position_limits must have shape (2, {n}), got {self.position_limits.shape}")
         if np.any(self.position_limits[0] >= self.position_limits[1]):
             raise ValueError("position_limits: every lower limit must be below its upper limit")
+        q_start = _frozen(np.zeros(n) if self.q_start is None else self.q_start)
+        q_null = _frozen(q_start if self.q_null is None else self.q_null)
+        for attr, value in (("q_start", q_start), ("q_null", q_null)):
+            if value.shape != (n,):
+                raise ValueError(f"{attr} must have shape ({n},) in rad, got {value.shape}")
+            if np.any(value < self.position_limits[0]) or np.any(value > self.position_limits[1]):
+                raise ValueError(f"{attr} must lie within position_limits, got {value.tolist()}")
+            object.__setattr__(self, attr, value)
+        if self.default_goals_m.ndim != 2 or self.default_goals_m.shape[1] != 3 or len(self.default_goals_m) < 1:
+            raise ValueError(f"default_goals_m must have shape (n_goals, 3) in m, got {self.default_goals_m.shape}")
         if not os.path.isfile(self.urdf_path):
             raise ValueError(f"urdf_path does not exist: {self.urdf_path}")
 
@@ -67,6 +102,14 @@ class RobotSpec:
     def n_joints(self) -> int:
         """Number of actuated joints."""
         return int(self.torque_limits.shape[0])
+
+    def start_configuration(self, rng: np.random.Generator, noise_rad: float) -> np.ndarray:
+        """An episode's start q [rad]: q_start plus uniform noise in [-noise_rad, noise_rad] per joint
+        drawn from rng (no draw when noise_rad is 0), kept within the position limits."""
+        if noise_rad <= 0.0:
+            return np.array(self.q_start)
+        noise = rng.uniform(-noise_rad, noise_rad, size=self.n_joints)
+        return np.clip(self.q_start + noise, self.position_limits[0], self.position_limits[1])
 
 
 def _deg(values: list[float]) -> np.ndarray:
@@ -83,6 +126,9 @@ IIWA14 = RobotSpec(
     torque_limits=[320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0],
     velocity_limits=_deg([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0]),
     position_limits=np.stack([-_deg(_IIWA14_RANGE_DEG), _deg(_IIWA14_RANGE_DEG)]),
+    q_null=REPORT_NULL_POSTURE,
+    rated_payload_kg=14.0,  # datasheet: rated payload 14 kg
+    report_tuned=True,
 )
 """The KUKA LBR iiwa 14 R820 on pybullet_data's `kuka_iiwa/model.urdf`, with datasheet limits."""
 
@@ -213,11 +259,12 @@ class RobotModel:
 
 
 def workspace_configurations(model: RobotModel, count: int = 32) -> list[np.ndarray]:
-    """q = 0 (where the iiwa's coaxial joints are lightest) and `count` seeded in-limit configurations:
-    the sample over which loop gains are bounded (the env's damping check, the baselines' gain design)."""
+    """The start posture (the iiwa's q = 0, where its coaxial joints are lightest) and `count` seeded
+    in-limit configurations: the sample over which loop gains are bounded (the env's damping check, the
+    baselines' gain design)."""
     lower, upper = model.spec.position_limits
     rng = np.random.default_rng(0)
-    return [np.zeros(model.n_joints), *(rng.uniform(lower, upper) for _ in range(count))]
+    return [np.array(model.spec.q_start), *(rng.uniform(lower, upper) for _ in range(count))]
 
 
 ROBOTS_DIR = os.path.join(os.path.dirname(os.path.abspath(__file__)), "robots")
@@ -238,6 +285,9 @@ def iiwa14_cad() -> RobotSpec:
         velocity_limits=IIWA14.velocity_limits,
         position_limits=IIWA14.position_limits,
         mesh_dirs=(data,),
+        q_null=IIWA14.q_null,
+        rated_payload_kg=IIWA14.rated_payload_kg,
+        report_tuned=True,
     )
 
 
@@ -258,9 +308,25 @@ class RobotCatalogue(Mapping):
         return len(self._factories)
 
 
-ROBOTS = RobotCatalogue({"iiwa14": lambda: IIWA14, "iiwa14_cad": iiwa14_cad})
+def _example_robot_data_arm(name: str) -> Callable[[], RobotSpec]:
+    def build() -> RobotSpec:
+        from iiwa_env.arms import example_robot_data_arm  # imports this module: built on demand
+
+        return example_robot_data_arm(name)
+
+    return build
+
+
+ROBOTS = RobotCatalogue(
+    {
+        "iiwa14": lambda: IIWA14,
+        "iiwa14_cad": iiwa14_cad,
+        **{name: _example_robot_data_arm(name) for name in ("panda", "ur5", "ur10", "xarm7")},
+    }
+)
 """The catalogue of arms by name (`robot="iiwa14"` in the env): "iiwa14" (pybullet_data's model,
-placeholder inertia, links 1-7 17.5 kg) and "iiwa14_cad" (CAD inertia, 22.85 kg)."""
+placeholder inertia, links 1-7 17.5 kg), "iiwa14_cad" (CAD inertia, 22.85 kg), and the arms of
+example-robot-data (`iiwa_env.arms`, the `arms` extra): "panda", "ur5", "ur10" (6 joints), "xarm7"."""
 
 
 def resolve_robot(robot: RobotSpec | str) -> RobotSpec:

@@ -26,7 +26,7 @@ class Workspace:
     """Where goals can be: a shell around the shoulder, above a floor, outside the base column.
 
     Attributes:
-        p_world_shoulder: centre of the reach sphere [m] (origin of the second joint at q = 0).
+        p_world_shoulder: centre of the reach sphere [m] (origin of the second joint at the start posture).
         max_reach_m: no point farther than this from the shoulder is reachable [m].
         sample_radius_m: (min, max) distance from the shoulder of randomly sampled goals [m].
         sample_min_height_m: sampled goals lie at least this high above the shoulder [m].
@@ -45,18 +45,27 @@ class Workspace:
 
     @classmethod
     def of(cls, model: RobotModel) -> Workspace:
-        """The workspace of `model`'s arm, from its kinematics at q = 0.
+        """The workspace of `model`'s arm, from its kinematics at its start posture (q = 0 on the iiwa).
 
         The reach bound is the length of the chain from the second joint's origin to the end
         effector (sum of the distances between consecutive joint origins), which no configuration
-        can exceed.
+        can exceed. Its centre is the point of the first joint's axis nearest the second joint's
+        origin (the iiwa's shoulder itself; on an arm whose shoulder sits off that axis, as the UR's,
+        the bound grows by that offset, since the shoulder circles the axis). An arm with offsets between
+        its joints reaches less than its chain's length: its spec's `max_reach_m` is used instead.
         """
-        q_zero = np.zeros(model.n_joints)
-        joint_origins = [model.joint_origin(q_zero, j) for j in range(1, model.n_joints)]
-        chain = [*joint_origins, model.fk(q_zero)]
-        max_reach_m = float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(chain)))
+        q_start = np.array(model.spec.q_start)
+        joint_origins = [model.joint_origin(q_start, j) for j in range(1, model.n_joints)]
+        chain = [*joint_origins, model.fk(q_start)]
+        q_turned = q_start.copy()
+        q_turned[0] += math.pi  # the shoulder half a turn about the first axis: the circle's far side
+        p_world_centre = 0.5 * (joint_origins[0] + model.joint_origin(q_turned, 1))
+        offset_m = float(np.linalg.norm(joint_origins[0] - p_world_centre))
+        max_reach_m = float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(chain))) + offset_m
+        if model.spec.max_reach_m is not None:  # the arm's measured reach, tighter than the chain bound
+            max_reach_m = min(max_reach_m, float(model.spec.max_reach_m))
         return cls(
-            p_world_shoulder=joint_origins[0],
+            p_world_shoulder=p_world_centre,
             max_reach_m=max_reach_m,
             sample_radius_m=(0.5 * max_reach_m, 0.9 * max_reach_m),
             sample_min_height_m=0.0,

@@ -314,11 +314,8 @@ class IiwaReachVectorEnv(VectorEnv):
         if seed is not None or self._rngs[arm] is None:
             self._rngs[arm], self._seeds[arm] = seeding.np_random(seed)
         rng = self._rngs[arm]
-        lower, upper = self.spec_robot.position_limits
-        n = self._n_joints
-        noise = rng.uniform(-self.init_qpos_noise, self.init_qpos_noise, size=n)
-        q0 = np.clip(noise, lower, upper) if self.init_qpos_noise > 0.0 else np.zeros(n)
-        self.sim.reset_state(q0, np.zeros(n), arm=arm)
+        q0 = self.spec_robot.start_configuration(rng, self.init_qpos_noise)
+        self.sim.reset_state(q0, np.zeros(self._n_joints), arm=arm)
         task = self.tasks[arm]
         goals = task.reset(rng, self.model.fk(q0))
         self._goals[arm] = goals
@@ -329,7 +326,7 @@ class IiwaReachVectorEnv(VectorEnv):
             self.sim.set_joint_damping(dynamics.joint_damping, arm=arm)
             self.sim.set_joint_friction(dynamics.joint_friction, arm=arm)
             self._obs_noise_std[arm] = dynamics.obs_noise_std
-            self._delays[arm] = collections.deque([np.zeros(n)] * dynamics.action_delay)
+            self._delays[arm] = collections.deque([np.zeros(self._n_joints)] * dynamics.action_delay)
         self._steps[arm] = 0
         self._deadline_errors[arm] = np.nan
 

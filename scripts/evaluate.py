@@ -34,6 +34,7 @@ from baselines.plots import plot_episode
 from iiwa_env.robot import ROBOTS
 
 PROG = "evaluate.py"
+DEFAULT_ENV_ID = "IiwaReach-v0"
 
 
 def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
@@ -67,7 +68,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="algorithm of each --model, in order (default: read from the model's config.json)",
     )
     parser.add_argument("--seed", type=int, default=0, help="first seed of the random-goal episodes")
-    parser.add_argument("--env-id", default="IiwaReach-v0")
+    parser.add_argument(
+        "--env-id", default=DEFAULT_ENV_ID, help="default IiwaReach-v0; with --robot, ArmReach-v0 (the same task)"
+    )
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict of env keyword arguments")
     parser.add_argument(
         "--robot",
@@ -103,6 +106,8 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.0 <= args.loop_delay_s <= 1.0:
         fail(PROG, f"--loop-delay-s must be a delay in [0, 1] s, got {args.loop_delay_s}")
     robots = [None] if args.robot is None else list(ROBOTS) if args.robot == "all" else [args.robot]
+    if args.robot is not None and args.env_id == DEFAULT_ENV_ID:
+        args.env_id = "ArmReach-v0"  # the same task on any arm (IiwaReach-v0 is its iiwa 14 instance)
     out = make_out_dir(args.out, PROG)
     for robot in robots:
         arm_kwargs = env_kwargs if robot is None else {**env_kwargs, "robot": robot}
@@ -163,7 +168,9 @@ def score_arm(args: argparse.Namespace, env_kwargs: dict, out, label: str) -> No
             )
 
     titles = {
-        "report_goals": f"{label}{args.env_id}, the report's goals ({args.fixed_episodes} seeded episodes)",
+        "report_goals": f"{label}{args.env_id}, "
+        + ("the report's goals" if "robot" not in env_kwargs else "the arm's default goals")
+        + f" ({args.fixed_episodes} seeded episodes)",
         "random_goals": f"{label}{args.env_id}, "
         f"{args.episodes} seeded random-goal episodes (seeds {args.seed}..{args.seed + args.episodes - 1})",
     }

@@ -9,10 +9,9 @@ import pytest
 from baselines import controllers, make_policy
 from baselines.ik import solve_ik
 from baselines.linalg import damped_least_squares, null_space_projector
-from baselines.policies import REPORT_NULL_POSTURE
 from baselines.trajectory import WaypointPlan, quintic
 from iiwa_env import RL_KWARGS
-from iiwa_env.robot import IIWA14
+from iiwa_env.robot import IIWA14, REPORT_NULL_POSTURE
 
 REPORT_UNREACHABLE = [
     [0.38339707, -0.95646426, 1.01716708],

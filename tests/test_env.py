@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
 import iiwa_env
-from iiwa_env.env import REPORT_GOALS_M
+from iiwa_env.robot import REPORT_GOALS_M
 
 OBS_MODES = ("flat", "goal_dict")
 

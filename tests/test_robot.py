@@ -14,11 +14,12 @@ from iiwa_env.sim import BulletSim
 from iiwa_env.urdf_paths import CACHE_ENV, resolved_urdf
 
 
-def random_states(n: int, seed: int = 0):
+def random_states(n: int, seed: int = 0, spec=IIWA14):
+    """Seeded (q, dq, ddq) with q inside `spec`'s position limits (PyBullet enforces them in a step)."""
     rng = np.random.default_rng(seed)
-    lower, upper = IIWA14.position_limits
+    lower, upper = spec.position_limits
     for _ in range(n):
-        yield rng.uniform(lower, upper), rng.normal(0.0, 1.0, 7), rng.normal(0.0, 3.0, 7)
+        yield rng.uniform(lower, upper), rng.normal(0.0, 1.0, spec.n_joints), rng.normal(0.0, 3.0, spec.n_joints)
 
 
 def test_spec_holds_datasheet_limits_read_only():
@@ -111,7 +112,7 @@ def test_pinocchio_matches_pybullet_on_every_catalogue_arm(name):
     spec = ROBOTS[name]
     model, sim = RobotModel(spec), BulletSim(spec)
     try:
-        for q, dq, ddq in random_states(30, seed=5):
+        for q, dq, ddq in random_states(30, seed=5, spec=spec):
             sim.reset_state(q, dq)
             np.testing.assert_allclose(model.rnea(q, dq, ddq), sim.inverse_dynamics(q, dq, ddq), atol=1e-9)
             tau = 0.1 * spec.torque_limits * np.sin(np.arange(spec.n_joints) + q[0])
