@@ -362,9 +362,7 @@ class JointPDOnIK(ScriptedPolicy):
     name = "joint_pd_ik"
     gains_cls = JointPDGains
 
-    def __init__(
-        self, env: Any, gains: JointPDGains | None = None, q_null: Any = None, **options: Any
-    ) -> None:
+    def __init__(self, env: Any, gains: JointPDGains | None = None, q_null: Any = None, **options: Any) -> None:
         super().__init__(env, gains, **options)
         self.q_null = np.array(self.spec_robot.q_null if q_null is None else q_null, dtype=np.float64)
         self.joint_plan: WaypointPlan | None = None

@@ -38,6 +38,10 @@ class IiwaReachEnv(gym.Env):
     and so on. The defaults are the task of the ROB-GY 6003 project 2 report: goal 1
     [0.7, 0.2, 0.7] m at t = 5 s, goal 2 [0.3, 0.5, 0.9] m at t = 10 s.
 
+    With `robot=` (ArmReach-v0) the same task runs on any arm of `iiwa_env.robot.ROBOTS` or any
+    `RobotSpec`, 6 or 7 joints: the episode starts at the arm's `q_start` and the fixed goals are
+    its `default_goals_m`.
+
     Physics: gravity -9.81 m/s^2, inertia from the URDF, no joint or link damping, no friction, no
     contacts (no ground, no self-collision). PyBullet's URDF joint limits stop the joints at the
     datasheet ranges. Kinematics and dynamics for the observation, the reward and the optional

@@ -12,6 +12,7 @@ from baselines.linalg import damped_least_squares, null_space_projector
 from baselines.trajectory import WaypointPlan, quintic
 from iiwa_env import RL_KWARGS
 from iiwa_env.robot import IIWA14, REPORT_NULL_POSTURE
+from iiwa_env.task import Workspace
 
 REPORT_UNREACHABLE = [
     [0.38339707, -0.95646426, 1.01716708],
@@ -88,9 +89,11 @@ def test_ik_null_space_posture_is_closer_and_as_exact(model):
 @pytest.mark.parametrize("target", REPORT_UNREACHABLE)
 def test_ik_reports_the_reports_unreachable_targets(model, target):
     result = solve_ik(model, np.array(target))
+    workspace = Workspace.of(model)
+    beyond_m = np.linalg.norm(np.array(target) - workspace.p_world_shoulder) - workspace.max_reach_m
     assert not result.converged
     assert result.error > 0.05
-    assert result.restarts == 0  # answered without random restarts
+    assert beyond_m - 1e-9 <= result.error <= beyond_m + 0.005  # the closest point, at the reach sphere
     np.testing.assert_allclose(result.error, np.linalg.norm(model.fk(result.q) - target), atol=1e-12)
 
 

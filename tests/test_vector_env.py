@@ -82,6 +82,11 @@ CONFIGS = {
         {"robot": "iiwa14_cad", "deadlines": (0.2, 0.4), "gravity_compensation": True},
         500,
     ),
+    "6-joint UR5, random goals, start noise": (
+        "ArmReach-v0",
+        {"robot": "ur5", "goal_sampling": "random", "deadlines": (0.15, 0.3), "init_qpos_noise": 0.1},
+        400,
+    ),
     "sparse reward at 500 Hz": (
         "IiwaReach-v0",
         {"reward_type": "sparse", "deadlines": (0.05, 0.1), "control_freq": 500},
@@ -113,11 +118,11 @@ def assert_same_step(result: tuple, expected: tuple, step: int) -> tuple[dict, d
     return info, ref_info
 
 
-def actions_at(rng: np.random.Generator, step: int) -> np.ndarray:
+def actions_at(rng: np.random.Generator, step: int, n_joints: int = 7) -> np.ndarray:
     """Random torques, gentle and saturating in turns (joints reach their limits and speeds), and
     gentler on arm 0 than on the others (so a speed-limit termination ends their episodes apart)."""
     scale = (0.3 if step % 200 < 100 else 1.2) * np.array([0.05, 0.6, 1.0])[:, None]
-    return (scale * rng.uniform(-1.0, 1.0, (N_ARMS, 7))).astype(np.float32)
+    return (scale * rng.uniform(-1.0, 1.0, (N_ARMS, n_joints))).astype(np.float32)
 
 
 @pytest.mark.parametrize("name", list(CONFIGS))
@@ -134,7 +139,7 @@ def test_each_arm_equals_a_single_env_bit_for_bit(name):
     rng = np.random.default_rng(0)
     ends = resets = partial_resets = 0
     for step in range(steps):
-        actions = actions_at(rng, step)
+        actions = actions_at(rng, step, ours.single_action_space.shape[0])
         result, expected = ours.step(actions), ref.step(actions)
         info, ref_info = assert_same_step(result, expected, step)
         if "dynamics" in ref_info:
