@@ -50,6 +50,7 @@ def solve_ik(
     null_gain: float = 0.5,
     max_step_rad: float = 0.5,
     seed: int = 0,
+    limit_margin_rad: float = 0.0,
 ) -> IKResult:
     """Joint positions that put the end effector at p_target [m] (world frame).
 
@@ -75,6 +76,9 @@ def solve_ik(
         null_gain: gain of the null-space posture term [1/iteration].
         max_step_rad: largest joint change per iteration [rad].
         seed: seed of the restart generator, so results are reproducible.
+        limit_margin_rad: keep every joint this far inside its position limits [rad] (the solution
+            and every iterate; q_init is clipped into that range), >= 0 and less than half of
+            every joint's range.
 
     Returns:
         An `IKResult`; `converged=False` with the best configuration found when the target
@@ -85,6 +89,9 @@ def solve_ik(
         raise ValueError(f"p_target must be a finite (3,) position in metres, got {p_target!r}")
     n = model.n_joints
     lower, upper = model.spec.position_limits
+    if not 0.0 <= limit_margin_rad < 0.5 * float(np.min(upper - lower)):
+        raise ValueError(f"limit_margin_rad must be >= 0 and below half of every joint's range, got {limit_margin_rad}")
+    lower, upper = lower + limit_margin_rad, upper - limit_margin_rad
     q = np.zeros(n) if q_init is None else np.clip(np.asarray(q_init, dtype=np.float64), lower, upper)
     if q.shape != (n,):
         raise ValueError(f"q_init must have shape ({n},), got {q.shape}")

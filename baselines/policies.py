@@ -41,8 +41,11 @@ goals [1/s]: that path stays inside the joint limits (a straight line between in
 so the task's redundancy no longer drifts a joint into its limit or into a fast self-motion."""
 
 LIMIT_MARGIN_RAD = float(np.deg2rad(5.0))
-"""The Cartesian laws keep every joint this far inside its position limits [rad] (less where a goal's
-IK solution is closer)."""
+"""The goals' IK solutions lie this far inside the position limits where they can [rad], and the
+Cartesian laws keep every joint this far inside them (less where a goal's IK solution is closer).
+Without it, 6 of 500 random-goal plans (seeds 1000-1499) put a joint of the iiwa within 1 deg of its
+stop, 4 of them on it (measured with plan_joint_waypoints); joint_pd_ik tracks its plan, and in session 8 it
+touched a stop in 3 of those 500 episodes."""
 
 LIMIT_GAIN_PER_S = 2.0
 """Near a limit, a Cartesian law moves a joint toward it at most this rate times the distance left
@@ -167,7 +170,10 @@ class ImpedanceGains:
     at `CartesianPolicy.posture_velocity` through the velocity gain posture_damping [N m s/rad]
     (None, the default with the report's gains: with them the posture pull moved the light wrist to
     1.3-2.5x its speed limit in 3 of 12 random-goal episodes, against none without it; the designed
-    gains use it). With `inertia_weighted` every gain is per
+    gains use it). Joint-limit avoidance always acts in the null space: within LIMIT_AVOIDANCE_ZONE_RAD
+    of a limit, `controllers.limit_avoidance_velocity` is added to the posture velocity, or, with the
+    report's gains (no posture term), driven alone through limit_damping [N m s/rad] (the report's
+    velocity gains; no joint in a zone: the report's law). With `inertia_weighted` every gain is per
     unit inertia (1/s^2, 1/s: `designed`)."""
 
     stiffness: np.ndarray = field(default_factory=lambda: np.full(3, 3000.0))
@@ -177,6 +183,7 @@ class ImpedanceGains:
     speed_gain: np.ndarray = field(default_factory=lambda: np.array([30.0, 500.0, 10.0, 80.0, 4.0, 8.0, 0.54]))
     posture_damping: np.ndarray | None = None
     inertia_weighted: bool = False
+    limit_damping: np.ndarray | None = field(default_factory=_velocity_gains)
 
     @classmethod
     def designed(cls, n_joints: int, timing: LoopTiming) -> ImpedanceGains:
@@ -191,15 +198,22 @@ class ImpedanceGains:
             speed_gain=np.full(n_joints, w),
             posture_damping=np.full(n_joints, w_post),
             inertia_weighted=True,
+            limit_damping=None,
         )
 
+    @property
+    def null_space_damping(self) -> np.ndarray | None:
+        """The gain of the null-space velocity loop: posture_damping, else (report's gains) limit_damping."""
+        return self.posture_damping if self.posture_damping is not None else self.limit_damping
+
     def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
-        """The linear velocity feedback at q: J^T D J (Lambda-weighted), joint damping and posture damping."""
+        """The linear velocity feedback at q: J^T D J (Lambda-weighted), joint damping and the null-space
+        loop's damping (posture or joint-limit avoidance)."""
         n = model.n_joints
         jac = model.jacobian(q)
         joint = _diagonal(self.joint_damping_gain, n)
-        if self.posture_damping is not None:
-            joint = joint + null_space_projector(jac).T @ _diagonal(self.posture_damping, n)
+        if self.null_space_damping is not None:
+            joint = joint + null_space_projector(jac).T @ _diagonal(self.null_space_damping, n)
         if not self.inertia_weighted:
             return jac.T @ np.diag(self.cartesian_damping) @ jac + joint
         mass = model.mass_matrix(q)
@@ -215,12 +229,21 @@ class ImpedanceGains:
 def plan_joint_waypoints(
     model: RobotModel, name: str, q0: np.ndarray, goals: np.ndarray, q_null: np.ndarray
 ) -> np.ndarray:
-    """[q0, IK(goal 1), IK(goal 2), ...], each solved from the previous with the null posture.
+    """[q0, IK(goal 1), IK(goal 2), ...], each solved from the previous with the null posture. A solution
+    closer than LIMIT_MARGIN_RAD to a position limit is moved inside that margin from where it is (no
+    restarts, so the arm keeps its branch: restarting there flipped the iiwa's elbow by 220 deg and ran
+    joint 4 at 1.1x its speed limit), where the goal allows it.
 
     Raises `ValueError` when a goal has no IK solution (out of reach)."""
+    lower, upper = model.spec.position_limits
     waypoints = [q0]
     for i, goal in enumerate(goals):
         result = solve_ik(model, goal, q_init=waypoints[-1], q_null=q_null)
+        if result.converged and np.min(np.minimum(result.q - lower, upper - result.q)) < LIMIT_MARGIN_RAD:
+            inside = solve_ik(
+                model, goal, q_init=result.q, q_null=q_null, limit_margin_rad=LIMIT_MARGIN_RAD, max_restarts=0
+            )
+            result = inside if inside.converged else result
         if not result.converged:
             raise ValueError(
                 f"{name}: goal {i} {goal.tolist()} is unreachable: the closest IK solution is {result.error:.4f} m away"
@@ -470,9 +493,14 @@ class Impedance(CartesianPolicy):
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
         p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
         g = self.gains
+        null_velocity = controllers.limit_avoidance_velocity(
+            q, self.position_limits, LIMIT_AVOIDANCE_ZONE_RAD, LIMIT_AVOIDANCE_GAIN_PER_S
+        )
         posture = None
         if g.posture_damping is not None:
-            posture = (self.posture_velocity(q, q_post, dq_post), g.posture_damping)
+            posture = (self.posture_velocity(q, q_post, dq_post) + null_velocity, g.posture_damping)
+        elif g.limit_damping is not None and null_velocity.any():
+            posture = (null_velocity, g.limit_damping)  # away from every limit: the report's law
         return controllers.cartesian_impedance(
             self.model,
             q,

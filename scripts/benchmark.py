@@ -33,8 +33,9 @@ from baselines import POLICIES, make_policy
 from baselines.evaluate import run_episode
 from baselines.ik import solve_ik
 from iiwa_env import RL_KWARGS
-from iiwa_env.robot import IIWA14, RobotModel
+from iiwa_env.robot import IIWA14, ROBOTS, RobotModel, RobotSpec
 from iiwa_env.sim import BulletSim
+from iiwa_env.task import Workspace
 
 REPORT_UNREACHABLE = [0.38339707, -0.95646426, 1.01716708]
 VEC_CONTROL_HZ = 100
@@ -377,30 +378,65 @@ def policy_figures(repeats: int) -> dict[str, dict[str, float]]:
     return out
 
 
-def ik_figures(n_targets: int) -> dict[str, float]:
-    """IK from q = 0 on FK of uniform in-limit configurations, and one unreachable target."""
-    model = RobotModel(IIWA14)
+def ik_figures(n_targets: int, spec: RobotSpec = IIWA14) -> dict[str, float]:
+    """IK from the arm's start posture on FK of uniform in-limit configurations, plain and with the arm's
+    null-space posture, and one unreachable target (the report's on the iiwa, else one beyond the sphere)."""
+    model = RobotModel(spec)
     rng = np.random.default_rng(0)
-    lower, upper = IIWA14.position_limits
-    times, errors, ok = [], [], 0
-    for _ in range(n_targets):
-        target = model.fk(rng.uniform(lower, upper))
-        start = time.perf_counter()
-        result = solve_ik(model, target)
-        times.append(time.perf_counter() - start)
-        errors.append(result.error)
-        ok += bool(result.converged and np.all(result.q >= lower) and np.all(result.q <= upper))
+    lower, upper = spec.position_limits
+    q_start = np.array(spec.q_start)
+    out: dict[str, float] = {"targets": n_targets}
+    targets = [model.fk(rng.uniform(lower, upper)) for _ in range(n_targets)]
+    for label, q_null in (("", None), ("posture_", np.array(spec.q_null))):
+        times, errors, ok = [], [], 0
+        for target in targets:
+            start = time.perf_counter()
+            result = solve_ik(model, target, q_init=q_start, q_null=q_null)
+            times.append(time.perf_counter() - start)
+            errors.append(result.error)
+            ok += bool(result.converged and np.all(result.q >= lower) and np.all(result.q <= upper))
+        out[f"{label}success_rate"] = ok / n_targets
+        out[f"{label}median_ms"] = 1e3 * float(np.median(times))
+        out[f"{label}p99_ms"] = 1e3 * float(np.percentile(times, 99))
+        out[f"{label}median_error_m"] = float(np.median(errors))
+    workspace = Workspace.of(model)
+    beyond = workspace.p_world_shoulder + np.array([0.0, workspace.max_reach_m + 0.05, 0.0])
+    unreachable_target = np.array(REPORT_UNREACHABLE) if spec is IIWA14 else beyond
     start = time.perf_counter()
-    unreachable = solve_ik(model, np.array(REPORT_UNREACHABLE))
-    return {
-        "targets": n_targets,
-        "success_rate": ok / n_targets,
-        "median_ms": 1e3 * float(np.median(times)),
-        "p99_ms": 1e3 * float(np.percentile(times, 99)),
-        "median_error_m": float(np.median(errors)),
-        "unreachable_ms": 1e3 * (time.perf_counter() - start),
-        "unreachable_converged": unreachable.converged,
-    }
+    unreachable = solve_ik(model, unreachable_target, q_init=q_start)
+    out["unreachable_ms"] = 1e3 * (time.perf_counter() - start)
+    out["unreachable_converged"] = unreachable.converged
+    return out
+
+
+def ik_per_arm(n_targets: int) -> dict[str, dict[str, float]]:
+    """`ik_figures` on every arm of the catalogue that can be built here (example-robot-data's need the
+    `arms` extra)."""
+    out = {}
+    for name in ROBOTS:
+        try:
+            spec = ROBOTS[name]
+        except ModuleNotFoundError:
+            continue
+        out[name] = ik_figures(n_targets, spec)
+    return out
+
+
+def ik_markdown(per_arm: dict[str, dict[str, float]]) -> list[str]:
+    """One row per arm: IK success, times and the unreachable target's answer."""
+    lines = [
+        "| IK from the start posture, per arm | targets | converged to 1e-6 m in limits | median / p99 ms | "
+        "with the null-space posture: converged, median / p99 ms | an unreachable target |",
+        "|---|---|---|---|---|---|",
+    ]
+    for name, ik in per_arm.items():
+        lines.append(
+            f"| {name} | {ik['targets']} | {100 * ik['success_rate']:.2f} % | "
+            f"{ik['median_ms']:.2f} / {ik['p99_ms']:.2f} | "
+            f"{100 * ik['posture_success_rate']:.2f} %, {ik['posture_median_ms']:.2f} / {ik['posture_p99_ms']:.2f} | "
+            f"{ik['unreachable_ms']:.1f} ms (converged={ik['unreachable_converged']}) |"
+        )
+    return lines
 
 
 def control_dt_s(env: gym.Env) -> float:
@@ -541,18 +577,7 @@ def markdown(figures: dict) -> str:
         lines.append(
             f"| {name} | {fig['compute_us']:.0f} | {fig['episode_wall_s']:.2f} | {fig['real_time_factor']:.1f} |"
         )
-    ik = figures["ik"]
-    lines += [
-        "",
-        "| IK from q = 0 | value |",
-        "|---|---|",
-        f"| random reachable targets | {ik['targets']} |",
-        f"| converged to 1e-6 m, joints in limits | {100 * ik['success_rate']:.2f} % |",
-        f"| median / p99 solve time | {ik['median_ms']:.2f} ms / {ik['p99_ms']:.2f} ms |",
-        f"| median error | {ik['median_error_m']:.1e} m |",
-        f"| an unreachable target answered in | {ik['unreachable_ms']:.2f} ms "
-        f"(converged={ik['unreachable_converged']}) |",
-    ]
+    lines += ["", *ik_markdown(figures["ik"])]
     lines += ["", "Versions: " + ", ".join(f"{k} {v}" for k, v in figures["versions"].items())]
     return "\n".join(lines)
 
@@ -568,6 +593,7 @@ def main(argv: list[str] | None = None) -> int:
         "--ray-episodes", type=int, default=0, help="also time robustness.py's quick sweep on Ray (episodes per point)"
     )
     parser.add_argument("--ray-only", action="store_true", help="only the Ray figure")
+    parser.add_argument("--ik-only", action="store_true", help="only the IK figures, on every arm of the catalogue")
     parser.add_argument(
         "--batched-only", action="store_true", help="only the vector env's figures (N arms in one world)"
     )
@@ -579,6 +605,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.ray_only:
         text = "\n".join(ray_markdown(ray_figures(max(args.ray_episodes, 1)))[1:])
         print(text)
+        return 0
+
+    if args.ik_only:
+        print("\n".join(ik_markdown(ik_per_arm(args.ik_targets))))
         return 0
 
     if args.batched_only:
@@ -595,7 +625,7 @@ def main(argv: list[str] | None = None) -> int:
         "vector": vector_rates(calls, repeats),
         "peers": peer_rates(calls, repeats),
         "policies": policy_figures(1 if args.quick else 3),
-        "ik": ik_figures(200 if args.quick else args.ik_targets),
+        "ik": ik_per_arm(200 if args.quick else args.ik_targets),
     }
     figures.update(batched_figures(calls, repeats))
     text = markdown(figures) + "\n" + "\n".join(batched_markdown(figures))

@@ -43,8 +43,8 @@ def test_evaluate_script_scores_every_arm_into_its_own_folder(tmp_path):
     args = ["--robot", "all", "--episodes", "1", "--fixed-episodes", "0", "--policies", "joint_pd_ik", "--no-plots"]
     done = run_script(*args, "--env-kwargs", env_kwargs, "--out", str(tmp_path))
     assert done.returncode == 0, done.stderr
-    for arm in ("iiwa14", "iiwa14_cad"):
-        assert f"**{arm}: IiwaReach-v0, 1 seeded random-goal episodes" in done.stdout
+    for arm in ("iiwa14", "iiwa14_cad", "panda", "ur5", "ur10", "xarm7"):
+        assert f"**{arm}: ArmReach-v0, 1 seeded random-goal episodes" in done.stdout
         results = json.loads((tmp_path / arm / "results.json").read_text())
         assert results["env_kwargs"]["robot"] == arm
     # the same seed and law on two inertias: the effort differs (the CAD links are heavier)
