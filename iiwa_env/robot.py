@@ -105,10 +105,11 @@ class RobotSpec:
 
     def start_configuration(self, rng: np.random.Generator, noise_rad: float) -> np.ndarray:
         """An episode's start q [rad]: q_start plus uniform noise in [-noise_rad, noise_rad] per joint
-        drawn from rng (no draw when noise_rad is 0), kept within the position limits."""
+        drawn from rng, kept within the position limits. The noise is drawn also when noise_rad is 0, so
+        the generator's stream (the random goals drawn after it) does not depend on it."""
+        noise = rng.uniform(-noise_rad, noise_rad, size=self.n_joints)
         if noise_rad <= 0.0:
             return np.array(self.q_start)
-        noise = rng.uniform(-noise_rad, noise_rad, size=self.n_joints)
         return np.clip(self.q_start + noise, self.position_limits[0], self.position_limits[1])
 
 

@@ -99,6 +99,16 @@ def test_init_qpos_noise_bounds_start_state(make_env):
     np.testing.assert_array_equal(parts.dq, 0.0)
 
 
+def test_random_goals_of_a_seed_do_not_depend_on_the_start_noise(make_env):
+    """The start noise is drawn from the env's generator before the goals, also when it is 0: the goals
+    of a seed stay those of every earlier release (a start without the draw shifted every random goal)."""
+    quiet, noisy = make_env(goal_sampling="random"), make_env(goal_sampling="random", init_qpos_noise=1e-9)
+    for seed in (0, 7, 1000):
+        goals_quiet = quiet.reset(seed=seed)[1]["goals"]
+        goals_noisy = noisy.reset(seed=seed)[1]["goals"]
+        np.testing.assert_allclose(goals_quiet, goals_noisy, atol=1e-6)  # 1e-9 rad moves the first goal's cone only
+
+
 def test_dense_reward_terms_sum_to_reward_and_match_distance(make_env):
     env = make_env(effort_weight=0.5, precision_weight=2.0, precision_scale_m=0.05)
     env.reset(seed=0)
