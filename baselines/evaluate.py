@@ -314,7 +314,7 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
         cells = [
             r["policy"],
             str(r["episodes"]),
-            f"{100 * r['success_rate']:.0f} %",
+            _percent(r["success_rate"]),
             *goal_cells,
             f"{r['rms_tracking_mm']:.2f}",
             f"{r['torque_sq_integral']:.0f}",
@@ -335,6 +335,13 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
             "steps, ran a joint past its speed limit (a safety stop on the real arm) or into its position limit",
         ]
     return "\n".join(lines)
+
+
+def _percent(rate: float) -> str:
+    """A success rate as the table shows it: whole percents, one decimal where rounding would hide a
+    failure or invent a success (499 of 500 is 99.8 %, not 100 %)."""
+    whole = f"{100 * rate:.0f} %"
+    return whole if rate in (0.0, 1.0) or whole not in ("0 %", "100 %") else f"{100 * rate:.1f} %"
 
 
 def _warnings(row: dict[str, Any]) -> str:

@@ -170,11 +170,11 @@ class ImpedanceGains:
     at `CartesianPolicy.posture_velocity` through the velocity gain posture_damping [N m s/rad]
     (None, the default with the report's gains: with them the posture pull moved the light wrist to
     1.3-2.5x its speed limit in 3 of 12 random-goal episodes, against none without it; the designed
-    gains use it). Joint-limit avoidance always acts in the null space: within LIMIT_AVOIDANCE_ZONE_RAD
-    of a limit, `controllers.limit_avoidance_velocity` is added to the posture velocity, or, with the
-    report's gains (no posture term), driven alone through limit_damping [N m s/rad] (the report's
-    velocity gains; no joint in a zone: the report's law). With `inertia_weighted` every gain is per
-    unit inertia (1/s^2, 1/s: `designed`)."""
+    gains use it). resolved_rate's null-space joint-limit avoidance does not carry over: driven through
+    the report's velocity gains inside the 20 deg zones it ran the wrist (joint 6) at up to 3.05x its
+    speed limit in 39 of 500 random-goal episodes and put a joint on a stop in 65 (seeds 1000-1499,
+    session 9), against 1 and 7 without it. With `inertia_weighted` every gain is per unit inertia
+    (1/s^2, 1/s: `designed`)."""
 
     stiffness: np.ndarray = field(default_factory=lambda: np.full(3, 3000.0))
     cartesian_damping: np.ndarray = field(default_factory=lambda: np.full(3, 300.0))
@@ -183,7 +183,6 @@ class ImpedanceGains:
     speed_gain: np.ndarray = field(default_factory=lambda: np.array([30.0, 500.0, 10.0, 80.0, 4.0, 8.0, 0.54]))
     posture_damping: np.ndarray | None = None
     inertia_weighted: bool = False
-    limit_damping: np.ndarray | None = field(default_factory=_velocity_gains)
 
     @classmethod
     def designed(cls, n_joints: int, timing: LoopTiming) -> ImpedanceGains:
@@ -198,22 +197,15 @@ class ImpedanceGains:
             speed_gain=np.full(n_joints, w),
             posture_damping=np.full(n_joints, w_post),
             inertia_weighted=True,
-            limit_damping=None,
         )
 
-    @property
-    def null_space_damping(self) -> np.ndarray | None:
-        """The gain of the null-space velocity loop: posture_damping, else (report's gains) limit_damping."""
-        return self.posture_damping if self.posture_damping is not None else self.limit_damping
-
     def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
-        """The linear velocity feedback at q: J^T D J (Lambda-weighted), joint damping and the null-space
-        loop's damping (posture or joint-limit avoidance)."""
+        """The linear velocity feedback at q: J^T D J (Lambda-weighted), joint damping and posture damping."""
         n = model.n_joints
         jac = model.jacobian(q)
         joint = _diagonal(self.joint_damping_gain, n)
-        if self.null_space_damping is not None:
-            joint = joint + null_space_projector(jac).T @ _diagonal(self.null_space_damping, n)
+        if self.posture_damping is not None:
+            joint = joint + null_space_projector(jac).T @ _diagonal(self.posture_damping, n)
         if not self.inertia_weighted:
             return jac.T @ np.diag(self.cartesian_damping) @ jac + joint
         mass = model.mass_matrix(q)
@@ -493,14 +485,9 @@ class Impedance(CartesianPolicy):
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
         p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
         g = self.gains
-        null_velocity = controllers.limit_avoidance_velocity(
-            q, self.position_limits, LIMIT_AVOIDANCE_ZONE_RAD, LIMIT_AVOIDANCE_GAIN_PER_S
-        )
         posture = None
         if g.posture_damping is not None:
-            posture = (self.posture_velocity(q, q_post, dq_post) + null_velocity, g.posture_damping)
-        elif g.limit_damping is not None and null_velocity.any():
-            posture = (null_velocity, g.limit_damping)  # away from every limit: the report's law
+            posture = (self.posture_velocity(q, q_post, dq_post), g.posture_damping)
         return controllers.cartesian_impedance(
             self.model,
             q,

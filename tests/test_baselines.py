@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from baselines import controllers, make_policy, policies
+from baselines import controllers, make_policy
 from baselines.ik import solve_ik
 from baselines.linalg import damped_least_squares, null_space_projector
 from baselines.trajectory import WaypointPlan, quintic
@@ -185,48 +185,6 @@ def test_limit_avoidance_pushes_only_joints_near_a_limit_and_away_from_it():
         assert np.all(v[depth_low > 0] > 0.0) and np.all(v[depth_high > 0] < 0.0)
         np.testing.assert_allclose(np.abs(v[inside]), 8.0 * np.maximum(depth_low, depth_high)[inside], rtol=1e-12)
     assert near > 100  # the sample put joints into the zones, not only far from the limits
-
-
-def test_impedance_adds_limit_avoidance_in_the_null_space_only_near_a_limit():
-    """With the report's gains: the report's law away from the limits; within the zone of a limit, plus
-    N^T kd (v_limit - dq) through the report's velocity gains, which moves no end-effector point."""
-    env = gym.make("IiwaReach-v0")
-    policy = make_policy("impedance", env)
-    obs, info = env.reset(seed=0)
-    policy.reset(obs, info)
-    model, g = policy.model, policy.gains
-    assert g.posture_damping is None and g.limit_damping is not None
-    upper = IIWA14.position_limits[1]
-    dq = np.array([0.1, -0.2, 0.05, 0.1, 0.0, 0.2, -0.1])
-    for q, near in (
-        (np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2]), False),
-        (np.array([0.3, 0.6, -0.4, upper[3] - 0.05, 0.5, 0.8, 0.2]), True),
-    ):
-        p_des, pdot_des, _, _ = policy.ee_plan.sample(2.0)
-        law = controllers.cartesian_impedance(
-            model,
-            q,
-            dq,
-            p_des,
-            pdot_des,
-            g.stiffness,
-            g.cartesian_damping,
-            g.joint_damping_gain,
-            policy.velocity_band(q, g.speed_fraction),
-            g.speed_gain,
-        )
-        tau = policy.torques(q, dq, 2.0)
-        v_limit = controllers.limit_avoidance_velocity(
-            q, IIWA14.position_limits, policies.LIMIT_AVOIDANCE_ZONE_RAD, policies.LIMIT_AVOIDANCE_GAIN_PER_S
-        )
-        assert bool(v_limit.any()) == near
-        jac = model.jacobian(q)
-        np.testing.assert_allclose(
-            tau - law, null_space_projector(jac).T @ (g.limit_damping * (v_limit - dq)) if near else 0.0, atol=1e-9
-        )
-        if near:
-            assert v_limit[3] < 0.0 and np.abs(tau - law).max() > 0.1
-    env.close()
 
 
 @pytest.mark.parametrize("seed", [1119, 1408])

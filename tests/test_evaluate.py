@@ -131,3 +131,16 @@ def test_the_table_warns_of_clipping_and_speed_excess_that_success_would_hide():
     assert "1 clipping ⚠, 1 over speed ⚠" in table and "warnings: episodes that clipped" in table
     calm = summarize(evaluate(held_still_env, {"still": lambda env: zero_policy}, seeds=[0]))
     assert calm[0]["episodes_clipping"] == 0 and "⚠" not in markdown_table(calm)
+
+
+def test_success_rate_is_never_rounded_to_a_whole_success_or_failure():
+    from baselines.evaluate import _percent
+
+    assert [_percent(r) for r in (1.0, 0.0, 0.5, 0.998, 0.996, 0.004)] == [
+        "100 %",
+        "0 %",
+        "50 %",
+        "99.8 %",
+        "99.6 %",
+        "0.4 %",
+    ]
