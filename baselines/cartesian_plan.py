@@ -56,6 +56,9 @@ class CartesianPlan:
             clear = postures is not None and bool(np.all((postures > lower + margin) & (postures < upper - margin)))
             self.line_postures.append(postures if clear else None)
             q = joint_waypoints[k + 1]
+        self.tangents = [
+            None if p is None else np.gradient(p, 1.0 / (LINE_SAMPLES - 1), axis=0) for p in self.line_postures
+        ]
 
     @property
     def straight_segments(self) -> list[bool]:
@@ -80,13 +83,26 @@ class CartesianPlan:
             q_post, dq_post, _ = self.joint_plan.sample(t_s)
             p_des, jac = self.model.fk_and_jacobian(q_post)
             return p_des, jac @ dq_post, q_post, dq_post
-        # The blend b(t) of the quintic runs from 0 to 1 along the line; the posture is piecewise
-        # linear in b between the IK samples, so it moves in phase with the reference.
+        # The blend b(t) of the quintic runs from 0 to 1 along the line; the posture is a cubic Hermite
+        # curve in b through the IK samples (tangents from neighbouring samples), so it moves in phase with
+        # the reference with a continuous velocity. Piecewise linear, its velocity jumped at every sample,
+        # and the designed 300/s velocity loop turned one such jump into an 87 N m spike on the Panda's
+        # joint 2 (seed 0, t = 3.551 s: a clipped torque).
         blend, blend_rate, _ = quintic(t_s - t0, t1 - t0, np.zeros(1), np.ones(1))
         p_des = self.points[k] + blend[0] * (self.points[k + 1] - self.points[k])
         pdot_des = blend_rate[0] * (self.points[k + 1] - self.points[k])
-        position = blend[0] * (LINE_SAMPLES - 1)
-        i = min(int(position), LINE_SAMPLES - 2)
-        slope = (postures[i + 1] - postures[i]) * (LINE_SAMPLES - 1)
-        q_post = postures[i] + (position - i) / (LINE_SAMPLES - 1) * slope
-        return p_des, pdot_des, q_post, slope * blend_rate[0]
+        q_post, dq_db = _hermite(postures, self.tangents[k], blend[0])
+        return p_des, pdot_des, q_post, dq_db * blend_rate[0]
+
+
+def _hermite(samples: np.ndarray, tangents: np.ndarray, b: float) -> tuple[np.ndarray, np.ndarray]:
+    """The cubic Hermite curve through `samples` (evenly spaced in b over [0, 1]) with d/db `tangents`:
+    its value and d/db at b."""
+    spacing = 1.0 / (len(samples) - 1)
+    i = min(int(b / spacing), len(samples) - 2)
+    s = b / spacing - i
+    p0, p1, m0, m1 = samples[i], samples[i + 1], tangents[i] * spacing, tangents[i + 1] * spacing
+    h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
+    d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
+    value = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
+    return value, (d00 * p0 + d10 * m0 + d01 * p1 + d11 * m1) / spacing

@@ -270,3 +270,32 @@ def test_policy_before_reset_is_a_clear_error():
     with pytest.raises(RuntimeError, match="reset"):
         policy(obs)
     env.close()
+
+
+def test_cartesian_plan_posture_velocity_is_continuous_and_the_derivative_of_its_position():
+    """The posture through the IK samples of a straight segment: dq_post is d q_post / dt (central
+    differences) and has no jump at the samples (piecewise linear, it jumped, and the designed velocity
+    loop turned a jump into a clipped torque)."""
+    from baselines.cartesian_plan import LINE_SAMPLES, CartesianPlan
+
+    env = gym.make("ArmReach-v0", robot="panda", goal_sampling="random")
+    policy = make_policy("resolved_rate", env)
+    obs, info = env.reset(seed=0)
+    policy.reset(obs, info)
+    plan: CartesianPlan = policy.ee_plan
+    env.close()
+    assert plan.straight_segments[0]
+    deadline = float(info["deadlines"][0])
+    times = np.linspace(0.01, deadline - 0.01, 4001)
+    samples = [plan.sample(t) for t in times]
+    q_post = np.array([s[2] for s in samples])
+    dq_post = np.array([s[3] for s in samples])
+    step = times[1] - times[0]
+    # central differences err by about step / 2 times the acceleration jump at a sample
+    np.testing.assert_allclose(dq_post[1:-1], (q_post[2:] - q_post[:-2]) / (2 * step), atol=5e-4)
+    largest_jump = np.max(np.abs(np.diff(dq_post, axis=0)))
+    assert largest_jump < 1e-2  # rad/s between samples 2.5 ms apart (piecewise linear: jumps of 0.1-0.2)
+    # the curve passes through the IK samples (at the quintic's blend b = i / (LINE_SAMPLES - 1))
+    postures = plan.line_postures[0]
+    assert postures.shape[0] == LINE_SAMPLES
+    np.testing.assert_allclose(plan.sample(deadline - 1e-9)[2], postures[-1], atol=1e-6)
