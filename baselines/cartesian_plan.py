@@ -24,6 +24,9 @@ LIMIT_MARGIN_FRACTION = 0.05
 """A straight segment is kept only if its IK posture stays this fraction of each joint's range away
 from the limits."""
 
+SPEED_SAMPLES = 201
+"""Times per segment at which a straight segment's posture speed is checked against `max_speed`."""
+
 
 class CartesianPlan:
     """End-effector reference and null-space posture through timed goals.
@@ -32,6 +35,10 @@ class CartesianPlan:
         model: the arm's model; q0: start configuration [rad]; goals: (k, 3) [m];
         deadlines_s: (k,) [s]; joint_waypoints: (k + 1, n) [q0, IK(goal 1), ...] [rad];
         q_null: the IK null posture [rad].
+        max_speed: joint speeds [rad/s] a straight segment's posture may need; a line whose posture
+            would move a joint faster (it passes near a singularity: on the UR5 the wrist over the base
+            axis needed 2.3x joint 1's limit) follows the joint path's image instead. None: no check
+            (for laws that do not track the posture, as the report's).
     """
 
     def __init__(
@@ -42,23 +49,35 @@ class CartesianPlan:
         deadlines_s: np.ndarray,
         joint_waypoints: np.ndarray,
         q_null: np.ndarray,
+        max_speed: np.ndarray | None = None,
     ) -> None:
         self.model = model
         self.times_s = np.concatenate([[0.0], deadlines_s])
         self.points = np.vstack([model.fk(q0), goals])
-        self.joint_plan = WaypointPlan(self.times_s, joint_waypoints)
         lower, upper = model.spec.position_limits
         margin = LIMIT_MARGIN_FRACTION * (upper - lower)
         self.line_postures: list[np.ndarray | None] = []
-        q = q0
+        # Each segment starts from the posture the previous one ended in: a straight segment ends in
+        # its line's last IK sample, which replaces the goal's waypoint. Starting the next line from the
+        # waypoint instead made the posture jump at the deadline when the two were different IK
+        # branches (UR5 seed 39: 3.6 rad on joint 1), and the null-space pull then clipped the wrist
+        # torques and swung the arm through its null space during the whole next segment.
+        waypoints = np.array(joint_waypoints, dtype=np.float64)
+        self.tangents: list[np.ndarray | None] = []
         for k in range(len(goals)):
-            postures = self._line_posture(self.points[k], self.points[k + 1], q, q_null)
+            postures = self._line_posture(self.points[k], self.points[k + 1], waypoints[k], q_null)
             clear = postures is not None and bool(np.all((postures > lower + margin) & (postures < upper - margin)))
+            tangents = np.gradient(postures, 1.0 / (LINE_SAMPLES - 1), axis=0) if clear else None
+            if clear and max_speed is not None:
+                duration_s = self.times_s[k + 1] - self.times_s[k]
+                clear = bool(np.all(_peak_speed(postures, tangents, duration_s) <= max_speed))
             self.line_postures.append(postures if clear else None)
-            q = joint_waypoints[k + 1]
-        self.tangents = [
-            None if p is None else np.gradient(p, 1.0 / (LINE_SAMPLES - 1), axis=0) for p in self.line_postures
-        ]
+            self.tangents.append(tangents if clear else None)
+            if clear:
+                waypoints[k + 1] = postures[-1]
+        self.joint_waypoints = waypoints
+        """(k + 1, n) [rad]: the joint posture at t = 0 and at each deadline, continuous across segments."""
+        self.joint_plan = WaypointPlan(self.times_s, waypoints)
 
     @property
     def straight_segments(self) -> list[bool]:
@@ -93,6 +112,16 @@ class CartesianPlan:
         pdot_des = blend_rate[0] * (self.points[k + 1] - self.points[k])
         q_post, dq_db = _hermite(postures, self.tangents[k], blend[0])
         return p_des, pdot_des, q_post, dq_db * blend_rate[0]
+
+
+def _peak_speed(postures: np.ndarray, tangents: np.ndarray, duration_s: float) -> np.ndarray:
+    """Per joint, the largest speed [rad/s] of the Hermite posture through `postures` when the segment's
+    quintic blend runs over duration_s."""
+    peak = np.zeros(postures.shape[1])
+    for t_s in np.linspace(0.0, duration_s, SPEED_SAMPLES):
+        blend, blend_rate, _ = quintic(t_s, duration_s, np.zeros(1), np.ones(1))
+        peak = np.maximum(peak, np.abs(_hermite(postures, tangents, blend[0])[1] * blend_rate[0]))
+    return peak
 
 
 def _hermite(samples: np.ndarray, tangents: np.ndarray, b: float) -> tuple[np.ndarray, np.ndarray]:

@@ -63,6 +63,13 @@ holding this one at the velocity band's margin, which left 3 of 500 random goals
 POSTURE_SPEED_FRACTION = 0.3
 """The posture velocity stays within this fraction of each joint's speed limit."""
 
+LINE_SPEED_FRACTION = 0.5
+"""A law that tracks the null-space posture follows a straight segment only where the segment's posture
+stays within this fraction of every joint's speed limit (`CartesianPlan`'s max_speed; the designed
+impedance brakes above it); elsewhere the joint path's image. On 50 random goals the UR arms' lines
+needed up to 4.4x (UR5) and 6.0x (UR10) near the shoulder singularity, and there the Cartesian laws
+clipped torques and the impedance ran a wrist joint to 7.4x its limit."""
+
 OBSERVER_TO_VELOCITY_BANDWIDTH = 0.5
 """The momentum observer's bandwidth over the designed velocity-loop bandwidth (300/s at 1 kHz, 30/s at
 100 Hz). Fast on purpose: the observer also sees an unknown payload's inertia as a disturbance
@@ -147,6 +154,11 @@ class ResolvedRateGains:
             speed_gain=np.full(n_joints, w),
         )
 
+    @property
+    def tracks_posture(self) -> bool:
+        """Whether the law follows the plan's null-space posture."""
+        return self.posture
+
     def brake_damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
         """The speed brake's gain as a matrix at q (acting only above brake_fraction of the limits)."""
         gains = np.zeros(model.n_joints) if self.speed_gain is None else self.speed_gain
@@ -212,6 +224,11 @@ class ImpedanceGains:
         values, vectors = controllers.end_effector_mobility(jac, mass)
         inertia_ee = vectors @ np.diag(1.0 / values) @ vectors.T
         return jac.T @ inertia_ee @ np.diag(self.cartesian_damping) @ jac + mass @ joint
+
+    @property
+    def tracks_posture(self) -> bool:
+        """Whether the law follows the plan's null-space posture."""
+        return self.posture_damping is not None
 
     def brake_damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
         """The speed brake's gain as a matrix at q (acting only above the speed threshold)."""
@@ -414,11 +431,13 @@ class CartesianPolicy(ScriptedPolicy):
 
     def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
         waypoints = plan_joint_waypoints(self.model, self.name, q0, goals, self.q_null)
-        self.ee_plan = CartesianPlan(self.model, q0, goals, deadlines_s, waypoints, self.q_null)
+        max_speed = LINE_SPEED_FRACTION * self.dq_max if self.gains.tracks_posture else None
+        self.ee_plan = CartesianPlan(self.model, q0, goals, deadlines_s, waypoints, self.q_null, max_speed)
         # A goal may need a joint closer to its limit than the margin (the elbow, for a goal next to
         # the shoulder): there the margin shrinks to half the plan's own clearance.
         lower, upper = self.position_limits
-        clearance = np.minimum(waypoints - lower, upper - waypoints).min(axis=0)
+        planned = self.ee_plan.joint_waypoints
+        clearance = np.minimum(planned - lower, upper - planned).min(axis=0)
         self.limit_margin_rad = np.minimum(LIMIT_MARGIN_RAD, 0.5 * clearance)
 
     def reference_ee(self, t_s: float) -> np.ndarray:

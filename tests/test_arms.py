@@ -221,3 +221,56 @@ def test_baselines_reach_on_every_arm_without_clipping_or_overspeed(name, law):
         assert result.clipped_fraction == 0.0
         assert max(result.peak_speed_fraction) <= 1.0
         assert math.isfinite(result.torque_sq_integral)
+
+
+@pytest.mark.parametrize("name", ["ur5", "ur10"])
+def test_cartesian_posture_is_continuous_at_the_deadlines_and_within_the_line_speed_bound(name):
+    """The designed laws' plan (issue 13): each segment's posture starts where the previous one ended (it
+    jumped 3.6 rad at the first deadline on UR5 seed 39 when the next line started from the goal's other
+    IK branch), and a straight segment is kept only where its posture stays within LINE_SPEED_FRACTION of
+    the speed limits (measured here by finite differences of the sampled plan, not by the plan's check)."""
+    from baselines.policies import LINE_SPEED_FRACTION
+
+    env = gym.make("ArmReach-v0", robot=name, goal_sampling="random")
+    policy = make_policy("resolved_rate", env)
+    dq_max = np.asarray(ROBOTS[name].velocity_limits)
+    rejected_for_speed, straight = 0, 0
+    for seed in range(25):
+        obs, info = env.reset(seed=seed)
+        policy.reset(obs, info)
+        plan = policy.ee_plan
+        unchecked = type(plan)(
+            policy.model,
+            plan.joint_waypoints[0],
+            plan.points[1:],
+            plan.times_s[1:],
+            plan.joint_waypoints,
+            policy.q_null,
+        )
+        for k, (t0, t1) in enumerate(zip(plan.times_s[:-1], plan.times_s[1:], strict=True)):
+            if k > 0:
+                np.testing.assert_allclose(plan.sample(t0 - 1e-9)[2], plan.sample(t0 + 1e-9)[2], atol=1e-6)
+            if not plan.straight_segments[k]:
+                rejected_for_speed += unchecked.straight_segments[k]
+                continue
+            straight += 1
+            times = np.linspace(t0, t1, 2001)
+            q_post = np.array([plan.sample(t)[2] for t in times])
+            speed = np.abs(np.diff(q_post, axis=0)) / (times[1] - times[0])
+            assert np.all(speed <= LINE_SPEED_FRACTION * dq_max * 1.01), (seed, k, speed.max(axis=0) / dq_max)
+    env.close()
+    assert rejected_for_speed >= 1 and straight >= 10  # both kinds of segment were exercised
+
+
+@pytest.mark.parametrize("law", ["resolved_rate", "impedance"])
+def test_cartesian_laws_on_ur5_seed_39_no_longer_clip_or_overspeed(law):
+    """UR5 seed 39 of the README's 50: the first line needed joint 1 at 2.3x its limit and the second
+    started from another IK branch; resolved_rate clipped 14 steps, impedance 1208 and ran joint 5 at 7.4x."""
+    env = gym.make("ArmReach-v0", robot="ur5", goal_sampling="random")
+    try:
+        result = run_episode(env, make_policy(law, env), seed=39)
+    finally:
+        env.close()
+    assert result.success and max(result.deadline_errors_m) <= 1e-3
+    assert result.clipped_fraction == 0.0
+    assert max(result.peak_speed_fraction) <= 1.0
