@@ -179,13 +179,16 @@ class ImpedanceGains:
     straight-up start and ran at 1.4x its speed limit on the report's goals, 3.5x on random goals;
     speed_gain is twice the stable velocity gain of `IIWA_VELOCITY_GAINS_NMS` (3.5x for joint 6, still
     under its 1 kHz bound) and acts only above the threshold. The posture term drives the null space
-    at `CartesianPolicy.posture_velocity` through the velocity gain posture_damping [N m s/rad]
-    (None, the default with the report's gains: with them the posture pull moved the light wrist to
-    1.3-2.5x its speed limit in 3 of 12 random-goal episodes, against none without it; the designed
-    gains use it). resolved_rate's null-space joint-limit avoidance does not carry over: driven through
-    the report's velocity gains inside the 20 deg zones it ran the wrist (joint 6) at up to 3.05x its
-    speed limit in 39 of 500 random-goal episodes and put a joint on a stop in 65 (seeds 1000-1499,
-    session 9), against 1 and 7 without it. With `inertia_weighted` every gain is per unit inertia
+    at `CartesianPolicy.posture_velocity` through the velocity gain posture_damping [N m s/rad] (None:
+    no posture term, the report's law). Without it the null space drifts: on 500 random goals (seeds
+    1000-1499) the report's law put joint 3 on its 170 deg stop in 7 episodes, 150 deg from the plan's
+    posture, and ran joint 1 at 1.16x its limit in one. The report's velocity gains drive it, and the
+    plan keeps a straight line only where its posture is within LINE_SPEED_FRACTION of the speed limits
+    (an earlier posture term without that check ran the wrist at 1.3-2.5x in 3 of 12). resolved_rate's
+    null-space joint-limit avoidance does not carry over: driven through the report's velocity gains
+    inside the 20 deg zones it ran the wrist (joint 6) at up to 3.05x its speed limit in 39 of 500
+    random-goal episodes and put a joint on a stop in 65 (seeds 1000-1499, session 9), against 1 and 7
+    without it. With `inertia_weighted` every gain is per unit inertia
     (1/s^2, 1/s: `designed`)."""
 
     stiffness: np.ndarray = field(default_factory=lambda: np.full(3, 3000.0))
@@ -193,7 +196,7 @@ class ImpedanceGains:
     joint_damping_gain: float | np.ndarray = 0.1
     speed_fraction: float = 0.5
     speed_gain: np.ndarray = field(default_factory=lambda: np.array([30.0, 500.0, 10.0, 80.0, 4.0, 8.0, 0.54]))
-    posture_damping: np.ndarray | None = None
+    posture_damping: np.ndarray | None = field(default_factory=_velocity_gains)
     inertia_weighted: bool = False
 
     @classmethod
