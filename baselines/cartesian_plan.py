@@ -11,6 +11,8 @@ quintic between the goals' IK solutions instead, a path whose joints stay inside
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 
 from baselines.ik import solve_ik
@@ -33,8 +35,8 @@ class CartesianPlan:
 
     Args:
         model: the arm's model; q0: start configuration [rad]; goals: (k, 3) [m];
-        deadlines_s: (k,) [s]; joint_waypoints: (k + 1, n) [q0, IK(goal 1), ...] [rad];
-        q_null: the IK null posture [rad].
+        deadlines_s: (k,) [s]; goal_posture: (q_from, k) -> the arm's posture at goal k [rad] when it
+        comes from q_from (IK solved from there); q_null: the IK null posture [rad].
         max_speed: joint speeds [rad/s] a straight segment's posture may need; a line whose posture
             would move a joint faster (it passes near a singularity: on the UR5 the wrist over the base
             axis needed 2.3x joint 1's limit) follows the joint path's image instead. None: no check
@@ -47,7 +49,7 @@ class CartesianPlan:
         q0: np.ndarray,
         goals: np.ndarray,
         deadlines_s: np.ndarray,
-        joint_waypoints: np.ndarray,
+        goal_posture: Callable[[np.ndarray, int], np.ndarray],
         q_null: np.ndarray,
         max_speed: np.ndarray | None = None,
     ) -> None:
@@ -57,27 +59,35 @@ class CartesianPlan:
         lower, upper = model.spec.position_limits
         margin = LIMIT_MARGIN_FRACTION * (upper - lower)
         self.line_postures: list[np.ndarray | None] = []
-        # Each segment starts from the posture the previous one ended in: a straight segment ends in
-        # its line's last IK sample, which replaces the goal's waypoint. Starting the next line from the
-        # waypoint instead made the posture jump at the deadline when the two were different IK
-        # branches (UR5 seed 39: 3.6 rad on joint 1), and the null-space pull then clipped the wrist
-        # torques and swung the arm through its null space during the whole next segment.
-        waypoints = np.array(joint_waypoints, dtype=np.float64)
+        self.line_verdicts: list[str] = []
+        """Per segment: "straight", or why not ("no IK along the line", "near a joint limit", "too fast")."""
+        # Each segment starts from the posture the previous one ended in: a straight segment ends in its
+        # line's last IK sample, another in the goal's IK solved from the segment's start. Planned apart
+        # (every goal's IK from the previous goal's), the next line started from another IK branch than
+        # the one the arm was on (UR5 seed 39: a 3.6 rad jump of joint 1 at the first deadline), and the
+        # null-space pull then clipped the wrist torques and swung the arm round during the next segment.
+        waypoints = [np.array(q0, dtype=np.float64)]
         self.tangents: list[np.ndarray | None] = []
         for k in range(len(goals)):
             postures = self._line_posture(self.points[k], self.points[k + 1], waypoints[k], q_null)
-            clear = postures is not None and bool(np.all((postures > lower + margin) & (postures < upper - margin)))
-            tangents = np.gradient(postures, 1.0 / (LINE_SAMPLES - 1), axis=0) if clear else None
-            if clear and max_speed is not None:
+            verdict = "straight"
+            if postures is None:
+                verdict = "no IK along the line"
+            elif not np.all((postures > lower + margin) & (postures < upper - margin)):
+                verdict = "near a joint limit"
+            tangents = np.gradient(postures, 1.0 / (LINE_SAMPLES - 1), axis=0) if verdict == "straight" else None
+            if verdict == "straight" and max_speed is not None:
                 duration_s = self.times_s[k + 1] - self.times_s[k]
-                clear = bool(np.all(_peak_speed(postures, tangents, duration_s) <= max_speed))
+                if np.any(_peak_speed(postures, tangents, duration_s) > max_speed):
+                    verdict = "too fast"
+            self.line_verdicts.append(verdict)
+            clear = verdict == "straight"
             self.line_postures.append(postures if clear else None)
             self.tangents.append(tangents if clear else None)
-            if clear:
-                waypoints[k + 1] = postures[-1]
-        self.joint_waypoints = waypoints
+            waypoints.append(postures[-1] if clear else goal_posture(waypoints[k], k))
+        self.joint_waypoints = np.array(waypoints)
         """(k + 1, n) [rad]: the joint posture at t = 0 and at each deadline, continuous across segments."""
-        self.joint_plan = WaypointPlan(self.times_s, waypoints)
+        self.joint_plan = WaypointPlan(self.times_s, self.joint_waypoints)
 
     @property
     def straight_segments(self) -> list[bool]:

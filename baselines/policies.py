@@ -238,29 +238,38 @@ class ImpedanceGains:
         return _joint_feedback(model, q, self.speed_gain, self.inertia_weighted)
 
 
+def goal_posture(
+    model: RobotModel, name: str, q_from: np.ndarray, goal: np.ndarray, index: int, q_null: np.ndarray
+) -> np.ndarray:
+    """IK of goal `index` solved from q_from with the null posture. A solution closer than
+    LIMIT_MARGIN_RAD to a position limit is moved inside that margin from where it is (no restarts, so
+    the arm keeps its branch: restarting there flipped the iiwa's elbow by 220 deg and ran joint 4 at
+    1.1x its speed limit), where the goal allows it.
+
+    Raises `ValueError` when the goal has no IK solution (out of reach)."""
+    lower, upper = model.spec.position_limits
+    result = solve_ik(model, goal, q_init=q_from, q_null=q_null)
+    if result.converged and np.min(np.minimum(result.q - lower, upper - result.q)) < LIMIT_MARGIN_RAD:
+        inside = solve_ik(
+            model, goal, q_init=result.q, q_null=q_null, limit_margin_rad=LIMIT_MARGIN_RAD, max_restarts=0
+        )
+        result = inside if inside.converged else result
+    if not result.converged:
+        raise ValueError(
+            f"{name}: goal {index} {goal.tolist()} is unreachable: the closest IK solution is {result.error:.4f} m away"
+        )
+    return result.q
+
+
 def plan_joint_waypoints(
     model: RobotModel, name: str, q0: np.ndarray, goals: np.ndarray, q_null: np.ndarray
 ) -> np.ndarray:
-    """[q0, IK(goal 1), IK(goal 2), ...], each solved from the previous with the null posture. A solution
-    closer than LIMIT_MARGIN_RAD to a position limit is moved inside that margin from where it is (no
-    restarts, so the arm keeps its branch: restarting there flipped the iiwa's elbow by 220 deg and ran
-    joint 4 at 1.1x its speed limit), where the goal allows it.
+    """[q0, IK(goal 1), IK(goal 2), ...], each `goal_posture` solved from the previous one.
 
     Raises `ValueError` when a goal has no IK solution (out of reach)."""
-    lower, upper = model.spec.position_limits
     waypoints = [q0]
     for i, goal in enumerate(goals):
-        result = solve_ik(model, goal, q_init=waypoints[-1], q_null=q_null)
-        if result.converged and np.min(np.minimum(result.q - lower, upper - result.q)) < LIMIT_MARGIN_RAD:
-            inside = solve_ik(
-                model, goal, q_init=result.q, q_null=q_null, limit_margin_rad=LIMIT_MARGIN_RAD, max_restarts=0
-            )
-            result = inside if inside.converged else result
-        if not result.converged:
-            raise ValueError(
-                f"{name}: goal {i} {goal.tolist()} is unreachable: the closest IK solution is {result.error:.4f} m away"
-            )
-        waypoints.append(result.q)
+        waypoints.append(goal_posture(model, name, waypoints[-1], goal, i, q_null))
     return np.array(waypoints)
 
 
@@ -433,9 +442,16 @@ class CartesianPolicy(ScriptedPolicy):
         self.limit_margin_rad = np.full(self.n_joints, LIMIT_MARGIN_RAD)
 
     def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
-        waypoints = plan_joint_waypoints(self.model, self.name, q0, goals, self.q_null)
         max_speed = LINE_SPEED_FRACTION * self.dq_max if self.gains.tracks_posture else None
-        self.ee_plan = CartesianPlan(self.model, q0, goals, deadlines_s, waypoints, self.q_null, max_speed)
+        self.ee_plan = CartesianPlan(
+            self.model,
+            q0,
+            goals,
+            deadlines_s,
+            lambda q_from, k: goal_posture(self.model, self.name, q_from, goals[k], k, self.q_null),
+            self.q_null,
+            max_speed,
+        )
         # A goal may need a joint closer to its limit than the margin (the elbow, for a goal next to
         # the shoulder): there the margin shrinks to half the plan's own clearance.
         lower, upper = self.position_limits

@@ -234,24 +234,16 @@ def test_cartesian_posture_is_continuous_at_the_deadlines_and_within_the_line_sp
     env = gym.make("ArmReach-v0", robot=name, goal_sampling="random")
     policy = make_policy("resolved_rate", env)
     dq_max = np.asarray(ROBOTS[name].velocity_limits)
-    rejected_for_speed, straight = 0, 0
+    too_fast, straight = 0, 0
     for seed in range(25):
         obs, info = env.reset(seed=seed)
         policy.reset(obs, info)
         plan = policy.ee_plan
-        unchecked = type(plan)(
-            policy.model,
-            plan.joint_waypoints[0],
-            plan.points[1:],
-            plan.times_s[1:],
-            plan.joint_waypoints,
-            policy.q_null,
-        )
         for k, (t0, t1) in enumerate(zip(plan.times_s[:-1], plan.times_s[1:], strict=True)):
             if k > 0:
                 np.testing.assert_allclose(plan.sample(t0 - 1e-9)[2], plan.sample(t0 + 1e-9)[2], atol=1e-6)
+            too_fast += plan.line_verdicts[k] == "too fast"
             if not plan.straight_segments[k]:
-                rejected_for_speed += unchecked.straight_segments[k]
                 continue
             straight += 1
             times = np.linspace(t0, t1, 2001)
@@ -259,7 +251,7 @@ def test_cartesian_posture_is_continuous_at_the_deadlines_and_within_the_line_sp
             speed = np.abs(np.diff(q_post, axis=0)) / (times[1] - times[0])
             assert np.all(speed <= LINE_SPEED_FRACTION * dq_max * 1.01), (seed, k, speed.max(axis=0) / dq_max)
     env.close()
-    assert rejected_for_speed >= 1 and straight >= 10  # both kinds of segment were exercised
+    assert too_fast >= 1 and straight >= 10  # both kinds of segment were exercised
 
 
 @pytest.mark.parametrize("law", ["resolved_rate", "impedance"])
