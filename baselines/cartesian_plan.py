@@ -6,7 +6,9 @@ posture comes from IK continued along the line (`LINE_SAMPLES` points, each solv
 with the null posture). If that posture comes within `LIMIT_MARGIN_FRACTION` of a joint limit, the
 line would drive a redundant law into the limit (measured: `resolved_rate` pinned joint 2 at 120 deg
 in 4 of 500 random-goal episodes), and the segment follows the end-effector image of the joint
-quintic between the goals' IK solutions instead, a path whose joints stay inside their limits.
+quintic from the segment's start posture to the goal's IK solution instead, a path whose joints stay
+inside their limits. For a law that tracks the posture, a line whose posture needs a joint faster than
+`max_speed` (near a singularity) is refused the same way.
 """
 
 from __future__ import annotations

@@ -200,6 +200,20 @@ def test_resolved_rate_reaches_its_former_misses_within_the_speed_limits(seed):
     assert max(result.peak_speed_fraction) < 1.0 and result.at_limit_fraction == 0.0
 
 
+@pytest.mark.parametrize("seed", [1194, 1376])
+def test_impedance_keeps_off_the_stops_its_null_space_drifted_into(seed):
+    """Without the posture term the report's impedance let its null space drift 150 deg from the plan:
+    joint 3 on its 170 deg stop in both seeds, and joint 1 at 1.16x its speed limit in 1376."""
+    from baselines.evaluate import run_episode
+
+    env = gym.make("IiwaReach-v0", goal_sampling="random")
+    result = run_episode(env, make_policy("impedance", env), seed=seed)
+    env.close()
+    assert result.success and max(result.deadline_errors_m) < 1e-3
+    assert max(result.peak_speed_fraction) < 1.0 and result.at_limit_fraction == 0.0
+    assert result.limit_clearance_rad > np.deg2rad(1.0)
+
+
 @pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])
 @pytest.mark.parametrize("env_id", ["IiwaReach-v0", "IiwaReachRL-v0"])
 @pytest.mark.parametrize("obs_error_scale_m", [None, 0.01])
