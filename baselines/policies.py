@@ -174,7 +174,7 @@ class ImpedanceGains:
     report's joint damping gain [N m s/rad], a joint speed brake, and a null-space posture term.
 
     The brake: above speed_fraction of a joint's speed limit, a torque speed_gain * excess
-    [N m s/rad] opposes the motion (speed_gain = 0 gives the report's controller). Without the brake
+    [N m s/rad] opposes the motion (speed_gain = 0 and posture_damping = None give the report's law). Without the brake
     the wrist (joint 6, 0.009 kg m^2) takes the end effector's first motion out of the singular
     straight-up start and ran at 1.4x its speed limit on the report's goals, 3.5x on random goals;
     speed_gain is twice the stable velocity gain of `IIWA_VELOCITY_GAINS_NMS` (3.5x for joint 6, still
