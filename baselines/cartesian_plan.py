@@ -119,11 +119,11 @@ class CartesianPlan:
         # the reference with a continuous velocity. Piecewise linear, its velocity jumped at every sample,
         # and the designed 300/s velocity loop turned one such jump into an 87 N m spike on the Panda's
         # joint 2 (seed 0, t = 3.551 s: a clipped torque).
-        blend, blend_rate, _ = quintic(t_s - t0, t1 - t0, np.zeros(1), np.ones(1))
-        p_des = self.points[k] + blend[0] * (self.points[k + 1] - self.points[k])
-        pdot_des = blend_rate[0] * (self.points[k + 1] - self.points[k])
-        q_post, dq_db = _hermite(postures, self.tangents[k], blend[0])
-        return p_des, pdot_des, q_post, dq_db * blend_rate[0]
+        blend, blend_rate = _blend(t_s - t0, t1 - t0)
+        p_des = self.points[k] + blend * (self.points[k + 1] - self.points[k])
+        pdot_des = blend_rate * (self.points[k + 1] - self.points[k])
+        q_post, dq_db = _hermite(postures, self.tangents[k], blend)
+        return p_des, pdot_des, q_post, dq_db * blend_rate
 
 
 def _peak_speed(postures: np.ndarray, tangents: np.ndarray, duration_s: float) -> np.ndarray:
@@ -131,9 +131,15 @@ def _peak_speed(postures: np.ndarray, tangents: np.ndarray, duration_s: float) -
     quintic blend runs over duration_s."""
     peak = np.zeros(postures.shape[1])
     for t_s in np.linspace(0.0, duration_s, SPEED_SAMPLES):
-        blend, blend_rate, _ = quintic(t_s, duration_s, np.zeros(1), np.ones(1))
-        peak = np.maximum(peak, np.abs(_hermite(postures, tangents, blend[0])[1] * blend_rate[0]))
+        blend, blend_rate = _blend(t_s, duration_s)
+        peak = np.maximum(peak, np.abs(_hermite(postures, tangents, blend)[1] * blend_rate))
     return peak
+
+
+def _blend(t_s: float, duration_s: float) -> tuple[float, float]:
+    """The quintic's blend b(t) from 0 to 1 over duration_s and its rate db/dt [1/s]."""
+    blend, blend_rate, _ = quintic(t_s, duration_s, np.zeros(1), np.ones(1))
+    return float(blend[0]), float(blend_rate[0])
 
 
 def _hermite(samples: np.ndarray, tangents: np.ndarray, b: float) -> tuple[np.ndarray, np.ndarray]:

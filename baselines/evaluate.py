@@ -189,9 +189,7 @@ def run_episode(
         torque_sq_integral=float(np.sum(taus**2) * dt),
         clipped_fraction=float(np.mean(saturated)),
         peak_speed_fraction=(np.max(np.abs(dqs), axis=0) / dq_max).tolist(),
-        limit_clearance_rad=float(
-            np.min(np.minimum(np.array(qs) - spec.position_limits[0], spec.position_limits[1] - np.array(qs)))
-        ),
+        limit_clearance_rad=float(np.min(spec.limit_clearance_rad(np.array(qs)))),
         at_limit_fraction=float(np.mean(np.any(np.array(at_limit), axis=1))),
         wall_time_s=wall_time_s,
         sim_time_s=float(len(taus) * dt),

@@ -247,9 +247,8 @@ def goal_posture(
     1.1x its speed limit), where the goal allows it.
 
     Raises `ValueError` when the goal has no IK solution (out of reach)."""
-    lower, upper = model.spec.position_limits
     result = solve_ik(model, goal, q_init=q_from, q_null=q_null)
-    if result.converged and np.min(np.minimum(result.q - lower, upper - result.q)) < LIMIT_MARGIN_RAD:
+    if result.converged and np.min(model.spec.limit_clearance_rad(result.q)) < LIMIT_MARGIN_RAD:
         inside = solve_ik(
             model, goal, q_init=result.q, q_null=q_null, limit_margin_rad=LIMIT_MARGIN_RAD, max_restarts=0
         )
@@ -454,9 +453,7 @@ class CartesianPolicy(ScriptedPolicy):
         )
         # A goal may need a joint closer to its limit than the margin (the elbow, for a goal next to
         # the shoulder): there the margin shrinks to half the plan's own clearance.
-        lower, upper = self.position_limits
-        planned = self.ee_plan.joint_waypoints
-        clearance = np.minimum(planned - lower, upper - planned).min(axis=0)
+        clearance = self.spec_robot.limit_clearance_rad(self.ee_plan.joint_waypoints).min(axis=0)
         self.limit_margin_rad = np.minimum(LIMIT_MARGIN_RAD, 0.5 * clearance)
 
     def reference_ee(self, t_s: float) -> np.ndarray:

@@ -103,6 +103,11 @@ class RobotSpec:
         """Number of actuated joints."""
         return int(self.torque_limits.shape[0])
 
+    def limit_clearance_rad(self, q: np.ndarray) -> np.ndarray:
+        """Each joint's distance [rad] to its nearer position limit, for q of shape (..., n)."""
+        lower, upper = self.position_limits
+        return np.minimum(q - lower, upper - q)
+
     def start_configuration(self, rng: np.random.Generator, noise_rad: float) -> np.ndarray:
         """An episode's start q [rad]: q_start plus uniform noise in [-noise_rad, noise_rad] per joint
         drawn from rng, kept within the position limits. The noise is drawn also when noise_rad is 0, so
