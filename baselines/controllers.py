@@ -58,8 +58,9 @@ def resolved_rate(
 ) -> np.ndarray:
     """Resolved-rate control: end-effector error mapped to desired joint velocities.
 
-    dq_des = J^+ (task_gain (p_des - p) + pdot_des) + (I - J^# J) null_velocity with a
-    Tikhonov-damped J^+, tracked by g(q) + kd (dq_des - dq) (joint-space P gains zero, as in the
+    dq_des = J^+ (task_gain (p_des - p) + pdot_des) + (I - J^+ J) null_velocity with the same
+    Tikhonov-damped J^+ in both terms (the exact I - J^# J jumps at a singularity and made the
+    posture term chatter there), tracked by g(q) + kd (dq_des - dq) (joint-space P gains zero, as in the
     report), or g(q) + M(q) kd (dq_des - dq) with `inertia_weighted`.
 
     Args:
@@ -80,7 +81,7 @@ def resolved_rate(
     p, jac = model.fk_and_jacobian(q)
     dq_des = damped_least_squares(jac, task_gain * (p_des - p) + pdot_des, pinv_damping_m * pinv_damping_m)
     if null_velocity is not None:
-        dq_null = null_space_projector(jac) @ null_velocity
+        dq_null = null_space_projector(jac, pinv_damping_m * pinv_damping_m) @ null_velocity
         if dq_max is not None:
             dq_null = dq_null * _room_for(dq_des, dq_null, dq_max)
         dq_des = dq_des + dq_null

@@ -15,13 +15,21 @@ def damped_least_squares(jac: np.ndarray, v: np.ndarray, damping_sq: float) -> n
     return jac.T @ np.linalg.solve(jjt, v)
 
 
-def null_space_projector(jac: np.ndarray, rank_tol: float = 1e-6) -> np.ndarray:
-    """I - J^# J with the exact (undamped) pseudo-inverse J^#.
+def null_space_projector(jac: np.ndarray, damping_sq: float = 0.0, rank_tol: float = 1e-6) -> np.ndarray:
+    """I - J^# J: the projector onto the null space of J.
 
-    For a well-conditioned J (det(J J^T) > rank_tol^2) J^# = J^T (J J^T)^-1 from one small solve;
-    otherwise the rank-truncated SVD pseudo-inverse.
+    damping_sq = 0: the exact pseudo-inverse J^# = J^T (J J^T)^-1 from one small solve when J is
+    well conditioned (det(J J^T) > rank_tol^2), else the rank-truncated SVD pseudo-inverse.
+    damping_sq > 0 [m^2]: the damped I - J^T (J J^T + damping_sq I)^-1 J, which is smooth through a
+    singularity (the exact one jumps there: a direction J loses moves from the task into the null
+    space at once) at the price of a residual J P = damping_sq (J J^T + damping_sq I)^-1 J.
     """
+    if damping_sq < 0.0:
+        raise ValueError(f"damping_sq must be >= 0, got {damping_sq}")
     jjt = jac @ jac.T
+    if damping_sq > 0.0:
+        jjt.flat[:: jjt.shape[0] + 1] += damping_sq
+        return np.eye(jac.shape[1]) - jac.T @ np.linalg.solve(jjt, jac)
     if np.linalg.det(jjt) > rank_tol * rank_tol:
         return np.eye(jac.shape[1]) - jac.T @ np.linalg.solve(jjt, jac)
     return np.eye(jac.shape[1]) - np.linalg.pinv(jac, rcond=rank_tol) @ jac

@@ -266,3 +266,26 @@ def test_cartesian_laws_on_ur5_seed_39_no_longer_clip_or_overspeed(law):
     assert result.success and max(result.deadline_errors_m) <= 1e-3
     assert result.clipped_fraction == 0.0
     assert max(result.peak_speed_fraction) <= 1.0
+
+
+def test_resolved_rate_on_iiwa14_cad_seed_18_does_not_chatter_at_the_stretched_elbow():
+    """iiwa14_cad seed 18 of the README's 50: for 1 s the elbow sat within 7e-4 rad of q4 = 0, where the
+    exact null-space projector switched rank step to step; joint 2's torque alternated by up to 604 N m
+    per step and clipped at 320 N m. The damped projector is smooth there."""
+    env = gym.make("ArmReach-v0", robot="iiwa14_cad", goal_sampling="random")
+    try:
+        policy = make_policy("resolved_rate", env)
+        obs, info = env.reset(seed=18)
+        policy.reset(obs, info)
+        torques, done = [], False
+        while not done:
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+            torques.append(info["tau"])
+            done = terminated or truncated
+        tau_max_nm = env.unwrapped.actuation.tau_max_nm
+    finally:
+        env.close()
+    step_change = np.abs(np.diff(np.array(torques), axis=0)).max(axis=0)
+    assert len(torques) == 10_000
+    assert np.all(step_change <= 0.02 * tau_max_nm), step_change
+    assert np.all(np.abs(np.array(torques)).max(axis=0) < 0.5 * tau_max_nm)

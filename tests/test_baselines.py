@@ -49,6 +49,31 @@ def test_damped_least_squares_matches_pinv_and_projector_annihilates_j(model):
     np.testing.assert_allclose(jac @ null_space_projector(jac), 0.0, atol=1e-12)
 
 
+def test_damped_projector_matches_its_svd_form_and_is_continuous_through_a_singularity(model):
+    """I - J^T (J J^T + l^2 I)^-1 J equals V diag(l^2 / (s^2 + l^2), 1...) V^T from J's SVD (an
+    independent formula); next to the stretched elbow (q4 = 0, where J loses rank) it changes
+    smoothly while the exact projector jumps by a rank-one block where rank_tol truncates (the
+    resolved_rate chatter of iiwa14_cad seed 18)."""
+    damping_sq = 1e-4
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        jac = model.jacobian(rng.uniform(-2.0, 2.0, 7))
+        _, sigma, vt = np.linalg.svd(jac)
+        weights = np.ones(7)
+        weights[:3] = damping_sq / (sigma**2 + damping_sq)
+        np.testing.assert_allclose(null_space_projector(jac, damping_sq), vt.T @ np.diag(weights) @ vt, atol=1e-12)
+    q = np.array([0.0, 0.5, 0.0, 0.0, 0.0, 0.0, 0.0])  # joint 2 pitched, the elbow stretched
+    exact, damped = [], []
+    for q4 in (1e-6, 1e-4):  # J's smallest singular value 2e-7 / 2e-5 m: truncated / kept by rank_tol
+        q[3] = q4
+        exact.append(null_space_projector(model.jacobian(q)))
+        damped.append(null_space_projector(model.jacobian(q), damping_sq))
+    assert np.abs(exact[1] - exact[0]).max() > 0.5  # a 1e-4 rad step of the elbow flips a direction in or out
+    assert np.abs(damped[1] - damped[0]).max() < 1e-3
+    with pytest.raises(ValueError, match="damping_sq"):
+        null_space_projector(jac, -1.0)
+
+
 def test_waypoint_plan_passes_through_points_at_times_and_holds_after():
     plan = WaypointPlan(np.array([0.0, 5.0, 10.0]), np.array([[0, 0, 0], [1, 2, 3], [3, 2, 1.0]]))
     for t, point in [(0.0, [0, 0, 0]), (5.0, [1, 2, 3]), (10.0, [3, 2, 1]), (12.0, [3, 2, 1])]:
