@@ -56,7 +56,8 @@ def solve_ik(
 
     Each iteration takes a damped least-squares step with the error-dependent damping
     lambda = |e|^2 + 1e-9 (Levenberg-Marquardt in Sugihara's form: robust far away, quadratic
-    convergence near the solution), limited to `max_step_rad` per joint and clipped to the joint
+    convergence near the solution), solved without the joints it would push further past a limit they
+    sit on (the others make up for them), limited to `max_step_rad` per joint and clipped to the joint
     limits. With `q_null`, the step also moves along the exact null space of J towards q_null
     (gain `null_gain`), the report's posture term; the position error still reaches `tol`.
     When progress stalls (a joint pinned at a limit, a local minimum) the solver restarts from a
@@ -147,8 +148,29 @@ def _reach(
             return q, error, iteration
         if len(errors) > 10 and error > 0.9 * errors[-11]:
             return q, error, iteration  # stalled (a joint pinned at a limit, a local minimum)
-        q = _limited_step(q, damped_least_squares(jac, err, error * error + 1e-9), max_step_rad, lower, upper)
+        q = _limited_step(q, _clamped_step(jac, err, error * error + 1e-9, q, lower, upper), max_step_rad, lower, upper)
     return q, float(np.linalg.norm(p_target - model.fk(q))), max_iters
+
+
+def _clamped_step(
+    jac: np.ndarray, err: np.ndarray, damping_sq: float, q: np.ndarray, lower: np.ndarray, upper: np.ndarray
+) -> np.ndarray:
+    """The damped least-squares step toward err, solved again without the joints it would push past a
+    bound they already sit on (their columns of J removed), so the free joints make up for them.
+
+    Clipping alone leaves the pinned joint's share of the step undone: an iterate on a bound then stalls
+    short of a target the other joints can reach (IiwaReach seed 1018: the goal's IK with the 5 deg limit
+    margin stopped 0.09 mm away with joint 3 on its margin, and the plan kept a posture at the stop)."""
+    dq = damped_least_squares(jac, err, damping_sq)
+    free = np.ones(q.shape[0], dtype=bool)
+    while True:
+        pinned = free & (((q <= lower) & (dq < 0.0)) | ((q >= upper) & (dq > 0.0)))
+        if not pinned.any():
+            return dq
+        free &= ~pinned
+        dq = np.zeros_like(dq)
+        if free.any():
+            dq[free] = damped_least_squares(jac[:, free], err, damping_sq)
 
 
 def _improve_posture(

@@ -96,6 +96,26 @@ def test_ik_reaches_random_reachable_targets_within_limits(model):
         assert np.all(result.q >= lower) and np.all(result.q <= upper)
 
 
+def test_ik_slides_along_a_limit_it_starts_pinned_on(model):
+    """Targets whose solution has one joint on the 5 deg margin, from starts that push that joint past it
+    (clipped onto the margin) with the others off by 0.1 rad, without restarts: the free joints make up
+    for the pinned one (before the clamped step, an iterate on the bound stalled short of the target)."""
+    rng = np.random.default_rng(21)
+    lower, upper = IIWA14.position_limits
+    margin = np.radians(5.0)
+    converged = 0
+    for _ in range(100):
+        q_star = rng.uniform(lower + 0.2, upper - 0.2)
+        joint, high = int(rng.integers(7)), bool(rng.integers(2))
+        q_star[joint] = upper[joint] - margin if high else lower[joint] + margin
+        q_init = q_star + rng.normal(0.0, 0.1, 7)
+        q_init[joint] = q_star[joint] + (0.2 if high else -0.2)
+        result = solve_ik(model, model.fk(q_star), q_init=q_init, limit_margin_rad=margin, max_restarts=0)
+        converged += result.converged
+        assert np.all(result.q >= lower + margin - 1e-12) and np.all(result.q <= upper - margin + 1e-12)
+    assert converged >= 98, converged
+
+
 def test_ik_null_space_posture_is_closer_and_as_exact(model):
     rng = np.random.default_rng(12)
     lower, upper = IIWA14.position_limits
