@@ -313,8 +313,10 @@ def test_unknown_policy_and_gain_and_unreachable_goal_are_clear_errors():
     with pytest.raises(ValueError, match="unknown gains"):
         make_policy("impedance", env, kp=[1.0] * 7)
     env.close()
-    # Inside the reach sphere's bound but not reachable: the base column, straight below the shoulder.
-    env = gym.make("IiwaReach-v0", goals=[[0.0, 0.0, 0.0], [0.3, 0.5, 0.9]])
+    # Inside the reach sphere's bound but not reachable: the shoulder itself, which the folded arm cannot come
+    # closer to than 0.33 m. (The base origin, used before, is reachable within the joint limits by folding,
+    # joints 2 and 3 on their stops: the IK found it once it stopped stalling on pinned joints.)
+    env = gym.make("IiwaReach-v0", goals=[[0.0, 0.0, 0.36], [0.3, 0.5, 0.9]])
     policy = make_policy("joint_pd_ik", env)
     obs, info = env.reset(seed=0)
     with pytest.raises(ValueError, match=r"goal 0 .* unreachable"):
