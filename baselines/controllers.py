@@ -79,9 +79,10 @@ def resolved_rate(
             speed_gain [N m s/rad, or 1/s with `inertia_weighted`]; None: no brake.
     """
     p, jac = model.fk_and_jacobian(q)
-    dq_des = damped_least_squares(jac, task_gain * (p_des - p) + pdot_des, pinv_damping_m * pinv_damping_m)
+    damping_sq = pinv_damping_m * pinv_damping_m
+    dq_des = damped_least_squares(jac, task_gain * (p_des - p) + pdot_des, damping_sq)
     if null_velocity is not None:
-        dq_null = null_space_projector(jac, pinv_damping_m * pinv_damping_m) @ null_velocity
+        dq_null = null_space_projector(jac, damping_sq) @ null_velocity
         if dq_max is not None:
             dq_null = dq_null * _room_for(dq_des, dq_null, dq_max)
         dq_des = dq_des + dq_null

@@ -6,7 +6,8 @@ import numpy as np
 
 
 def damped_least_squares(jac: np.ndarray, v: np.ndarray, damping_sq: float) -> np.ndarray:
-    """J^T (J J^T + damping_sq I)^-1 v: the Tikhonov-damped pseudo-inverse of J applied to v.
+    """J^T (J J^T + damping_sq I)^-1 v: the Tikhonov-damped pseudo-inverse of J applied to v (a vector,
+    or a matrix column by column).
 
     Solves one m x m system (m = 3 rows here) instead of forming the n x m pseudo-inverse.
     """
@@ -26,10 +27,9 @@ def null_space_projector(jac: np.ndarray, damping_sq: float = 0.0, rank_tol: flo
     """
     if damping_sq < 0.0:
         raise ValueError(f"damping_sq must be >= 0, got {damping_sq}")
-    jjt = jac @ jac.T
     if damping_sq > 0.0:
-        jjt.flat[:: jjt.shape[0] + 1] += damping_sq
-        return np.eye(jac.shape[1]) - jac.T @ np.linalg.solve(jjt, jac)
+        return np.eye(jac.shape[1]) - damped_least_squares(jac, jac, damping_sq)
+    jjt = jac @ jac.T
     if np.linalg.det(jjt) > rank_tol * rank_tol:
         return np.eye(jac.shape[1]) - jac.T @ np.linalg.solve(jjt, jac)
     return np.eye(jac.shape[1]) - np.linalg.pinv(jac, rcond=rank_tol) @ jac
