@@ -259,6 +259,38 @@ def test_impedance_keeps_off_the_stops_its_null_space_drifted_into(seed):
     assert result.limit_clearance_rad > np.deg2rad(1.0)
 
 
+def test_posture_velocity_keeps_the_plans_velocity_and_clips_only_the_correction():
+    """The correction toward q_post is within POSTURE_SPEED_FRACTION of the limits; the plan's dq_post
+    passes whole even above it (clipping it made the impedance's null space fall behind the plan)."""
+    from baselines.policies import POSTURE_GAIN_PER_S, POSTURE_SPEED_FRACTION
+
+    env = gym.make("IiwaReach-v0")
+    policy = make_policy("impedance", env)
+    env.close()
+    limit = POSTURE_SPEED_FRACTION * policy.dq_max
+    q = np.zeros(7)
+    dq_post = 0.9 * policy.dq_max  # faster than the correction's clip
+    near = 0.5 * limit / POSTURE_GAIN_PER_S
+    np.testing.assert_allclose(policy.posture_velocity(q, q, dq_post), dq_post)
+    np.testing.assert_allclose(policy.posture_velocity(q, q + near, dq_post), dq_post + 0.5 * limit)
+    np.testing.assert_allclose(policy.posture_velocity(q, q - 1.0, dq_post), dq_post - limit)
+
+
+def test_impedance_keeps_up_with_a_fast_joint_path_segment():
+    """Seed 1208's second segment follows the joint path's image with joint 2 at up to 0.98 rad/s; with the
+    posture velocity clipped whole to 0.44 rad/s the null space fell behind, joints 3 and 6 took the motion
+    and joint 6 sat on its 120 deg stop from t = 8 s (5.7 mm at the deadline, 5 % of steps clipped)."""
+    from baselines.evaluate import run_episode
+    from baselines.policies import LIMIT_MARGIN_RAD
+
+    env = gym.make("IiwaReach-v0", goal_sampling="random")
+    result = run_episode(env, make_policy("impedance", env), seed=1208)
+    env.close()
+    assert result.success and max(result.deadline_errors_m) < 1e-3
+    assert result.clipped_fraction == 0.0 and max(result.peak_speed_fraction) < 1.0
+    assert result.limit_clearance_rad > LIMIT_MARGIN_RAD
+
+
 @pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])
 @pytest.mark.parametrize("env_id", ["IiwaReach-v0", "IiwaReachRL-v0"])
 @pytest.mark.parametrize("obs_error_scale_m", [None, 0.01])
