@@ -20,6 +20,7 @@ from baselines.ik import solve_ik
 from baselines.linalg import null_space_projector
 from baselines.loop_design import LoopTiming
 from baselines.observer import MomentumObserver, PayloadEstimator
+from baselines.state_filter import JointPositionFilter
 from baselines.trajectory import WaypointPlan
 from iiwa_env import validation
 from iiwa_env.robot import RobotModel
@@ -79,6 +80,14 @@ OBSERVER_TO_VELOCITY_BANDWIDTH = 0.5
 100 Hz). Fast on purpose: the observer also sees an unknown payload's inertia as a disturbance
 (-Delta M ddq), and compensating that through a slow filter is positive acceleration feedback through
 a lag: at 10/s a 14 kg payload made `joint_pd_ik` unstable, at 150/s it held it to 8 mm."""
+
+
+POSITION_FILTER_BANDWIDTH_PER_S = 20.0
+"""Bandwidth of the robust laws' complementary filter of the observed q [1/s] (`JointPositionFilter`):
+position noise comes out at 0.1 of its std at 1 kHz (0.33 at 100 Hz) with no lag on the true motion.
+Without it, 0.01 rad of sensor noise on the near-singular straight-up start went through J^+ into the
+Cartesian laws' velocity command and ran joint 4 to 1.04-1.10x its speed limit 0.3 s into 3 of 12
+random-goal episodes (resolved_rate, seeds 1000-1011; impedance likewise, 1.14x)."""
 
 
 PAYLOAD_RATE_PER_S = 5.0
@@ -287,7 +296,8 @@ class ScriptedPolicy:
             they are stable at the env's control period and `loop_delay_s`, else (and on every other arm)
             the gains `designed` for them.
         robust: subtract a momentum observer's estimate of the torques the model does not know
-            (payload, friction, model error) from the law's torques.
+            (payload, friction, model error) from the law's torques, and give the law the observed q
+            through a `JointPositionFilter` (sensor noise).
         loop_delay_s: the delay from observation to applied torque the gains are designed for [s].
 
     Raises `ValueError` when the gains are unstable at the env's control period and the delay, or
@@ -311,6 +321,7 @@ class ScriptedPolicy:
         self.check_stable(self.gains)
         self.observer: MomentumObserver | None = None
         self.payload: PayloadEstimator | None = None
+        self.q_filter: JointPositionFilter | None = None
         if robust:
             # A model of its own: the payload estimate changes it.
             self.model = RobotModel(base.spec_robot)
@@ -318,6 +329,7 @@ class ScriptedPolicy:
             delay_steps = round(self.timing.delay_steps)
             self.observer = MomentumObserver(self.model, self.timing.control_dt_s, bandwidth, delay_steps)
             self.payload = PayloadEstimator(self.model, self.timing.control_dt_s, bandwidth, PAYLOAD_RATE_PER_S)
+            self.q_filter = JointPositionFilter(self.timing.control_dt_s, POSITION_FILTER_BANDWIDTH_PER_S)
         self.deadlines_s: np.ndarray | None = None
 
     @property
@@ -372,6 +384,7 @@ class ScriptedPolicy:
         self.plan(q, np.asarray(info["goals"], dtype=np.float64), self.deadlines_s)
         if self.observer is not None:
             self.payload.reset()
+            self.q_filter.reset()
             # An env with a delay line applies zero actions until the first command arrives.
             self.observer.reset(self.actuation.torque(np.zeros(self.n_joints), q, dq))
 
@@ -395,7 +408,8 @@ class ScriptedPolicy:
             return self.actuation.action(self.torques(q, dq, t_s), q, dq)
         disturbance_nm = self.observer.update(q, dq)
         self.payload.update(q, dq, self.observer)
-        action = self.actuation.action(self.torques(q, dq, t_s) - disturbance_nm, q, dq)
+        q_law = self.q_filter.update(q, dq)
+        action = self.actuation.action(self.torques(q_law, dq, t_s) - disturbance_nm, q, dq)
         self.observer.commanded(self.actuation.torque(action, q, dq))
         return action
 
@@ -551,7 +565,7 @@ def make_policy(name: str, env: Any, robust: bool = False, loop_delay_s: float =
     """A scripted policy by name ("joint_pd_ik", "resolved_rate", "impedance").
 
     Args:
-        robust: add the momentum-observer compensation of unmodelled torques.
+        robust: add the momentum-observer compensation of unmodelled torques and the filter of q.
         loop_delay_s: expected loop delay [s] the gains are designed for (with the env's control period).
         gains: fields of the policy's gains class overriding the ones chosen for the timing
             (e.g. `kp=[...]`, `stiffness=[...]`); the result must still be stable there.

@@ -15,6 +15,7 @@ from baselines.evaluate import run_episode
 from baselines.loop_design import LoopTiming, delay_stability_bound
 from baselines.observer import MomentumObserver, PayloadEstimator
 from baselines.policies import IIWA_VELOCITY_GAINS_NMS, JointPDOnIK
+from baselines.state_filter import JointPositionFilter
 from baselines.trajectory import WaypointPlan
 from iiwa_env.robot import IIWA14, RobotModel
 
@@ -176,3 +177,43 @@ def test_a_clear_segment_is_the_report_line_and_a_blocked_one_the_joint_path(mak
             else:
                 np.testing.assert_allclose(p_des, env.model.fk(q_post), atol=1e-12)
     assert kinds == {True, False}, "30 episodes should exercise both kinds of segment"
+
+
+def test_the_position_filter_has_no_lag_on_consistent_motion_and_cuts_white_noise():
+    """Against the analytic motion q = sin(3 t) (dq its derivative): the estimate follows it within the
+    trapezoidal rule's error over the filter's memory, dt^3 max|d3q/dt3| / (12 a) = 1.1e-7 rad, where a
+    first-order low-pass of the same bandwidth lags by ~0.1 rad; on a still arm with 0.01 rad of
+    white noise the estimate's std is sqrt(a / (2 - a)) of it (a = bandwidth dt), the first-order filter's."""
+    dt, bandwidth = 1e-3, 20.0
+    t = np.arange(0.0, 3.0, dt)
+    q, dq = np.sin(3.0 * t)[:, None], (3.0 * np.cos(3.0 * t))[:, None]
+    q_filter = JointPositionFilter(dt, bandwidth)
+    estimate = np.array([q_filter.update(qk, dqk) for qk, dqk in zip(q, dq, strict=True)])
+    trapezoid_bound = dt**3 * 27.0 / (12.0 * bandwidth * dt)
+    assert np.max(np.abs(estimate - q)) < 1.05 * trapezoid_bound
+    low_pass, lagging = q[0].copy(), []
+    for qk in q:
+        low_pass = low_pass + bandwidth * dt * (qk - low_pass)
+        lagging.append(low_pass.copy())
+    assert np.max(np.abs(np.array(lagging) - q)) > 0.05
+
+    rng = np.random.default_rng(0)
+    noisy = rng.normal(0.0, 0.01, (40_000, 7))
+    q_filter.reset()
+    still = np.array([q_filter.update(qk, np.zeros(7)) for qk in noisy])[1000:]
+    gain = bandwidth * dt
+    assert np.std(still) == pytest.approx(0.01 * np.sqrt(gain / (2.0 - gain)), rel=0.05)
+    with pytest.raises(ValueError, match="bandwidth_per_s and control_dt_s must be > 0"):
+        JointPositionFilter(dt, 0.0)
+
+
+@pytest.mark.parametrize("name", ["resolved_rate", "impedance"])
+def test_robust_cartesian_laws_stay_under_the_speed_limits_with_sensor_noise(name):
+    """0.01 rad (rad/s) of sensor noise at the near-singular straight-up start went through J^+ into the
+    Cartesian laws' velocity command: joint 4 at 1.10x its limit in seed 1005 (resolved_rate), 1.14x in the
+    study's impedance+robust. The robust laws see q through the complementary filter."""
+    env = gym.make("IiwaReach-v0", goal_sampling="random", obs_noise_std=0.01)
+    result = run_episode(env, make_policy(name, env, robust=True), seed=1005)
+    env.close()
+    assert result.success and max(result.deadline_errors_m) < 2e-3
+    assert max(result.peak_speed_fraction) < 0.9 and result.clipped_fraction == 0.0
