@@ -62,11 +62,13 @@ holding this one at the velocity band's margin, which left 3 of 500 random goals
 1188, 1461: joint 2 held 5 deg from its stop; 2/s fixed two of them, 8/s all three)."""
 
 POSTURE_SPEED_FRACTION = 0.3
-"""The posture's correction velocity (toward q_post, on top of the plan's own dq_post) stays within this
-fraction of each joint's speed limit. Clipping the whole posture velocity instead cut the plan's feedforward
-where a segment follows the joint path's image faster than that: the impedance's null space fell behind the
-plan (joint 2 at 0.98 rad/s wanted, 0.44 allowed), the task took the motion with joints 3 and 6, and 5 of
-500 random goals ended with joint 6 on its 120 deg stop (seeds 1208, 1250, 1392, 1427, 1473; session 12)."""
+"""The posture velocity stays within this fraction of each joint's speed limit, or within the plan's own
+joint velocity where that is faster. Clipping to the fraction alone cut the plan's feedforward where a
+segment follows the joint path's image faster than that: the impedance's null space fell behind the plan
+(joint 2 at 0.98 rad/s wanted, 0.44 allowed), the task took the motion with joints 3 and 6, and 5 of 500
+random goals ended with joint 6 on its 120 deg stop (seeds 1208, 1250, 1392, 1427, 1473; session 12).
+Adding an unclipped dq_post to a clipped correction instead ran the wrist over its speed limit leaving
+the straight-up start (3 of 500, up to 1.05x)."""
 
 LINE_SPEED_FRACTION = 0.5
 """A law that tracks the null-space posture follows a straight segment only where the segment's posture
@@ -489,11 +491,11 @@ class CartesianPolicy(ScriptedPolicy):
         )
 
     def posture_velocity(self, q: np.ndarray, q_post: np.ndarray, dq_post: np.ndarray) -> np.ndarray:
-        """Joint velocity [rad/s] along the posture: dq_post + POSTURE_GAIN_PER_S (q_post - q), the
-        correction within POSTURE_SPEED_FRACTION of the speed limits (a far posture is approached, not
-        rushed; the plan's dq_post is kept whole)."""
-        limit = POSTURE_SPEED_FRACTION * self.dq_max
-        return dq_post + np.clip(POSTURE_GAIN_PER_S * (q_post - q), -limit, limit)
+        """Joint velocity [rad/s] toward the posture: dq_post + POSTURE_GAIN_PER_S (q_post - q), within
+        POSTURE_SPEED_FRACTION of the speed limits (a far posture is approached, not rushed) or within
+        |dq_post| where the plan itself is faster."""
+        limit = np.maximum(POSTURE_SPEED_FRACTION * self.dq_max, np.abs(dq_post))
+        return np.clip(dq_post + POSTURE_GAIN_PER_S * (q_post - q), -limit, limit)
 
 
 class ResolvedRate(CartesianPolicy):

@@ -259,9 +259,10 @@ def test_impedance_keeps_off_the_stops_its_null_space_drifted_into(seed):
     assert result.limit_clearance_rad > np.deg2rad(1.0)
 
 
-def test_posture_velocity_keeps_the_plans_velocity_and_clips_only_the_correction():
-    """The correction toward q_post is within POSTURE_SPEED_FRACTION of the limits; the plan's dq_post
-    passes whole even above it (clipping it made the impedance's null space fall behind the plan)."""
+def test_posture_velocity_is_clipped_to_a_fraction_of_the_limits_or_to_a_faster_plan():
+    """Within POSTURE_SPEED_FRACTION of the limits where the plan is slower; where the plan's dq_post is
+    faster it passes whole (clipping it made the impedance's null space fall behind the plan), the
+    correction may slow it but not speed it up."""
     from baselines.policies import POSTURE_GAIN_PER_S, POSTURE_SPEED_FRACTION
 
     env = gym.make("IiwaReach-v0")
@@ -269,11 +270,15 @@ def test_posture_velocity_keeps_the_plans_velocity_and_clips_only_the_correction
     env.close()
     limit = POSTURE_SPEED_FRACTION * policy.dq_max
     q = np.zeros(7)
-    dq_post = 0.9 * policy.dq_max  # faster than the correction's clip
-    near = 0.5 * limit / POSTURE_GAIN_PER_S
-    np.testing.assert_allclose(policy.posture_velocity(q, q, dq_post), dq_post)
-    np.testing.assert_allclose(policy.posture_velocity(q, q + near, dq_post), dq_post + 0.5 * limit)
-    np.testing.assert_allclose(policy.posture_velocity(q, q - 1.0, dq_post), dq_post - limit)
+    near = 0.25 * limit / POSTURE_GAIN_PER_S
+    slow = 0.5 * limit
+    np.testing.assert_allclose(policy.posture_velocity(q, q + near, slow), 0.75 * limit)
+    np.testing.assert_allclose(policy.posture_velocity(q, q + 1.0, slow), limit)
+    np.testing.assert_allclose(policy.posture_velocity(q, q - 1.0, slow), -limit)
+    fast = 0.9 * policy.dq_max  # faster than the fraction
+    np.testing.assert_allclose(policy.posture_velocity(q, q, fast), fast)
+    np.testing.assert_allclose(policy.posture_velocity(q, q + 1.0, fast), fast)
+    np.testing.assert_allclose(policy.posture_velocity(q, q - near, fast), fast - 0.25 * limit)
 
 
 def test_impedance_keeps_up_with_a_fast_joint_path_segment():
