@@ -68,7 +68,8 @@ segment follows the joint path's image faster than that: the impedance's null sp
 (joint 2 at 0.98 rad/s wanted, 0.44 allowed), the task took the motion with joints 3 and 6, and 5 of 500
 random goals ended with joint 6 on its 120 deg stop (seeds 1208, 1250, 1392, 1427, 1473; session 12).
 Adding an unclipped dq_post to a clipped correction instead ran the wrist over its speed limit leaving
-the straight-up start (3 of 500, up to 1.05x)."""
+the straight-up start (3 of 500, up to 1.05x). A plan faster than the speed limits (deadlines too short for
+the arm) is followed at the limits: uncapped, a 0.3 s reach ran a joint at 2.5x."""
 
 LINE_SPEED_FRACTION = 0.5
 """A law that tracks the null-space posture follows a straight segment only where the segment's posture
@@ -493,8 +494,8 @@ class CartesianPolicy(ScriptedPolicy):
     def posture_velocity(self, q: np.ndarray, q_post: np.ndarray, dq_post: np.ndarray) -> np.ndarray:
         """Joint velocity [rad/s] toward the posture: dq_post + POSTURE_GAIN_PER_S (q_post - q), within
         POSTURE_SPEED_FRACTION of the speed limits (a far posture is approached, not rushed) or within
-        |dq_post| where the plan itself is faster."""
-        limit = np.maximum(POSTURE_SPEED_FRACTION * self.dq_max, np.abs(dq_post))
+        |dq_post| where the plan itself is faster, and never past the speed limits."""
+        limit = np.minimum(np.maximum(POSTURE_SPEED_FRACTION * self.dq_max, np.abs(dq_post)), self.dq_max)
         return np.clip(dq_post + POSTURE_GAIN_PER_S * (q_post - q), -limit, limit)
 
 

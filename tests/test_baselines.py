@@ -262,7 +262,7 @@ def test_impedance_keeps_off_the_stops_its_null_space_drifted_into(seed):
 def test_posture_velocity_is_clipped_to_a_fraction_of_the_limits_or_to_a_faster_plan():
     """Within POSTURE_SPEED_FRACTION of the limits where the plan is slower; where the plan's dq_post is
     faster it passes whole (clipping it made the impedance's null space fall behind the plan), the
-    correction may slow it but not speed it up."""
+    correction may slow it but not speed it up; never past the speed limits."""
     from baselines.policies import POSTURE_GAIN_PER_S, POSTURE_SPEED_FRACTION
 
     env = gym.make("IiwaReach-v0")
@@ -279,6 +279,9 @@ def test_posture_velocity_is_clipped_to_a_fraction_of_the_limits_or_to_a_faster_
     np.testing.assert_allclose(policy.posture_velocity(q, q, fast), fast)
     np.testing.assert_allclose(policy.posture_velocity(q, q + 1.0, fast), fast)
     np.testing.assert_allclose(policy.posture_velocity(q, q - near, fast), fast - 0.25 * limit)
+    too_fast = 1.5 * policy.dq_max  # a plan past the speed limits is followed at the limits
+    np.testing.assert_allclose(policy.posture_velocity(q, q, too_fast), policy.dq_max)
+    np.testing.assert_allclose(policy.posture_velocity(q, q, -too_fast), -policy.dq_max)
 
 
 def test_impedance_keeps_up_with_a_fast_joint_path_segment():

@@ -264,12 +264,14 @@ def test_long_deadlines_run_to_the_last_one_and_a_short_time_limit_is_refused():
 
 
 def test_compute_reward_gives_back_the_step_reward_to_the_bit_near_the_goal():
-    """With the precision term active (distance within a few scales of the goal) at every step."""
+    """With the precision term active (distance within a few scales of the goal) at most steps. The
+    deadlines leave the arm time to follow its plan (at 0.3 / 0.6 s every law missed by 17-28 mm and how many
+    steps came within 3 cm depended on how the controller failed: 311 of 600, then 253 after a posture change)."""
     goals = [P_START + np.array([0.03, 0.0, -0.02]), P_START + np.array([0.0, 0.03, -0.03])]
     env = gym.make(
         "IiwaReach-v0",
         goals=goals,
-        deadlines=[0.3, 0.6],
+        deadlines=[1.0, 2.0],
         obs_mode="goal_dict",
         precision_weight=1.0,
         precision_scale_m=0.01,
@@ -288,7 +290,7 @@ def test_compute_reward_gives_back_the_step_reward_to_the_bit_near_the_goal():
         again = env.unwrapped.compute_reward(obs["achieved_goal"], desired, info)
         assert again == reward, (again, reward)
         near += info["distance"] < 0.03
-    assert near >= 300  # most steps within 3 cm, where exp(-d / 1 cm) matters
+    assert near >= 1000  # most of the 2000 steps within 3 cm, where exp(-d / 1 cm) matters
 
 
 def run_cli(script: str, home: Path, *args: str) -> subprocess.CompletedProcess:
