@@ -1,11 +1,14 @@
-"""Learning from the scripted baselines: DAgger into a Stable-Baselines3 actor (needs the `rl` extra).
+"""Learning from demonstrations: DAgger into a Stable-Baselines3 actor (needs the `rl` extra).
 
-The expert is a scripted policy on the learner's own env (`make_policy(name, env)` on IiwaReachRL-v0:
-100 Hz, background g(q) and damping, scaled torque actions), so its labels are actions of the very
-action space the agent has. Round 0 rolls out the expert; every later round rolls out a mixture that
-takes the expert's action with probability `beta` (halved each round) and the learner's otherwise, and
-labels every visited state with the expert's action (DAgger, Ross et al. 2011): the learner is taught
-what to do in the states its own mistakes lead to, which plain behaviour cloning never shows it.
+The expert runs on the learner's own env (IiwaReachRL-v0: 100 Hz, background g(q) and damping, scaled
+torque actions), so its labels are actions of the very action space the agent has. It is a Markov law of
+`baselines.experts` (`goal_impedance`: its action is a function of the observation, so the learner can
+match it everywhere) or one of the scripted baselines (`make_policy(name, env)`; they follow a plan the
+observation does not show, and clones of them failed). Round 0 rolls out the expert; every later round
+rolls out a mixture that takes the expert's action with probability `beta` (halved each round) and the
+learner's otherwise, and labels every visited state with the expert's action (DAgger, Ross et al. 2011):
+the learner is taught what to do in the states its own mistakes lead to, which plain behaviour cloning
+never shows it.
 
 The learner is the actor of an SB3 `PPO` MlpPolicy, fitted by weighted least squares on its mean
 action, with observations normalised by a `VecNormalize` whose statistics come from the expert's
@@ -20,7 +23,7 @@ import csv
 import json
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
 
@@ -33,6 +36,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, training_interface
 from baselines.evaluate import run_episode
+from baselines.experts import EXPERTS
 from baselines.policies import make_policy
 from baselines.training import DEADLINE_LOG
 
@@ -134,6 +138,20 @@ def score(env: Any, learner: Learner, seeds: list[int]) -> tuple[float, np.ndarr
     return float(np.mean([r.success for r in results])), np.mean([r.deadline_errors_m for r in results], axis=0)
 
 
+def make_expert(name: str, env: Any, gains: dict | None = None) -> Any:
+    """The expert by name on `env`: a Markov expert of `baselines.experts.EXPERTS` (`gains`: fields of its
+    gains class) or a scripted baseline (`gains`: `make_policy` keywords)."""
+    if name in EXPERTS:
+        expert_cls = EXPERTS[name]
+        gains_cls = expert_cls.gains_cls
+        known = {f.name for f in fields(gains_cls)}
+        unknown = set(gains or {}) - known
+        if unknown:
+            raise ValueError(f"{name}: unknown gains {sorted(unknown)}; known gains: {sorted(known)}")
+        return expert_cls(env, gains=gains_cls(**(gains or {})))
+    return make_policy(name, env, **(gains or {}))
+
+
 def make_learner(env_id: str, env_kwargs: dict, config: DaggerConfig) -> Learner:
     """A fresh PPO model (its actor is what DAgger fits) and an unfitted observation normaliser."""
     vec = VecNormalize(DummyVecEnv([lambda: gym.make(env_id, **env_kwargs)]), norm_reward=False, training=False)
@@ -164,7 +182,7 @@ def train_dagger(
     env = gym.make(env_id, **env_kwargs)
     interface = training_interface(env)
     no_errors = np.full(env.unwrapped.task.n_goals, np.nan)
-    expert = make_policy(config.expert, env, **(config.expert_gains or {}))
+    expert = make_expert(config.expert, env, config.expert_gains)
     learner = make_learner(env_id, env_kwargs, config)
     data_obs: list[np.ndarray] = []
     data_act: list[np.ndarray] = []

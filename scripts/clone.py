@@ -21,9 +21,15 @@ ROOT = Path(__file__).resolve().parents[1]
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument(
-        "--expert", default="joint_pd_ik", help="scripted policy: joint_pd_ik, resolved_rate, impedance"
+        "--expert",
+        default="joint_pd_ik",
+        help="goal_impedance (baselines.experts) or a scripted policy: joint_pd_ik, resolved_rate, impedance",
     )
-    parser.add_argument("--expert-gains", default="{}", help="JSON dict of the expert's gains (make_policy keywords)")
+    parser.add_argument(
+        "--expert-gains",
+        default="{}",
+        help="JSON dict of the expert's gains (fields of its gains class, or make_policy keywords)",
+    )
     parser.add_argument("--env-id", default="IiwaReachRL-v0")
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict added to the registered kwargs")
     parser.add_argument("--rounds", type=int, default=8)
@@ -49,11 +55,13 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     import iiwa_env  # noqa: F401
-    from baselines.cloning import DaggerConfig, train_dagger
-    from baselines.policies import POLICIES, make_policy
+    from baselines.cloning import DaggerConfig, make_expert, train_dagger
+    from baselines.experts import EXPERTS
+    from baselines.policies import POLICIES
 
-    if args.expert not in POLICIES:
-        fail(PROG, f"unknown expert {args.expert!r}; known: {', '.join(POLICIES)}")
+    known = [*EXPERTS, *POLICIES]
+    if args.expert not in known:
+        fail(PROG, f"unknown expert {args.expert!r}; known: {', '.join(known)}")
     if args.threads < 1:
         fail(PROG, f"--threads must be >= 1, got {args.threads}")
     if args.max_wall_minutes is not None and not args.max_wall_minutes > 0:
@@ -77,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         probe = gym.make(args.env_id, **env_kwargs)
         try:
-            make_policy(args.expert, probe, **(config.expert_gains or {}))
+            make_expert(args.expert, probe, config.expert_gains)
         finally:
             probe.close()
     except (ValueError, TypeError, RuntimeError, gym.error.Error) as error:

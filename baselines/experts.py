@@ -1,0 +1,121 @@
+"""Markov experts for learning from demonstrations: laws whose action is a function of the observation alone.
+
+The report's three baselines follow a plan made at reset (an IK solution, a quintic in time), so their
+action depends on what the observation does not show, and a learner cloned from them cannot match
+their labels off their own path (session 7's DAgger runs: 0 %). `GoalImpedance` has no plan: it pulls
+the end effector straight at the active goal with a saturated Cartesian spring,
+
+    tau = g(q) + J^T (K sat(e) - D J dq) + P (k_post (q_post - q) - d_post dq + k_limit push(q)),
+
+e the goal-minus-end-effector vector of the observation, sat(e) = e min(1, e_sat / |e|) (a force of at
+most K e_sat, so a terminal end-effector speed near K e_sat / D), P = I - J^# J the null-space
+projector, and push(q) [rad] how far each joint is inside a `zone` next to its position limits (away
+from the limit). It reaches the goal before each deadline and holds it, so it needs neither the time
+nor the goal index: what a learner sees is all it uses.
+
+The law is made for IiwaReachRL-v0, the env a learner trains on: its background damping damps every
+joint (the wrist's rotation about the end effector is outside the Cartesian damper's reach) and its action
+scale bounds each torque. On the report's env, with neither, the free wrist runs past its speed limits.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from baselines.env_protocol import unwrapped
+from baselines.linalg import null_space_projector
+from iiwa_env import validation
+
+
+@dataclass(frozen=True)
+class GoalImpedanceGains:
+    """Gains of `GoalImpedance` (measured on 200 random-goal episodes of IiwaReachRL-v0: all reach,
+    peak joint speed 0.92 of the limits)."""
+
+    stiffness_npm: float = 600.0
+    """K [N/m], isotropic."""
+    error_saturation_m: float = 0.05
+    """e_sat [m]: the spring's force stops growing past this distance."""
+    damping_nspm: float = 60.0
+    """D [N s/m] on the end-effector velocity J dq."""
+    posture_stiffness_nmprad: float = 20.0
+    """k_post [N m/rad] toward `posture_rad` in the null space."""
+    posture_damping_nmsprad: float = 5.0
+    """d_post [N m s/rad] in the null space."""
+    limit_stiffness_nmprad: float = 50.0
+    """k_limit [N m/rad] per radian inside the zone next to a position limit (null space)."""
+    limit_zone_rad: float = float(np.deg2rad(15.0))
+    """Width of that zone [rad]."""
+
+    def __post_init__(self) -> None:
+        for name in ("stiffness_npm", "error_saturation_m", "damping_nspm", "limit_zone_rad"):
+            validation.real(name, getattr(self, name), "a number > 0", lambda x: x > 0)
+        for name in ("posture_stiffness_nmprad", "posture_damping_nmsprad", "limit_stiffness_nmprad"):
+            validation.real(name, getattr(self, name), "a number >= 0", lambda x: x >= 0)
+
+
+class GoalImpedance:
+    """The plan-free Cartesian law of the module docstring, as a policy of any IiwaReach env (flat or
+    goal-dict observations; its torques become actions through the env's `actuation`).
+
+    Args:
+        env: the env (wrapped or not) whose observations and actions the policy uses.
+        gains: `GoalImpedanceGains` (default: the measured defaults).
+        posture_rad: q_post [rad], (n,) (default: q = 0, the start; on an arm whose range excludes it,
+            the middle of each joint's range).
+    """
+
+    name = "goal_impedance"
+    gains_cls = GoalImpedanceGains
+
+    def __init__(self, env: Any, gains: GoalImpedanceGains | None = None, posture_rad: Any = None) -> None:
+        base = unwrapped(env)
+        self.model = base.model
+        self.obs_layout = base.obs_layout
+        self.actuation = base.actuation
+        self.gains = GoalImpedanceGains() if gains is None else gains
+        lower, upper = np.asarray(base.spec_robot.position_limits, dtype=np.float64)
+        self.q_lower_rad, self.q_upper_rad = lower, upper
+        n = self.model.n_joints
+        if posture_rad is None:
+            inside = np.all((lower < 0.0) & (upper > 0.0))
+            posture_rad = np.zeros(n) if inside else 0.5 * (lower + upper)
+        self.posture_rad = validation.per_joint("posture_rad", posture_rad, n, "a finite angle", np.isfinite)
+
+    def reset(self, obs: Any, info: dict) -> None:
+        """Nothing to plan: the law reads everything from each observation."""
+
+    def limit_push_rad(self, q: np.ndarray) -> np.ndarray:
+        """How far each joint is inside the zone next to its lower (positive) or upper (negative) limit [rad]."""
+        zone = self.gains.limit_zone_rad
+        return np.maximum(zone - (q - self.q_lower_rad), 0.0) - np.maximum(zone - (self.q_upper_rad - q), 0.0)
+
+    def task_force_n(self, e_world_goal_m: np.ndarray, v_world_ee_mps: np.ndarray) -> np.ndarray:
+        """K sat(e) - D v [N]: the saturated spring toward the goal and the damper on the end effector."""
+        g = self.gains
+        distance_m = float(np.linalg.norm(e_world_goal_m))
+        reach = 1.0 if distance_m <= g.error_saturation_m else g.error_saturation_m / distance_m
+        return g.stiffness_npm * reach * e_world_goal_m - g.damping_nspm * v_world_ee_mps
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, e_world_goal_m: np.ndarray) -> np.ndarray:
+        """The applied torque the law wants at (q [rad], dq [rad/s]) with the goal at e [m] from the end effector."""
+        g = self.gains
+        jac = self.model.jacobian(q)
+        null_torque = (
+            g.posture_stiffness_nmprad * (self.posture_rad - q)
+            - g.posture_damping_nmsprad * dq
+            + g.limit_stiffness_nmprad * self.limit_push_rad(q)
+        )
+        task = jac.T @ self.task_force_n(e_world_goal_m, jac @ dq)
+        return self.model.gravity(q) + task + null_space_projector(jac).T @ null_torque
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        parts = self.obs_layout.unpack(obs)
+        return self.actuation.action(self.torques(parts.q, parts.dq, parts.e_world_goal), parts.q, parts.dq)
+
+
+EXPERTS: dict[str, type] = {GoalImpedance.name: GoalImpedance}
+"""Experts for `baselines.cloning` beside the scripted baselines of `baselines.policies.POLICIES`."""
