@@ -32,12 +32,17 @@ from iiwa_env import validation
 
 @dataclass(frozen=True)
 class GoalImpedanceGains:
-    """Gains of `GoalImpedance` (measured on 200 random-goal episodes of IiwaReachRL-v0: all reach,
-    peak joint speed 0.92 of the limits)."""
+    """Gains of `GoalImpedance`. Measured on random-goal episodes of IiwaReachRL-v0, seeds 1000-1099: all
+    reach, median deadline error 0.29 / 0.33 mm, peak joint speed 0.91 of the limits. The stiffness is what
+    a learner's precision rests on (a torque error dtau leaves the end effector about dtau / (K r^2) off):
+    cloned from K = 600 N/m, e_sat = 0.05 m (the same force bound; the expert's median error 0.8 mm), a
+    DAgger learner reached 90 % of 100 episodes at 1 kHz after 10 rounds, missing by 10-42 mm; from these
+    gains, 100 % (README, the agent section).
+    """
 
-    stiffness_npm: float = 600.0
+    stiffness_npm: float = 1500.0
     """K [N/m], isotropic."""
-    error_saturation_m: float = 0.05
+    error_saturation_m: float = 0.02
     """e_sat [m]: the spring's force stops growing past this distance."""
     damping_nspm: float = 60.0
     """D [N s/m] on the end-effector velocity J dq."""

@@ -275,17 +275,28 @@ def test_rl_zoo3_trains_from_the_projects_hyperparameter_file(tmp_path):
 
 
 SHIPPED = ROOT / "models" / "iiwa14-reach-random"
+PURE_RL = ROOT / "models" / "iiwa14-reach-random-ppo"
 
 
-def test_the_shipped_agent_loads_and_reaches_random_goals_on_the_report_env():
-    """The agent in the repository (no training): loaded, bound to IiwaReach-v0 at 1 kHz, and scored on
-    seeded random-goal episodes it reached when it was evaluated (seeds 1003, 1005, 1007 of 1000-1099)."""
-    assert sum(f.stat().st_size for f in SHIPPED.iterdir()) < 10e6
-    agent = load_agent(SHIPPED)
-    assert agent.name == "ppo:iiwa14-reach-random" and agent.vec_normalize is not None
+@pytest.mark.parametrize(
+    ("folder", "method", "seeds"),
+    [
+        # DAgger on the Markov expert (the shipped agent): 100 of seeds 1000-1099, all within the speed limits.
+        (SHIPPED, "dagger", (1000, 1001, 1002)),
+        # PPO from reward alone: 66 of 1000-1099; these three within the speed limits.
+        (PURE_RL, None, (1003, 1005, 1007)),
+    ],
+)
+def test_the_shipped_agents_load_and_reach_random_goals_on_the_report_env(folder, method, seeds):
+    """The agents in the repository (no training): loaded, bound to IiwaReach-v0 at 1 kHz, and scored on
+    seeded random-goal episodes they reached when they were evaluated."""
+    assert sum(f.stat().st_size for f in folder.iterdir()) < 10e6
+    agent = load_agent(folder)
+    assert agent.name == f"ppo:{folder.name}" and agent.vec_normalize is not None
+    assert json.loads((folder / "config.json").read_text()).get("method") == method
     env = gym.make("IiwaReach-v0", goal_sampling="random")
     policy = agent.bind(env)
-    for seed in (1003, 1005, 1007):
+    for seed in seeds:
         result = run_episode(env, policy, seed=seed)
         assert result.success, (seed, result.deadline_errors_m)
         assert max(result.peak_speed_fraction) < 1.0 and result.clipped_fraction == 0.0
