@@ -89,7 +89,7 @@ def test_the_action_is_a_function_of_the_observation_alone():
 
 
 def test_the_expert_reaches_random_goals_within_the_speed_limits_on_the_training_env():
-    """Seeds of the 200 measured on IiwaReachRL-v0 (all reached, peak speed 0.92 of the limits)."""
+    """Seeds of the 100 measured on IiwaReachRL-v0 (1000-1099: all reached, peak speed 0.91 of the limits)."""
     env = gym.make("IiwaReachRL-v0", goal_sampling="random")
     expert = GoalImpedance(env)
     assert unwrapped(env).actuation.has_background_torques
