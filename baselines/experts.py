@@ -63,8 +63,9 @@ class GoalImpedanceGains:
 
 
 class GoalImpedance:
-    """The plan-free Cartesian law of the module docstring, as a policy of any IiwaReach env (flat or
-    goal-dict observations; its torques become actions through the env's `actuation`).
+    """The plan-free Cartesian law of the module docstring, as a policy of an IiwaReach env (flat or
+    goal-dict observations; its torques become actions through the env's `actuation`); its gains are set
+    for IiwaReachRL-v0's background damping and action scale.
 
     Args:
         env: the env (wrapped or not) whose observations and actions the policy uses.
