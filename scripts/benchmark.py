@@ -186,6 +186,21 @@ def world_torque_loop(sim: BulletSim) -> Callable[[], None]:
     return loop
 
 
+def world_floor_loop(sim: BulletSim) -> Callable[[], None]:
+    """The least that any env step over sim's world adds to the bare loop, done the env's way: the
+    torques sent from an (N, n) array, the joint states read into one, and each end effector from
+    Pinocchio's forward kinematics (the observation needs it, and only Pinocchio gives kinematics)."""
+    model = RobotModel(sim.spec)
+    n_joints = sim.spec.n_joints
+    tau_nm = np.zeros((sim.n_arms, n_joints))
+
+    def loop() -> None:
+        sim.step_rows(tau_nm)
+        model.fk_rows(sim.joint_states_rows()[:, :n_joints])
+
+    return loop
+
+
 def vector_stepper(vec: gym.vector.VectorEnv) -> Callable[[], None]:
     """One zero-action step of every arm of a vector env (it resets ended arms itself)."""
     actions = np.zeros(vec.action_space.shape, dtype=np.float32)
@@ -200,11 +215,12 @@ def make_batched(n_arms: int, env_id: str = "IiwaReach-v0", **kwargs) -> gym.vec
 
 def batched_rates(calls: int, repeats: int, arm_counts: tuple[int, ...]) -> dict[str, dict[str, float]]:
     """The vector env (N arms in one world) at 1 kHz against the bare torque loop over the same
-    N-arm world and the bare single-arm loop, the three measured in alternation; arm-steps per second."""
+    N-arm world, the bare single-arm loop and the world's floor loop (`world_floor_loop`, on a
+    world of its own), the four measured in alternation; arm-steps per second."""
     out = {}
     single = BulletSim(IIWA14)
     for n_arms in arm_counts:
-        world = BulletSim(IIWA14, n_arms=n_arms)
+        world, floor_world = BulletSim(IIWA14, n_arms=n_arms), BulletSim(IIWA14, n_arms=n_arms)
         vec = make_batched(n_arms)
         world_calls = max(calls // n_arms, 50)
         rates = median_rates(
@@ -212,32 +228,43 @@ def batched_rates(calls: int, repeats: int, arm_counts: tuple[int, ...]) -> dict
                 "vector env": (vector_stepper(vec), world_calls),
                 "bare world": (world_torque_loop(world), world_calls),
                 "bare single arm": (torque_loop(single), calls),
+                "floor": (world_floor_loop(floor_world), world_calls),
             },
             repeats,
         )
-        vec_rate, world_rate, single_rate = (
+        vec_rate, world_rate, single_rate, floor_rate = (
             rates["vector env"] * n_arms,
             rates["bare world"] * n_arms,
             rates["bare single arm"],
+            rates["floor"] * n_arms,
         )
         out[f"N = {n_arms}"] = {
             "arm_steps_per_s": vec_rate,
             "bare_world_arm_steps_per_s": world_rate,
             "bare_single_arm_steps_per_s": single_rate,
+            "floor_arm_steps_per_s": floor_rate,
             "vs_bare_world": vec_rate / world_rate,
             "vs_bare_single_arm": vec_rate / single_rate,
             "bare_world_vs_single_arm": world_rate / single_rate,
+            "floor_vs_bare_world": floor_rate / world_rate,
+            "floor_vs_single_arm": floor_rate / single_rate,
         }
         vec.close()
         world.close()
+        floor_world.close()
     single.close()
     return out
 
 
 def batched_100hz_rates(calls: int, repeats: int, n_arms: int) -> dict[str, dict[str, float]]:
-    """Simulated seconds per wall second at 100 Hz control: the vector env of n_arms, one env, and
-    PandaReach-v3 when installed, in alternation; the same for IiwaReachRL-v0's background torques."""
+    """Simulated seconds per wall second at 100 Hz control: the vector env of n_arms, one env, the
+    bare torque loops at 100 Hz (torques held for 10 physics steps of 1 ms) over an n_arms world and
+    one arm, and PandaReach-v3 when installed, in alternation; the same for IiwaReachRL-v0's
+    background torques (the bare loops are its physics too)."""
     out: dict[str, dict[str, float]] = {}
+    substeps = 1000 // VEC_CONTROL_HZ
+    bare_world = BulletSim(IIWA14, steps_per_call=substeps, n_arms=n_arms)
+    bare_single = BulletSim(IIWA14, steps_per_call=substeps)
     peer = None
     with contextlib.suppress(Exception):  # a missing peer is reported by peer_rates
         import panda_gym  # noqa: F401
@@ -254,6 +281,8 @@ def batched_100hz_rates(calls: int, repeats: int, n_arms: int) -> dict[str, dict
         runs = {
             "vector env": (vector_stepper(vec), max(calls // (10 * n_arms), 20)),
             "single env": (stepper(env), max(calls // 10, 100)),
+            "bare world": (world_torque_loop(bare_world), max(calls // (10 * n_arms), 20)),
+            "bare single arm": (torque_loop(bare_single), max(calls // 10, 100)),
         }
         if peer is not None:
             runs["PandaReach-v3"] = (stepper(peer), max(calls // 40, 100))
@@ -261,58 +290,78 @@ def batched_100hz_rates(calls: int, repeats: int, n_arms: int) -> dict[str, dict
         fig = {
             "vector_env_sim_s_per_s": rates["vector env"] * n_arms / VEC_CONTROL_HZ,
             "single_env_sim_s_per_s": rates["single env"] / VEC_CONTROL_HZ,
+            "bare_world_sim_s_per_s": rates["bare world"] * n_arms / VEC_CONTROL_HZ,
+            "bare_single_arm_sim_s_per_s": rates["bare single arm"] / VEC_CONTROL_HZ,
         }
         if peer is not None:
-            fig["panda_reach_sim_s_per_s"] = rates["PandaReach-v3"] * control_dt_s(peer)
-            fig["vector_env_vs_panda_reach"] = fig["vector_env_sim_s_per_s"] / fig["panda_reach_sim_s_per_s"]
+            panda = fig["panda_reach_sim_s_per_s"] = rates["PandaReach-v3"] * control_dt_s(peer)
+            fig["vector_env_vs_panda_reach"] = fig["vector_env_sim_s_per_s"] / panda
+            fig["bare_world_vs_panda_reach"] = fig["bare_world_sim_s_per_s"] / panda
         out[f"{label}, N = {n_arms}"] = fig
         vec.close()
         env.close()
+    bare_world.close()
+    bare_single.close()
     if peer is not None:
         peer.close()
     return out
 
 
-def _two_core_worker(args: tuple[int, int, int, object]) -> float:
-    """One process of the two-core figure: a vector env of n_arms stepped `calls` times after the
-    barrier; returns its wall seconds."""
-    n_arms, control_hz, calls, barrier = args
-    vec = make_batched(n_arms, control_freq=control_hz)
-    step = vector_stepper(vec)
+def _two_core_worker(args: tuple[str, int, int, object]) -> float:
+    """One process of the two-core figures: a vector env (kind "vector env") or the bare torque loop
+    over a world (kind "bare world") of n_arms at 1 kHz, stepped `calls` times after the barrier;
+    returns its wall seconds."""
+    kind, n_arms, calls, barrier = args
+    if kind == "vector env":
+        vec = make_batched(n_arms)
+        step, close = vector_stepper(vec), vec.close
+    else:
+        world = BulletSim(IIWA14, n_arms=n_arms)
+        step, close = world_torque_loop(world), world.close
     step()
     barrier.wait()
     start = time.perf_counter()
     for _ in range(calls):
         step()
     elapsed = time.perf_counter() - start
-    vec.close()
+    close()
     return elapsed
 
 
 def two_core_rates(calls: int, repeats: int, n_arms: int) -> dict[str, float]:
-    """Two processes of n_arms / 2 arms each at 1 kHz, started together: physics arm-steps per second
-    in total, against the bare single-arm loop measured just before and after in this process."""
+    """Two processes started together at 1 kHz: vector envs of n_arms / 2 arms each, the bare loops
+    over worlds of n_arms / 2 arms and the bare single-arm loops (what two processes get on this
+    machine); physics arm-steps per second in total, against the bare single-arm loop measured just
+    before and after in this process."""
     import multiprocessing
 
     context = multiprocessing.get_context("spawn")
     half = n_arms // 2
-    worker_calls = max(calls // half, 50)
-    totals, singles = [], []
+    runs = {"vector env": (half, max(calls // half, 50)), "bare world": (half, max(calls // half, 50))}
+    runs["bare single arm"] = (1, calls)
+    totals: dict[str, list[float]] = {kind: [] for kind in runs}
+    singles = []
     single = BulletSim(IIWA14)
     with context.Manager() as manager, context.Pool(2) as pool:
         for _ in range(repeats):
-            singles.append(median_rate(torque_loop(single), calls, 1))
-            barrier = manager.Barrier(2)
-            elapsed = pool.map(_two_core_worker, [(half, 1000, worker_calls, barrier)] * 2)
-            totals.append(2 * half * worker_calls / max(elapsed))
+            for kind, (arms, worker_calls) in runs.items():
+                singles.append(median_rate(torque_loop(single), calls, 1))
+                barrier = manager.Barrier(2)
+                elapsed = pool.map(_two_core_worker, [(kind, arms, worker_calls, barrier)] * 2)
+                totals[kind].append(2 * arms * worker_calls / max(elapsed))
             singles.append(median_rate(torque_loop(single), calls, 1))
     single.close()
-    total, single_rate = statistics.median(totals), statistics.median(singles)
+    single_rate = statistics.median(singles)
+    total = {kind: statistics.median(rates) for kind, rates in totals.items()}
     return {
         "arms": 2 * half,
-        "arm_steps_per_s": total,
+        "arm_steps_per_s": total["vector env"],
         "bare_single_arm_steps_per_s": single_rate,
-        "ratio": total / single_rate,
+        "ratio": total["vector env"] / single_rate,
+        "bare_world_arm_steps_per_s": total["bare world"],
+        "bare_world_ratio": total["bare world"] / single_rate,
+        "two_bare_single_arms_steps_per_s": total["bare single arm"],
+        "two_bare_single_arms_ratio": total["bare single arm"] / single_rate,
     }
 
 
@@ -329,34 +378,42 @@ def batched_figures(calls: int, repeats: int) -> dict[str, object]:
 def batched_markdown(figures: dict) -> list[str]:
     lines = [
         "",
-        "| vector env, 1 kHz | arm-steps/s | bare loop, same world | bare loop, one arm | vs same world | vs one arm "
-        "| world vs one arm |",
-        "|---|---|---|---|---|---|---|",
+        "| vector env, 1 kHz | arm-steps/s | bare loop, same world | bare loop, one arm | floor loop | vs same world "
+        "| vs one arm | world vs one arm | floor vs same world | floor vs one arm |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for label, fig in figures["batched"].items():
         lines.append(
             f"| {label} | {fig['arm_steps_per_s']:,.0f} | {fig['bare_world_arm_steps_per_s']:,.0f} | "
-            f"{fig['bare_single_arm_steps_per_s']:,.0f} | {fig['vs_bare_world']:.2f} | "
-            f"{fig['vs_bare_single_arm']:.2f} | {fig['bare_world_vs_single_arm']:.2f} |"
+            f"{fig['bare_single_arm_steps_per_s']:,.0f} | {fig['floor_arm_steps_per_s']:,.0f} | "
+            f"{fig['vs_bare_world']:.2f} | {fig['vs_bare_single_arm']:.2f} | {fig['bare_world_vs_single_arm']:.2f} | "
+            f"{fig['floor_vs_bare_world']:.2f} | {fig['floor_vs_single_arm']:.2f} |"
         )
     lines += [
         "",
-        "| 100 Hz control, simulated s per wall s (one core) | vector env | one env | PandaReach-v3 | vector / Panda |",
+        "| 100 Hz control, simulated s per wall s (one core) | vector env | one env | bare loop, same world "
+        "| bare loop, one arm | PandaReach-v3 | vector / Panda | bare world / Panda |",
+        "|---|---|---|---|---|---|---|---|",
     ]
-    lines.append("|---|---|---|---|---|")
     for label, fig in figures["batched_100hz"].items():
         panda = fig.get("panda_reach_sim_s_per_s")
-        ratio = fig.get("vector_env_vs_panda_reach")
+        ratios = [fig.get(key) for key in ("vector_env_vs_panda_reach", "bare_world_vs_panda_reach")]
         lines.append(
             f"| {label} | {fig['vector_env_sim_s_per_s']:.1f} | {fig['single_env_sim_s_per_s']:.1f} | "
-            f"{'not installed' if panda is None else f'{panda:.1f}'} | {'' if ratio is None else f'{ratio:.1f}x'} |"
+            f"{fig['bare_world_sim_s_per_s']:.1f} | {fig['bare_single_arm_sim_s_per_s']:.1f} | "
+            f"{'not installed' if panda is None else f'{panda:.1f}'} | "
+            + " | ".join("" if ratio is None else f"{ratio:.1f}x" for ratio in ratios)
+            + " |"
         )
     two = figures["two_cores"]
     lines += [
         "",
         f"Both cores, two processes of {two['arms'] // 2} arms each at 1 kHz: "
         f"{two['arm_steps_per_s']:,.0f} arm-steps/s in total, **{two['ratio']:.2f}x** the bare single-arm loop "
-        f"({two['bare_single_arm_steps_per_s']:,.0f}/s).",
+        f"({two['bare_single_arm_steps_per_s']:,.0f}/s); the bare loops in two processes: over worlds of "
+        f"{two['arms'] // 2} arms {two['bare_world_arm_steps_per_s']:,.0f}/s ({two['bare_world_ratio']:.2f}x), "
+        f"over one arm each {two['two_bare_single_arms_steps_per_s']:,.0f}/s "
+        f"({two['two_bare_single_arms_ratio']:.2f}x).",
     ]
     return lines
 
