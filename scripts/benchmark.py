@@ -297,6 +297,7 @@ def batched_100hz_rates(calls: int, repeats: int, n_arms: int) -> dict[str, dict
             panda = fig["panda_reach_sim_s_per_s"] = rates["PandaReach-v3"] * control_dt_s(peer)
             fig["vector_env_vs_panda_reach"] = fig["vector_env_sim_s_per_s"] / panda
             fig["bare_world_vs_panda_reach"] = fig["bare_world_sim_s_per_s"] / panda
+            fig["bare_single_arm_vs_panda_reach"] = fig["bare_single_arm_sim_s_per_s"] / panda
         out[f"{label}, N = {n_arms}"] = fig
         vec.close()
         env.close()
@@ -337,8 +338,8 @@ def two_core_rates(calls: int, repeats: int, n_arms: int) -> dict[str, float]:
 
     context = multiprocessing.get_context("spawn")
     half = n_arms // 2
-    runs = {"vector env": (half, max(calls // half, 50)), "bare world": (half, max(calls // half, 50))}
-    runs["bare single arm"] = (1, calls)
+    half_calls = max(calls // half, 50)
+    runs = {"vector env": (half, half_calls), "bare world": (half, half_calls), "bare single arm": (1, calls)}
     totals: dict[str, list[float]] = {kind: [] for kind in runs}
     singles = []
     single = BulletSim(IIWA14)
@@ -392,12 +393,12 @@ def batched_markdown(figures: dict) -> list[str]:
     lines += [
         "",
         "| 100 Hz control, simulated s per wall s (one core) | vector env | one env | bare loop, same world "
-        "| bare loop, one arm | PandaReach-v3 | vector / Panda | bare world / Panda |",
-        "|---|---|---|---|---|---|---|---|",
+        "| bare loop, one arm | PandaReach-v3 | vector / Panda | bare world / Panda | bare one arm / Panda |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for label, fig in figures["batched_100hz"].items():
         panda = fig.get("panda_reach_sim_s_per_s")
-        ratios = [fig.get(key) for key in ("vector_env_vs_panda_reach", "bare_world_vs_panda_reach")]
+        ratios = [fig.get(f"{key}_vs_panda_reach") for key in ("vector_env", "bare_world", "bare_single_arm")]
         lines.append(
             f"| {label} | {fig['vector_env_sim_s_per_s']:.1f} | {fig['single_env_sim_s_per_s']:.1f} | "
             f"{fig['bare_world_sim_s_per_s']:.1f} | {fig['bare_single_arm_sim_s_per_s']:.1f} | "
