@@ -1,5 +1,5 @@
 """Analytic baselines for IiwaReach: IK, trajectories, controllers, scripted policies, evaluation."""
 
-from baselines.policies import POLICIES, make_policy
+from baselines.policies.scripted import POLICIES, make_policy
 
 __all__ = ["POLICIES", "make_policy"]

@@ -6,7 +6,7 @@ Importing the package registers the environment ids with Gymnasium::
     import iiwa_env  # noqa: F401
 
     env = gym.make("IiwaReach-v0")
-    env = gym.make("ArmReach-v0", robot="panda")  # the arms of iiwa_env.robot.ROBOTS
+    env = gym.make("ArmReach-v0", robot="panda")  # the arms of iiwa_env.robots.ROBOTS
 """
 
 from types import MappingProxyType
@@ -16,7 +16,7 @@ from gymnasium.envs.registration import register, registry
 from iiwa_env.actuation import Actuation
 from iiwa_env.env import IiwaReachEnv
 from iiwa_env.observation import ObsLayout, ObsParts
-from iiwa_env.robot import IIWA14, ROBOTS, RobotModel, RobotSpec
+from iiwa_env.robots import IIWA14, ROBOTS, RobotModel, RobotSpec
 from iiwa_env.task import ReachTask, RewardConfig
 
 __all__ = [
@@ -70,12 +70,12 @@ trajectory, a dense reward with a precision term for the last centimetre and a s
 0.8 of the joints' speed limits, and the goal error saturated at 1 cm as three more observations.
 The actions are still joint torques: a linear law a = J^T K e / torque_per_action reaches both
 report goals to 0.03 mm here. Agents trained here are scored on IiwaReach-v0 itself through
-`baselines.agents.AgentPolicy.bind`, which adds the same g(q) and damping at every 1 kHz step.
+`baselines.learning.agents.AgentPolicy.bind`, which adds the same g(q) and damping at every 1 kHz step.
 """
 
 ENV_IDS = ("IiwaReach-v0", "IiwaReachRL-v0", "ArmReach-v0")
 """Every id this package registers: the report's task with the env's defaults, its RL setup, and the
-same task on any arm (`gym.make("ArmReach-v0", robot="panda")`: a name of `iiwa_env.robot.ROBOTS` or a
+same task on any arm (`gym.make("ArmReach-v0", robot="panda")`: a name of `iiwa_env.robots.ROBOTS` or a
 `RobotSpec`; the iiwa 14 by default, where it is IiwaReach-v0). On each arm the episode starts at its
 `RobotSpec.q_start` and the fixed goals are its `default_goals_m`."""
 

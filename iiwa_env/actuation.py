@@ -17,7 +17,7 @@ from typing import Any
 import numpy as np
 
 from iiwa_env import validation
-from iiwa_env.robot import RobotModel, workspace_configurations
+from iiwa_env.robots import RobotModel, workspace_configurations
 
 DAMPING_STABILITY_BOUND = 2.0
 """The explicit damping term -D dq, applied once per physics step of dt, is stable only while

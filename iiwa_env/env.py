@@ -15,7 +15,7 @@ from iiwa_env import validation
 from iiwa_env.actuation import Actuation
 from iiwa_env.observation import OBS_MODES, ObsLayout
 from iiwa_env.perturbations import Dynamics, Perturbations
-from iiwa_env.robot import IIWA14, RobotModel, RobotSpec, resolve_robot
+from iiwa_env.robots import IIWA14, RobotModel, RobotSpec, resolve_robot
 from iiwa_env.sim import MAX_JOINT_SPEED_RADPS, BulletSim
 from iiwa_env.task import ReachTask, RewardConfig, goal_distance_scalar
 
@@ -38,14 +38,14 @@ class IiwaReachEnv(gym.Env):
     and so on. The defaults are the task of the ROB-GY 6003 project 2 report: goal 1
     [0.7, 0.2, 0.7] m at t = 5 s, goal 2 [0.3, 0.5, 0.9] m at t = 10 s.
 
-    With `robot=` (ArmReach-v0) the same task runs on any arm of `iiwa_env.robot.ROBOTS` or any
+    With `robot=` (ArmReach-v0) the same task runs on any arm of `iiwa_env.robots.ROBOTS` or any
     `RobotSpec`, 6 or 7 joints: the episode starts at the arm's `q_start` and the fixed goals are
     its `default_goals_m`.
 
     Physics: gravity -9.81 m/s^2, inertia from the URDF, no joint or link damping, no friction, no
     contacts (no ground, no self-collision). PyBullet's URDF joint limits stop the joints at the
     datasheet ranges. Kinematics and dynamics for the observation, the reward and the optional
-    gravity compensation come from Pinocchio on the same URDF (`iiwa_env.robot.RobotModel`).
+    gravity compensation come from Pinocchio on the same URDF (`iiwa_env.robots.RobotModel`).
 
     ## Action Space
 
@@ -131,7 +131,7 @@ class IiwaReachEnv(gym.Env):
     | `joint_friction` | 0.0 | Coulomb joint friction [N m], scalar or per joint (*) |
     | `obs_noise_std` | 0.0 | Gaussian noise on the observed q [rad] and dq [rad/s] (*) |
     | `action_delay` | 0 | control steps between an action and its application (*) |
-    | `robot` | `IIWA14` | the `RobotSpec` of the arm, or a name of `iiwa_env.robot.ROBOTS` |
+    | `robot` | `IIWA14` | the `RobotSpec` of the arm, or a name of `iiwa_env.robots.ROBOTS` |
     | `reward` | None | a `RewardConfig`, or its fields as keywords (`reward_type`, `effort_weight`, ...) |
 
     (goals) the arm's `RobotSpec.default_goals_m`: the report's two goals on the iiwa.

@@ -21,7 +21,7 @@ import numpy as np
 
 from iiwa_env import validation
 from iiwa_env.actuation import DAMPING_STABILITY_BOUND, damping_stability_margin
-from iiwa_env.robot import RobotModel
+from iiwa_env.robots import RobotModel
 
 
 def _spec(name: str, value: Any, n_joints: int | None) -> tuple[np.ndarray, np.ndarray]:

@@ -26,7 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet
 
-from iiwa_env.robot import RobotSpec
+from iiwa_env.robots import RobotSpec
 
 GRAVITY_MPS2 = -9.81
 MAX_JOINT_SPEED_RADPS = 100.0

@@ -7,7 +7,6 @@ sampling reachable goals and for the reach check) and never through iiwa-specifi
 from __future__ import annotations
 
 import bisect
-import itertools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
@@ -15,82 +14,59 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from iiwa_env import validation
-from iiwa_env.robot import RobotModel
+from iiwa_env.robots import ReachSphere, RobotModel
 
 REWARD_TYPES = ("dense", "sparse")
 GOAL_SAMPLING_MODES = ("fixed", "random")
 
 
 @dataclass(frozen=True)
-class Workspace:
-    """Where goals can be: a shell around the shoulder, above a floor, outside the base column.
+class GoalRegion:
+    """Where random goals are drawn: a shell inside the arm's reach sphere, above the shoulder, outside
+    the base column.
 
     Attributes:
-        p_world_shoulder: centre of the reach sphere [m] (origin of the second joint at the start posture).
-        max_reach_m: no point farther than this from the shoulder is reachable [m].
-        sample_radius_m: (min, max) distance from the shoulder of randomly sampled goals [m].
-        sample_min_height_m: sampled goals lie at least this high above the shoulder [m].
-        sample_min_axis_distance_m: sampled goals lie at least this far from the base's z axis [m].
-        sample_max_angle_rad: largest angle, seen from the shoulder, between consecutive sampled
-            goals (and between the start and the first goal), so the straight line between them
-            stays clear of the arm's own column.
+        sphere: the arm's `ReachSphere` (the shell's centre and the reach bound).
+        radius_m: (min, max) distance of sampled goals from the sphere's centre [m].
+        min_height_m: sampled goals lie at least this high above the centre [m].
+        min_axis_distance_m: sampled goals lie at least this far from the base's z axis [m].
+        max_angle_rad: largest angle, seen from the centre, between consecutive sampled goals (and
+            between the start and the first goal), so the straight line between them stays clear of
+            the arm's own column.
     """
 
-    p_world_shoulder: np.ndarray
-    max_reach_m: float
-    sample_radius_m: tuple[float, float]
-    sample_min_height_m: float
-    sample_min_axis_distance_m: float
-    sample_max_angle_rad: float
+    sphere: ReachSphere
+    radius_m: tuple[float, float]
+    min_height_m: float
+    min_axis_distance_m: float
+    max_angle_rad: float
 
     @classmethod
-    def of(cls, model: RobotModel) -> Workspace:
-        """The workspace of `model`'s arm, from its kinematics at its start posture (q = 0 on the iiwa).
-
-        The reach bound is the length of the chain from the second joint's origin to the end
-        effector (sum of the distances between consecutive joint origins), which no configuration
-        can exceed. Its centre is the point of the first joint's axis nearest the second joint's
-        origin (the iiwa's shoulder itself; on an arm whose shoulder sits off that axis, as the UR's,
-        the bound grows by that offset, since the shoulder circles the axis). An arm with offsets between
-        its joints reaches less than its chain's length: its spec's `max_reach_m` is used instead.
-        """
-        q_start = np.array(model.spec.q_start)
-        joint_origins = [model.joint_origin(q_start, j) for j in range(1, model.n_joints)]
-        chain = [*joint_origins, model.fk(q_start)]
-        q_turned = q_start.copy()
-        q_turned[0] += math.pi  # the shoulder half a turn about the first axis: the circle's far side
-        p_world_centre = 0.5 * (joint_origins[0] + model.joint_origin(q_turned, 1))
-        offset_m = float(np.linalg.norm(joint_origins[0] - p_world_centre))
-        max_reach_m = float(sum(np.linalg.norm(b - a) for a, b in itertools.pairwise(chain))) + offset_m
-        if model.spec.max_reach_m is not None:  # the arm's measured reach, tighter than the chain bound
-            max_reach_m = min(max_reach_m, float(model.spec.max_reach_m))
+    def of(cls, sphere: ReachSphere) -> GoalRegion:
+        """The task's region on an arm: 0.5-0.9 of its reach, above the shoulder, 0.2 m off the base axis,
+        within 90 degrees of the previous goal."""
         return cls(
-            p_world_shoulder=p_world_centre,
-            max_reach_m=max_reach_m,
-            sample_radius_m=(0.5 * max_reach_m, 0.9 * max_reach_m),
-            sample_min_height_m=0.0,
-            sample_min_axis_distance_m=0.2,
-            sample_max_angle_rad=np.deg2rad(90.0),
+            sphere=sphere,
+            radius_m=(0.5 * sphere.radius_m, 0.9 * sphere.radius_m),
+            min_height_m=0.0,
+            min_axis_distance_m=0.2,
+            max_angle_rad=float(np.deg2rad(90.0)),
         )
 
-    def within_reach(self, p_world: np.ndarray) -> bool:
-        """True when p_world [m] passes the reach-sphere test (necessary, not sufficient)."""
-        return bool(np.linalg.norm(np.asarray(p_world) - self.p_world_shoulder) <= self.max_reach_m)
-
     def _angle(self, a: np.ndarray, b: np.ndarray) -> float:
-        u, v = a - self.p_world_shoulder, b - self.p_world_shoulder
+        u, v = a - self.sphere.p_world_centre, b - self.sphere.p_world_centre
         cos = np.dot(u, v) / (np.linalg.norm(u) * np.linalg.norm(v))
         return float(np.arccos(np.clip(cos, -1.0, 1.0)))
 
-    def accepts_sample(self, p_world: np.ndarray, p_world_previous: np.ndarray) -> bool:
-        """True when a sampled goal p_world [m] lies in the sampling region after p_world_previous."""
-        offset = p_world - self.p_world_shoulder
+    def accepts(self, p_world: np.ndarray, p_world_previous: np.ndarray) -> bool:
+        """True when a sampled goal p_world [m] lies in the region after p_world_previous."""
+        offset = p_world - self.sphere.p_world_centre
         radius = float(np.linalg.norm(offset))
         return (
-            self.sample_radius_m[0] <= radius <= self.sample_radius_m[1]
-            and offset[2] >= self.sample_min_height_m
-            and float(np.hypot(p_world[0], p_world[1])) >= self.sample_min_axis_distance_m
-            and self._angle(p_world, p_world_previous) <= self.sample_max_angle_rad
+            self.radius_m[0] <= radius <= self.radius_m[1]
+            and offset[2] >= self.min_height_m
+            and float(np.hypot(p_world[0], p_world[1])) >= self.min_axis_distance_m
+            and self._angle(p_world, p_world_previous) <= self.max_angle_rad
         )
 
 
@@ -210,15 +186,16 @@ class ReachTask:
         self.success_tolerance = validation.real("success_tolerance", success_tolerance, "a distance > 0 m", _positive)
         self.reward = reward if reward is not None else RewardConfig()
         self.model = model
-        self.workspace = Workspace.of(model)
+        self.sphere = model.reach_sphere
+        self.goal_region = GoalRegion.of(self.sphere)
         self.fixed_goals = _as_goals(goals)
         self.deadlines = _as_deadlines(deadlines, self.fixed_goals.shape[0])
         for i, goal in enumerate(self.fixed_goals):
-            if goal_sampling == "fixed" and not self.workspace.within_reach(goal):
-                distance = np.linalg.norm(goal - self.workspace.p_world_shoulder)
+            if goal_sampling == "fixed" and not self.sphere.within_reach(goal):
+                distance = self.sphere.distance_m(goal)
                 raise ValueError(
                     f"goal {i} {goal.tolist()} is out of reach: {distance:.3f} m from the shoulder, "
-                    f"farther than the arm's reach of {self.workspace.max_reach_m:.3f} m"
+                    f"farther than the arm's reach of {self.sphere.radius_m:.3f} m"
                 )
         self.goal_sampling = goal_sampling
         self.set_goals(self.fixed_goals)
@@ -269,17 +246,17 @@ class ReachTask:
 
     def sample_goals(self, rng: np.random.Generator, p_world_start: np.ndarray) -> np.ndarray:
         """Reachable goals: end-effector positions of uniform random in-limit configurations,
-        kept when they fall in the workspace's sampling region."""
+        kept when they fall in the task's `GoalRegion`."""
         lower, upper = self.model.spec.position_limits
         goals = np.empty((self.n_goals, 3))
         previous = np.asarray(p_world_start, dtype=np.float64)
         for i in range(self.n_goals):
             for _ in range(100_000):
                 candidate = self.model.fk(rng.uniform(lower, upper))
-                if self.workspace.accepts_sample(candidate, previous):
+                if self.goal_region.accepts(candidate, previous):
                     break
             else:
-                raise RuntimeError("goal sampling found no goal in the workspace region in 100000 draws")
+                raise RuntimeError("goal sampling found no goal in the goal region in 100000 draws")
             goals[i] = previous = candidate
         return goals
 

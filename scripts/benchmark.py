@@ -30,12 +30,11 @@ from cli_common import fail
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
-from baselines.evaluate import run_episode
-from baselines.ik import solve_ik
+from baselines.control.ik import solve_ik
+from baselines.evaluation.episode import run_episode
 from iiwa_env import RL_KWARGS
-from iiwa_env.robot import IIWA14, ROBOTS, RobotModel, RobotSpec
+from iiwa_env.robots import IIWA14, ROBOTS, RobotModel, RobotSpec
 from iiwa_env.sim import BulletSim
-from iiwa_env.task import Workspace
 
 REPORT_UNREACHABLE = [0.38339707, -0.95646426, 1.01716708]
 VEC_CONTROL_HZ = 100
@@ -457,8 +456,8 @@ def ik_figures(n_targets: int, spec: RobotSpec = IIWA14) -> dict[str, float]:
         out[f"{label}median_ms"] = 1e3 * float(np.median(times))
         out[f"{label}p99_ms"] = 1e3 * float(np.percentile(times, 99))
         out[f"{label}median_error_m"] = float(np.median(errors))
-    workspace = Workspace.of(model)
-    beyond = workspace.p_world_shoulder + np.array([0.0, workspace.max_reach_m + 0.05, 0.0])
+    sphere = model.reach_sphere
+    beyond = sphere.p_world_centre + np.array([0.0, sphere.radius_m + 0.05, 0.0])
     unreachable_target = np.array(REPORT_UNREACHABLE) if spec is IIWA14 else beyond
     start = time.perf_counter()
     unreachable = solve_ik(model, unreachable_target, q_init=q_start)
@@ -560,7 +559,8 @@ def ray_figures(episodes: int) -> dict[str, float]:
     tasks on 2 local workers, in the same run: episodes per second of each, the Ray figure with and
     without starting the Ray instance."""
     import ray
-    from robustness import QUICK_SWEEPS, run_sweeps
+
+    from baselines.evaluation.robustness import QUICK_SWEEPS, run_sweeps
 
     start = time.perf_counter()
     rows = run_sweeps(QUICK_SWEEPS, episodes, list(POLICIES))

@@ -51,7 +51,7 @@ def make_out_dir(path: str, prog: str) -> Path:
 
 
 def add_scale_arguments(parser: argparse.ArgumentParser) -> None:
-    """--workers and --ray-address, for the scripts whose jobs run as Ray tasks (baselines.parallel)."""
+    """--workers and --ray-address, for the scripts whose jobs run as Ray tasks (baselines.evaluation.parallel)."""
     parser.add_argument("--workers", type=int, default=1, help="parallel Ray workers (1: serial, no Ray)")
     parser.add_argument(
         "--ray-address", default=None, help='join this Ray cluster ("auto" or host:port) instead of a local one'
@@ -60,7 +60,7 @@ def add_scale_arguments(parser: argparse.ArgumentParser) -> None:
 
 def check_scale_arguments(args: argparse.Namespace, prog: str) -> None:
     """One line when --workers is below 1, or when Ray is asked for and not installed."""
-    from baselines.parallel import validate_workers
+    from baselines.evaluation.parallel import validate_workers
 
     try:
         validate_workers(args.workers, args.ray_address)

@@ -1,4 +1,4 @@
-"""Train an agent by DAgger on a scripted baseline's actions (baselines.cloning), in the output layout
+"""Train an agent by DAgger on a scripted baseline's actions (baselines.learning.dagger), in the output layout
 of scripts/train.py, so that evaluate.py --model scores it and train.py --resume fine-tunes it.
 
     python scripts/clone.py --expert joint_pd_ik --env-kwargs '{"goal_sampling": "random"}' \
@@ -23,7 +23,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--expert",
         default="joint_pd_ik",
-        help="goal_impedance (baselines.experts) or a scripted policy: joint_pd_ik, resolved_rate, impedance",
+        help="goal_impedance (baselines.policies.experts) or a scripted policy: joint_pd_ik, resolved_rate, impedance",
     )
     parser.add_argument(
         "--expert-gains",
@@ -55,9 +55,9 @@ def main(argv: list[str] | None = None) -> int:
     import torch
 
     import iiwa_env  # noqa: F401
-    from baselines.cloning import DaggerConfig, make_expert, train_dagger
-    from baselines.experts import EXPERTS
-    from baselines.policies import POLICIES
+    from baselines.learning.dagger import DaggerConfig, make_expert, train_dagger
+    from baselines.policies.experts import EXPERTS
+    from baselines.policies.scripted import POLICIES
 
     known = [*EXPERTS, *POLICIES]
     if args.expert not in known:

@@ -3,7 +3,7 @@
     python scripts/evaluate.py                       # all three baselines, 50 random-goal episodes
     python scripts/evaluate.py --policies impedance --episodes 10 --out results/impedance
     python scripts/evaluate.py --model runs/sac --fixed-episodes 20 --env-kwargs '{"init_qpos_noise": 0.02}'
-    python scripts/evaluate.py --robot all          # the same tables for every arm of iiwa_env.robot.ROBOTS
+    python scripts/evaluate.py --robot all          # the same tables for every arm of iiwa_env.robots.ROBOTS
 
 Prints a Markdown table per goal set and writes results.json, results.csv and the report's figures
 (desired vs actual joint and end-effector positions and velocities) to --out.
@@ -29,9 +29,9 @@ from tqdm import tqdm
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
-from baselines.evaluate import evaluate, markdown_table, run_episode, summarize
-from baselines.plots import plot_episode
-from iiwa_env.robot import ROBOTS
+from baselines.evaluation.episode import evaluate, markdown_table, run_episode, summarize
+from baselines.evaluation.plots import plot_episode
+from iiwa_env.robots import ROBOTS
 
 PROG = "evaluate.py"
 DEFAULT_ENV_ID = "IiwaReach-v0"
@@ -75,7 +75,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     parser.add_argument(
         "--robot",
         default=None,
-        help=f"an arm of iiwa_env.robot.ROBOTS ({', '.join(ROBOTS)}) or 'all' (one set of tables and one "
+        help=f"an arm of iiwa_env.robots.ROBOTS ({', '.join(ROBOTS)}) or 'all' (one set of tables and one "
         "output subfolder per arm); default: the env's",
     )
     parser.add_argument("--out", default="results", help="output folder")
@@ -139,7 +139,7 @@ def score_arm(args: argparse.Namespace, env_kwargs: dict, out, label: str) -> No
     overrides: dict[str, dict] = {}
     for i, model_path in enumerate(args.model):
         try:
-            from baselines.agents import load_agent
+            from baselines.learning.agents import load_agent
 
             agent = load_agent(model_path, args.algo[i] if i < len(args.algo) else None)
         except ImportError:

@@ -18,111 +18,14 @@ import sys
 import time
 from pathlib import Path
 
-import gymnasium as gym
 import matplotlib
-import numpy as np
 from cli_common import add_scale_arguments, check_scale_arguments, fail, make_out_dir
-from tqdm import tqdm
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
-import iiwa_env  # noqa: F401
-from baselines import POLICIES, make_policy
-from baselines.evaluate import CLIPPING_WARNING_FRACTION, run_episode
-from baselines.parallel import run_jobs
-
-SWEEPS = {
-    "payload_mass": ("payload at the flange [kg]", [0.0, 2.0, 5.0, 8.0, 11.0, 14.0]),
-    "joint_friction": ("Coulomb friction on every joint [N m]", [0.0, 0.5, 1.0, 2.0, 5.0]),
-    "obs_noise_std": ("noise on observed q [rad] and dq [rad/s]", [0.0, 1e-4, 1e-3, 3e-3, 1e-2]),
-    "loop_delay_ms": ("loop delay at 1 kHz [ms], known to the laws", [0, 1, 2, 3, 5, 8]),
-    "control_freq": ("control rate [Hz]", [100, 200, 500, 1000]),
-}
-QUICK_SWEEPS = {name: (label, values[:: max(len(values) // 3, 1)]) for name, (label, values) in SWEEPS.items()}
-
-COMBINED = "combined"
-COMBINED_KWARGS = {
-    "payload_mass": (0.0, 14.0),
-    "joint_friction": (0.0, 1.0),
-    "obs_noise_std": 0.001,
-    "action_delay": (0, 3),
-}
-"""The combined sweep's env: each mismatch drawn at every reset (delay in 1 kHz steps, 0-3 ms)."""
-COMBINED_LOOP_DELAY_S = 0.003
-"""The delay the laws design for in the combined sweep: the largest they may face."""
-
-VARIANTS = {"off": (False,), "on": (True,), "both": (False, True)}
-
-
-def point_settings(option: str, value: float) -> tuple[dict, float]:
-    """(env keyword arguments, the loop delay the laws design for [s]) of one sweep point."""
-    if option == COMBINED:
-        return dict(COMBINED_KWARGS), COMBINED_LOOP_DELAY_S
-    if option == "loop_delay_ms":
-        return {"action_delay": int(value)}, value / 1000.0
-    if option == "control_freq":
-        return {"control_freq": int(value)}, 0.0
-    return {option: value}, 0.0
-
-
-def sweep_point(option: str, value: float, name: str, robust: bool, episodes: int, first_seed: int) -> dict:
-    """`episodes` seeded random-goal episodes of policy `name` (robust or not) at one sweep point."""
-    env_kwargs, loop_delay_s = point_settings(option, value)
-    env = gym.make("IiwaReach-v0", goal_sampling="random", **env_kwargs)
-    policy = make_policy(name, env, robust=robust, loop_delay_s=loop_delay_s)
-    label = f"{name}+robust" if robust else name
-    results = [run_episode(env, policy, seed=seed, name=label) for seed in range(first_seed, first_seed + episodes)]
-    env.close()
-    errors_mm = np.array([r.deadline_errors_m for r in results]) * 1e3
-    worst = int(np.argmax(errors_mm.max(axis=1)))
-    over_speed = [max(r.peak_speed_fraction) > 1.0 for r in results]
-    clipping = [r.clipped_fraction > CLIPPING_WARNING_FRACTION for r in results]
-    return {
-        "option": option,
-        "value": value,
-        "policy": label,
-        "episodes": episodes,
-        "success_rate": float(np.mean([r.success for r in results])),
-        "clean_success_rate": float(
-            np.mean([r.success and not s and not c for r, s, c in zip(results, over_speed, clipping, strict=True)])
-        ),
-        "median_error_mm": float(np.median(errors_mm.max(axis=1))),
-        "max_error_mm": float(errors_mm.max()),
-        "worst_seed": results[worst].seed,
-        "torque_sq_integral": float(np.mean([r.torque_sq_integral for r in results])),
-        "clipped_fraction": float(np.mean([r.clipped_fraction for r in results])),
-        "episodes_clipping": int(sum(clipping)),
-        "episodes_over_speed": int(sum(over_speed)),
-        "peak_speed_fraction": float(np.max([max(r.peak_speed_fraction) for r in results])),
-    }
-
-
-def run_sweeps(
-    sweeps: dict,
-    episodes: int,
-    policies: list[str],
-    workers: int = 1,
-    ray_address: str | None = None,
-    variants: tuple[bool, ...] = (False,),
-    first_seed: int = 1000,
-    combined_episodes: int = 0,
-) -> list[dict]:
-    """Every sweep point (and the combined one with `combined_episodes` > 0), one job each (Ray tasks
-    with `workers` > 1 or a `ray_address`), in order."""
-    jobs = [
-        (option, value, name, robust, episodes, first_seed)
-        for option, (_, values) in sweeps.items()
-        for value in values
-        for name in policies
-        for robust in variants
-    ]
-    if combined_episodes:
-        jobs += [
-            (COMBINED, 0.0, name, robust, combined_episodes, first_seed) for name in policies for robust in variants
-        ]
-    progress = lambda done: tqdm(done, total=len(jobs), desc="robustness", file=sys.stderr)  # noqa: E731
-    return run_jobs(sweep_point, jobs, workers, ray_address, progress)
+from baselines import POLICIES
+from baselines.evaluation.robustness import COMBINED, QUICK_SWEEPS, SWEEPS, VARIANTS, run_sweeps
 
 
 def plot(rows: list[dict], sweeps: dict, out: Path) -> list[Path]:

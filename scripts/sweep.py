@@ -62,8 +62,8 @@ def run_trial(config: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any
     import yaml
 
     import iiwa_env  # noqa: F401
-    from baselines.agents import load_agent
-    from baselines.evaluate import evaluate
+    from baselines.evaluation.episode import evaluate
+    from baselines.learning.agents import load_agent
 
     out = Path(settings["out"]) / trial_name(config)
     out.mkdir(parents=True, exist_ok=True)

@@ -98,9 +98,15 @@ def main(argv: list[str] | None = None) -> int:
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
     import iiwa_env  # noqa: F401
-    from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, algorithm_classes, stats_path_for, training_interface
-    from baselines.sb3_vector_env import SB3VectorEnv
-    from baselines.training import DeadlineEvalCallback, WallTimeLimit
+    from baselines.learning.agents import (
+        CONFIG_NAME,
+        VECNORMALIZE_NAME,
+        algorithm_classes,
+        stats_path_for,
+        training_interface,
+    )
+    from baselines.learning.callbacks import DeadlineEvalCallback, WallTimeLimit
+    from baselines.learning.sb3_vector_env import SB3VectorEnv
 
     algos = algorithm_classes()
     if args.algo not in algos:

@@ -22,7 +22,7 @@ from cli_common import check_env_kwargs, fail, make_out_dir, parse_env_kwargs
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
-from baselines.evaluate import run_episode
+from baselines.evaluation.episode import run_episode
 
 PROG = "visualize.py"
 
@@ -34,7 +34,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--env-id", default="IiwaReach-v0")
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict of env keyword arguments")
-    parser.add_argument("--robot", default=None, help="an arm of iiwa_env.robot.ROBOTS (default: the env's)")
+    parser.add_argument("--robot", default=None, help="an arm of iiwa_env.robots.ROBOTS (default: the env's)")
     parser.add_argument("--html", default=None, help="write the Meshcat replay page here")
     parser.add_argument("--video", default=None, help="write an MP4 video here")
     parser.add_argument("--fps", type=float, default=40.0, help="frames per simulated second (page and video)")
@@ -68,12 +68,12 @@ def main(argv: list[str] | None = None) -> int:
         if path:
             make_out_dir(str(Path(path).parent), PROG)
 
-    from baselines.replay import VideoRecorder, meshcat_replay_html, progress_policy
+    from baselines.evaluation.replay import VideoRecorder, meshcat_replay_html, progress_policy
 
     env = gym.make(args.env_id, **env_kwargs)
     if args.model:
         try:
-            from baselines.agents import load_agent
+            from baselines.learning.agents import load_agent
 
             agent = load_agent(args.model)
         except ImportError:

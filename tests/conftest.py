@@ -9,7 +9,7 @@ import pytest
 from hypothesis import settings
 
 import iiwa_env
-from iiwa_env.robot import IIWA14, RobotModel
+from iiwa_env.robots import IIWA14, RobotModel
 
 # Under CI the property-based tests draw the same examples every run (a red CI must mean a regression,
 # not a new random draw); on a developer's machine they keep exploring new ones.

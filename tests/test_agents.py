@@ -17,8 +17,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import iiwa_env
-from baselines.agents import load_agent
-from baselines.evaluate import run_episode
+from baselines.evaluation.episode import run_episode
+from baselines.learning.agents import load_agent
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT_TASK = {"deadlines": [0.2, 0.4]}  # 40 decisions per episode at 100 Hz

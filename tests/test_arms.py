@@ -16,14 +16,13 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common import env_checker as sb3_checker
 
 from baselines import make_policy
-from baselines.evaluate import run_episode
-from baselines.ik import solve_ik
-from baselines.linalg import damped_least_squares
-from iiwa_env import arms
-from iiwa_env.robot import ROBOTS, RobotModel
+from baselines.control.ik import solve_ik
+from baselines.control.linalg import damped_least_squares
+from baselines.evaluation.episode import run_episode
+from iiwa_env.robots import ROBOTS, RobotModel, arms
+from iiwa_env.robots.urdf import UrdfEdits, resolved_urdf
 from iiwa_env.sim import BulletSim
-from iiwa_env.task import Workspace
-from iiwa_env.urdf_paths import UrdfEdits, resolved_urdf
+from iiwa_env.task import GoalRegion
 
 NAMES = list(ROBOTS)
 OTHER_ARMS = [name for name in NAMES if not ROBOTS[name].report_tuned]
@@ -121,25 +120,22 @@ def _farthest_point_m(model: RobotModel, centre: np.ndarray, starts: int, seed: 
 @pytest.mark.parametrize("name", NAMES)
 def test_reach_bound_holds_and_is_tight(name):
     model = RobotModel(ROBOTS[name])
-    workspace = Workspace.of(model)
-    farthest = _farthest_point_m(model, workspace.p_world_shoulder, starts=25, seed=3)
-    assert farthest <= workspace.max_reach_m + 1e-9
-    assert farthest >= workspace.max_reach_m - 0.005
+    sphere = model.reach_sphere
+    farthest = _farthest_point_m(model, sphere.p_world_centre, starts=25, seed=3)
+    assert farthest <= sphere.radius_m + 1e-9
+    assert farthest >= sphere.radius_m - 0.005
 
 
 @pytest.mark.parametrize("name", OTHER_ARMS)
 def test_start_is_away_from_singularities_and_default_goals_are_reachable(name):
     spec = ROBOTS[name]
     model = RobotModel(spec)
-    workspace = Workspace.of(model)
+    sphere = model.reach_sphere
+    region = GoalRegion.of(sphere)
     assert np.linalg.svd(model.jacobian(np.array(spec.q_start)), compute_uv=False)[-1] > 0.1  # m/rad
     q = np.array(spec.q_start)
     for goal in spec.default_goals_m:
-        assert (
-            workspace.sample_radius_m[0]
-            <= np.linalg.norm(goal - workspace.p_world_shoulder)
-            <= workspace.sample_radius_m[1]
-        )
+        assert region.radius_m[0] <= np.linalg.norm(goal - sphere.p_world_centre) <= region.radius_m[1]
         result = solve_ik(model, goal, q_init=q, q_null=spec.q_null)
         assert result.converged
         assert np.linalg.svd(model.jacobian(result.q), compute_uv=False)[-1] > 0.1
@@ -150,7 +146,7 @@ def test_start_is_away_from_singularities_and_default_goals_are_reachable(name):
 def test_ik_reaches_reachable_targets_and_reports_unreachable_ones_close_to_the_reach_sphere(name):
     spec = ROBOTS[name]
     model = RobotModel(spec)
-    workspace = Workspace.of(model)
+    sphere = model.reach_sphere
     lower, upper = spec.position_limits
     rng = np.random.default_rng(11)
     reached = 0
@@ -167,7 +163,7 @@ def test_ik_reaches_reachable_targets_and_reports_unreachable_ones_close_to_the_
         direction = rng.normal(size=3)
         direction /= np.linalg.norm(direction)
         beyond_m = rng.uniform(0.01, 0.5)
-        target = workspace.p_world_shoulder + (workspace.max_reach_m + beyond_m) * direction
+        target = sphere.p_world_centre + (sphere.radius_m + beyond_m) * direction
         start = np.array(spec.q_start) if i % 2 else rng.uniform(lower, upper)
         result = solve_ik(model, target, q_init=start, seed=i)
         assert not result.converged and result.error >= beyond_m - 1e-9
@@ -183,8 +179,8 @@ def test_ik_reaches_reachable_targets_and_reports_unreachable_ones_close_to_the_
 def test_ik_from_the_singular_straight_up_iiwa_restarts_toward_an_unreachable_target():
     """The issue's case: along y from q = 0, where the singular Jacobian cannot move toward it."""
     model = RobotModel(ROBOTS["iiwa14"])
-    workspace = Workspace.of(model)
-    target = workspace.p_world_shoulder + np.array([0.0, workspace.max_reach_m + 0.05, 0.0])
+    sphere = model.reach_sphere
+    target = sphere.p_world_centre + np.array([0.0, sphere.radius_m + 0.05, 0.0])
     result = solve_ik(model, target, q_init=np.zeros(7))
     assert not result.converged and result.restarts >= 1
     assert 0.05 - 1e-9 <= result.error <= 0.06
@@ -229,7 +225,7 @@ def test_cartesian_posture_is_continuous_at_the_deadlines_and_within_the_line_sp
     jumped 3.6 rad at the first deadline on UR5 seed 39 when the next line started from the goal's other
     IK branch), and a straight segment is kept only where its posture stays within LINE_SPEED_FRACTION of
     the speed limits (measured here by finite differences of the sampled plan, not by the plan's check)."""
-    from baselines.policies import LINE_SPEED_FRACTION
+    from baselines.policies.scripted import LINE_SPEED_FRACTION
 
     env = gym.make("ArmReach-v0", robot=name, goal_sampling="random")
     policy = make_policy("resolved_rate", env)

@@ -6,13 +6,13 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from baselines import controllers, make_policy
-from baselines.ik import solve_ik
-from baselines.linalg import damped_least_squares, null_space_projector
-from baselines.trajectory import WaypointPlan, quintic
+from baselines import make_policy
+from baselines.control import laws
+from baselines.control.ik import solve_ik
+from baselines.control.linalg import damped_least_squares, null_space_projector
+from baselines.control.trajectory import WaypointPlan, quintic
 from iiwa_env import RL_KWARGS
-from iiwa_env.robot import IIWA14, REPORT_NULL_POSTURE
-from iiwa_env.task import Workspace
+from iiwa_env.robots import IIWA14, REPORT_NULL_POSTURE
 
 REPORT_UNREACHABLE = [
     [0.38339707, -0.95646426, 1.01716708],
@@ -134,8 +134,8 @@ def test_ik_null_space_posture_is_closer_and_as_exact(model):
 @pytest.mark.parametrize("target", REPORT_UNREACHABLE)
 def test_ik_reports_the_reports_unreachable_targets(model, target):
     result = solve_ik(model, np.array(target))
-    workspace = Workspace.of(model)
-    beyond_m = np.linalg.norm(np.array(target) - workspace.p_world_shoulder) - workspace.max_reach_m
+    sphere = model.reach_sphere
+    beyond_m = np.linalg.norm(np.array(target) - sphere.p_world_centre) - sphere.radius_m
     assert not result.converged
     assert result.error > 0.05
     assert beyond_m - 1e-9 <= result.error <= beyond_m + 0.005  # the closest point, at the reach sphere
@@ -158,14 +158,14 @@ def test_each_controller_returns_gravity_at_zero_error_and_velocity(model):
         p = model.fk(q)
         g = model.gravity(q)
         kp, kd = np.full(7, 100.0), np.full(7, 10.0)
-        np.testing.assert_allclose(controllers.joint_pd(model, q, zero, q, zero, kp, kd), g, atol=1e-12)
+        np.testing.assert_allclose(laws.joint_pd(model, q, zero, q, zero, kp, kd), g, atol=1e-12)
         np.testing.assert_allclose(
-            controllers.resolved_rate(model, q, zero, p, np.zeros(3), 20.0, kd, 0.01, IIWA14.velocity_limits),
+            laws.resolved_rate(model, q, zero, p, np.zeros(3), 20.0, kd, 0.01, IIWA14.velocity_limits),
             g,
             atol=1e-9,
         )
         np.testing.assert_allclose(
-            controllers.cartesian_impedance(model, q, zero, p, np.zeros(3), np.full(3, 1e3), np.full(3, 50.0), 0.1),
+            laws.cartesian_impedance(model, q, zero, p, np.zeros(3), np.full(3, 1e3), np.full(3, 50.0), 0.1),
             g,
             atol=1e-9,
         )
@@ -175,9 +175,7 @@ def test_impedance_force_maps_through_jacobian_transpose(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
     p, jac = model.fk(q), model.jacobian(q)
     offset = np.array([0.01, -0.02, 0.005])
-    tau = controllers.cartesian_impedance(
-        model, q, np.zeros(7), p + offset, np.zeros(3), np.full(3, 1000.0), np.zeros(3), 0.0
-    )
+    tau = laws.cartesian_impedance(model, q, np.zeros(7), p + offset, np.zeros(3), np.full(3, 1000.0), np.zeros(3), 0.0)
     np.testing.assert_allclose(tau - model.gravity(q), jac.T @ (1000.0 * offset), atol=1e-9)
 
 
@@ -187,8 +185,8 @@ def test_impedance_speed_brake_acts_only_above_its_threshold(model):
     args = (np.full(3, 1e3), np.zeros(3), 0.0)
     limit, gain = np.full(7, 1.0), np.full(7, 5.0)
     dq = np.array([0.5, -2.0, 0.0, 0.0, 1.5, 0.0, -0.9])
-    plain = controllers.cartesian_impedance(model, q, dq, p, np.zeros(3), *args)
-    braked = controllers.cartesian_impedance(model, q, dq, p, np.zeros(3), *args, limit, gain)
+    plain = laws.cartesian_impedance(model, q, dq, p, np.zeros(3), *args)
+    braked = laws.cartesian_impedance(model, q, dq, p, np.zeros(3), *args, limit, gain)
     np.testing.assert_allclose(braked - plain, [0.0, 5.0, 0.0, 0.0, -2.5, 0.0, 0.0], atol=1e-12)
 
 
@@ -196,8 +194,8 @@ def test_resolved_rate_speed_cap_keeps_direction(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
     kd = np.ones(7)
     far = model.fk(q) + np.array([0.5, 0.0, 0.0])
-    uncapped = controllers.resolved_rate(model, q, np.zeros(7), far, np.zeros(3), 20.0, kd, 0.01) - model.gravity(q)
-    capped = controllers.resolved_rate(model, q, np.zeros(7), far, np.zeros(3), 20.0, kd, 0.01, np.full(7, 0.1))
+    uncapped = laws.resolved_rate(model, q, np.zeros(7), far, np.zeros(3), 20.0, kd, 0.01) - model.gravity(q)
+    capped = laws.resolved_rate(model, q, np.zeros(7), far, np.zeros(3), 20.0, kd, 0.01, np.full(7, 0.1))
     capped -= model.gravity(q)
     assert np.max(np.abs(capped)) == pytest.approx(0.1)
     np.testing.assert_allclose(capped / np.linalg.norm(capped), uncapped / np.linalg.norm(uncapped), atol=1e-12)
@@ -208,11 +206,11 @@ def test_resolved_rate_speed_brake_acts_only_above_its_threshold(model):
     p = model.fk(q)
     args = (np.zeros(3), 20.0, np.ones(7), 0.01, None, None, False, None)
     dq = np.array([0.5, -2.0, 0.0, 0.0, 1.5, 0.0, -0.9])
-    plain = controllers.resolved_rate(model, q, dq, p, *args)
-    braked = controllers.resolved_rate(model, q, dq, p, *args, np.full(7, 1.0), np.full(7, 5.0))
+    plain = laws.resolved_rate(model, q, dq, p, *args)
+    braked = laws.resolved_rate(model, q, dq, p, *args, np.full(7, 1.0), np.full(7, 5.0))
     np.testing.assert_allclose(braked - plain, [0.0, 5.0, 0.0, 0.0, -2.5, 0.0, 0.0], atol=1e-12)
     slow = np.full(7, 0.9)
-    assert controllers.speed_brake(slow, np.full(7, 1.0), np.full(7, 5.0)) is None
+    assert laws.speed_brake(slow, np.full(7, 1.0), np.full(7, 5.0)) is None
 
 
 def test_limit_avoidance_pushes_only_joints_near_a_limit_and_away_from_it():
@@ -222,7 +220,7 @@ def test_limit_avoidance_pushes_only_joints_near_a_limit_and_away_from_it():
     near = 0
     for _ in range(500):
         q = rng.uniform(lower, upper)
-        v = controllers.limit_avoidance_velocity(q, IIWA14.position_limits, zone, 8.0)
+        v = laws.limit_avoidance_velocity(q, IIWA14.position_limits, zone, 8.0)
         depth_low, depth_high = zone - (q - lower), zone - (upper - q)
         inside = (depth_low > 0) | (depth_high > 0)
         near += int(inside.sum())
@@ -236,7 +234,7 @@ def test_limit_avoidance_pushes_only_joints_near_a_limit_and_away_from_it():
 def test_resolved_rate_reaches_its_former_misses_within_the_speed_limits(seed):
     """Seed 1119 was missed by 146 mm (joint 2 held at its velocity band short of the goal) before the
     null-space limit avoidance; seed 1408 ran joint 3 at 1.04x its speed limit before the brake."""
-    from baselines.evaluate import run_episode
+    from baselines.evaluation.episode import run_episode
 
     env = gym.make("IiwaReach-v0", goal_sampling="random")
     result = run_episode(env, make_policy("resolved_rate", env), seed=seed)
@@ -249,7 +247,7 @@ def test_resolved_rate_reaches_its_former_misses_within_the_speed_limits(seed):
 def test_impedance_keeps_off_the_stops_its_null_space_drifted_into(seed):
     """Without the posture term the report's impedance let its null space drift 150 deg from the plan:
     joint 3 on its 170 deg stop in both seeds, and joint 1 at 1.16x its speed limit in 1376."""
-    from baselines.evaluate import run_episode
+    from baselines.evaluation.episode import run_episode
 
     env = gym.make("IiwaReach-v0", goal_sampling="random")
     result = run_episode(env, make_policy("impedance", env), seed=seed)
@@ -263,7 +261,7 @@ def test_posture_velocity_is_clipped_to_a_fraction_of_the_limits_or_to_a_faster_
     """Within POSTURE_SPEED_FRACTION of the limits where the plan is slower; where the plan's dq_post is
     faster it passes whole (clipping it made the impedance's null space fall behind the plan), the
     correction may slow it but not speed it up; never past the speed limits."""
-    from baselines.policies import POSTURE_GAIN_PER_S, POSTURE_SPEED_FRACTION
+    from baselines.policies.scripted import POSTURE_GAIN_PER_S, POSTURE_SPEED_FRACTION
 
     env = gym.make("IiwaReach-v0")
     policy = make_policy("impedance", env)
@@ -288,8 +286,8 @@ def test_impedance_keeps_up_with_a_fast_joint_path_segment():
     """Seed 1208's second segment follows the joint path's image with joint 2 at up to 0.98 rad/s; with the
     posture velocity clipped whole to 0.44 rad/s the null space fell behind, joints 3 and 6 took the motion
     and joint 6 sat on its 120 deg stop from t = 8 s (5.7 mm at the deadline, 5 % of steps clipped)."""
-    from baselines.evaluate import run_episode
-    from baselines.policies import LIMIT_MARGIN_RAD
+    from baselines.evaluation.episode import run_episode
+    from baselines.policies.scripted import LIMIT_MARGIN_RAD
 
     env = gym.make("IiwaReach-v0", goal_sampling="random")
     result = run_episode(env, make_policy("impedance", env), seed=1208)
@@ -377,7 +375,7 @@ def test_cartesian_plan_posture_velocity_is_continuous_and_the_derivative_of_its
     """The posture through the IK samples of a straight segment: dq_post is d q_post / dt (central
     differences) and has no jump at the samples (piecewise linear, it jumped, and the designed velocity
     loop turned a jump into a clipped torque)."""
-    from baselines.cartesian_plan import LINE_SAMPLES, CartesianPlan
+    from baselines.control.cartesian_plan import LINE_SAMPLES, CartesianPlan
 
     env = gym.make("ArmReach-v0", robot="panda", goal_sampling="random")
     policy = make_policy("resolved_rate", env)

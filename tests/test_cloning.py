@@ -1,4 +1,4 @@
-"""DAgger on the scripted baselines (baselines.cloning, scripts/clone.py): labels, fit, and the run's files
+"""DAgger on the scripted baselines (baselines.learning.dagger, scripts/clone.py): labels, fit, and the run's files
 scored as an agent. Needs the `rl` extra (CI installs it)."""
 
 from __future__ import annotations
@@ -15,10 +15,10 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import iiwa_env  # noqa: F401
-from baselines.agents import load_agent
-from baselines.cloning import DaggerConfig, fit_actor, make_learner, rollout, train_dagger
-from baselines.evaluate import run_episode
-from baselines.policies import make_policy
+from baselines.evaluation.episode import run_episode
+from baselines.learning.agents import load_agent
+from baselines.learning.dagger import DaggerConfig, fit_actor, make_learner, rollout, train_dagger
+from baselines.policies.scripted import make_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"goal_sampling": "random", "deadlines": [0.3, 0.6]}  # 60 decisions per episode at 100 Hz

@@ -9,7 +9,7 @@ from gymnasium.utils.env_checker import check_env
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
 
 import iiwa_env
-from iiwa_env.robot import REPORT_GOALS_M
+from iiwa_env.robots import REPORT_GOALS_M
 
 OBS_MODES = ("flat", "goal_dict")
 
@@ -84,11 +84,11 @@ def test_random_goals_differ_by_seed_are_reproducible_and_reachable(make_env, mo
     again = [env.reset(seed=s)[1]["goals"] for s in range(20)]
     np.testing.assert_array_equal(goals, again)
     assert len({g.tobytes() for g in goals}) == 20
-    shoulder = env.task.workspace.p_world_shoulder
+    shoulder = env.task.sphere.p_world_centre
     for pair in goals:
         assert pair.shape == (2, 3)
         radius = np.linalg.norm(pair - shoulder, axis=1)
-        assert np.all(radius <= env.task.workspace.max_reach_m)
+        assert np.all(radius <= env.task.sphere.radius_m)
 
 
 def test_init_qpos_noise_bounds_start_state(make_env):

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from baselines import make_policy
-from baselines.evaluate import as_policy, evaluate, markdown_table, run_episode, summarize
-from baselines.plots import plot_episode
-from iiwa_env.robot import IIWA14
+from baselines.evaluation.episode import as_policy, evaluate, markdown_table, run_episode, summarize
+from baselines.evaluation.plots import plot_episode
+from iiwa_env.robots import IIWA14
 
 P_START = np.array([0.0, 0.0, 1.261])
 
@@ -134,7 +134,7 @@ def test_the_table_warns_of_clipping_and_speed_excess_that_success_would_hide():
 
 
 def test_success_rate_is_never_rounded_to_a_whole_success_or_failure():
-    from baselines.evaluate import _percent
+    from baselines.evaluation.episode import _percent
 
     assert [_percent(r) for r in (1.0, 0.0, 0.5, 0.998, 0.996, 0.004)] == [
         "100 %",

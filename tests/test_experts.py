@@ -1,4 +1,4 @@
-"""The Markov expert (baselines.experts.GoalImpedance): its torques against finite differences of the
+"""The Markov expert (baselines.policies.experts.GoalImpedance): its torques against finite differences of the
 kinematics, its equilibrium, that it reads nothing but the observation, and that it reaches random goals."""
 
 from __future__ import annotations
@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import iiwa_env  # noqa: F401
-from baselines.env_protocol import unwrapped
-from baselines.evaluate import run_episode
-from baselines.experts import GoalImpedance, GoalImpedanceGains
+from baselines.evaluation.episode import run_episode
+from baselines.policies.env_protocol import unwrapped
+from baselines.policies.experts import GoalImpedance, GoalImpedanceGains
 
 SPRING_ONLY = GoalImpedanceGains(posture_stiffness_nmprad=0.0, posture_damping_nmsprad=0.0, limit_stiffness_nmprad=0.0)
 

@@ -14,7 +14,7 @@ from hypothesis import strategies as st
 import iiwa_env
 from iiwa_env.actuation import Actuation
 from iiwa_env.observation import ObsLayout, saturated_error
-from iiwa_env.robot import IIWA14, RobotModel
+from iiwa_env.robots import IIWA14, RobotModel
 
 ROOT = Path(__file__).resolve().parents[1]
 

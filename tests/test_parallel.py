@@ -13,8 +13,8 @@ import pytest
 
 import iiwa_env  # noqa: F401
 from baselines import make_policy
-from baselines.evaluate import EpisodeResult, episode_job, evaluate
-from baselines.parallel import run_jobs
+from baselines.evaluation.episode import EpisodeResult, episode_job, evaluate
+from baselines.evaluation.parallel import run_jobs
 
 ray = pytest.importorskip("ray")  # the `scale` extra; the test command installs it
 # Ray's workers cannot import this test module: its functions travel by value.
@@ -131,7 +131,7 @@ def test_a_loaded_agent_travels_to_ray_workers_as_its_files(tmp_path):
     import pickle
 
     pytest.importorskip("stable_baselines3")
-    from baselines.agents import load_agent
+    from baselines.learning.agents import load_agent
 
     hyperparams = tmp_path / "sac.yml"
     hyperparams.write_text(

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 import iiwa_env
 from baselines import make_policy
-from baselines.evaluate import run_episode
+from baselines.evaluation.episode import run_episode
 
 ROOT = Path(__file__).resolve().parents[1]
 P_START = np.array([0.0, 0.0, 1.261])

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from baselines import make_policy
-from baselines.evaluate import run_episode
-from baselines.replay import VideoRecorder, frame_indices, meshcat_pose_html, meshcat_replay_html
+from baselines.evaluation.episode import run_episode
+from baselines.evaluation.replay import VideoRecorder, frame_indices, meshcat_pose_html, meshcat_replay_html
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"deadlines": [0.6, 1.2]}

@@ -10,14 +10,15 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from baselines import controllers, make_policy
-from baselines.evaluate import run_episode
-from baselines.loop_design import LoopTiming, delay_stability_bound
-from baselines.observer import MomentumObserver, PayloadEstimator
-from baselines.policies import IIWA_VELOCITY_GAINS_NMS, JointPDOnIK
-from baselines.state_filter import JointPositionFilter
-from baselines.trajectory import WaypointPlan
-from iiwa_env.robot import IIWA14, RobotModel
+from baselines import make_policy
+from baselines.control import laws
+from baselines.control.loop_design import LoopTiming, delay_stability_bound
+from baselines.control.observer import MomentumObserver, PayloadEstimator
+from baselines.control.state_filter import JointPositionFilter
+from baselines.control.trajectory import WaypointPlan
+from baselines.evaluation.episode import run_episode
+from baselines.policies.scripted import IIWA_VELOCITY_GAINS_NMS, JointPDOnIK
+from iiwa_env.robots import IIWA14, RobotModel
 
 
 def spectral_radius(a: float, n: int) -> float:
@@ -91,7 +92,7 @@ def test_the_observer_reads_zero_when_the_model_is_right_while_the_arm_swings(ma
             worst = max(worst, float(np.max(np.abs(residual))))
         fastest = max(fastest, float(np.max(np.abs(dq))))
         q_target = 0.6 * np.sin(2.0 * np.pi * k / 1000.0 + phases)
-        tau = controllers.joint_pd(env.model, q, dq, q_target, np.zeros(7), kp, kd)
+        tau = laws.joint_pd(env.model, q, dq, q_target, np.zeros(7), kp, kd)
         action = env.actuation.action(tau, q, dq)
         observer.commanded(env.actuation.torque(action, q, dq))
         obs, *_ = env.step(action)
@@ -150,7 +151,7 @@ def test_robust_variants_hold_the_rated_payload(name):
 def test_the_velocity_band_keeps_joints_off_their_limits(fractions):
     lower, upper = IIWA14.position_limits
     q = 0.5 * (lower + upper) + 0.5 * (upper - lower) * np.array(fractions)
-    low, high = controllers.velocity_band(q, IIWA14.position_limits, IIWA14.velocity_limits, 2.0, 0.1)
+    low, high = laws.velocity_band(q, IIWA14.position_limits, IIWA14.velocity_limits, 2.0, 0.1)
     assert np.all(low <= high)
     inside = (q > lower + 0.1) & (q < upper - 0.1)
     assert np.all((low[inside] <= 0.0) & (high[inside] >= 0.0))

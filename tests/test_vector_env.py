@@ -18,7 +18,7 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import iiwa_env  # noqa: F401
-from iiwa_env.robot import IIWA14
+from iiwa_env.robots import IIWA14
 from iiwa_env.sim import BulletSim
 from iiwa_env.vector_env import IiwaReachVectorEnv
 
@@ -307,7 +307,7 @@ def test_sb3_adapter_matches_dummy_vec_env_and_trains_ppo_to_the_same_weights():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from baselines.sb3_vector_env import SB3VectorEnv
+    from baselines.learning.sb3_vector_env import SB3VectorEnv
 
     kwargs = {"goal_sampling": "random", "deadlines": (0.3, 0.6)}
     ours = SB3VectorEnv.make("IiwaReachRL-v0", 4, **kwargs)
@@ -342,7 +342,7 @@ def test_sb3_adapter_matches_dummy_vec_env_and_trains_ppo_to_the_same_weights():
 
 def test_sb3_adapter_refuses_other_autoreset_modes():
     pytest.importorskip("stable_baselines3")
-    from baselines.sb3_vector_env import SB3VectorEnv
+    from baselines.learning.sb3_vector_env import SB3VectorEnv
 
     with pytest.raises(ValueError, match="SAME_STEP"):
         SB3VectorEnv(IiwaReachVectorEnv(2))
@@ -396,7 +396,7 @@ def test_sb3_adapter_gives_her_the_reward_terms_dummy_vec_env_gives():
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv
 
-    from baselines.sb3_vector_env import SB3VectorEnv
+    from baselines.learning.sb3_vector_env import SB3VectorEnv
 
     kwargs = {"obs_mode": "goal_dict", "obs_error_scale_m": None, "deadlines": (0.1, 0.2)}
     ours = SB3VectorEnv.make("IiwaReachRL-v0", 2, **kwargs)

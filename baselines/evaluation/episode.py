@@ -211,7 +211,7 @@ def evaluate(
 
     Serially (the default): one env is made per policy, as `make_env(**env_overrides.get(name, {}))`
     (e.g. a goal-dict env for an agent trained with HER), and closed at the end. With `workers` > 1 or
-    a `ray_address`: one Ray task per episode, each with its own env (`baselines.parallel`); the
+    a `ray_address`: one Ray task per episode, each with its own env (`baselines.evaluation.parallel`); the
     episodes are seeded, so the scores are the serial run's. `progress` wraps the loop (e.g. tqdm).
     Results come in (policy, seed) order either way.
     """
@@ -219,7 +219,7 @@ def evaluate(
     seeds = list(seeds)
     jobs = [(name, seed) for name in policies for seed in seeds]
     if workers > 1 or ray_address:
-        from baselines.parallel import run_jobs
+        from baselines.evaluation.parallel import run_jobs
 
         tasks = [(make_env, policies[name], env_overrides.get(name, {}), name, seed) for name, seed in jobs]
         return run_jobs(episode_job, tasks, workers, ray_address, progress)

@@ -10,9 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.linalg import damped_least_squares, null_space_projector
-from iiwa_env.robot import RobotModel
-from iiwa_env.task import Workspace
+from baselines.control.linalg import damped_least_squares, null_space_projector
+from iiwa_env.robots import RobotModel
 
 OUT_OF_REACH_SLACK_M = 0.005
 """For a target beyond the reach sphere, restarts stop once the error is within this of the distance
@@ -100,10 +99,9 @@ def solve_ik(
         q_null = np.asarray(q_null, dtype=np.float64)
         if q_null.shape != (n,):
             raise ValueError(f"q_null must have shape ({n},), got {q_null.shape}")
-    workspace = Workspace.of(model)
     # No configuration comes closer than the target's distance beyond the reach sphere: once an attempt
     # is within OUT_OF_REACH_SLACK_M of that floor, restarts cannot improve it much.
-    floor_m = max(0.0, float(np.linalg.norm(p_target - workspace.p_world_shoulder)) - workspace.max_reach_m)
+    floor_m = model.reach_sphere.beyond_m(p_target)
     good_enough_m = tol if floor_m == 0.0 else floor_m + OUT_OF_REACH_SLACK_M
     rng = np.random.default_rng(seed)
 

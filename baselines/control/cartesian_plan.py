@@ -17,9 +17,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from baselines.ik import solve_ik
-from baselines.trajectory import WaypointPlan, quintic
-from iiwa_env.robot import RobotModel
+from baselines.control.ik import solve_ik
+from baselines.control.trajectory import WaypointPlan, quintic
+from iiwa_env.robots import RobotModel
 
 LINE_SAMPLES = 21
 """IK points along a straight segment (ends included) to check it and to interpolate its posture."""

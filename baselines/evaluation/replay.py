@@ -19,8 +19,8 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from baselines.evaluate import EpisodeTrace
-from iiwa_env.robot import RobotSpec
+from baselines.evaluation.episode import EpisodeTrace
+from iiwa_env.robots import RobotSpec
 from iiwa_env.sim import GOAL_COLOURS_RGBA
 
 EE_PATH_COLOUR = 0x1F77B4  # blue: where the end effector went

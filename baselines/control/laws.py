@@ -6,15 +6,15 @@ velocity each returns exactly g(q).
 
 With `inertia_weighted=True` the joint-space feedback is multiplied by M(q) (and the Cartesian one by
 the end effector's inertia Lambda(q)), so gains are bandwidths [1/s] and stiffnesses [1/s^2] that give
-every configuration the same loop (`baselines.loop_design`); False is the report's constant gains.
+every configuration the same loop (`baselines.control.loop_design`); False is the report's constant gains.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from baselines.linalg import damped_least_squares, null_space_projector
-from iiwa_env.robot import RobotModel
+from baselines.control.linalg import damped_least_squares, null_space_projector
+from iiwa_env.robots import RobotModel
 
 
 def joint_pd(

@@ -17,7 +17,7 @@ from collections import deque
 
 import numpy as np
 
-from iiwa_env.robot import RobotModel
+from iiwa_env.robots import RobotModel
 
 
 class MomentumObserver:

@@ -25,8 +25,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines.env_protocol import unwrapped
-from baselines.linalg import null_space_projector
+from baselines.control.linalg import null_space_projector
+from baselines.policies.env_protocol import unwrapped
 from iiwa_env import validation
 
 
@@ -124,4 +124,4 @@ class GoalImpedance:
 
 
 EXPERTS: dict[str, type] = {GoalImpedance.name: GoalImpedance}
-"""Experts for `baselines.cloning` beside the scripted baselines of `baselines.policies.POLICIES`."""
+"""Experts for `baselines.learning.dagger` beside the scripted baselines of `baselines.policies.scripted.POLICIES`."""

@@ -2,7 +2,7 @@
 
 The expert runs on the learner's own env (IiwaReachRL-v0: 100 Hz, background g(q) and damping, scaled
 torque actions), so its labels are actions of the very action space the agent has. It is a Markov law of
-`baselines.experts` (`goal_impedance`: its action is a function of the observation, so the learner can
+`baselines.policies.experts` (`goal_impedance`: its action is a function of the observation, so the learner can
 match it everywhere) or one of the scripted baselines (`make_policy(name, env)`; they follow a plan the
 observation does not show, and clones of them failed). Round 0 rolls out the expert; every later round
 rolls out a mixture that takes the expert's action with probability `beta` (halved each round) and the
@@ -12,7 +12,7 @@ never shows it.
 
 The learner is the actor of an SB3 `PPO` MlpPolicy, fitted by weighted least squares on its mean
 action, with observations normalised by a `VecNormalize` whose statistics come from the expert's
-round. `save_run` writes what `baselines.agents.load_agent` reads (model.zip, vecnormalize.pkl,
+round. `save_run` writes what `baselines.learning.agents.load_agent` reads (model.zip, vecnormalize.pkl,
 config.json), so a clone is scored like any trained agent and `scripts/train.py --resume` can fine-tune
 it with PPO.
 """
@@ -34,11 +34,11 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import iiwa_env  # noqa: F401  (registers the env ids)
-from baselines.agents import CONFIG_NAME, VECNORMALIZE_NAME, training_interface
-from baselines.evaluate import run_episode
-from baselines.experts import EXPERTS
-from baselines.policies import make_policy
-from baselines.training import DEADLINE_LOG
+from baselines.evaluation.episode import run_episode
+from baselines.learning.agents import CONFIG_NAME, VECNORMALIZE_NAME, training_interface
+from baselines.learning.callbacks import DEADLINE_LOG
+from baselines.policies.experts import EXPERTS
+from baselines.policies.scripted import make_policy
 
 TRAIN_SEED_BASE = 10_000_000
 """Episode seeds of the demonstrations start here (per run seed, 1,000,000 apart), and those of the
@@ -139,7 +139,7 @@ def score(env: Any, learner: Learner, seeds: list[int]) -> tuple[float, np.ndarr
 
 
 def make_expert(name: str, env: Any, gains: dict | None = None) -> Any:
-    """The expert by name on `env`: a Markov expert of `baselines.experts.EXPERTS` (`gains`: fields of its
+    """The expert by name on `env`: a Markov expert of `baselines.policies.experts.EXPERTS` (`gains`: fields of its
     gains class) or a scripted baseline (`gains`: `make_policy` keywords)."""
     if name in EXPERTS:
         expert_cls = EXPERTS[name]

@@ -13,17 +13,17 @@ from typing import Any
 
 import numpy as np
 
-from baselines import controllers
-from baselines.cartesian_plan import CartesianPlan
-from baselines.env_protocol import ReachEnv, unwrapped
-from baselines.ik import solve_ik
-from baselines.linalg import null_space_projector
-from baselines.loop_design import LoopTiming
-from baselines.observer import MomentumObserver, PayloadEstimator
-from baselines.state_filter import JointPositionFilter
-from baselines.trajectory import WaypointPlan
+from baselines.control import laws
+from baselines.control.cartesian_plan import CartesianPlan
+from baselines.control.ik import solve_ik
+from baselines.control.linalg import null_space_projector
+from baselines.control.loop_design import LoopTiming
+from baselines.control.observer import MomentumObserver, PayloadEstimator
+from baselines.control.state_filter import JointPositionFilter
+from baselines.control.trajectory import WaypointPlan
+from baselines.policies.env_protocol import ReachEnv, unwrapped
 from iiwa_env import validation
-from iiwa_env.robot import RobotModel
+from iiwa_env.robots import RobotModel
 
 IIWA_VELOCITY_GAINS_NMS = (15.0, 250.0, 5.0, 40.0, 2.0, 2.3, 0.27)
 """Joint velocity gains of the iiwa [N m s/rad]: 0.3 / (dt max M^-1_ii) at dt = 1 ms, with the largest
@@ -143,7 +143,7 @@ class ResolvedRateGains:
     held a joint at its 5 deg band), without it 3 (and none with the null-space limit avoidance).
 
     The brake: above brake_fraction of a joint's speed limit, speed_gain * excess opposes the motion
-    (`controllers.speed_brake`; speed_gain None: none). The desired velocities stay within 0.8 of the
+    (`laws.speed_brake`; speed_gain None: none). The desired velocities stay within 0.8 of the
     limits, but the report's weak velocity gain on joint 3 (5 N m s/rad) let coupling torques from
     joints 1-2 carry it to 1.04x its limit in 1 of 500 random goals (seed 1408); twice the velocity
     gains above 0.9 of the limits hold it at 0.97x, within the 1 kHz stability bound."""
@@ -240,7 +240,7 @@ class ImpedanceGains:
         if not self.inertia_weighted:
             return jac.T @ np.diag(self.cartesian_damping) @ jac + joint
         mass = model.mass_matrix(q)
-        values, vectors = controllers.end_effector_mobility(jac, mass)
+        values, vectors = laws.end_effector_mobility(jac, mass)
         inertia_ee = vectors @ np.diag(1.0 / values) @ vectors.T
         return jac.T @ inertia_ee @ np.diag(self.cartesian_damping) @ jac + mass @ joint
 
@@ -445,7 +445,7 @@ class JointPDOnIK(ScriptedPolicy):
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
         q_des, dq_des, _ = self.joint_plan.sample(t_s)
         g = self.gains
-        return controllers.joint_pd(self.model, q, dq, q_des, dq_des, g.kp, g.kd, g.inertia_weighted)
+        return laws.joint_pd(self.model, q, dq, q_des, dq_des, g.kp, g.kd, g.inertia_weighted)
 
 
 class CartesianPolicy(ScriptedPolicy):
@@ -486,8 +486,8 @@ class CartesianPolicy(ScriptedPolicy):
 
     def velocity_band(self, q: np.ndarray, speed_fraction: float) -> tuple[np.ndarray, np.ndarray]:
         """The joint velocities [rad/s] the law keeps to at q: speed_fraction of the limits, and
-        slower toward a near position limit (`controllers.velocity_band`)."""
-        return controllers.velocity_band(
+        slower toward a near position limit (`laws.velocity_band`)."""
+        return laws.velocity_band(
             q, self.position_limits, speed_fraction * self.dq_max, LIMIT_GAIN_PER_S, self.limit_margin_rad
         )
 
@@ -508,14 +508,14 @@ class ResolvedRate(CartesianPolicy):
     def torques(self, q: np.ndarray, dq: np.ndarray, t_s: float) -> np.ndarray:
         p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
         g = self.gains
-        null_velocity = controllers.limit_avoidance_velocity(
+        null_velocity = laws.limit_avoidance_velocity(
             q, self.position_limits, LIMIT_AVOIDANCE_ZONE_RAD, LIMIT_AVOIDANCE_GAIN_PER_S
         )
         if g.posture:
             null_velocity = null_velocity + self.posture_velocity(q, q_post, dq_post)
         elif not null_velocity.any():
             null_velocity = None  # away from every limit: the report's law
-        return controllers.resolved_rate(
+        return laws.resolved_rate(
             self.model,
             q,
             dq,
@@ -545,7 +545,7 @@ class Impedance(CartesianPolicy):
         posture = None
         if g.posture_damping is not None:
             posture = (self.posture_velocity(q, q_post, dq_post), g.posture_damping)
-        return controllers.cartesian_impedance(
+        return laws.cartesian_impedance(
             self.model,
             q,
             dq,

@@ -10,7 +10,7 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
-from baselines.agents import VECNORMALIZE_NAME
+from baselines.learning.agents import VECNORMALIZE_NAME
 
 DEADLINE_LOG = "deadline_log.csv"
 

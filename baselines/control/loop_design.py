@@ -23,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from iiwa_env import validation
-from iiwa_env.robot import RobotModel, workspace_configurations
+from iiwa_env.robots import RobotModel, workspace_configurations
 
 LOOP_GAIN_FRACTION = 0.3
 """Designed loop gain w dt as a fraction of `delay_stability_bound`: 0.6 per period at 1 kHz without

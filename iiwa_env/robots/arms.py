@@ -2,7 +2,7 @@
 
 The URDFs are read from the installed package (nothing of it is copied into this repository); their
 `package://` mesh URIs are resolved and the few edits both engines need are applied in a cached copy
-(`iiwa_env.urdf_paths`). The limits are the vendors' datasheet figures, each with its source; the
+(`iiwa_env.robots.urdf`). The limits are the vendors' datasheet figures, each with its source; the
 URDFs' own limits are kept only where they equal them.
 
 Start postures and default goals are the project's choice: a start away from singularities (the
@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from iiwa_env.robot import RobotSpec
-from iiwa_env.urdf_paths import UrdfEdits, resolved_urdf
+from iiwa_env.robots.spec import RobotSpec
+from iiwa_env.robots.urdf import UrdfEdits, resolved_urdf
 
 EXTRA_HINT = 'pip install -e ".[arms]"'
 """How to install example-robot-data (about 130 MB) with this project."""

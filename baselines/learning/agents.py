@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.env_protocol import unwrapped
+from baselines.policies.env_protocol import unwrapped
 from iiwa_env.actuation import Actuation
 from iiwa_env.env import PHYSICS_HZ
 from iiwa_env.observation import ObsLayout

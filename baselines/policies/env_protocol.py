@@ -6,7 +6,7 @@ from typing import Any, Protocol, runtime_checkable
 
 from iiwa_env.actuation import Actuation
 from iiwa_env.observation import ObsLayout
-from iiwa_env.robot import RobotModel, RobotSpec
+from iiwa_env.robots import RobotModel, RobotSpec
 from iiwa_env.task import ReachTask
 
 
