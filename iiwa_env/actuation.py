@@ -128,14 +128,14 @@ class Actuation:
 
     def torque(self, action: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """The torque [N m] applied at state (q, dq) for an action (clipped to [-1, 1] first)."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
         return self.applied_torque(self.policy_torque(a), q, dq)[0]
 
     def action(self, tau_nm: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """The action (float32, in [-1, 1]) whose applied torque at (q, dq) is `tau_nm` [N m], as
         close as the action range allows: the background torques taken back out, then scaled."""
         tau_policy = tau_nm - self.background_torque(q, dq) if self.has_background_torques else tau_nm
-        return np.clip(tau_policy / self.tau_per_action_nm, -1.0, 1.0).astype(np.float32)
+        return np.minimum(np.maximum(tau_policy / self.tau_per_action_nm, -1.0), 1.0).astype(np.float32)
 
     # ------------------------------------------------------------------------------ saved runs
     def to_dict(self) -> dict[str, Any]:

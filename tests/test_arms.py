@@ -225,7 +225,7 @@ def test_cartesian_posture_is_continuous_at_the_deadlines_and_within_the_line_sp
     jumped 3.6 rad at the first deadline on UR5 seed 39 when the next line started from the goal's other
     IK branch), and a straight segment is kept only where its posture stays within LINE_SPEED_FRACTION of
     the speed limits (measured here by finite differences of the sampled plan, not by the plan's check)."""
-    from baselines.policies.scripted import LINE_SPEED_FRACTION
+    from baselines.control.controllers import LINE_SPEED_FRACTION
 
     env = gym.make("ArmReach-v0", robot=name, goal_sampling="random")
     policy = make_policy("resolved_rate", env)
@@ -234,7 +234,7 @@ def test_cartesian_posture_is_continuous_at_the_deadlines_and_within_the_line_sp
     for seed in range(25):
         obs, info = env.reset(seed=seed)
         policy.reset(obs, info)
-        plan = policy.ee_plan
+        plan = policy.controller.ee_plan
         for k, (t0, t1) in enumerate(zip(plan.times_s[:-1], plan.times_s[1:], strict=True)):
             if k > 0:
                 np.testing.assert_allclose(plan.sample(t0 - 1e-9)[2], plan.sample(t0 + 1e-9)[2], atol=1e-6)

@@ -6,7 +6,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 
-from baselines import make_policy
+from baselines import make_controller, make_policy
 from baselines.control import laws
 from baselines.control.ik import solve_ik
 from baselines.control.linalg import damped_least_squares, null_space_projector
@@ -158,14 +158,32 @@ def test_each_controller_returns_gravity_at_zero_error_and_velocity(model):
         p = model.fk(q)
         g = model.gravity(q)
         kp, kd = np.full(7, 100.0), np.full(7, 10.0)
-        np.testing.assert_allclose(laws.joint_pd(model, q, zero, q, zero, kp, kd), g, atol=1e-12)
+        state = model.state(q)
+        np.testing.assert_allclose(laws.joint_pd(state, zero, q_des=q, dq_des=zero, kp=kp, kd=kd), g, atol=1e-12)
         np.testing.assert_allclose(
-            laws.resolved_rate(model, q, zero, p, np.zeros(3), 20.0, kd, 0.01, IIWA14.velocity_limits),
+            laws.resolved_rate(
+                state,
+                zero,
+                p_des=p,
+                pdot_des=np.zeros(3),
+                task_gain=20.0,
+                kd=kd,
+                pinv_damping_m=0.01,
+                dq_max=IIWA14.velocity_limits,
+            ),
             g,
             atol=1e-9,
         )
         np.testing.assert_allclose(
-            laws.cartesian_impedance(model, q, zero, p, np.zeros(3), np.full(3, 1e3), np.full(3, 50.0), 0.1),
+            laws.cartesian_impedance(
+                state,
+                zero,
+                p_des=p,
+                pdot_des=np.zeros(3),
+                stiffness=np.full(3, 1e3),
+                cartesian_damping=np.full(3, 50.0),
+                joint_damping_gain=0.1,
+            ),
             g,
             atol=1e-9,
         )
@@ -175,18 +193,27 @@ def test_impedance_force_maps_through_jacobian_transpose(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
     p, jac = model.fk(q), model.jacobian(q)
     offset = np.array([0.01, -0.02, 0.005])
-    tau = laws.cartesian_impedance(model, q, np.zeros(7), p + offset, np.zeros(3), np.full(3, 1000.0), np.zeros(3), 0.0)
+    tau = laws.cartesian_impedance(
+        model.state(q),
+        np.zeros(7),
+        p_des=p + offset,
+        pdot_des=np.zeros(3),
+        stiffness=np.full(3, 1000.0),
+        cartesian_damping=np.zeros(3),
+        joint_damping_gain=0.0,
+    )
     np.testing.assert_allclose(tau - model.gravity(q), jac.T @ (1000.0 * offset), atol=1e-9)
 
 
 def test_impedance_speed_brake_acts_only_above_its_threshold(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
     p = model.fk(q)
-    args = (np.full(3, 1e3), np.zeros(3), 0.0)
-    limit, gain = np.full(7, 1.0), np.full(7, 5.0)
+    terms = {"p_des": p, "pdot_des": np.zeros(3), "stiffness": np.full(3, 1e3), "cartesian_damping": np.zeros(3)}
+    brake = laws.SpeedBrake(laws.VelocityBand.symmetric(np.full(7, 1.0)), np.full(7, 5.0))
     dq = np.array([0.5, -2.0, 0.0, 0.0, 1.5, 0.0, -0.9])
-    plain = laws.cartesian_impedance(model, q, dq, p, np.zeros(3), *args)
-    braked = laws.cartesian_impedance(model, q, dq, p, np.zeros(3), *args, limit, gain)
+    state = model.state(q)
+    plain = laws.cartesian_impedance(state, dq, joint_damping_gain=0.0, **terms)
+    braked = laws.cartesian_impedance(state, dq, joint_damping_gain=0.0, brake=brake, **terms)
     np.testing.assert_allclose(braked - plain, [0.0, 5.0, 0.0, 0.0, -2.5, 0.0, 0.0], atol=1e-12)
 
 
@@ -194,9 +221,10 @@ def test_resolved_rate_speed_cap_keeps_direction(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
     kd = np.ones(7)
     far = model.fk(q) + np.array([0.5, 0.0, 0.0])
-    uncapped = laws.resolved_rate(model, q, np.zeros(7), far, np.zeros(3), 20.0, kd, 0.01) - model.gravity(q)
-    capped = laws.resolved_rate(model, q, np.zeros(7), far, np.zeros(3), 20.0, kd, 0.01, np.full(7, 0.1))
-    capped -= model.gravity(q)
+    terms = {"p_des": far, "pdot_des": np.zeros(3), "task_gain": 20.0, "kd": kd, "pinv_damping_m": 0.01}
+    state = model.state(q)
+    uncapped = laws.resolved_rate(state, np.zeros(7), **terms) - model.gravity(q)
+    capped = laws.resolved_rate(state, np.zeros(7), dq_max=np.full(7, 0.1), **terms) - model.gravity(q)
     assert np.max(np.abs(capped)) == pytest.approx(0.1)
     np.testing.assert_allclose(capped / np.linalg.norm(capped), uncapped / np.linalg.norm(uncapped), atol=1e-12)
 
@@ -204,13 +232,15 @@ def test_resolved_rate_speed_cap_keeps_direction(model):
 def test_resolved_rate_speed_brake_acts_only_above_its_threshold(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
     p = model.fk(q)
-    args = (np.zeros(3), 20.0, np.ones(7), 0.01, None, None, False, None)
+    terms = {"p_des": p, "pdot_des": np.zeros(3), "task_gain": 20.0, "kd": np.ones(7), "pinv_damping_m": 0.01}
+    brake = laws.SpeedBrake(laws.VelocityBand.symmetric(np.full(7, 1.0)), np.full(7, 5.0))
     dq = np.array([0.5, -2.0, 0.0, 0.0, 1.5, 0.0, -0.9])
-    plain = laws.resolved_rate(model, q, dq, p, *args)
-    braked = laws.resolved_rate(model, q, dq, p, *args, np.full(7, 1.0), np.full(7, 5.0))
+    state = model.state(q)
+    plain = laws.resolved_rate(state, dq, **terms)
+    braked = laws.resolved_rate(state, dq, brake=brake, **terms)
     np.testing.assert_allclose(braked - plain, [0.0, 5.0, 0.0, 0.0, -2.5, 0.0, 0.0], atol=1e-12)
     slow = np.full(7, 0.9)
-    assert laws.speed_brake(slow, np.full(7, 1.0), np.full(7, 5.0)) is None
+    assert laws.speed_brake(slow, brake) is None
 
 
 def test_limit_avoidance_pushes_only_joints_near_a_limit_and_away_from_it():
@@ -220,7 +250,7 @@ def test_limit_avoidance_pushes_only_joints_near_a_limit_and_away_from_it():
     near = 0
     for _ in range(500):
         q = rng.uniform(lower, upper)
-        v = laws.limit_avoidance_velocity(q, IIWA14.position_limits, zone, 8.0)
+        v = laws.limit_avoidance_velocity(q, position_limits=IIWA14.position_limits, zone_rad=zone, gain_per_s=8.0)
         depth_low, depth_high = zone - (q - lower), zone - (upper - q)
         inside = (depth_low > 0) | (depth_high > 0)
         near += int(inside.sum())
@@ -261,11 +291,9 @@ def test_posture_velocity_is_clipped_to_a_fraction_of_the_limits_or_to_a_faster_
     """Within POSTURE_SPEED_FRACTION of the limits where the plan is slower; where the plan's dq_post is
     faster it passes whole (clipping it made the impedance's null space fall behind the plan), the
     correction may slow it but not speed it up; never past the speed limits."""
-    from baselines.policies.scripted import POSTURE_GAIN_PER_S, POSTURE_SPEED_FRACTION
+    from baselines.control.controllers import POSTURE_GAIN_PER_S, POSTURE_SPEED_FRACTION
 
-    env = gym.make("IiwaReach-v0")
-    policy = make_policy("impedance", env)
-    env.close()
+    policy = make_controller("impedance")
     limit = POSTURE_SPEED_FRACTION * policy.dq_max
     q = np.zeros(7)
     near = 0.25 * limit / POSTURE_GAIN_PER_S
@@ -286,8 +314,8 @@ def test_impedance_keeps_up_with_a_fast_joint_path_segment():
     """Seed 1208's second segment follows the joint path's image with joint 2 at up to 0.98 rad/s; with the
     posture velocity clipped whole to 0.44 rad/s the null space fell behind, joints 3 and 6 took the motion
     and joint 6 sat on its 120 deg stop from t = 8 s (5.7 mm at the deadline, 5 % of steps clipped)."""
+    from baselines.control.controllers import LIMIT_MARGIN_RAD
     from baselines.evaluation.episode import run_episode
-    from baselines.policies.scripted import LIMIT_MARGIN_RAD
 
     env = gym.make("IiwaReach-v0", goal_sampling="random")
     result = run_episode(env, make_policy("impedance", env), seed=1208)
@@ -381,7 +409,7 @@ def test_cartesian_plan_posture_velocity_is_continuous_and_the_derivative_of_its
     policy = make_policy("resolved_rate", env)
     obs, info = env.reset(seed=0)
     policy.reset(obs, info)
-    plan: CartesianPlan = policy.ee_plan
+    plan: CartesianPlan = policy.controller.ee_plan
     env.close()
     assert plan.straight_segments[0]
     deadline = float(info["deadlines"][0])

@@ -12,12 +12,12 @@ from hypothesis import strategies as st
 
 from baselines import make_policy
 from baselines.control import laws
+from baselines.control.gains import IIWA_VELOCITY_GAINS_NMS
 from baselines.control.loop_design import LoopTiming, delay_stability_bound
 from baselines.control.observer import MomentumObserver, PayloadEstimator
 from baselines.control.state_filter import JointPositionFilter
 from baselines.control.trajectory import WaypointPlan
 from baselines.evaluation.episode import run_episode
-from baselines.policies.scripted import IIWA_VELOCITY_GAINS_NMS, JointPDOnIK
 from iiwa_env.robots import IIWA14, RobotModel
 
 
@@ -92,7 +92,7 @@ def test_the_observer_reads_zero_when_the_model_is_right_while_the_arm_swings(ma
             worst = max(worst, float(np.max(np.abs(residual))))
         fastest = max(fastest, float(np.max(np.abs(dq))))
         q_target = 0.6 * np.sin(2.0 * np.pi * k / 1000.0 + phases)
-        tau = laws.joint_pd(env.model, q, dq, q_target, np.zeros(7), kp, kd)
+        tau = laws.joint_pd(env.model.state(q, jacobian=False), dq, q_des=q_target, dq_des=np.zeros(7), kp=kp, kd=kd)
         action = env.actuation.action(tau, q, dq)
         observer.commanded(env.actuation.torque(action, q, dq))
         obs, *_ = env.step(action)
@@ -108,7 +108,7 @@ def test_the_observer_finds_an_unknown_payload_and_the_estimate_its_mass(make_en
     observer = MomentumObserver(model, env.dt, bandwidth_per_s=100.0)
     estimator = PayloadEstimator(model, env.dt, observer_bandwidth_per_s=100.0, rate_per_s=5.0)
     obs, info = env.reset(seed=0)
-    policy = JointPDOnIK(env)
+    policy = make_policy("joint_pd_ik", env)
     policy.reset(obs, info)
     observer.reset()
     estimator.reset()
@@ -144,14 +144,20 @@ def test_robust_variants_hold_the_rated_payload(name):
     assert not nominal.success  # 14 kg the model does not know: 4-60 cm off
     assert robust.success and max(robust.deadline_errors_m) < 2e-3, robust.deadline_errors_m
     assert max(robust.peak_speed_fraction) < 1.0 and robust.clipped_fraction < 0.01
-    assert robust_policy.model.payload_kg == pytest.approx(14.0, rel=0.01)
+    assert robust_policy.controller.model.payload_kg == pytest.approx(14.0, rel=0.01)
 
 
 @given(st.lists(st.floats(min_value=-1.0, max_value=1.0), min_size=7, max_size=7))
 def test_the_velocity_band_keeps_joints_off_their_limits(fractions):
     lower, upper = IIWA14.position_limits
     q = 0.5 * (lower + upper) + 0.5 * (upper - lower) * np.array(fractions)
-    low, high = laws.velocity_band(q, IIWA14.position_limits, IIWA14.velocity_limits, 2.0, 0.1)
+    low, high = laws.velocity_band(
+        q,
+        position_limits=IIWA14.position_limits,
+        dq_soft_limit=IIWA14.velocity_limits,
+        limit_gain_per_s=2.0,
+        margin_rad=0.1,
+    )
     assert np.all(low <= high)
     inside = (q > lower + 0.1) & (q < upper - 0.1)
     assert np.all((low[inside] <= 0.0) & (high[inside] >= 0.0))
@@ -166,7 +172,7 @@ def test_a_clear_segment_is_the_report_line_and_a_blocked_one_the_joint_path(mak
     for seed in range(1000, 1030):
         obs, info = env.reset(seed=seed)
         policy.reset(obs, info)
-        plan = policy.ee_plan
+        plan = policy.controller.ee_plan
         line = WaypointPlan(plan.times_s, plan.points)
         for k, straight in enumerate(plan.straight_segments):
             kinds.add(straight)

@@ -13,12 +13,13 @@ inside their limits. For a law that tracks the posture, a line whose posture nee
 
 from __future__ import annotations
 
+import bisect
 from collections.abc import Callable
 
 import numpy as np
 
 from baselines.control.ik import solve_ik
-from baselines.control.trajectory import WaypointPlan, quintic
+from baselines.control.trajectory import WaypointPlan, quintic_blend
 from iiwa_env.robots import RobotModel
 
 LINE_SAMPLES = 21
@@ -87,6 +88,10 @@ class CartesianPlan:
             self.line_postures.append(postures if clear else None)
             self.tangents.append(tangents if clear else None)
             waypoints.append(postures[-1] if clear else goal_posture(waypoints[k], k))
+        self._times_list = self.times_s.tolist()
+        self._steps = [self.points[k + 1] - self.points[k] for k in range(len(goals))]
+        spacing = 1.0 / (LINE_SAMPLES - 1)
+        self._scaled_tangents = [None if m is None else m * spacing for m in self.tangents]
         self.joint_waypoints = np.array(waypoints)
         """(k + 1, n) [rad]: the joint posture at t = 0 and at each deadline, continuous across segments."""
         self.joint_plan = WaypointPlan(self.times_s, self.joint_waypoints)
@@ -107,7 +112,7 @@ class CartesianPlan:
 
     def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_des [m], pdot_des [m/s], q_post [rad], dq_post [rad/s]) at t_s."""
-        k = min(max(int(np.searchsorted(self.times_s, t_s, side="right")) - 1, 0), len(self.times_s) - 2)
+        k = min(max(bisect.bisect_right(self._times_list, t_s) - 1, 0), len(self.times_s) - 2)
         t0, t1 = self.times_s[k], self.times_s[k + 1]
         postures = self.line_postures[k]
         if postures is None:
@@ -120,35 +125,35 @@ class CartesianPlan:
         # and the designed 300/s velocity loop turned one such jump into an 87 N m spike on the Panda's
         # joint 2 (seed 0, t = 3.551 s: a clipped torque).
         blend, blend_rate = _blend(t_s - t0, t1 - t0)
-        p_des = self.points[k] + blend * (self.points[k + 1] - self.points[k])
-        pdot_des = blend_rate * (self.points[k + 1] - self.points[k])
-        q_post, dq_db = _hermite(postures, self.tangents[k], blend)
-        return p_des, pdot_des, q_post, dq_db * blend_rate
+        step = self._steps[k]
+        q_post, dq_db = _hermite(postures, self._scaled_tangents[k], blend)
+        return self.points[k] + blend * step, blend_rate * step, q_post, dq_db * blend_rate
 
 
 def _peak_speed(postures: np.ndarray, tangents: np.ndarray, duration_s: float) -> np.ndarray:
     """Per joint, the largest speed [rad/s] of the Hermite posture through `postures` when the segment's
     quintic blend runs over duration_s."""
     peak = np.zeros(postures.shape[1])
+    scaled_tangents = tangents * (1.0 / (len(postures) - 1))
     for t_s in np.linspace(0.0, duration_s, SPEED_SAMPLES):
         blend, blend_rate = _blend(t_s, duration_s)
-        peak = np.maximum(peak, np.abs(_hermite(postures, tangents, blend)[1] * blend_rate))
+        peak = np.maximum(peak, np.abs(_hermite(postures, scaled_tangents, blend)[1] * blend_rate))
     return peak
 
 
 def _blend(t_s: float, duration_s: float) -> tuple[float, float]:
     """The quintic's blend b(t) from 0 to 1 over duration_s and its rate db/dt [1/s]."""
-    blend, blend_rate, _ = quintic(t_s, duration_s, np.zeros(1), np.ones(1))
-    return float(blend[0]), float(blend_rate[0])
+    blend, blend_rate, _ = quintic_blend(t_s, duration_s)
+    return float(blend), float(blend_rate)
 
 
-def _hermite(samples: np.ndarray, tangents: np.ndarray, b: float) -> tuple[np.ndarray, np.ndarray]:
-    """The cubic Hermite curve through `samples` (evenly spaced in b over [0, 1]) with d/db `tangents`:
-    its value and d/db at b."""
+def _hermite(samples: np.ndarray, scaled_tangents: np.ndarray, b: float) -> tuple[np.ndarray, np.ndarray]:
+    """The cubic Hermite curve through `samples` (evenly spaced in b over [0, 1]) with d/db tangents m
+    (given as m times the spacing): its value and d/db at b."""
     spacing = 1.0 / (len(samples) - 1)
     i = min(int(b / spacing), len(samples) - 2)
     s = b / spacing - i
-    p0, p1, m0, m1 = samples[i], samples[i + 1], tangents[i] * spacing, tangents[i + 1] * spacing
+    p0, p1, m0, m1 = samples[i], samples[i + 1], scaled_tangents[i], scaled_tangents[i + 1]
     h00, h10, h01, h11 = 2 * s**3 - 3 * s**2 + 1, s**3 - 2 * s**2 + s, -2 * s**3 + 3 * s**2, s**3 - s**2
     d00, d10, d01, d11 = 6 * s**2 - 6 * s, 3 * s**2 - 4 * s + 1, -6 * s**2 + 6 * s, 3 * s**2 - 2 * s
     value = h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1

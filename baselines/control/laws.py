@@ -1,8 +1,10 @@
-"""The report's three torque controllers, as pure functions of a model, a state and a reference.
+"""The report's three torque laws, as pure functions of a `KinematicState` and a reference.
 
-Every function returns joint torques [N m], shape (n,). None keeps state between calls; gains are
-arguments. All three include gravity compensation g(q) = rnea(q, 0, 0), so at zero error and zero
-velocity each returns exactly g(q).
+`joint_pd`, `resolved_rate` and `cartesian_impedance` return joint torques [N m], shape (n), that
+include gravity compensation g(q) = rnea(q, 0, 0): at zero error and zero velocity each returns
+exactly g(q). `velocity_band`, `speed_brake` and `limit_avoidance_velocity` are the terms they are
+built from. None keeps state between calls; gains are keyword arguments, and the laws with several
+optional parts take them as small term objects (`VelocityBand`, `SpeedBrake`, `PostureTerm`).
 
 With `inertia_weighted=True` the joint-space feedback is multiplied by M(q) (and the Cartesian one by
 the end effector's inertia Lambda(q)), so gains are bandwidths [1/s] and stiffnesses [1/s^2] that give
@@ -11,16 +13,46 @@ every configuration the same loop (`baselines.control.loop_design`); False is th
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 
 from baselines.control.linalg import damped_least_squares, null_space_projector
-from iiwa_env.robots import RobotModel
+from iiwa_env.robots import KinematicState
+
+
+class VelocityBand(NamedTuple):
+    """Joint velocities [rad/s] a law keeps to: low <= dq <= high per joint."""
+
+    low: np.ndarray
+    high: np.ndarray
+
+    @classmethod
+    def symmetric(cls, dq_max: np.ndarray) -> VelocityBand:
+        """-dq_max <= dq <= dq_max."""
+        return cls(-dq_max, dq_max)
+
+
+class SpeedBrake(NamedTuple):
+    """A torque gain * excess opposing the motion of every joint outside `band`; gain [N m s/rad, or
+    1/s with `inertia_weighted`] per joint."""
+
+    band: VelocityBand
+    gain: np.ndarray
+
+
+class PostureTerm(NamedTuple):
+    """Drive the task's null space at joint velocity `velocity_radps` through the velocity gain
+    `damping` [N m s/rad] (per joint)."""
+
+    velocity_radps: np.ndarray
+    damping: np.ndarray
 
 
 def joint_pd(
-    model: RobotModel,
-    q: np.ndarray,
+    state: KinematicState,
     dq: np.ndarray,
+    *,
     q_des: np.ndarray,
     dq_des: np.ndarray,
     kp: np.ndarray,
@@ -28,22 +60,23 @@ def joint_pd(
     inertia_weighted: bool = False,
 ) -> np.ndarray:
     """Joint PD with gravity compensation: g(q) + kp (q_des - q) + kd (dq_des - dq), or with
-    `inertia_weighted` g(q) + M(q) (kp (q_des - q) + kd (dq_des - dq)).
+    `inertia_weighted` g(q) + M(q) (kp (q_des - q) + kd (dq_des - dq)) (the state needs M).
 
     Args:
-        q, dq: joint positions [rad] and velocities [rad/s].
+        state: the state at q [rad]; dq: joint velocities [rad/s].
         q_des, dq_des: reference positions [rad] and velocities [rad/s].
         kp: stiffness per joint [N m/rad, or 1/s^2]; kd: damping per joint [N m s/rad, or 1/s].
     """
+    q = state.q
     if not inertia_weighted:
-        return model.gravity(q) + kp * (q_des - q) + kd * (dq_des - dq)
-    return model.gravity(q) + model.mass_matrix(q) @ (kp * (q_des - q) + kd * (dq_des - dq))
+        return state.gravity_nm + kp * (q_des - q) + kd * (dq_des - dq)
+    return state.gravity_nm + state.mass @ (kp * (q_des - q) + kd * (dq_des - dq))
 
 
 def resolved_rate(
-    model: RobotModel,
-    q: np.ndarray,
+    state: KinematicState,
     dq: np.ndarray,
+    *,
     p_des: np.ndarray,
     pdot_des: np.ndarray,
     task_gain: float,
@@ -51,36 +84,32 @@ def resolved_rate(
     pinv_damping_m: float,
     dq_max: np.ndarray | None = None,
     null_velocity: np.ndarray | None = None,
+    band: VelocityBand | None = None,
+    brake: SpeedBrake | None = None,
     inertia_weighted: bool = False,
-    dq_band: tuple[np.ndarray, np.ndarray] | None = None,
-    dq_brake: np.ndarray | None = None,
-    speed_gain: np.ndarray | None = None,
 ) -> np.ndarray:
-    """Resolved-rate control: end-effector error mapped to desired joint velocities.
+    """Resolved-rate control: the end-effector error mapped to desired joint velocities,
 
-    dq_des = J^+ (task_gain (p_des - p) + pdot_des) + (I - J^+ J) null_velocity with the same
-    Tikhonov-damped J^+ in both terms (the exact I - J^# J jumps at a singularity and made the
-    posture term chatter there), tracked by g(q) + kd (dq_des - dq) (joint-space P gains zero, as in the
-    report), or g(q) + M(q) kd (dq_des - dq) with `inertia_weighted`.
+        dq_des = J^+ (task_gain (p_des - p) + pdot_des) + (I - J^+ J) null_velocity,
+
+    with the same Tikhonov-damped J^+ in both terms (the exact I - J^# J jumps at a singularity),
+    tracked by g(q) + kd (dq_des - dq) - brake (joint-space P gains zero, as in the report), or
+    g(q) + M(q) (kd (dq_des - dq) - brake) with `inertia_weighted`.
 
     Args:
+        state: the state at q with FK and J (and M with `inertia_weighted`); dq [rad/s].
         p_des, pdot_des: end-effector reference [m] and [m/s] in the world frame.
-        task_gain: end-effector position gain [1/s].
-        kd: joint velocity gain per joint [N m s/rad].
+        task_gain: end-effector position gain [1/s]; kd: joint velocity gain [N m s/rad, or 1/s].
         pinv_damping_m: Tikhonov damping of the pseudo-inverse [m].
-        dq_max: joint speed limits [rad/s]; dq_des is scaled down (direction kept) so that no
-            joint is asked to go faster. None: no scaling.
-        null_velocity: joint velocities [rad/s] wanted in the task's null space (a posture or
-            joint-limit term), scaled down first when dq_max would be exceeded (the task has
-            priority); None: none (the report's law).
-        dq_band: (low, high) joint velocities [rad/s] that dq_des is clipped to at the end
-            (`velocity_band`: slowing joints near their limits); None: no clipping.
-        dq_brake, speed_gain: a `speed_brake` on the joints faster than dq_brake [rad/s] with gains
-            speed_gain [N m s/rad, or 1/s with `inertia_weighted`]; None: no brake.
+        dq_max: joint speed limits [rad/s]: dq_des is scaled down (direction kept) so that no joint is
+            asked to go faster, the null velocity first (the task has priority). None: no scaling.
+        null_velocity: joint velocities [rad/s] wanted in the task's null space; None: none (the report's law).
+        band: dq_des is clipped to it at the end (`velocity_band`); None: no clipping.
+        brake: a `SpeedBrake` on the measured dq; None: no brake.
     """
-    p, jac = model.fk_and_jacobian(q)
     damping_sq = pinv_damping_m * pinv_damping_m
-    dq_des = damped_least_squares(jac, task_gain * (p_des - p) + pdot_des, damping_sq)
+    jac = state.jac
+    dq_des = damped_least_squares(jac, task_gain * (p_des - state.p_world_ee) + pdot_des, damping_sq)
     if null_velocity is not None:
         dq_null = null_space_projector(jac, damping_sq) @ null_velocity
         if dq_max is not None:
@@ -90,72 +119,65 @@ def resolved_rate(
         ratio = float(np.max(np.abs(dq_des) / dq_max))
         if ratio > 1.0:
             dq_des = dq_des / ratio
-    if dq_band is not None:
-        dq_des = np.clip(dq_des, dq_band[0], dq_band[1])
+    if band is not None:
+        dq_des = np.minimum(np.maximum(dq_des, band.low), band.high)
     feedback = kd * (dq_des - dq)
-    brake = speed_brake(dq, dq_brake, speed_gain)
-    if brake is not None:
-        feedback = feedback - brake
-    return model.gravity(q) + (model.mass_matrix(q) @ feedback if inertia_weighted else feedback)
+    braking = speed_brake(dq, brake)
+    if braking is not None:
+        feedback = feedback - braking
+    return state.gravity_nm + (state.mass @ feedback if inertia_weighted else feedback)
 
 
 def cartesian_impedance(
-    model: RobotModel,
-    q: np.ndarray,
+    state: KinematicState,
     dq: np.ndarray,
+    *,
     p_des: np.ndarray,
     pdot_des: np.ndarray,
     stiffness: np.ndarray,
     cartesian_damping: np.ndarray,
     joint_damping_gain: float | np.ndarray,
-    dq_soft_limit: np.ndarray | tuple[np.ndarray, np.ndarray] | None = None,
-    speed_gain: np.ndarray | None = None,
-    posture: tuple[np.ndarray, np.ndarray] | None = None,
+    brake: SpeedBrake | None = None,
+    posture: PostureTerm | None = None,
     inertia_weighted: bool = False,
 ) -> np.ndarray:
-    """Cartesian impedance with gravity compensation.
+    """Cartesian impedance with gravity compensation,
 
-    tau = J^T (K (p_des - p) + D (pdot_des - J dq)) + g(q) - joint_damping_gain dq - tau_speed + tau_post,
+        tau = J^T (K (p_des - p) + D (pdot_des - J dq)) + g(q) - joint_damping_gain dq - tau_brake + tau_post,
 
-    where tau_speed = speed_gain (|dq| - dq_soft_limit)_+ sign(dq) brakes only the joints that
-    run faster than dq_soft_limit (zero below it, and zero when either argument is None: the
-    report's controller), and tau_post = (I - J^# J)^T kd_post (v_post - dq) drives the task's null
-    space at a joint velocity v_post (a posture or joint-limit term), for `posture` = (v_post [rad/s],
-    kd_post [N m s/rad]) (None: no posture term, the report's law). With `inertia_weighted` the Cartesian force
-    is Lambda(q) (K e + D e_dot), with Lambda = (J M^-1 J^T)^-1 (eigenvalues of J M^-1 J^T floored
-    at 1e-3 of the largest, so Lambda stays finite at a singularity), and every joint-space term is
-    multiplied by M(q).
+    tau_brake the `speed_brake` (zero inside its band) and tau_post = (I - J^# J)^T kd_post (v_post - dq)
+    the `PostureTerm` in the task's null space. With `inertia_weighted` the Cartesian force is
+    Lambda(q) (K e + D e_dot), Lambda = (J M^-1 J^T)^-1 (`end_effector_mobility`), and every joint-space
+    term is multiplied by M(q). brake = posture = None and joint_damping_gain = 0.1 is the report's law.
 
     Args:
+        state: the state at q with FK and J (and M with `inertia_weighted`); dq [rad/s].
+        p_des, pdot_des: end-effector reference [m] and [m/s] in the world frame.
         stiffness: K, (3,) [N/m] (diagonal); cartesian_damping: D, (3,) [N s/m] (diagonal).
-        joint_damping_gain: joint-space damping gain [N m s/rad], scalar or per joint (the report's 0.1).
-        dq_soft_limit: joint speeds [rad/s] above which the speed brake acts, or a (low, high)
-            band of joint velocities outside which it acts (`velocity_band`).
-        speed_gain: brake gain per joint [N m s/rad].
+        joint_damping_gain: joint-space damping gain [N m s/rad], scalar or per joint.
     """
-    p, jac = model.fk_and_jacobian(q)
-    force = stiffness * (p_des - p) + cartesian_damping * (pdot_des - jac @ dq)
-    brake = speed_brake(dq, dq_soft_limit, speed_gain)
+    jac = state.jac
+    force = stiffness * (p_des - state.p_world_ee) + cartesian_damping * (pdot_des - jac @ dq)
+    braking = speed_brake(dq, brake)
     posture_torque = None
     if posture is not None:
-        v_post, kd_post = posture
-        posture_torque = null_space_projector(jac).T @ (kd_post * (v_post - dq))
+        posture_torque = null_space_projector(jac).T @ (posture.damping * (posture.velocity_radps - dq))
     if not inertia_weighted:
-        tau = jac.T @ force + model.gravity(q) - joint_damping_gain * dq
-        if brake is not None:
-            tau -= brake
+        tau = jac.T @ force + state.gravity_nm - joint_damping_gain * dq
+        if braking is not None:
+            tau -= braking
         if posture_torque is not None:
             tau += posture_torque
         return tau
-    mass = model.mass_matrix(q)
+    mass = state.mass
     values, vectors = end_effector_mobility(jac, mass)
     force = vectors @ ((vectors.T @ force) / values)
     joint_torque = -joint_damping_gain * dq
-    if brake is not None:
-        joint_torque = joint_torque - brake
+    if braking is not None:
+        joint_torque = joint_torque - braking
     if posture_torque is not None:
         joint_torque = joint_torque + posture_torque
-    return jac.T @ force + model.gravity(q) + mass @ joint_torque
+    return jac.T @ force + state.gravity_nm + mass @ joint_torque
 
 
 def end_effector_mobility(jac: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -167,37 +189,35 @@ def end_effector_mobility(jac: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray
 
 def velocity_band(
     q: np.ndarray,
+    *,
     position_limits: np.ndarray,
     dq_soft_limit: np.ndarray,
     limit_gain_per_s: float,
     margin_rad: float | np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) joint velocities [rad/s] allowed at q: within +-dq_soft_limit, and toward a
-    position limit at most limit_gain_per_s times the distance left to margin_rad before it (a
-    velocity damper: a joint slows down exponentially as it nears its limit, and is pushed back
-    inside the margin)."""
+) -> VelocityBand:
+    """The joint velocities [rad/s] allowed at q: within +-dq_soft_limit, and toward a position limit at
+    most limit_gain_per_s times the distance left to margin_rad before it (a velocity damper: a joint
+    slows down exponentially as it nears its limit, and is pushed back inside the margin)."""
     lower, upper = position_limits
     high = np.minimum(dq_soft_limit, limit_gain_per_s * (upper - margin_rad - q))
     low = np.maximum(-dq_soft_limit, limit_gain_per_s * (lower + margin_rad - q))
-    return low, high
+    return VelocityBand(low, high)
 
 
-def speed_brake(
-    dq: np.ndarray,
-    dq_soft_limit: np.ndarray | tuple[np.ndarray, np.ndarray] | None,
-    speed_gain: np.ndarray | None,
-) -> np.ndarray | None:
-    """speed_gain (|dq| - dq_soft_limit)_+ sign(dq) [N m] (or outside a (low, high) band): the torque a
-    speed brake subtracts; None when no joint is beyond it or either argument is None (no brake)."""
-    if dq_soft_limit is None or speed_gain is None:
+def speed_brake(dq: np.ndarray, brake: SpeedBrake | None) -> np.ndarray | None:
+    """gain (dq - high)_+ - gain (low - dq)_+ [N m]: the torque a `SpeedBrake` subtracts; None when no
+    joint is outside its band or there is no brake."""
+    if brake is None:
         return None
-    low, high = _band(dq_soft_limit)
+    low, high = brake.band
+    if not ((dq > high) | (dq < low)).any():  # inside the band: no excess (the common case, checked cheaply)
+        return None
     excess = np.maximum(dq - high, 0.0) - np.maximum(low - dq, 0.0)
-    return speed_gain * excess if np.any(excess != 0.0) else None
+    return brake.gain * excess
 
 
 def limit_avoidance_velocity(
-    q: np.ndarray, position_limits: np.ndarray, zone_rad: float | np.ndarray, gain_per_s: float
+    q: np.ndarray, *, position_limits: np.ndarray, zone_rad: float | np.ndarray, gain_per_s: float
 ) -> np.ndarray:
     """Joint velocities [rad/s] away from near position limits: gain_per_s times how deep q is inside
     the zone of width zone_rad before each limit (zero outside the zones), for a law's null space."""
@@ -205,16 +225,10 @@ def limit_avoidance_velocity(
     return gain_per_s * (np.maximum(zone_rad - (q - lower), 0.0) - np.maximum(zone_rad - (upper - q), 0.0))
 
 
-def _band(dq_soft_limit: np.ndarray | tuple[np.ndarray, np.ndarray]) -> tuple[np.ndarray, np.ndarray]:
-    if isinstance(dq_soft_limit, tuple):
-        return dq_soft_limit
-    return -dq_soft_limit, dq_soft_limit
-
-
 def _room_for(dq_task: np.ndarray, dq_null: np.ndarray, dq_max: np.ndarray) -> float:
     """Largest s in [0, 1] with |dq_task + s dq_null| <= dq_max wherever dq_task is within it."""
     scale = 1.0
-    for task, null, limit in zip(dq_task, dq_null, dq_max, strict=True):
+    for task, null, limit in zip(dq_task.tolist(), dq_null.tolist(), dq_max.tolist(), strict=True):
         if abs(task + null) <= limit or abs(task) >= limit or null == 0.0:
             continue
         bound = (limit - task) / null if null > 0.0 else (-limit - task) / null

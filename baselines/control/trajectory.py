@@ -18,14 +18,21 @@ def quintic(t_s: float, duration_s: float, x0: np.ndarray, x1: np.ndarray) -> tu
     With s = t / T: x = x0 + (10 s^3 - 15 s^4 + 6 s^5)(x1 - x0), so velocity and acceleration are
     zero at both ends. Before 0 the motion is at x0, after T at x1 (both at rest).
     """
+    blend, blend_rate, blend_accel = quintic_blend(t_s, duration_s)
+    delta = x1 - x0
+    return x0 + blend * delta, blend_rate * delta, blend_accel * delta
+
+
+def quintic_blend(t_s: float, duration_s: float) -> tuple[float, float, float]:
+    """The quintic's blend a(s) = 10 s^3 - 15 s^4 + 6 s^5 at s = t_s / duration_s (held at 0 before the
+    start and at 1 after the end), and its first and second time derivatives [1/s, 1/s^2]."""
     if duration_s <= 0.0:
         raise ValueError(f"duration_s must be positive, got {duration_s}")
     s = min(max(t_s / duration_s, 0.0), 1.0)
-    delta = x1 - x0
     blend = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
     blend_rate = 30.0 * s**2 * (1.0 - s) ** 2 / duration_s
     blend_accel = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / duration_s**2
-    return x0 + blend * delta, blend_rate * delta, blend_accel * delta
+    return blend, blend_rate, blend_accel
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ kinematics and dynamics; `ROBOTS` (`catalogue`) names the arms; `arms` adapts ex
 """
 
 from iiwa_env.robots.catalogue import ROBOTS, ROBOTS_DIR, RobotCatalogue, iiwa14_cad, resolve_robot
-from iiwa_env.robots.model import ReachSphere, RobotModel, workspace_configurations
+from iiwa_env.robots.model import KinematicState, ReachSphere, RobotModel, workspace_configurations
 from iiwa_env.robots.spec import IIWA14, REPORT_GOALS_M, REPORT_NULL_POSTURE, RobotSpec
 
 __all__ = [
@@ -16,6 +16,7 @@ __all__ = [
     "REPORT_NULL_POSTURE",
     "ROBOTS",
     "ROBOTS_DIR",
+    "KinematicState",
     "ReachSphere",
     "RobotCatalogue",
     "RobotModel",

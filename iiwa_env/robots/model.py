@@ -7,11 +7,30 @@ import functools
 import itertools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 import pinocchio as pin
 
 from iiwa_env.robots.spec import RobotSpec
+
+
+class KinematicState(NamedTuple):
+    """What the laws read at one joint configuration q, computed once (`RobotModel.state`).
+
+    Attributes:
+        q: joint positions [rad], (n,).
+        p_world_ee: end-effector position [m], (3,), or None when not asked for.
+        jac: linear end-effector Jacobian, world-aligned [m/rad], (3, n), or None when not asked for.
+        gravity_nm: g(q) = rnea(q, 0, 0) [N m], (n,).
+        mass: M(q) [kg m^2], (n, n), or None when not asked for.
+    """
+
+    q: np.ndarray
+    p_world_ee: np.ndarray | None
+    jac: np.ndarray | None
+    gravity_nm: np.ndarray
+    mass: np.ndarray | None
 
 
 class RobotModel:
@@ -87,6 +106,12 @@ class RobotModel:
         )
         p_world_ee = pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation
         return p_world_ee.copy(), jac[:3].copy()
+
+    def state(self, q: np.ndarray, *, jacobian: bool = True, mass: bool = False) -> KinematicState:
+        """Everything a law reads at q in one call: FK and J from one kinematics pass (when `jacobian`),
+        g(q), and M(q) when `mass`."""
+        p_world_ee, jac = self.fk_and_jacobian(q) if jacobian else (None, None)
+        return KinematicState(q, p_world_ee, jac, self.gravity(q), self.mass_matrix(q) if mass else None)
 
     def gravity(self, q: np.ndarray) -> np.ndarray:
         """Gravity torques g(q) [N m] = rnea(q, 0, 0), shape (n,)."""

@@ -1,0 +1,211 @@
+"""The gains of the three laws: the report's hand-tuned iiwa gains as defaults, the gains `designed` for
+any arm and timing from its mass matrix, and the one stability check every gains class answers to.
+
+Every gains class follows `Gains`: `designed(n_joints, timing)`, `damping(model, q)` (the linear
+velocity feedback), `brake_damping(model, q)` (the speed brake's, None without one) and
+`tracks_posture` (whether the law follows the plan's null-space posture). `is_stable` is the check.
+Where each default comes from: docs/baselines.md, "Gains".
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, field
+from typing import ClassVar, Protocol
+
+import numpy as np
+
+from baselines.control.laws import end_effector_mobility
+from baselines.control.linalg import null_space_projector
+from baselines.control.loop_design import LoopTiming
+from iiwa_env.robots import RobotModel
+
+IIWA_VELOCITY_GAINS_NMS = (15.0, 250.0, 5.0, 40.0, 2.0, 2.3, 0.27)
+"""Joint velocity gains of the iiwa [N m s/rad]: 0.3 / (dt max M^-1_ii) at dt = 1 ms, with the largest
+inverse inertia of each joint over the workspace (at the straight-up q = 0, where joints 1, 3, 5, 7 are
+coaxial and light), so that the spectral radius of dt M^-1 kd stays below 0.6 everywhere."""
+
+
+def iiwa_velocity_gains() -> np.ndarray:
+    """`IIWA_VELOCITY_GAINS_NMS` as a new array [N m s/rad]."""
+    return np.array(IIWA_VELOCITY_GAINS_NMS)
+
+
+def _twice_iiwa_velocity_gains() -> np.ndarray:
+    return 2.0 * iiwa_velocity_gains()
+
+
+def _report_joint_stiffness() -> np.ndarray:
+    return np.array([600.0, 1500.0, 200.0, 500.0, 30.0, 30.0, 3.0])
+
+
+def _impedance_speed_gains() -> np.ndarray:
+    return np.array([30.0, 500.0, 10.0, 80.0, 4.0, 8.0, 0.54])
+
+
+def _isotropic(value: float) -> np.ndarray:
+    return np.full(3, value)
+
+
+def _diagonal(values: np.ndarray | float, n: int) -> np.ndarray:
+    return np.diag(np.broadcast_to(np.asarray(values, dtype=np.float64), (n,)))
+
+
+def joint_feedback(model: RobotModel, q: np.ndarray, gains: np.ndarray, inertia_weighted: bool) -> np.ndarray:
+    """The joint velocity-feedback matrix [N m s/rad] of per-joint gains at q: diag(gains), times M(q)
+    when the gains are per unit inertia."""
+    matrix = _diagonal(gains, model.n_joints)
+    return model.mass_matrix(q) @ matrix if inertia_weighted else matrix
+
+
+class Gains(Protocol):
+    """What every law's gains answer (see the module docstring)."""
+
+    inertia_weighted: bool
+
+    @classmethod
+    def designed(cls, n_joints: int, timing: LoopTiming) -> Gains: ...
+
+    def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray: ...
+
+    def brake_damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray | None: ...
+
+    @property
+    def tracks_posture(self) -> bool: ...
+
+
+def is_stable(gains: Gains, model: RobotModel, timing: LoopTiming) -> bool:
+    """Whether the linear feedback keeps the loop design's margin over the workspace at this timing, and
+    the linear feedback plus the speed brake (where there is one) stays under the stability bound."""
+    if not timing.accepts(model, functools.partial(gains.damping, model)):
+        return False
+    if gains.brake_damping(model, model.spec.q_start) is None:
+        return True
+    return timing.loop_gain(model, functools.partial(_linear_and_brake, gains, model)) <= timing.stability_bound
+
+
+def _linear_and_brake(gains: Gains, model: RobotModel, q: np.ndarray) -> np.ndarray:
+    return gains.damping(model, q) + gains.brake_damping(model, q)
+
+
+@dataclass(frozen=True)
+class JointPDGains:
+    """Gains of `joint_pd`: stiffness kp [N m/rad] and velocity gain kd [N m s/rad] per joint; with
+    `inertia_weighted` both multiply M(q) and are in 1/s^2 and 1/s (`designed`)."""
+
+    kp: np.ndarray = field(default_factory=_report_joint_stiffness)
+    kd: np.ndarray = field(default_factory=iiwa_velocity_gains)
+    inertia_weighted: bool = False
+    tracks_posture: ClassVar[bool] = False
+
+    @classmethod
+    def designed(cls, n_joints: int, timing: LoopTiming) -> JointPDGains:
+        """Inertia-weighted gains for a timing: kd = the designed bandwidth, kp = kd^2 / 4 (critical)."""
+        w = timing.velocity_bandwidth_per_s
+        return cls(kp=np.full(n_joints, w * w / 4.0), kd=np.full(n_joints, w), inertia_weighted=True)
+
+    def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The velocity-feedback matrix [N m s/rad] at q."""
+        return joint_feedback(model, q, self.kd, self.inertia_weighted)
+
+    def brake_damping(self, model: RobotModel, q: np.ndarray) -> None:
+        """The joint PD law has no speed brake."""
+        return None
+
+
+@dataclass(frozen=True)
+class ResolvedRateGains:
+    """Gains of `resolved_rate`: end-effector gain [1/s], joint velocity gains kd [N m s/rad] (1/s with
+    `inertia_weighted`), the pseudo-inverse's Tikhonov damping [m], the fraction of the speed limits the
+    desired joint velocities stay within, whether the null space follows the plan's posture (False: the
+    report's law; True in `designed`), and a speed brake: above brake_fraction of a joint's limit,
+    speed_gain * excess opposes the motion (None: no brake)."""
+
+    task_gain: float = 20.0
+    kd: np.ndarray = field(default_factory=iiwa_velocity_gains)
+    pinv_damping_m: float = 0.01
+    speed_fraction: float = 0.8
+    posture: bool = False
+    inertia_weighted: bool = False
+    brake_fraction: float = 0.9
+    speed_gain: np.ndarray | None = field(default_factory=_twice_iiwa_velocity_gains)
+
+    @classmethod
+    def designed(cls, n_joints: int, timing: LoopTiming) -> ResolvedRateGains:
+        """Inertia-weighted velocity loop at the designed bandwidth; task gain at most the position bandwidth."""
+        w = timing.velocity_bandwidth_per_s
+        return cls(
+            task_gain=min(cls.task_gain, timing.position_bandwidth_per_s),
+            kd=np.full(n_joints, w),
+            posture=True,
+            inertia_weighted=True,
+            speed_gain=np.full(n_joints, w),
+        )
+
+    @property
+    def tracks_posture(self) -> bool:
+        """Whether the law follows the plan's null-space posture."""
+        return self.posture
+
+    def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The velocity-feedback matrix [N m s/rad] at q."""
+        return joint_feedback(model, q, self.kd, self.inertia_weighted)
+
+    def brake_damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The speed brake's gain as a matrix at q (zeros without a brake; it acts only above brake_fraction)."""
+        gains = np.zeros(model.n_joints) if self.speed_gain is None else self.speed_gain
+        return joint_feedback(model, q, gains, self.inertia_weighted)
+
+
+@dataclass(frozen=True)
+class ImpedanceGains:
+    """Gains of `cartesian_impedance`: stiffness K [N/m] and Cartesian damping D [N s/m] per axis, the
+    report's joint damping gain [N m s/rad], a joint speed brake (above speed_fraction of a joint's
+    limit, speed_gain * excess [N m s/rad] opposes the motion) and a null-space posture term through the
+    velocity gain posture_damping [N m s/rad] (None: none). speed_gain = 0 and posture_damping = None
+    give the report's law; with `inertia_weighted` every gain is per unit inertia (1/s^2, 1/s: `designed`)."""
+
+    stiffness: np.ndarray = field(default_factory=functools.partial(_isotropic, 3000.0))
+    cartesian_damping: np.ndarray = field(default_factory=functools.partial(_isotropic, 300.0))
+    joint_damping_gain: float | np.ndarray = 0.1
+    speed_fraction: float = 0.5
+    speed_gain: np.ndarray = field(default_factory=_impedance_speed_gains)
+    posture_damping: np.ndarray | None = field(default_factory=iiwa_velocity_gains)
+    inertia_weighted: bool = False
+
+    @classmethod
+    def designed(cls, n_joints: int, timing: LoopTiming) -> ImpedanceGains:
+        """Per-unit-inertia gains for a timing: Cartesian damping at the designed bandwidth, stiffness
+        critical with it, the posture velocity loop at half that bandwidth, the brake at the bandwidth."""
+        w = timing.velocity_bandwidth_per_s
+        return cls(
+            stiffness=np.full(3, w * w / 4.0),
+            cartesian_damping=np.full(3, w),
+            joint_damping_gain=0.0,
+            speed_gain=np.full(n_joints, w),
+            posture_damping=np.full(n_joints, 0.5 * w),
+            inertia_weighted=True,
+        )
+
+    @property
+    def tracks_posture(self) -> bool:
+        """Whether the law follows the plan's null-space posture."""
+        return self.posture_damping is not None
+
+    def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The linear velocity feedback at q: J^T D J (Lambda-weighted), joint damping and posture damping."""
+        n = model.n_joints
+        jac = model.jacobian(q)
+        joint = _diagonal(self.joint_damping_gain, n)
+        if self.posture_damping is not None:
+            joint = joint + null_space_projector(jac).T @ _diagonal(self.posture_damping, n)
+        if not self.inertia_weighted:
+            return jac.T @ np.diag(self.cartesian_damping) @ jac + joint
+        mass = model.mass_matrix(q)
+        values, vectors = end_effector_mobility(jac, mass)
+        inertia_ee = vectors @ np.diag(1.0 / values) @ vectors.T
+        return jac.T @ inertia_ee @ np.diag(self.cartesian_damping) @ jac + mass @ joint
+
+    def brake_damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
+        """The speed brake's gain as a matrix at q (acting only above the speed threshold)."""
+        return joint_feedback(model, q, self.speed_gain, self.inertia_weighted)
