@@ -15,7 +15,9 @@ from gymnasium.envs.registration import register, registry
 
 from iiwa_env.actuation import Actuation
 from iiwa_env.env import IiwaReachEnv
+from iiwa_env.limits import StateLimits
 from iiwa_env.observation import ObsLayout, ObsParts
+from iiwa_env.parts import EnvParts, make_parts
 from iiwa_env.robots import IIWA14, ROBOTS, RobotModel, RobotSpec
 from iiwa_env.task import ReachTask, RewardConfig
 
@@ -25,6 +27,7 @@ __all__ = [
     "RL_KWARGS",
     "ROBOTS",
     "Actuation",
+    "EnvParts",
     "IiwaReachEnv",
     "ObsLayout",
     "ObsParts",
@@ -32,6 +35,8 @@ __all__ = [
     "RewardConfig",
     "RobotModel",
     "RobotSpec",
+    "StateLimits",
+    "make_parts",
 ]
 
 RL_KWARGS = MappingProxyType(

@@ -11,6 +11,7 @@ that wants a torque asks `action` for the action that gives it. No other module 
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -93,6 +94,8 @@ class Actuation:
             object.__setattr__(self, name, value)
         object.__setattr__(self, "_has_damping", bool(np.any(damping > 0)))
         object.__setattr__(self, "_tau_min_nm", -tau_max)
+        normalised = bool(np.all(scale == 1.0)) and not values["has_background_torques"]
+        object.__setattr__(self, "_action_is_normalised_torque", normalised)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Actuation):
@@ -100,6 +103,45 @@ class Actuation:
         return self.to_dict() == other.to_dict()
 
     __hash__ = None  # type: ignore[assignment]  # mutable-array fields: compare, do not hash
+
+    # ------------------------------------------------------------------------------ actions
+    def checked_action(self, action: Any, n_arms: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """An action (n,) (or with `n_arms`, actions (n_arms, n)) as float64 clipped to [-1, 1], and
+        which joints were clipped. ValueError on a wrong shape, non-numbers, NaN or inf, before any
+        state changes."""
+        name, shape = (
+            ("action", (self.model.n_joints,)) if n_arms is None else ("actions", (n_arms, self.model.n_joints))
+        )
+        try:
+            raw = np.asarray(action)
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{name} must be an array of shape {shape} of real numbers: {error}") from None
+        if raw.dtype.kind not in "fiu":  # strings, booleans, complex numbers, objects
+            raise ValueError(f"{name} must be an array of shape {shape} of real numbers, got dtype {raw.dtype}")
+        a = raw.astype(np.float64)
+        if a.shape != shape:
+            raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
+        # One cheap probe for both NaN/inf and the need to clip (a comparison with NaN is False).
+        if n_arms is None:
+            norm2 = a.dot(a)
+            if norm2 <= 1.0:  # every |a_i| <= 1, none NaN
+                return a, np.zeros(shape, dtype=bool)  # new arrays: infos share no objects
+            finite = math.isfinite(norm2) or bool(np.all(np.isfinite(a)))
+        else:
+            if np.abs(a).max() <= 1.0:
+                return a, np.zeros(shape, dtype=bool)
+            finite = bool(np.isfinite(a).all())
+        if not finite:
+            bad = (np.flatnonzero if n_arms is None else np.argwhere)(~np.isfinite(a)).tolist()
+            where = "joints" if n_arms is None else "(arm, joint)"
+            raise ValueError(f"{name} holds NaN or inf at {where} {bad}; the simulation was not stepped")
+        a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
+        return a_clipped, a != a_clipped
+
+    def normalised_torque(self, action: np.ndarray, tau_nm: np.ndarray) -> np.ndarray:
+        """tau / tau_max (the effort term's input): the action itself where the action is that already
+        (action_scale 1, no background torques), so the reward keeps the action's bits."""
+        return action if self._action_is_normalised_torque else tau_nm / self.tau_max_nm
 
     # ------------------------------------------------------------------------------ torques
     def _with_background(self, tau_nm: np.ndarray | float, q: np.ndarray, dq: np.ndarray) -> np.ndarray | float:

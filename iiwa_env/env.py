@@ -2,27 +2,20 @@
 
 from __future__ import annotations
 
-import collections
-import math
 from collections.abc import Sequence
 from typing import Any, ClassVar
 
 import gymnasium as gym
 import numpy as np
-from gymnasium import spaces
 
 from iiwa_env import validation
-from iiwa_env.actuation import Actuation
-from iiwa_env.observation import OBS_MODES, ObsLayout
-from iiwa_env.perturbations import Dynamics, Perturbations
-from iiwa_env.robots import IIWA14, RobotModel, RobotSpec, resolve_robot
-from iiwa_env.sim import MAX_JOINT_SPEED_RADPS, BulletSim
-from iiwa_env.task import ReachTask, RewardConfig, goal_distance_scalar
+from iiwa_env.parts import PHYSICS_HZ, REPORT_DEADLINES_S, EnvParts, make_parts
+from iiwa_env.perturbations import DelayLine, Dynamics
+from iiwa_env.sim import BulletSim
+from iiwa_env.task import goal_distance_scalar
 
-PHYSICS_HZ = 1000
-REPORT_DEADLINES_S = (5.0, 10.0)
-POSITION_LIMIT_MARGIN_RAD = 1e-3
-"""A joint within this of its range's end counts as at its position limit in info."""
+__all__ = ["PHYSICS_HZ", "REPORT_DEADLINES_S", "IiwaReachEnv"]
+
 RENDER_MODES = ("human", "rgb_array")
 MAX_RENDER_PX = 4096
 """Largest frame width or height [px]; PyBullet's TinyRenderer crashes the process far beyond it."""
@@ -133,6 +126,7 @@ class IiwaReachEnv(gym.Env):
     | `action_delay` | 0 | control steps between an action and its application (*) |
     | `robot` | `IIWA14` | the `RobotSpec` of the arm, or a name of `iiwa_env.robots.ROBOTS` |
     | `reward` | None | a `RewardConfig`, or its fields as keywords (`reward_type`, `effort_weight`, ...) |
+    | `parts` | None | an `EnvParts` (`iiwa_env.parts.make_parts(**keywords)`) instead of the keywords above |
 
     (goals) the arm's `RobotSpec.default_goals_m`: the report's two goals on the iiwa.
 
@@ -148,109 +142,47 @@ class IiwaReachEnv(gym.Env):
 
     def __init__(
         self,
-        goals: Any = None,
-        deadlines: Any = REPORT_DEADLINES_S,
-        goal_sampling: str = "fixed",
-        control_freq: int = 1000,
-        gravity_compensation: bool = False,
-        background_damping: Any = 0.0,
-        action_scale: Any = 1.0,
-        obs_mode: str = "flat",
-        obs_error_scale_m: float | None = None,
-        success_tolerance: float = 0.01,
-        init_qpos_noise: float = 0.0,
         render_mode: str | None = None,
         render_width: int = 480,
         render_height: int = 360,
-        terminate_on_violation: bool = False,
-        payload_mass: Any = 0.0,
-        joint_damping: Any = 0.0,
-        joint_friction: Any = 0.0,
-        obs_noise_std: Any = 0.0,
-        action_delay: Any = 0,
-        robot: RobotSpec | str = IIWA14,
-        reward: RewardConfig | None = None,
-        **reward_settings: Any,
+        *,
+        parts: EnvParts | None = None,
+        **keywords: Any,
     ) -> None:
-        # The constructor arguments, for copies and pickles (see __getstate__).
-        self._init_kwargs = {name: value for name, value in locals().items() if name not in ("self", "reward_settings")}
-        self._init_kwargs.update(reward_settings)
-        robot = resolve_robot(robot)
-        control_freq = validation.integer(
-            "control_freq",
-            control_freq,
-            f"a positive integer divisor of {PHYSICS_HZ} Hz",
-            lambda f: f > 0 and PHYSICS_HZ % f == 0,
-        )
-        validation.choice("obs_mode", obs_mode, OBS_MODES)
         if render_mode is not None and render_mode not in RENDER_MODES:
             raise ValueError(f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}")
-        self.init_qpos_noise = abs(  # abs: -0.0 is accepted as 0
-            validation.real(
-                "init_qpos_noise", init_qpos_noise, "a half-width in [0, 2 pi] rad", lambda x: 0 <= x <= 2 * math.pi
-            )
-        )
         for name, size in (("render_width", render_width), ("render_height", render_height)):
             validation.integer(
                 name, size, f"a whole number of pixels in [1, {MAX_RENDER_PX}]", lambda px: 1 <= px <= MAX_RENDER_PX
             )
-        self.terminate_on_violation = validation.flag("terminate_on_violation", terminate_on_violation)
-        self.spec_robot = robot
-        self.model = RobotModel(robot)
-        self.perturbations = Perturbations(
-            self.model, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay
-        )
-        self.actuation = Actuation(self.model, action_scale, gravity_compensation, background_damping)
-        self.substeps = PHYSICS_HZ // control_freq
-        self.task = ReachTask(
-            self.model,
-            goals=robot.default_goals_m if goals is None else goals,
-            deadlines=deadlines,
-            goal_sampling=goal_sampling,
-            success_tolerance=success_tolerance,
-            reward=_reward_config(reward, reward_settings),
-            control_dt_s=self.dt,
-        )
-        self.obs_layout = ObsLayout(
-            robot.n_joints, self.task.n_goals, float(self.task.deadlines[-1]), obs_mode, obs_error_scale_m
-        )
-        # The effort term needs tau / tau_max unless that is the action itself (or unused).
-        action_is_normalised_torque = bool(np.all(self.actuation.action_scale == 1.0)) and not (
-            self.actuation.has_background_torques
-        )
-        self._effort_needs_division = bool(self.task.reward.effort_weight) and not action_is_normalised_torque
+        if parts is not None and keywords:
+            raise ValueError(f"give the env its parts or its keywords, not both: {sorted(keywords)}")
+        parts = make_parts(**keywords) if parts is None else parts
+        self.parts = parts
+        self.spec_robot, self.model, self.actuation = parts.spec_robot, parts.model, parts.actuation
+        self.task, self.obs_layout, self.perturbations = parts.task, parts.obs_layout, parts.perturbations
+        self.limits, self.substeps = parts.limits, parts.substeps
+        self.init_qpos_noise, self.terminate_on_violation = parts.init_qpos_noise, parts.terminate_on_violation
         self.render_mode = render_mode
         self.render_width, self.render_height = int(render_width), int(render_height)
-        self.metadata = {**self.metadata, "render_fps": control_freq}
-
-        n = robot.n_joints
-        self._dq_max_radps = np.asarray(robot.velocity_limits)
-        self.action_space = spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
-        self.observation_space = self.obs_layout.space(MAX_JOINT_SPEED_RADPS, self.perturbations.noisy_observations)
-
-        if obs_mode == "goal_dict":
+        self.metadata = {**self.metadata, "render_fps": PHYSICS_HZ // self.substeps}
+        self.action_space = parts.action_space
+        self.observation_space = parts.observation_space
+        if self.obs_layout.mode == "goal_dict":
             # Only goal-dict envs have compute_reward: SB3 takes its presence to mean a goal env.
             self.compute_reward = self.task.compute_reward
-        # Without background torques the action is held over the control period inside PyBullet;
-        # with them, g(q) and the damping change at every physics step, so the env steps one at a time.
         self.sim = BulletSim(
-            robot,
+            self.spec_robot,
             time_step_s=1.0 / PHYSICS_HZ,
             gui=render_mode == "human",
-            steps_per_call=1 if self.actuation.has_background_torques else self.substeps,
+            steps_per_call=parts.physics_steps_per_call,
         )
-        self._n_joints = n
         self._dt = self.dt
-        self._horizon_steps = self.task.horizon_steps
-        self._goal_switch_step = 0
-        lower, upper = np.asarray(robot.position_limits[0]), np.asarray(robot.position_limits[1])
-        # Flags of the state (q, dq): beyond half_width from centre = at a position or speed limit.
-        self._state_centre = np.concatenate([(lower + upper) / 2.0, np.zeros(n)])
-        self._state_half_width = np.concatenate([(upper - lower) / 2.0 - POSITION_LIMIT_MARGIN_RAD, self._dq_max_radps])
-        self._half_range_rad = (upper - lower) / 2.0
         self._dynamics = self.perturbations.sample(self.np_random)
-        self._delayed_actions: collections.deque[np.ndarray] = collections.deque()
+        self._delay = DelayLine(self.spec_robot.n_joints)
         self._obs_noise_std = 0.0
+        self._goal_switch_step = 0
+        n = self.spec_robot.n_joints
         self._set_state([0.0] * n, [0.0] * n, step=0)
         self._step_count: int | None = None  # None until the first reset
         self._deadline_errors = np.zeros(0)
@@ -259,7 +191,7 @@ class IiwaReachEnv(gym.Env):
     @property
     def dt(self) -> float:
         """Control period [s]: one env step."""
-        return self.substeps / PHYSICS_HZ
+        return self.parts.dt
 
     @property
     def qpos(self) -> np.ndarray:
@@ -282,10 +214,10 @@ class IiwaReachEnv(gym.Env):
         super().reset(seed=seed)
         self.sim.client_id  # noqa: B018 - raises a clear error when the env is closed
         q0 = self.spec_robot.start_configuration(self.np_random, self.init_qpos_noise)
-        dq0 = np.zeros(self.spec_robot.n_joints)
-        self.sim.reset_state(q0, dq0)
+        self.sim.reset_state(q0, np.zeros(self.spec_robot.n_joints))
         goals = self.task.reset(self.np_random, self.model.fk(q0))
-        self._apply_dynamics()
+        if not self.perturbations.nominal:
+            self._use_dynamics(self.perturbations.sample(self.np_random))
         self._set_state(*self.sim.joint_state_lists(), step=0)
         self._deadline_errors = np.zeros(0)
         if self.render_mode is not None:
@@ -299,43 +231,32 @@ class IiwaReachEnv(gym.Env):
         return self._observation(), info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
-        """Apply the torque action for one control period; see the class docstring."""
+        """Apply the torque action for one control period: actuation, sim, task, observation (see the
+        class docstring)."""
         if self._step_count is None:  # None before the first reset and after close
             closed = not self.sim.is_open
             raise RuntimeError("step() called on a closed IiwaReachEnv" if closed else "call reset() before step()")
-        a_clipped, torque_clipped = self._validated_clipped_action(action)
-        if self._delayed_actions:  # action_delay > 0: apply the action given that many steps ago
-            self._delayed_actions.append(a_clipped.copy())
-            a_clipped = self._delayed_actions.popleft()
-        tau_nm = self.actuation.policy_torque(a_clipped)
+        a_clipped, torque_clipped = self.actuation.checked_action(action)
+        a_clipped = self._delay.push(a_clipped)
         goal_index = self._goal_index
-
-        if self.actuation.has_background_torques:
-            tau_nm, torque_clipped = self._step_with_background_torques(tau_nm, torque_clipped)
-        else:
-            self.sim.step(tau_nm)  # holds tau_nm for all substeps of the control period
-        tau_normalised = tau_nm / self.actuation.tau_max_nm if self._effort_needs_division else a_clipped
-
+        tau_nm, torque_clipped = self._actuate(self.actuation.policy_torque(a_clipped), torque_clipped)
         self._set_state(*self.sim.joint_state_lists(), step=self._step_count + 1)
         # Distance between the float32 positions the observation shows, so that compute_reward on
         # observations reproduces the reward exactly (rounding: < 1e-7 m).
         distance_m = goal_distance_scalar(self._p_world_ee_f32.tolist(), self.task.goals_f32_list[goal_index])
-        # |q - mid| and |dq| in one call: the limit flags and the speed term both read it.
-        deviation = np.abs(self._state - self._state_centre)
-        n = self._n_joints
-        speed_fraction = deviation[n:] / self._dq_max_radps if self.task.reward.speed_weight else None
-        clearance_rad = self._half_range_rad - deviation[:n] if self.task.reward.limit_weight else None
-        terms = self.task.reward_terms(distance_m, tau_normalised, speed_fraction, clearance_rad)
-        if self._step_count == self.task.deadline_steps_list[goal_index]:
-            self._deadline_errors = np.append(self._deadline_errors, distance_m)
-            # Read-only: every info until the next deadline holds this array, and success is judged on it.
-            self._deadline_errors.setflags(write=False)
-        truncated = self._step_count >= self._horizon_steps
-        # One comparison for both flags: |q - mid| > half range - margin, |dq| > speed limit.
-        beyond = deviation > self._state_half_width
-        at_limit, over_speed = beyond[:n], beyond[n:]
+        deviation = self.limits.deviation(self._state)
+        terms = self.task.step_reward_terms(
+            distance_m,
+            tau_normalised=self.actuation.normalised_torque(a_clipped, tau_nm),
+            limits=self.limits,
+            deviation=deviation,
+        )
+        self._deadline_errors = self.task.record_deadline(
+            self._deadline_errors, step=self._step_count, goal_index=goal_index, distance_m=distance_m
+        )
+        truncated = self._step_count >= self.task.horizon_steps
+        at_limit, over_speed = self.limits.flags(deviation)
         terminated = self.terminate_on_violation and bool(over_speed.any())
-
         info: dict[str, Any] = {
             "distance": distance_m,
             "goal_index": goal_index,
@@ -350,14 +271,15 @@ class IiwaReachEnv(gym.Env):
         }
         if truncated or terminated:
             info["is_success"] = not terminated and self.task.is_success(self._deadline_errors)
-        reward = sum(terms.values())
-        return self._observation(), reward, terminated, truncated and not terminated, info
+        return self._observation(), sum(terms.values()), terminated, truncated and not terminated, info
 
-    def _step_with_background_torques(
-        self, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Physics steps one at a time with the actuation's background torques (g(q), -D dq) at the
-        state of each; returns the last applied torques and the clip flags of all of them."""
+    def _actuate(self, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The physics steps of one control period: the policy's torque held as it is (in one simulator
+        call), or with the actuation's background torques (g(q), -D dq) at the state of each physics step;
+        returns the last applied torques and the clip flags of all of them."""
+        if not self.actuation.has_background_torques:
+            self.sim.step(tau_policy_nm)
+            return tau_policy_nm, torque_clipped
         q, dq = self._q, self._dq
         tau_nm = tau_policy_nm
         for substep in range(self.substeps):
@@ -384,49 +306,17 @@ class IiwaReachEnv(gym.Env):
         self._step_count = None
 
     # ------------------------------------------------------------------------------ helpers
-    def _validated_clipped_action(self, action: Any) -> tuple[np.ndarray, np.ndarray]:
-        """The action as float64 clipped to [-1, 1], and which joints were clipped.
-
-        Raises ValueError on a wrong shape, non-numbers, NaN or inf (before any state changes).
-        """
-        try:
-            raw = np.asarray(action)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"action must be an array of {self._n_joints} real numbers: {error}") from None
-        if raw.dtype.kind not in "fiu":  # strings, booleans, complex numbers, objects
-            raise ValueError(f"action must be an array of {self._n_joints} real numbers, got dtype {raw.dtype}")
-        a = raw.astype(np.float64)
-        if a.shape != (self._n_joints,):
-            raise ValueError(f"action must have shape {self.action_space.shape}, got {a.shape}")
-        norm2 = a.dot(a)  # one cheap probe for both NaN/inf and the need to clip
-        if norm2 <= 1.0:  # every |a_i| <= 1, none NaN: nothing to clip
-            return a, np.zeros(self._n_joints, dtype=bool)  # a new array: infos share no objects
-        if not math.isfinite(norm2) and not np.all(np.isfinite(a)):
-            bad = np.flatnonzero(~np.isfinite(a)).tolist()
-            raise ValueError(f"action holds NaN or inf at joints {bad}; the simulation was not stepped")
-        a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
-        return a_clipped, a != a_clipped
-
-    def _apply_dynamics(self) -> None:
-        """Draw this episode's perturbations (only when some are set) and give them to the sim."""
-        if self.perturbations.nominal:
-            return
-        self._use_dynamics(self.perturbations.sample(self.np_random))
-
     def _use_dynamics(self, dynamics: Dynamics) -> None:
         """Give drawn perturbations to the sim, the observation noise and the action delay line."""
         self._dynamics = dynamics
-        self.sim.set_payload_mass(dynamics.payload_mass)
-        self.sim.set_joint_damping(dynamics.joint_damping)
-        self.sim.set_joint_friction(dynamics.joint_friction)
+        self.sim.apply_dynamics(dynamics)
         self._obs_noise_std = dynamics.obs_noise_std
-        zeros = np.zeros(self._n_joints)
-        self._delayed_actions = collections.deque([zeros] * dynamics.action_delay)
+        self._delay.reset(dynamics.action_delay)
 
     # ------------------------------------------------------------------------------ copies
     def __getstate__(self) -> dict[str, Any]:
-        """What a copy or a pickle holds: the constructor arguments and the episode's state. Its own
-        physics server is rebuilt from them (`__setstate__`), so a copy never shares the original's."""
+        """What a copy or a pickle holds: the keywords the parts were built from and the episode's state.
+        Its own physics server is rebuilt from them (`__setstate__`), so a copy never shares the original's."""
         if self.render_mode == "human":
             raise TypeError("an IiwaReachEnv with render_mode='human' (a GUI window) cannot be copied or pickled")
         started = self._step_count is not None
@@ -441,14 +331,19 @@ class IiwaReachEnv(gym.Env):
             "goals": self.task.goals.copy(),
             "deadline_errors": self._deadline_errors.copy(),
             "dynamics": self._dynamics,
-            "delayed_actions": [action.copy() for action in self._delayed_actions],
+            "delayed_actions": self._delay.pending(),
             "obs_flat": self._obs_flat.copy(),
         }
-        return {"init_kwargs": self._init_kwargs, "snapshot": snapshot}
+        render = {
+            "render_mode": self.render_mode,
+            "render_width": self.render_width,
+            "render_height": self.render_height,
+        }
+        return {"init_kwargs": {**render, **self.parts.keywords}, "snapshot": snapshot}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        """Rebuild the env from its constructor arguments and restore the state `__getstate__` saved:
-        the copy continues the episode step for step."""
+        """Rebuild the env from its keywords and restore the state `__getstate__` saved: the copy continues
+        the episode step for step."""
         self.__init__(**state["init_kwargs"])
         snapshot = state["snapshot"]
         if not snapshot["open"]:
@@ -459,7 +354,7 @@ class IiwaReachEnv(gym.Env):
         self.sim.reset_state(q, dq)
         if not self.perturbations.nominal:
             self._use_dynamics(snapshot["dynamics"])
-        self._delayed_actions = collections.deque(snapshot["delayed_actions"])
+        self._delay.restore(snapshot["delayed_actions"])
         self._set_state(q.tolist(), dq.tolist(), step=snapshot["step"])
         self._obs_flat = snapshot["obs_flat"]  # with the noise drawn for it, not a new draw
         self._p_world_ee_f32 = self._obs_flat[self.obs_layout.p_world_ee]
@@ -476,19 +371,18 @@ class IiwaReachEnv(gym.Env):
         Takes the joint state as Python sequences and builds the float32 observation in one array
         call: on 7-vectors, numpy's per-call overhead is most of the cost of a step.
         """
-        n = self._n_joints
+        n = self.spec_robot.n_joints
         self._state = np.array(q + dq)  # (q, dq) in one array call; _q and _dq are views of it
         self._q, self._dq, self._step_count = self._state[:n], self._state[n:], step
         p_world_ee = self._p_world_ee = self.model.fk(self._q)
         if step == 0 or step >= self._goal_switch_step:  # the active goal changes only at deadlines
-            self._goal_index = self.task.goal_index(step)
-            self._goal_switch_step = self.task.deadline_steps_list[self._goal_index]
+            self._goal_index, self._goal_switch_step = self.task.active_goal(step)
         goal_index = self._goal_index
-        time_left_s = max(0.0, (self._goal_switch_step - step) * self._dt)  # to the active deadline
+        time_left_s = self.task.time_left_s(step, self._goal_switch_step)
         if self._obs_noise_std:
-            noise = self.np_random.normal(0.0, self._obs_noise_std, 2 * self._n_joints).tolist()
+            noise = self.np_random.normal(0.0, self._obs_noise_std, 2 * n).tolist()
             q = [a + b for a, b in zip(q, noise, strict=False)]
-            dq = [a + b for a, b in zip(dq, noise[self._n_joints :], strict=False)]
+            dq = [a + b for a, b in zip(dq, noise[n:], strict=False)]
         layout = self.obs_layout
         self._obs_flat = layout.pack(
             q, dq, p_world_ee.tolist(), self.task.goals_list[goal_index], time_left_s, goal_index
@@ -499,17 +393,3 @@ class IiwaReachEnv(gym.Env):
         """The observation of the stored state: `_set_state` builds a new array at every reset and
         step, so the flat one is returned as it is (the env never writes to it)."""
         return self.obs_layout.observation(self._obs_flat)
-
-
-def _reward_config(reward: RewardConfig | None, settings: dict[str, Any]) -> RewardConfig:
-    """The reward settings from a `RewardConfig` or from its fields as keyword arguments (not both)."""
-    unknown = sorted(set(settings) - set(RewardConfig.field_names()))
-    if unknown:
-        raise TypeError(f"IiwaReachEnv got unexpected keyword arguments {unknown}")
-    if reward is None:
-        return RewardConfig(**settings)
-    if not isinstance(reward, RewardConfig):
-        raise ValueError(f"reward must be a RewardConfig or None, got {reward!r}")
-    if settings:
-        raise ValueError(f"give the reward settings as reward=RewardConfig(...) or as keywords, not both: {settings}")
-    return reward

@@ -14,6 +14,7 @@ generator. Defaults keep the nominal, model-consistent task.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass
 from typing import Any
 
@@ -135,3 +136,32 @@ class Perturbations:
             obs_noise_std=float(draw(self._noise)),
             action_delay=low_delay if low_delay == high_delay else int(rng.integers(low_delay, high_delay + 1)),
         )
+
+
+class DelayLine:
+    """The action delay of one arm: `push(a)` returns the action given `steps` control steps earlier
+    (zeros for the first `steps` steps); with no delay, `a` itself."""
+
+    def __init__(self, n_joints: int, steps: int = 0) -> None:
+        self.n_joints = n_joints
+        self._queue: deque[np.ndarray] = deque()
+        self.reset(steps)
+
+    def reset(self, steps: int) -> None:
+        """Start an episode with a delay of `steps` control steps."""
+        self._queue = deque([np.zeros(self.n_joints)] * steps)
+
+    def push(self, action: np.ndarray) -> np.ndarray:
+        """The action to apply now, given `action` now."""
+        if not self._queue:
+            return action
+        self._queue.append(action.copy())
+        return self._queue.popleft()
+
+    def pending(self) -> list[np.ndarray]:
+        """The actions in flight, oldest first (copies: for a saved state)."""
+        return [a.copy() for a in self._queue]
+
+    def restore(self, pending: list[np.ndarray]) -> None:
+        """Continue with the actions `pending` returned in flight."""
+        self._queue = deque(a.copy() for a in pending)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet
 
+from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
 
 GRAVITY_MPS2 = -9.81
@@ -170,6 +171,12 @@ class BulletSim:
         """Arms in this world."""
         return len(self.arms)
 
+    def apply_dynamics(self, dynamics: Dynamics, arm: int = 0) -> None:
+        """Give an episode's drawn payload, joint damping and joint friction to arm `arm`."""
+        self.set_payload_mass(dynamics.payload_mass, arm=arm)
+        self.set_joint_damping(dynamics.joint_damping, arm=arm)
+        self.set_joint_friction(dynamics.joint_friction, arm=arm)
+
     def set_payload_mass(self, payload_kg: float, arm: int = 0) -> None:
         """Add a point mass [kg] at the end-effector link's centre of mass of `arm` (0 restores the URDF).
 
@@ -264,24 +271,6 @@ class BulletSim:
         states = pybullet.getJointStates(self.robot_id, self.joint_indices, physicsClientId=self.client_id)
         q, dq, _, _ = zip(*states, strict=True)  # per joint: position, velocity, reaction wrench, torque
         return q, dq
-
-    def ee_position(self) -> np.ndarray:
-        """PyBullet's own world position of the end-effector link frame [m] (for cross-checks)."""
-        state = pybullet.getLinkState(
-            self.robot_id, self.ee_link_index, computeForwardKinematics=True, physicsClientId=self.client_id
-        )
-        return np.asarray(state[4], dtype=np.float64)
-
-    def inverse_dynamics(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
-        """PyBullet's inverse dynamics [N m] on this body (for cross-checks against Pinocchio)."""
-        tau = pybullet.calculateInverseDynamics(
-            self.robot_id,
-            list(map(float, q)),
-            list(map(float, dq)),
-            list(map(float, ddq)),
-            physicsClientId=self.client_id,
-        )
-        return np.asarray(tau, dtype=np.float64)
 
     def count_bodies(self) -> int:
         """Number of bodies in this world (the arm plus any goal markers)."""

@@ -14,6 +14,7 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from iiwa_env import validation
+from iiwa_env.limits import StateLimits
 from iiwa_env.robots import ReachSphere, RobotModel
 
 REWARD_TYPES = ("dense", "sparse")
@@ -265,10 +266,73 @@ class ReachTask:
         the first goal whose deadline is later than the step's start; the last goal afterwards."""
         return min(bisect.bisect_right(self.deadline_steps_list, step), self.n_goals - 1)
 
+    def active_goal(self, step: int) -> tuple[int, int]:
+        """(the goal active during control step `step`, the step of its deadline)."""
+        index = self.goal_index(step)
+        return index, self.deadline_steps_list[index]
+
+    def active_goal_rows(self, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`active_goal` of each arm's step count (N,): goal indices and their deadline steps."""
+        index = np.minimum(np.searchsorted(self.deadline_steps, steps, side="right"), self.n_goals - 1)
+        return index, self.deadline_steps[index]
+
+    def time_left_s(self, step: int | np.ndarray, deadline_step: int | np.ndarray) -> float | np.ndarray:
+        """Time [s] from the start of control step `step` to the deadline at step `deadline_step` (0 after it)."""
+        if isinstance(step, np.ndarray):
+            return np.maximum(0.0, (deadline_step - step) * self.control_dt_s)
+        return max(0.0, (deadline_step - step) * self.control_dt_s)
+
+    def record_deadline(self, errors_m: np.ndarray, *, step: int, goal_index: int, distance_m: float) -> np.ndarray:
+        """The deadline errors [m] after control step `step`: `errors_m` with `distance_m` appended when the
+        step ends at goal `goal_index`'s deadline (read-only: every info until the next deadline holds it)."""
+        if step != self.deadline_steps_list[goal_index]:
+            return errors_m
+        errors = np.append(errors_m, distance_m)
+        errors.setflags(write=False)
+        return errors
+
+    def record_deadline_rows(
+        self,
+        errors_m: np.ndarray,
+        *,
+        steps: np.ndarray,
+        goal_index: np.ndarray,
+        distance_m: np.ndarray,
+        rows: np.ndarray,
+    ) -> None:
+        """`record_deadline` for a batch, in place: errors_m (N, n_goals) [m], NaN where not yet passed;
+        only the arms in `rows` (bool, (N,)) stepped."""
+        at_deadline = (steps == self.deadline_steps[goal_index]) & rows
+        if at_deadline.any():
+            errors_m[at_deadline, goal_index[at_deadline]] = distance_m[at_deadline]
+
+    def is_success_rows(self, deadline_errors_m: np.ndarray) -> np.ndarray:
+        """`is_success` per arm of (N, n_goals) errors [m] (NaN, a deadline not passed, is no success)."""
+        return np.all(deadline_errors_m <= self.success_tolerance, axis=1)
+
     def is_success(self, deadline_errors_m: Sequence[float]) -> bool:
         """True iff every goal's error at its deadline [m] is within the tolerance."""
         errors = np.asarray(deadline_errors_m)
         return errors.shape == (self.n_goals,) and bool(np.all(errors <= self.success_tolerance))
+
+    def step_reward_terms(
+        self, distance_m: float, *, tau_normalised: np.ndarray, limits: StateLimits, deviation: np.ndarray
+    ) -> dict[str, float]:
+        """`reward_terms` of one step, reading the speed and limit inputs from the state's deviation
+        (`StateLimits.deviation`) only where their weights ask for them."""
+        r = self.reward
+        speed = limits.speed_fraction(deviation) if r.speed_weight else None
+        clearance = limits.clearance_rad(deviation) if r.limit_weight else None
+        return self.reward_terms(distance_m, tau_normalised, speed, clearance)
+
+    def step_reward_terms_rows(
+        self, distance_m: np.ndarray, *, tau_normalised: np.ndarray, limits: StateLimits, deviation: np.ndarray
+    ) -> dict[str, np.ndarray]:
+        """`step_reward_terms` for a batch of arms (`reward_terms_rows`)."""
+        r = self.reward
+        speed = limits.speed_fraction(deviation) if r.speed_weight else None
+        clearance = limits.clearance_rad(deviation) if r.limit_weight else None
+        return self.reward_terms_rows(distance_m, tau_normalised, speed, clearance)
 
     def reward_terms(
         self,

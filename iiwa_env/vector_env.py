@@ -9,7 +9,6 @@ task objects the single env uses, row by row to the same bits (tests/test_vector
 
 from __future__ import annotations
 
-import collections
 from typing import Any, ClassVar
 
 import numpy as np
@@ -17,8 +16,8 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from iiwa_env.env import PHYSICS_HZ, POSITION_LIMIT_MARGIN_RAD, IiwaReachEnv
-from iiwa_env.perturbations import Dynamics
+from iiwa_env.parts import PHYSICS_HZ, EnvParts, make_parts
+from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.sim import BulletSim
 from iiwa_env.task import ReachTask, goal_distance
 
@@ -48,7 +47,14 @@ class IiwaReachVectorEnv(VectorEnv):
 
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
 
-    def __init__(self, num_envs: int = 1, autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP, **env_kwargs):
+    def __init__(
+        self,
+        num_envs: int = 1,
+        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
+        *,
+        parts: EnvParts | None = None,
+        **env_kwargs: Any,
+    ) -> None:
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be a whole number of arms >= 1, got {num_envs!r}")
         try:
@@ -61,43 +67,37 @@ class IiwaReachVectorEnv(VectorEnv):
             raise ValueError(
                 f"render_mode must be None for the vector env, got {env_kwargs['render_mode']!r}; render a single env"
             )
-        # The single env validates every keyword and builds the parts both share; its own world is not used.
-        single = IiwaReachEnv(**env_kwargs)
-        single.close()
+        env_kwargs.pop("render_mode", None)
+        if parts is not None and env_kwargs:
+            raise ValueError(f"give the vector env its parts or its keywords, not both: {sorted(env_kwargs)}")
+        self.parts = parts = make_parts(**env_kwargs) if parts is None else parts
         self.num_envs = n_arms = int(num_envs)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
-        self.spec_robot, self.model, self.actuation = single.spec_robot, single.model, single.actuation
-        self.obs_layout, self.perturbations, self.substeps = single.obs_layout, single.perturbations, single.substeps
-        self.terminate_on_violation, self.init_qpos_noise = single.terminate_on_violation, single.init_qpos_noise
-        self.tasks: list[ReachTask] = [single.task] + [single.task.copy() for _ in range(n_arms - 1)]
-        self.single_action_space, self.single_observation_space = single.action_space, single.observation_space
+        self.spec_robot, self.model, self.actuation = parts.spec_robot, parts.model, parts.actuation
+        self.obs_layout, self.perturbations, self.substeps = parts.obs_layout, parts.perturbations, parts.substeps
+        self.limits = parts.limits
+        self.terminate_on_violation, self.init_qpos_noise = parts.terminate_on_violation, parts.init_qpos_noise
+        self.task = parts.task
+        self.tasks: list[ReachTask] = [parts.task] + [parts.task.copy() for _ in range(n_arms - 1)]
+        self.single_action_space, self.single_observation_space = parts.action_space, parts.observation_space
         self.action_space = batch_space(self.single_action_space, n_arms)
         self.observation_space = batch_space(self.single_observation_space, n_arms)
         if self.obs_layout.mode == "goal_dict":
-            self.compute_reward = single.task.compute_reward
-        self._effort_needs_division = single._effort_needs_division
+            self.compute_reward = parts.task.compute_reward
         self.sim = BulletSim(
             self.spec_robot,
             time_step_s=1.0 / PHYSICS_HZ,
-            steps_per_call=1 if self.actuation.has_background_torques else self.substeps,
+            steps_per_call=parts.physics_steps_per_call,
             n_arms=n_arms,
         )
-
-        task = self.tasks[0]
-        n = self._n_joints = self.spec_robot.n_joints
-        self._dt = single.dt
-        self._deadline_steps = task.deadline_steps
-        self._horizon_steps = task.horizon_steps
-        lower, upper = (np.asarray(limit) for limit in self.spec_robot.position_limits)
-        self._dq_max_radps = np.asarray(self.spec_robot.velocity_limits)
-        self._state_centre = np.concatenate([(lower + upper) / 2.0, np.zeros(n)])
-        self._state_half_width = np.concatenate([(upper - lower) / 2.0 - POSITION_LIMIT_MARGIN_RAD, self._dq_max_radps])
-        self._half_range_rad = (upper - lower) / 2.0
+        self._dt = parts.dt
         self._arange = np.arange(n_arms)
+        self._init_arms(n_arms)
 
-        # Per-arm state.
+    def _init_arms(self, n_arms: int) -> None:
+        """Per-arm state: generators, clocks, goals, deadline errors, dynamics, delay lines, observations."""
+        n, task = self.spec_robot.n_joints, self.task
         self._rngs: list[np.random.Generator | None] = [None] * n_arms
-        self._seeds: list[int | None] = [None] * n_arms
         self._steps = np.zeros(n_arms, dtype=np.int64)
         self._goals = np.stack([t.goals for t in self.tasks])  # (N, n_goals, 3) [m]
         self._goals_f32 = self._goals.astype(np.float32).astype(np.float64)
@@ -107,7 +107,7 @@ class IiwaReachVectorEnv(VectorEnv):
         self._dynamics: list[Dynamics | None] = [nominal] * n_arms
         self._p_world_ee = np.zeros((n_arms, 3))
         self._update_active_goals()
-        self._delays: list[collections.deque[np.ndarray]] = [collections.deque() for _ in range(n_arms)]
+        self._delays = [DelayLine(n) for _ in range(n_arms)]
         self._obs_noise_std = np.zeros(n_arms)
         self._has_delays = not self.perturbations.nominal  # action_delay may be > 0 for some arm
         self._has_noise = self.perturbations.noisy_observations
@@ -121,11 +121,6 @@ class IiwaReachVectorEnv(VectorEnv):
     def dt(self) -> float:
         """Control period [s]: one step of every arm."""
         return self._dt
-
-    @property
-    def np_random_seeds(self) -> tuple[int | None, ...]:
-        """The seed each arm's generator was last reset with (None where it was not seeded)."""
-        return tuple(self._seeds)
 
     @property
     def goals(self) -> np.ndarray:
@@ -150,13 +145,14 @@ class IiwaReachVectorEnv(VectorEnv):
         return self._observation(), self._reset_info(mask)
 
     def step(self, actions: Any) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
-        """Apply each arm's torque action for one control period; see the class docstring."""
+        """Apply each arm's torque action for one control period: actuation, sim, task, observation (see
+        the class docstring); arms whose episode ended at the last step are reset (`autoreset_mode`)."""
         if not self._started:
             closed = not self.sim.is_open
             raise RuntimeError(
                 "step() called on a closed IiwaReachVectorEnv" if closed else "call reset() before step()"
             )
-        a_clipped, torque_clipped = self._validated_clipped_actions(actions)
+        a_clipped, torque_clipped = self.actuation.checked_action(actions, n_arms=self.num_envs)
         resetting = self._ended
         any_resetting = bool(resetting.any())
         if any_resetting and self.autoreset_mode == AutoresetMode.DISABLED:
@@ -170,57 +166,26 @@ class IiwaReachVectorEnv(VectorEnv):
             a_clipped[resetting] = 0.0  # an arm about to be reset ignores its action
             torque_clipped[resetting] = False
         if self._has_delays:
-            for arm, delayed in enumerate(self._delays):
-                if delayed and stepping[arm]:  # action_delay > 0: apply the action given that many steps ago
-                    delayed.append(a_clipped[arm].copy())
-                    a_clipped[arm] = delayed.popleft()
-        tau_nm = self.actuation.policy_torque(a_clipped)
-        # The goals of this step, and the step of their deadline.
-        goal_index, active_goal_f32, deadline_step = self._goal_index, self._active_goal_f32, self._switch_steps
-
-        if self.actuation.has_background_torques:
-            n = self._n_joints
-            state = self._state
-            for substep in range(self.substeps):
-                if substep > 0:
-                    state = self.sim.joint_states_rows()
-                tau_applied, clipped = self.actuation.applied_torque(tau_nm, state[:, :n], state[:, n:])
-                torque_clipped |= clipped
-                self.sim.step_rows(tau_applied)
-            tau_nm = tau_applied
-        else:
-            self.sim.step_rows(tau_nm)
-        tau_normalised = tau_nm / self.actuation.tau_max_nm if self._effort_needs_division else a_clipped
-
-        if any_resetting:
-            self._steps += stepping
-        else:
-            self._steps += 1
+            for arm in np.flatnonzero(stepping).tolist():
+                a_clipped[arm] = self._delays[arm].push(a_clipped[arm])
+        goal_index, active_goal_f32 = self._goal_index, self._active_goal_f32  # the goals of this step
+        tau_nm, torque_clipped = self._actuate(self.actuation.policy_torque(a_clipped), torque_clipped)
+        self._steps += stepping if any_resetting else 1
         self._state = self.sim.joint_states_rows()
         self._refresh_observation(stepping if any_resetting else None)
-        layout = self.obs_layout
-        p_ee_f32 = self._obs_flat[:, layout.p_world_ee].astype(np.float64)
+        p_ee_f32 = self._obs_flat[:, self.obs_layout.p_world_ee].astype(np.float64)
         distance_m = goal_distance(p_ee_f32, active_goal_f32)
-        n = self._n_joints
-        deviation = np.abs(self._state - self._state_centre)
-        reward_config = self.tasks[0].reward
-        speed_fraction = deviation[:, n:] / self._dq_max_radps if reward_config.speed_weight else None
-        clearance_rad = self._half_range_rad - deviation[:, :n] if reward_config.limit_weight else None
-        terms = self.tasks[0].reward_terms_rows(distance_m, tau_normalised, speed_fraction, clearance_rad)
-        steps = self._steps
-        at_deadline = (steps == deadline_step) & stepping
-        if at_deadline.any():
-            self._deadline_errors[at_deadline, goal_index[at_deadline]] = distance_m[at_deadline]
-        beyond = deviation > self._state_half_width
-        at_limit, over_speed = beyond[:, :n], beyond[:, n:]
-        if self.terminate_on_violation:
-            terminated = over_speed.any(axis=1) & stepping
-        else:
-            terminated = np.zeros(self.num_envs, dtype=bool)
-        truncated = (steps >= self._horizon_steps) & stepping & ~terminated
-        ended = terminated | truncated
-        reward = sum(terms.values())
-
+        deviation = self.limits.deviation(self._state)
+        terms = self.task.step_reward_terms_rows(
+            distance_m,
+            tau_normalised=self.actuation.normalised_torque(a_clipped, tau_nm),
+            limits=self.limits,
+            deviation=deviation,
+        )
+        self.task.record_deadline_rows(
+            self._deadline_errors, steps=self._steps, goal_index=goal_index, distance_m=distance_m, rows=stepping
+        )
+        at_limit, over_speed = self.limits.flags(deviation)
         info: dict[str, Any] = {
             "distance": distance_m,
             "goal_index": goal_index,
@@ -228,20 +193,49 @@ class IiwaReachVectorEnv(VectorEnv):
             "tau": tau_nm,
             "torque_clipped": torque_clipped,
             "deadline_errors": self._deadline_errors.copy(),
-            "time_s": steps * self._dt,
+            "time_s": self._steps * self._dt,
             "joints_over_speed_limit": over_speed,
             "joints_at_position_limit": at_limit,
             **terms,
         }
+        return self._end_step(info, sum(terms.values()), stepping=stepping, resetting=resetting, over_speed=over_speed)
+
+    def _actuate(self, tau_nm: np.ndarray, torque_clipped: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`IiwaReachEnv._actuate` for every arm: the last applied torques (N, n) and the clip flags."""
+        if not self.actuation.has_background_torques:
+            self.sim.step_rows(tau_nm)
+            return tau_nm, torque_clipped
+        n = self.spec_robot.n_joints
+        state = self._state
+        for substep in range(self.substeps):
+            if substep > 0:
+                state = self.sim.joint_states_rows()
+            tau_applied, clipped = self.actuation.applied_torque(tau_nm, state[:, :n], state[:, n:])
+            torque_clipped |= clipped
+            self.sim.step_rows(tau_applied)
+        return tau_applied, torque_clipped
+
+    def _end_step(
+        self,
+        info: dict[str, Any],
+        reward: np.ndarray,
+        stepping: np.ndarray,
+        resetting: np.ndarray,
+        over_speed: np.ndarray,
+    ) -> tuple[Any, np.ndarray, np.ndarray, np.ndarray, dict]:
+        """Episode ends, success, the info masks and the autoreset of the step that `info` describes."""
+        terminated = np.zeros(self.num_envs, dtype=bool)
+        if self.terminate_on_violation:
+            terminated = over_speed.any(axis=1) & stepping
+        truncated = (self._steps >= self.task.horizon_steps) & stepping & ~terminated
+        ended = terminated | truncated
         valid = stepping.copy()
         valid.setflags(write=False)  # one read-only mask shared by every step key
         for key in list(info):
             info["_" + key] = valid
         if ended.any():
-            tolerance = self.tasks[0].success_tolerance
-            reached = np.all(self._deadline_errors <= tolerance, axis=1)  # NaN (not passed) compares False
+            reached = self.task.is_success_rows(self._deadline_errors)
             info["is_success"], info["_is_success"] = reached & ~terminated & ended, ended.copy()
-
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             # As SyncVectorEnv: the ending step's info moves to final_info; the arms reset now
             # report their reset info, and the step keys stay valid for the other arms only.
@@ -255,18 +249,23 @@ class IiwaReachVectorEnv(VectorEnv):
             resetting = ended
             ended = np.zeros_like(ended)
         if resetting.any():
-            for arm in np.flatnonzero(resetting).tolist():
-                self._reset_arm(arm, None)
-            self._state[resetting] = self.sim.joint_states_rows()[resetting]
-            self._refresh_observation(resetting)
-            if self.autoreset_mode == AutoresetMode.NEXT_STEP:
-                reward[resetting] = 0.0
-            time_s = info["time_s"].copy()  # the stepped arms' clocks, and 0 for the arms just reset
-            time_s[resetting] = 0.0
-            info = {**info, **self._reset_info(resetting), "time_s": time_s}
-            info["_time_s"] = np.ones(self.num_envs, dtype=bool)
+            info = self._autoreset(info, reward, resetting)
         self._ended = ended
         return self._observation(), reward, terminated, truncated, info
+
+    def _autoreset(self, info: dict[str, Any], reward: np.ndarray, resetting: np.ndarray) -> dict[str, Any]:
+        """Reset the arms in `resetting` and merge their reset info into the step's `info`."""
+        for arm in np.flatnonzero(resetting).tolist():
+            self._reset_arm(arm, None)
+        self._state[resetting] = self.sim.joint_states_rows()[resetting]
+        self._refresh_observation(resetting)
+        if self.autoreset_mode == AutoresetMode.NEXT_STEP:
+            reward[resetting] = 0.0
+        time_s = info["time_s"].copy()  # the stepped arms' clocks, and 0 for the arms just reset
+        time_s[resetting] = 0.0
+        info = {**info, **self._reset_info(resetting), "time_s": time_s}
+        info["_time_s"] = np.ones(self.num_envs, dtype=bool)
+        return info
 
     def render(self) -> None:
         """The vector env does not render (render_mode must be None); render a single env."""
@@ -312,33 +311,31 @@ class IiwaReachVectorEnv(VectorEnv):
         """`IiwaReachEnv.reset` for one arm: start noise, goals, perturbations, in the single env's
         order of draws from the arm's generator."""
         if seed is not None or self._rngs[arm] is None:
-            self._rngs[arm], self._seeds[arm] = seeding.np_random(seed)
+            self._rngs[arm], _ = seeding.np_random(seed)
         rng = self._rngs[arm]
         q0 = self.spec_robot.start_configuration(rng, self.init_qpos_noise)
-        self.sim.reset_state(q0, np.zeros(self._n_joints), arm=arm)
+        self.sim.reset_state(q0, np.zeros(self.spec_robot.n_joints), arm=arm)
         task = self.tasks[arm]
         goals = task.reset(rng, self.model.fk(q0))
         self._goals[arm] = goals
         self._goals_f32[arm] = task.goals_f32
         if not self.perturbations.nominal:
             dynamics = self._dynamics[arm] = self.perturbations.sample(rng)
-            self.sim.set_payload_mass(dynamics.payload_mass, arm=arm)
-            self.sim.set_joint_damping(dynamics.joint_damping, arm=arm)
-            self.sim.set_joint_friction(dynamics.joint_friction, arm=arm)
+            self.sim.apply_dynamics(dynamics, arm=arm)
             self._obs_noise_std[arm] = dynamics.obs_noise_std
-            self._delays[arm] = collections.deque([np.zeros(self._n_joints)] * dynamics.action_delay)
+            self._delays[arm].reset(dynamics.action_delay)
         self._steps[arm] = 0
         self._deadline_errors[arm] = np.nan
 
     def _refresh_observation(self, rows: np.ndarray | None) -> None:
         """Rebuild the flat observations from the stored joint states (only `rows`' arms when given:
         the others keep theirs, sensor noise included)."""
-        n = self._n_joints
+        n = self.spec_robot.n_joints
         state = self._state
         steps = self._steps
         if rows is not None or (steps >= self._switch_steps).any():  # a reset, or an arm passed a deadline
             self._update_active_goals()
-        time_left_s = np.maximum(0.0, (self._switch_steps - steps) * self._dt)
+        time_left_s = self.task.time_left_s(steps, self._switch_steps)
         p_world_ee = self.model.fk_rows(state[:, :n])
         sensed_state = state
         noisy = self._obs_noise_std > 0.0 if self._has_noise else None
@@ -360,11 +357,8 @@ class IiwaReachVectorEnv(VectorEnv):
     def _update_active_goals(self) -> None:
         """Each arm's active goal index at its step count (`ReachTask.goal_index`), the step of its
         deadline, and that goal in float64 and float32: they change only at deadlines and resets."""
-        goal_index = np.minimum(
-            np.searchsorted(self._deadline_steps, self._steps, side="right"), self.tasks[0].n_goals - 1
-        )
+        goal_index, self._switch_steps = self.task.active_goal_rows(self._steps)
         self._goal_index, self._goal_index_f64 = goal_index, goal_index.astype(np.float64)
-        self._switch_steps = self._deadline_steps[goal_index]
         self._active_goal = self._goals[self._arange, goal_index]
         self._active_goal_f32 = self._goals_f32[self._arange, goal_index]
 
@@ -374,10 +368,10 @@ class IiwaReachVectorEnv(VectorEnv):
 
     def _reset_info(self, mask: np.ndarray) -> dict[str, Any]:
         """The single env's reset info as (N, ...) arrays with `_key` masks of the arms in `mask`."""
-        n_arms, n = self.num_envs, self._n_joints
+        n_arms, n = self.num_envs, self.spec_robot.n_joints
         info: dict[str, Any] = {
             "goals": self._goals.copy(),
-            "deadlines": np.tile(self.tasks[0].deadlines, (n_arms, 1)),
+            "deadlines": np.tile(self.task.deadlines, (n_arms, 1)),
             "time_s": np.zeros(n_arms),
         }
         dynamics: list[Dynamics] = self._dynamics  # type: ignore[assignment]  # every arm has been reset
@@ -392,26 +386,3 @@ class IiwaReachVectorEnv(VectorEnv):
         for key in ("goals", "deadlines", "time_s", "dynamics"):
             info["_" + key] = mask.copy()
         return info
-
-    def _validated_clipped_actions(self, actions: Any) -> tuple[np.ndarray, np.ndarray]:
-        """The actions as float64 (N, n) clipped to [-1, 1], and which joints were clipped.
-
-        Raises ValueError on a wrong shape, non-numbers, NaN or inf (before any state changes).
-        """
-        shape = (self.num_envs, self._n_joints)
-        try:
-            raw = np.asarray(actions)
-        except (TypeError, ValueError) as error:
-            raise ValueError(f"actions must be an array of shape {shape} of real numbers: {error}") from None
-        if raw.dtype.kind not in "fiu":
-            raise ValueError(f"actions must be an array of shape {shape} of real numbers, got dtype {raw.dtype}")
-        a = raw.astype(np.float64)
-        if a.shape != shape:
-            raise ValueError(f"actions must have shape {shape}, got {a.shape}")
-        if np.abs(a).max() <= 1.0:  # one probe for NaN/inf (the comparison is False) and for clipping
-            return a, np.zeros(shape, dtype=bool)
-        if not np.isfinite(a).all():
-            bad = np.argwhere(~np.isfinite(a)).tolist()
-            raise ValueError(f"actions hold NaN or inf at (arm, joint) {bad}; the simulation was not stepped")
-        a_clipped = np.minimum(np.maximum(a, -1.0), 1.0)
-        return a_clipped, a != a_clipped

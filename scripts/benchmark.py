@@ -18,9 +18,11 @@ import json
 import os
 import platform
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import gymnasium as gym
@@ -36,6 +38,7 @@ from iiwa_env import RL_KWARGS
 from iiwa_env.robots import IIWA14, ROBOTS, RobotModel, RobotSpec
 from iiwa_env.sim import BulletSim
 
+ROOT = Path(__file__).resolve().parents[1]
 REPORT_UNREACHABLE = [0.38339707, -0.95646426, 1.01716708]
 VEC_CONTROL_HZ = 100
 BATCHED_ARM_COUNTS = (1, 4, 16, 64)
@@ -435,6 +438,123 @@ def policy_figures(repeats: int) -> dict[str, dict[str, float]]:
     return out
 
 
+POLICY_STEP_PROBE = """
+import json, sys, time
+import gymnasium as gym, numpy as np
+import iiwa_env
+from baselines import make_policy
+seeds, steps = json.loads(sys.argv[1]), int(sys.argv[2])
+out = {}
+env = gym.make("IiwaReach-v0", goal_sampling="random")
+for name in ("joint_pd_ik", "resolved_rate", "impedance"):
+    policy = make_policy(name, env)
+    policy_s, step_s = [], []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        policy.reset(obs, info)
+        for _ in range(steps):
+            t0 = time.perf_counter()
+            action = policy(obs)
+            t1 = time.perf_counter()
+            obs = env.step(action)[0]
+            policy_s.append(t1 - t0)
+            step_s.append(time.perf_counter() - t1)
+    out[name] = {"policy_us": 1e6 * float(np.median(policy_s)), "env_step_us": 1e6 * float(np.median(step_s))}
+env.close()
+print(json.dumps(out))
+"""
+"""Per law on random goals: the median cost of a policy call and of the `env.step` that follows it, each
+step timing both in turn (so both see the same machine state). Run in a subprocess so that another
+commit's tree can be measured by the same code."""
+
+
+def policy_step_figures(tree: Path, seeds: list[int], steps: int) -> dict[str, dict[str, float]]:
+    """`POLICY_STEP_PROBE` in the code of `tree` (a checkout of this repository)."""
+    done = subprocess.run(
+        [sys.executable, "-c", POLICY_STEP_PROBE, json.dumps(seeds), str(steps)],
+        cwd=tree,
+        env={**os.environ, "PYTHONPATH": str(tree)},
+        capture_output=True,
+        text=True,
+        check=True,
+    )
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def evaluate_wall_s(tree: Path) -> float:
+    """Wall time [s] of the main job, `python scripts/evaluate.py`, in the code of `tree`."""
+    with tempfile.TemporaryDirectory() as out:
+        start = time.perf_counter()
+        subprocess.run(
+            [sys.executable, "scripts/evaluate.py", "--out", out],
+            cwd=tree,
+            env={**os.environ, "PYTHONPATH": str(tree)},
+            capture_output=True,
+            check=True,
+        )
+        return time.perf_counter() - start
+
+
+@contextlib.contextmanager
+def checkout(rev: str) -> Iterator[Path]:
+    """A temporary git worktree of `rev` of this repository."""
+    with tempfile.TemporaryDirectory() as parent:
+        tree = Path(parent) / "tree"
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, capture_output=True, check=True
+        )
+        try:
+            yield tree
+        finally:
+            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
+
+
+def against_figures(rev: str, repeats: int, *, evaluate: bool, steps: int) -> dict[str, object]:
+    """Policy and env-step costs, and with `evaluate` the main job's wall time, of `rev` and of this
+    tree, run alternately `repeats` times; medians and new / old ratios."""
+    runs: dict[str, list] = {"old": [], "new": []}
+    walls: dict[str, list[float]] = {"old": [], "new": []}
+    with checkout(rev) as old_tree:
+        for _ in range(repeats):
+            for label, tree in (("old", old_tree), ("new", ROOT)):
+                runs[label].append(policy_step_figures(tree, [1000, 1001], steps))
+                if evaluate:
+                    walls[label].append(evaluate_wall_s(tree))
+    figures: dict[str, object] = {"rev": rev, "repeats": repeats}
+    for label, samples in runs.items():
+        figures[label] = {
+            name: {key: statistics.median(run[name][key] for run in samples) for key in samples[0][name]}
+            for name in samples[0]
+        }
+        if evaluate:
+            figures[f"{label}_evaluate_wall_s"] = statistics.median(walls[label])
+    return figures
+
+
+def against_markdown(fig: dict) -> list[str]:
+    """The policy costs of both commits and their ratios to the env step, and the main job's wall times."""
+    lines = [
+        f"| law | policy us/step, {fig['rev']} | env.step us | policy / env.step | policy us/step, this tree "
+        "| env.step us | policy / env.step | new / old policy |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, new in fig["new"].items():
+        old = fig["old"][name]
+        cells = [
+            f"{f['policy_us']:.1f} | {f['env_step_us']:.1f} | {f['policy_us'] / f['env_step_us']:.2f}"
+            for f in (old, new)
+        ]
+        lines.append(f"| {name} | {cells[0]} | {cells[1]} | {new['policy_us'] / old['policy_us']:.2f} |")
+    if "new_evaluate_wall_s" in fig:
+        old_s, new_s = fig["old_evaluate_wall_s"], fig["new_evaluate_wall_s"]
+        lines += [
+            "",
+            f"`python scripts/evaluate.py`: {old_s:.0f} s on {fig['rev']}, {new_s:.0f} s on this tree "
+            f"({new_s / old_s:.2f} of the old wall time; medians of {fig['repeats']} alternating runs).",
+        ]
+    return lines
+
+
 def ik_figures(n_targets: int, spec: RobotSpec = IIWA14) -> dict[str, float]:
     """IK from the arm's start posture on FK of uniform in-limit configurations, plain and with the arm's
     null-space posture, and one unreachable target (the report's on the iiwa, else one beyond the sphere)."""
@@ -655,6 +775,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--batched-only", action="store_true", help="only the vector env's figures (N arms in one world)"
     )
+    parser.add_argument("--policies-only", action="store_true", help="only each law's cost per step against env.step's")
+    parser.add_argument(
+        "--against",
+        default=None,
+        metavar="REV",
+        help="with --policies-only: the same figures for commit REV too, alternating (git worktree)",
+    )
+    parser.add_argument(
+        "--evaluate", action="store_true", help="with --against: also time the main job (scripts/evaluate.py) on both"
+    )
     args = parser.parse_args(argv)
     if args.repeats < 1 or args.ik_targets < 1:
         fail("benchmark.py", "--repeats and --ik-targets must be >= 1")
@@ -668,6 +798,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.ik_only:
         print("\n".join(ik_markdown(ik_per_arm(args.ik_targets))))
         return 0
+
+    if args.policies_only:
+        return policies_only(args, repeats)
 
     if args.batched_only:
         figures = batched_figures(calls, repeats)
@@ -695,6 +828,28 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.json).write_text(json.dumps(figures, indent=1))
     if args.markdown:
         Path(args.markdown).write_text(text + "\n")
+    return 0
+
+
+def policies_only(args: argparse.Namespace, repeats: int) -> int:
+    """`--policies-only`: this tree's per-step costs, or with `--against` both commits' in alternation."""
+    steps = 500 if args.quick else 4000
+    if args.against is None:
+        figures = policy_step_figures(ROOT, [1000, 1001], steps)
+        for name, fig in figures.items():
+            ratio = fig["policy_us"] / fig["env_step_us"]
+            print(f"{name}: policy {fig['policy_us']:.1f} us, env.step {fig['env_step_us']:.1f} us, ratio {ratio:.2f}")
+        return 0
+    try:
+        figures = against_figures(args.against, repeats, evaluate=args.evaluate, steps=steps)
+    except subprocess.CalledProcessError as error:
+        fail(
+            "benchmark.py",
+            f"measuring {args.against} failed: {' '.join(map(str, error.cmd[:3]))} exited {error.returncode}",
+        )
+    print("\n".join(against_markdown(figures)))
+    if args.json:
+        Path(args.json).write_text(json.dumps(figures, indent=1))
     return 0
 
 

@@ -1,8 +1,10 @@
-"""Train an agent by DAgger on a scripted baseline's actions (baselines.learning.dagger), in the output layout
-of scripts/train.py, so that evaluate.py --model scores it and train.py --resume fine-tunes it.
+"""Train an agent by DAgger on an expert's actions (baselines.learning.dagger), in the run folder layout of
+scripts/train.py, so that evaluate.py --model scores it and train.py --resume fine-tunes it.
 
-    python scripts/clone.py --expert joint_pd_ik --env-kwargs '{"goal_sampling": "random"}' \
-        --rounds 8 --episodes-per-round 60 --out runs/dagger
+    python scripts/clone.py --env-kwargs '{"goal_sampling": "random"}' --rounds 20 --out runs/dagger
+
+The default expert is goal_impedance, whose action is a function of the observation alone; the scripted
+baselines follow a plan the observation does not show, and clones of them do not learn (docs/agents.md).
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument(
         "--expert",
-        default="joint_pd_ik",
+        default="goal_impedance",
         help="goal_impedance (baselines.policies.experts) or a scripted policy: joint_pd_ik, resolved_rate, impedance",
     )
     parser.add_argument(

@@ -119,6 +119,50 @@ def main(argv: list[str] | None = None) -> int:
 def score_arm(args: argparse.Namespace, env_kwargs: dict, out, label: str) -> None:
     """Score the policies and agents of `args` on one arm's env; print its tables and write its outputs."""
     check_env_kwargs(args.env_id, env_kwargs, PROG)
+    factories, overrides = policy_factories(args, env_kwargs)
+    fixed_kwargs = {**env_kwargs, "goal_sampling": env_kwargs.get("goal_sampling", "fixed")}
+    random_kwargs = {**env_kwargs, "goal_sampling": "random"}
+    report = {}
+    for key, kwargs, n_episodes in (
+        ("report_goals", fixed_kwargs, args.fixed_episodes),
+        ("random_goals", random_kwargs, args.episodes),
+    ):
+        if n_episodes:
+            report[key] = evaluate(
+                lambda kwargs=kwargs, **extra: gym.make(args.env_id, **{**kwargs, **extra}),
+                factories,
+                seeds=range(args.seed, args.seed + n_episodes),
+                progress=lambda jobs, key=key: tqdm(jobs, desc=key.replace("_", " "), file=sys.stderr),
+                env_overrides=overrides,
+                workers=args.workers,
+                ray_address=args.ray_address,
+            )
+    titles = {
+        "report_goals": f"{label}{args.env_id}, "
+        + ("the report's goals" if "robot" not in env_kwargs else "the arm's default goals")
+        + f" ({args.fixed_episodes} seeded episodes)",
+        "random_goals": f"{label}{args.env_id}, "
+        f"{args.episodes} seeded random-goal episodes (seeds {args.seed}..{args.seed + args.episodes - 1})",
+    }
+    summaries = {key: summarize(results) for key, results in report.items()}
+    for key, rows in summaries.items():
+        print(markdown_table(rows, title=titles[key]))
+        print()
+    write_results(out, args.env_id, env_kwargs, report, summaries)
+    if not args.no_plots:
+        for name in args.policies:
+            env = gym.make(args.env_id, **fixed_kwargs)
+            result = run_episode(
+                env, make_policy(name, env, loop_delay_s=args.loop_delay_s), seed=args.seed, record=True
+            )
+            env.close()
+            plot_episode(result.trace, out / "figures", name)
+    print(f"wrote {out / 'results.json'}, {out / 'results.csv'}" + ("" if args.no_plots else f", {out / 'figures'}/"))
+
+
+def policy_factories(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, dict[str, dict]]:
+    """name -> factory(env) of every scripted policy (and robust variant) and agent of `args`, and the env
+    keywords each agent needs (its observation mode); a policy that cannot run on the env fails here."""
     variants = {"off": (False,), "on": (True,), "both": (False, True)}[args.robust]
     factories = {
         f"{name}+robust" if robust else name: (
@@ -148,41 +192,15 @@ def score_arm(args: argparse.Namespace, env_kwargs: dict, out, label: str) -> No
             fail(PROG, str(error))
         factories[agent.name] = agent.bind
         overrides[agent.name] = {"obs_mode": agent.obs_mode}
-    fixed_kwargs = {**env_kwargs, "goal_sampling": env_kwargs.get("goal_sampling", "fixed")}
-    random_kwargs = {**env_kwargs, "goal_sampling": "random"}
+    return factories, overrides
 
-    report = {}
-    for key, kwargs, n_episodes in (
-        ("report_goals", fixed_kwargs, args.fixed_episodes),
-        ("random_goals", random_kwargs, args.episodes),
-    ):
-        if n_episodes:
-            report[key] = evaluate(
-                lambda kwargs=kwargs, **extra: gym.make(args.env_id, **{**kwargs, **extra}),
-                factories,
-                seeds=range(args.seed, args.seed + n_episodes),
-                progress=lambda jobs, key=key: tqdm(jobs, desc=key.replace("_", " "), file=sys.stderr),
-                env_overrides=overrides,
-                workers=args.workers,
-                ray_address=args.ray_address,
-            )
 
-    titles = {
-        "report_goals": f"{label}{args.env_id}, "
-        + ("the report's goals" if "robot" not in env_kwargs else "the arm's default goals")
-        + f" ({args.fixed_episodes} seeded episodes)",
-        "random_goals": f"{label}{args.env_id}, "
-        f"{args.episodes} seeded random-goal episodes (seeds {args.seed}..{args.seed + args.episodes - 1})",
-    }
-    summaries = {key: summarize(results) for key, results in report.items()}
-    for key, rows in summaries.items():
-        print(markdown_table(rows, title=titles[key]))
-        print()
-
+def write_results(out, env_id: str, env_kwargs: dict, report: dict, summaries: dict) -> None:
+    """results.json (summary and every episode) and results.csv (the summary rows) in `out`."""
     (out / "results.json").write_text(
         json.dumps(
             {
-                "env_id": args.env_id,
+                "env_id": env_id,
                 "env_kwargs": env_kwargs,
                 "summary": summaries,
                 "episodes": {key: [r.to_dict() for r in results] for key, results in report.items()},
@@ -197,16 +215,6 @@ def score_arm(args: argparse.Namespace, env_kwargs: dict, out, label: str) -> No
         for key, rows in summaries.items():
             for row in rows:
                 writer.writerow({"goals": key, **row})
-
-    if not args.no_plots:
-        for name in args.policies:
-            env = gym.make(args.env_id, **fixed_kwargs)
-            result = run_episode(
-                env, make_policy(name, env, loop_delay_s=args.loop_delay_s), seed=args.seed, record=True
-            )
-            env.close()
-            plot_episode(result.trace, out / "figures", name)
-    print(f"wrote {out / 'results.json'}, {out / 'results.csv'}" + ("" if args.no_plots else f", {out / 'figures'}/"))
 
 
 if __name__ == "__main__":

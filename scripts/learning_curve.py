@@ -9,7 +9,6 @@ Reads <run>/eval/deadline_log.csv written by scripts/train.py (and scripts/clone
 from __future__ import annotations
 
 import argparse
-import csv
 import sys
 from pathlib import Path
 
@@ -20,16 +19,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 from cli_common import fail, make_out_dir
 
+from baselines.learning.run_folder import RunFolder
+
 
 def read_log(run: Path) -> dict[str, np.ndarray]:
-    path = run / "eval" / "deadline_log.csv"
-    if not path.is_file():
-        raise FileNotFoundError(f"no {path}: is {run} a scripts/train.py output folder?")
-    with path.open() as handle:
-        rows = list(csv.DictReader(handle))
-    if not rows:
-        raise ValueError(f"{path} has no evaluations yet")
-    return {key: np.array([float(r[key]) for r in rows]) for key in rows[0]}
+    """The run's evaluation log as columns (`RunFolder.read_evaluations`)."""
+    return RunFolder(run).read_evaluations()
 
 
 def main(argv: list[str] | None = None) -> int:

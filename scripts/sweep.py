@@ -64,6 +64,7 @@ def run_trial(config: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any
     import iiwa_env  # noqa: F401
     from baselines.evaluation.episode import evaluate
     from baselines.learning.agents import load_agent
+    from baselines.learning.run_folder import RunFolder
 
     out = Path(settings["out"]) / trial_name(config)
     out.mkdir(parents=True, exist_ok=True)
@@ -95,7 +96,7 @@ def run_trial(config: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any
         row = {"trial": trial_name(config), "seed": config["seed"], "error": done.stderr.strip().splitlines()[-1:]}
         (out / "scores.json").write_text(json.dumps(row, indent=1))
         return row
-    trained = json.loads((out / "run" / "config.json").read_text())
+    trained = RunFolder(out / "run").read_config()
     agent = load_agent(out / "run")
     row: dict[str, Any] = {
         "trial": trial_name(config),

@@ -13,7 +13,6 @@ evaluation, for scripts/learning_curve.py), tb/ (TensorBoard), and monitor logs.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
@@ -73,8 +72,8 @@ def load_hyperparams(path: Path, env_id: str) -> dict:
     return params
 
 
-def main(argv: list[str] | None = None) -> int:
-    args = parse_args(argv)
+def check_args(args: argparse.Namespace) -> None:
+    """One line and exit 2 for an argument out of range, or when stable-baselines3 is not installed."""
     for option, value in (("--n-envs", args.n_envs), ("--threads", args.threads)):
         if value < 1:
             fail(PROG, f"{option} must be >= 1, got {value}")
@@ -88,63 +87,37 @@ def main(argv: list[str] | None = None) -> int:
         import stable_baselines3  # noqa: F401
     except ImportError:
         fail(PROG, 'stable-baselines3 is not installed: pip install torch==2.13.0 && pip install -e ".[rl]"')
+    if args.resume and not Path(args.resume).is_file():
+        fail(PROG, f"no checkpoint at {args.resume}")
+
+
+def probe_env(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, dict, int]:
+    """(the registered keywords with `env_kwargs` over them, the env's training interface, its goals per
+    episode), from one env made and closed; one line and exit 2 when the env cannot be made."""
     import gymnasium as gym
-    import numpy as np
-    import torch
-    from stable_baselines3 import HerReplayBuffer
-    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
-    from stable_baselines3.common.env_util import make_vec_env
-    from stable_baselines3.common.noise import NormalActionNoise
-    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor, VecNormalize
 
-    import iiwa_env  # noqa: F401
-    from baselines.learning.agents import (
-        CONFIG_NAME,
-        VECNORMALIZE_NAME,
-        algorithm_classes,
-        stats_path_for,
-        training_interface,
-    )
-    from baselines.learning.callbacks import DeadlineEvalCallback, WallTimeLimit
-    from baselines.learning.sb3_vector_env import SB3VectorEnv
+    import iiwa_env  # noqa: F401  (registers the env ids)
+    from baselines.learning.agents import training_interface
 
-    algos = algorithm_classes()
-    if args.algo not in algos:
-        fail(PROG, f"unknown algorithm {args.algo!r}; known: {', '.join(algos)}")
-    env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
-    if args.her:
-        if args.algo == "ppo":
-            fail(PROG, "--her needs an off-policy algorithm (sac, td3, tqc)")
-        env_kwargs["obs_mode"] = "goal_dict"
-        env_kwargs.setdefault("obs_error_scale_m", None)  # goal-dependent features would go stale
     try:
         probe = gym.make(args.env_id, **env_kwargs)
     except (ValueError, TypeError, RuntimeError, gym.error.Error) as error:
         fail(PROG, f"cannot make {args.env_id} with {env_kwargs}: {error}")
     resolved = {**gym.spec(args.env_id).kwargs, **env_kwargs}
-    interface = training_interface(probe)
-    n_goals = probe.unwrapped.task.n_goals
+    interface, n_goals = training_interface(probe), probe.unwrapped.task.n_goals
     probe.close()
-    if args.resume and not Path(args.resume).is_file():
-        fail(PROG, f"no checkpoint at {args.resume}")
+    return resolved, interface, n_goals
 
-    params = load_hyperparams(Path(args.hyperparams or ROOT / "hyperparams" / f"{args.algo}.yml"), args.env_id)
-    timesteps = int(args.timesteps or params.pop("n_timesteps", 100_000))
-    params.pop("n_timesteps", None)
-    normalize = params.pop("normalize", False)
-    params.pop("n_envs", None)
-    noise_type, noise_std = params.pop("noise_type", None), params.pop("noise_std", 0.1)
-    policy = params.pop("policy", "MlpPolicy")
-    if args.her:
-        policy = "MultiInputPolicy"
-        params["replay_buffer_class"] = HerReplayBuffer
-        params["replay_buffer_kwargs"] = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
 
-    torch.set_num_threads(args.threads)
-    out = make_out_dir(str(args.out or ROOT / "runs" / args.algo), PROG)
+def training_envs(args: argparse.Namespace, env_kwargs: dict, out: Path) -> tuple:
+    """(the training VecEnv, the evaluation VecEnv), seeded: arm or worker i gets seed + i."""
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
+
+    from baselines.learning.sb3_vector_env import SB3VectorEnv
+
     if args.vec_env == "batched":
-        # The same seeds as make_vec_env's (arm i: seed + i) and a monitor file for all arms.
-        (out / "monitor").mkdir(exist_ok=True)
+        (out / "monitor").mkdir(exist_ok=True)  # one monitor file for all arms
         env = VecMonitor(
             SB3VectorEnv.make(args.env_id, args.n_envs, **env_kwargs),
             filename=str(out / "monitor" / "batched"),
@@ -168,20 +141,99 @@ def main(argv: list[str] | None = None) -> int:
     eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs)
     if args.vec_env == "batched":
         eval_env = VecMonitor(eval_env)  # SB3 syncs VecNormalize statistics through equal wrapper chains
+    return env, eval_env
+
+
+def normalised(args: argparse.Namespace, env, eval_env, gamma: float) -> tuple:
+    """Both envs behind VecNormalize (observations only), the training one resumed from a checkpoint's
+    statistics where they exist."""
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from baselines.learning.run_folder import stats_path_for
+
+    norm_kwargs = {"gamma": gamma, "norm_reward": False}
+    if args.her:
+        norm_kwargs["norm_obs_keys"] = ["observation", "achieved_goal", "desired_goal"]
+    resume_stats = stats_path_for(args.resume) if args.resume else None
+    if resume_stats is not None and resume_stats.is_file():
+        env = VecNormalize.load(str(resume_stats), env)
+    else:
+        env = VecNormalize(env, **norm_kwargs)
+    return env, VecNormalize(eval_env, training=False, **norm_kwargs)
+
+
+def hyperparams(args: argparse.Namespace) -> tuple[dict, str, int, bool]:
+    """(the algorithm's keyword arguments, its policy, the timesteps, whether to normalise) from the
+    hyperparameter file, with HER's replay buffer for --her."""
+    params = load_hyperparams(Path(args.hyperparams or ROOT / "hyperparams" / f"{args.algo}.yml"), args.env_id)
+    timesteps = int(args.timesteps or params.pop("n_timesteps", 100_000))
+    params.pop("n_timesteps", None)
+    params.pop("n_envs", None)
+    normalize = bool(params.pop("normalize", False))
+    policy = params.pop("policy", "MlpPolicy")
+    if args.her:
+        from stable_baselines3 import HerReplayBuffer
+
+        policy = "MultiInputPolicy"
+        params["replay_buffer_class"] = HerReplayBuffer
+        params["replay_buffer_kwargs"] = {"n_sampled_goal": 4, "goal_selection_strategy": "future"}
+    return params, policy, timesteps, normalize
+
+
+def callbacks(args: argparse.Namespace, eval_env, out: Path, *, n_goals: int, normalize: bool):
+    """The wall-time budget, checkpoints and the deadline evaluations of a run."""
+    from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback
+
+    from baselines.learning.callbacks import DeadlineEvalCallback, WallTimeLimit
+    from baselines.learning.run_folder import RunFolder
+
+    budget = [WallTimeLimit(args.max_wall_minutes * 60.0)] if args.max_wall_minutes else []
+    checkpoints = CheckpointCallback(
+        max(args.checkpoint_freq // args.n_envs, 1), str(out / "checkpoints"), save_vecnormalize=normalize
+    )
+    evaluations = DeadlineEvalCallback(
+        eval_env,
+        run=RunFolder(out),
+        n_goals=n_goals,
+        n_eval_episodes=args.eval_episodes,
+        eval_freq=max(args.eval_freq // args.n_envs, 1),
+        log_path=str(out / "eval"),
+        best_model_save_path=str(out / "best"),
+        deterministic=True,
+    )
+    return CallbackList([*budget, checkpoints, evaluations])
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    check_args(args)
+    import numpy as np
+    import torch
+    from stable_baselines3.common.noise import NormalActionNoise
+
+    from baselines.learning.agents import algorithm_classes
+    from baselines.learning.run_folder import RunFolder
+
+    algos = algorithm_classes()
+    if args.algo not in algos:
+        fail(PROG, f"unknown algorithm {args.algo!r}; known: {', '.join(algos)}")
+    env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
+    if args.her:
+        if args.algo == "ppo":
+            fail(PROG, "--her needs an off-policy algorithm (sac, td3, tqc)")
+        env_kwargs["obs_mode"] = "goal_dict"
+        env_kwargs.setdefault("obs_error_scale_m", None)  # goal-dependent features would go stale
+    resolved, interface, n_goals = probe_env(args, env_kwargs)
+    params, policy, timesteps, normalize = hyperparams(args)
+    noise_type, noise_std = params.pop("noise_type", None), params.pop("noise_std", 0.1)
+    torch.set_num_threads(args.threads)
+    out = make_out_dir(str(args.out or ROOT / "runs" / args.algo), PROG)
+    env, eval_env = training_envs(args, env_kwargs, out)
     if normalize:
-        norm_kwargs = {"gamma": params.get("gamma", 0.99), "norm_reward": False}
-        if args.her:
-            norm_kwargs["norm_obs_keys"] = ["observation", "achieved_goal", "desired_goal"]
-        resume_stats = stats_path_for(args.resume) if args.resume else None
-        if resume_stats is not None and resume_stats.is_file():
-            env = VecNormalize.load(str(resume_stats), env)
-        else:
-            env = VecNormalize(env, **norm_kwargs)
-        eval_env = VecNormalize(eval_env, training=False, **norm_kwargs)
+        env, eval_env = normalised(args, env, eval_env, params.get("gamma", 0.99))
     if noise_type == "normal":
         n_actions = env.action_space.shape[0]
         params["action_noise"] = NormalActionNoise(np.zeros(n_actions), noise_std * np.ones(n_actions))
-
     algo_cls = algos[args.algo]
     if args.resume:
         model = algo_cls.load(args.resume, env=env, device="cpu", tensorboard_log=str(out / "tb"))
@@ -189,7 +241,6 @@ def main(argv: list[str] | None = None) -> int:
         model = algo_cls(
             policy, env, seed=args.seed, verbose=0, device="cpu", tensorboard_log=str(out / "tb"), **params
         )
-    # Written before training too, so checkpoints of an interrupted run can be evaluated.
     config = {
         "algo": args.algo,
         "env_id": args.env_id,
@@ -203,41 +254,24 @@ def main(argv: list[str] | None = None) -> int:
         "vec_env": args.vec_env,
         "wall_time_s": None,
         "hyperparams": {k: repr(v) for k, v in params.items()},
-        "normalize": bool(normalize),
+        "normalize": normalize,
     }
-    (out / CONFIG_NAME).write_text(json.dumps(config, indent=1))
-    budget = [WallTimeLimit(args.max_wall_minutes * 60.0)] if args.max_wall_minutes else []
-    callbacks = CallbackList(
-        [
-            *budget,
-            CheckpointCallback(
-                max(args.checkpoint_freq // args.n_envs, 1), str(out / "checkpoints"), save_vecnormalize=bool(normalize)
-            ),
-            DeadlineEvalCallback(
-                eval_env,
-                n_goals=n_goals,
-                n_eval_episodes=args.eval_episodes,
-                eval_freq=max(args.eval_freq // args.n_envs, 1),
-                log_path=str(out / "eval"),
-                best_model_save_path=str(out / "best"),
-                deterministic=True,
-            ),
-        ]
-    )
+    run = RunFolder(out)
+    run.write_config(config)  # before training too, so checkpoints of an interrupted run can be evaluated
     start = time.perf_counter()
     model.learn(
         total_timesteps=timesteps,
-        callback=callbacks,
+        callback=callbacks(args, eval_env, out, n_goals=n_goals, normalize=normalize),
         progress_bar=not args.no_progress,
         reset_num_timesteps=not args.resume,
         tb_log_name=args.algo,
     )
     wall_s = time.perf_counter() - start
-    model.save(str(out / "model.zip"))
+    model.save(str(run.model_path))
     if normalize:
-        env.save(str(out / VECNORMALIZE_NAME))
+        env.save(str(run.stats_path))
     config["timesteps"], config["wall_time_s"] = int(model.num_timesteps), wall_s
-    (out / CONFIG_NAME).write_text(json.dumps(config, indent=1))
+    run.write_config(config)
     env.close()
     eval_env.close()
     print(f"trained {args.algo} for {model.num_timesteps} steps in {wall_s:.0f} s; wrote {out}")

@@ -239,7 +239,7 @@ def test_cartesian_posture_is_continuous_at_the_deadlines_and_within_the_line_sp
             if k > 0:
                 np.testing.assert_allclose(plan.sample(t0 - 1e-9)[2], plan.sample(t0 + 1e-9)[2], atol=1e-6)
             too_fast += plan.line_verdicts[k] == "too fast"
-            if not plan.straight_segments[k]:
+            if plan.line_verdicts[k] != "straight":
                 continue
             straight += 1
             times = np.linspace(t0, t1, 2001)

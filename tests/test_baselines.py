@@ -411,7 +411,7 @@ def test_cartesian_plan_posture_velocity_is_continuous_and_the_derivative_of_its
     policy.reset(obs, info)
     plan: CartesianPlan = policy.controller.ee_plan
     env.close()
-    assert plan.straight_segments[0]
+    assert plan.line_verdicts[0] == "straight"
     deadline = float(info["deadlines"][0])
     times = np.linspace(0.01, deadline - 0.01, 4001)
     samples = [plan.sample(t) for t in times]

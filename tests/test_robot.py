@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+import bullet_probe
 import numpy as np
 import pybullet_data
 import pytest
@@ -77,10 +78,12 @@ def test_pinocchio_matches_pybullet_on_the_simulated_body(model):
     try:
         for q, dq, ddq in random_states(50, seed=1):
             sim.reset_state(q, dq)
-            np.testing.assert_allclose(model.rnea(q, dq, ddq), sim.inverse_dynamics(q, dq, ddq), atol=1e-9)
-            np.testing.assert_allclose(model.gravity(q), sim.inverse_dynamics(q, 0 * q, 0 * q), atol=1e-9)
+            np.testing.assert_allclose(
+                model.rnea(q, dq, ddq), bullet_probe.inverse_dynamics(sim, q, dq, ddq), atol=1e-9
+            )
+            np.testing.assert_allclose(model.gravity(q), bullet_probe.inverse_dynamics(sim, q, 0 * q, 0 * q), atol=1e-9)
             # PyBullet reports link frames through float32 internals: ~1e-7 m.
-            np.testing.assert_allclose(model.fk(q), sim.ee_position(), atol=1e-6)
+            np.testing.assert_allclose(model.fk(q), bullet_probe.ee_position(sim), atol=1e-6)
     finally:
         sim.close()
 
@@ -114,7 +117,9 @@ def test_pinocchio_matches_pybullet_on_every_catalogue_arm(name):
     try:
         for q, dq, ddq in random_states(30, seed=5, spec=spec):
             sim.reset_state(q, dq)
-            np.testing.assert_allclose(model.rnea(q, dq, ddq), sim.inverse_dynamics(q, dq, ddq), atol=1e-9)
+            np.testing.assert_allclose(
+                model.rnea(q, dq, ddq), bullet_probe.inverse_dynamics(sim, q, dq, ddq), atol=1e-9
+            )
             tau = 0.1 * spec.torque_limits * np.sin(np.arange(spec.n_joints) + q[0])
             sim.step(tau)
             _, dq1 = sim.joint_state()

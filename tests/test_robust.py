@@ -122,18 +122,6 @@ def test_the_observer_finds_an_unknown_payload_and_the_estimate_its_mass(make_en
     assert model.payload_kg == pytest.approx(5.0, rel=0.01)
 
 
-def test_payload_gravity_per_kg_matches_a_heavier_pinocchio_model(model):
-    heavy = RobotModel(IIWA14)
-    heavy.set_payload_kg(2.5)
-    rng = np.random.default_rng(4)
-    lower, upper = IIWA14.position_limits
-    for _ in range(20):
-        q = rng.uniform(lower, upper)
-        np.testing.assert_allclose(
-            heavy.gravity(q) - model.gravity(q), 2.5 * model.payload_gravity_per_kg(q), atol=1e-9
-        )
-
-
 @pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])
 def test_robust_variants_hold_the_rated_payload(name):
     env = gym.make("IiwaReach-v0", goal_sampling="random", payload_mass=14.0)
@@ -174,7 +162,7 @@ def test_a_clear_segment_is_the_report_line_and_a_blocked_one_the_joint_path(mak
         policy.reset(obs, info)
         plan = policy.controller.ee_plan
         line = WaypointPlan(plan.times_s, plan.points)
-        for k, straight in enumerate(plan.straight_segments):
+        for k, straight in enumerate(verdict == "straight" for verdict in plan.line_verdicts):
             kinds.add(straight)
             t = 0.5 * (plan.times_s[k] + plan.times_s[k + 1])
             p_des, pdot_des, q_post, _ = plan.sample(t)

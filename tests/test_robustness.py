@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import bullet_probe
 import gymnasium as gym
 import numpy as np
 import pinocchio as pin
@@ -29,7 +30,9 @@ def test_payload_matches_pinocchio_with_the_same_mass_added(model):
     for _ in range(10):
         q, dq, ddq = rng.uniform(*IIWA14.position_limits), rng.normal(size=7), rng.normal(size=7)
         sim.reset_state(q, dq)
-        np.testing.assert_allclose(sim.inverse_dynamics(q, dq, ddq), pin.rnea(heavy, data, q, dq, ddq), atol=1e-9)
+        np.testing.assert_allclose(
+            bullet_probe.inverse_dynamics(sim, q, dq, ddq), pin.rnea(heavy, data, q, dq, ddq), atol=1e-9
+        )
         assert np.max(np.abs(pin.rnea(heavy, data, q, 0 * q, 0 * q) - model.gravity(q))) > 0.1  # it matters
     sim.close()
 

@@ -4,8 +4,7 @@ that goes with it, chosen so that no joint has to reach its limit.
 Each segment is first tried as the report's straight line (a quintic in Cartesian space). Its joint
 posture comes from IK continued along the line (`LINE_SAMPLES` points, each solved from the previous
 with the null posture). If that posture comes within `LIMIT_MARGIN_FRACTION` of a joint limit, the
-line would drive a redundant law into the limit (measured: `resolved_rate` pinned joint 2 at 120 deg
-in 4 of 500 random-goal episodes), and the segment follows the end-effector image of the joint
+line would drive a redundant law into the limit, and the segment follows the end-effector image of the joint
 quintic from the segment's start posture to the goal's IK solution instead, a path whose joints stay
 inside their limits. For a law that tracks the posture, a line whose posture needs a joint faster than
 `max_speed` (near a singularity) is refused the same way.
@@ -64,11 +63,9 @@ class CartesianPlan:
         self.line_postures: list[np.ndarray | None] = []
         self.line_verdicts: list[str] = []
         """Per segment: "straight", or why not ("no IK along the line", "near a joint limit", "too fast")."""
-        # Each segment starts from the posture the previous one ended in: a straight segment ends in its
-        # line's last IK sample, another in the goal's IK solved from the segment's start. Planned apart
-        # (every goal's IK from the previous goal's), the next line started from another IK branch than
-        # the one the arm was on (UR5 seed 39: a 3.6 rad jump of joint 1 at the first deadline), and the
-        # null-space pull then clipped the wrist torques and swung the arm round during the next segment.
+        # Each segment starts from the posture the previous one ended in (a straight segment in its line's
+        # last IK sample, another in the goal's IK solved from the segment's start), so the arm keeps its IK
+        # branch across deadlines.
         waypoints = [np.array(q0, dtype=np.float64)]
         self.tangents: list[np.ndarray | None] = []
         for k in range(len(goals)):
@@ -96,11 +93,6 @@ class CartesianPlan:
         """(k + 1, n) [rad]: the joint posture at t = 0 and at each deadline, continuous across segments."""
         self.joint_plan = WaypointPlan(self.times_s, self.joint_waypoints)
 
-    @property
-    def straight_segments(self) -> list[bool]:
-        """Which segments follow the straight line (the others follow the joint path's image)."""
-        return [postures is not None for postures in self.line_postures]
-
     def _line_posture(self, p0: np.ndarray, p1: np.ndarray, q: np.ndarray, q_null: np.ndarray) -> np.ndarray | None:
         postures = [q]
         for blend in np.linspace(0.0, 1.0, LINE_SAMPLES)[1:]:
@@ -120,10 +112,7 @@ class CartesianPlan:
             p_des, jac = self.model.fk_and_jacobian(q_post)
             return p_des, jac @ dq_post, q_post, dq_post
         # The blend b(t) of the quintic runs from 0 to 1 along the line; the posture is a cubic Hermite
-        # curve in b through the IK samples (tangents from neighbouring samples), so it moves in phase with
-        # the reference with a continuous velocity. Piecewise linear, its velocity jumped at every sample,
-        # and the designed 300/s velocity loop turned one such jump into an 87 N m spike on the Panda's
-        # joint 2 (seed 0, t = 3.551 s: a clipped torque).
+        # curve in b through the IK samples, so it moves in phase with the reference with a continuous velocity.
         blend, blend_rate = _blend(t_s - t0, t1 - t0)
         step = self._steps[k]
         q_post, dq_db = _hermite(postures, self._scaled_tangents[k], blend)

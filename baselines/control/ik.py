@@ -156,9 +156,8 @@ def _clamped_step(
     """The damped least-squares step toward err, solved again without the joints it would push past a
     bound they already sit on (their columns of J removed), so the free joints make up for them.
 
-    Clipping alone leaves the pinned joint's share of the step undone: an iterate on a bound then stalls
-    short of a target the other joints can reach (IiwaReach seed 1018: the goal's IK with the 5 deg limit
-    margin stopped 0.09 mm away with joint 3 on its margin, and the plan kept a posture at the stop)."""
+    Clipping alone leaves the pinned joint's share of the step undone, and an iterate on a bound then stalls
+    short of a target the other joints can reach."""
     dq = damped_least_squares(jac, err, damping_sq)
     free = np.ones(q.shape[0], dtype=bool)
     while True:

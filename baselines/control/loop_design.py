@@ -7,11 +7,9 @@ n periods after the state it was computed from). It is stable for a < 2 sin(pi /
 
 The report's laws use constant diagonal gains sized for the lightest configuration of each joint at
 1 kHz (`IIWA_VELOCITY_GAINS_NMS`). Scaled down for a slower loop they are far too weak where the arm is
-heavy: the iiwa's joint 1 inertia ranges 0.05-3.4 kg m^2 (70x) over its workspace, so the 100 Hz
-gains that are stable at q = 0 leave an extended arm with a 0.4 rad/s velocity loop, and the
-deadline errors grow to 1-12 cm (measured on six random-goal episodes). The design here therefore
-weights the feedback by M(q) itself: every configuration then sees the same loop a = w dt, which is
-placed at a fixed fraction of the bound.
+heavy (the iiwa's joint 1 inertia ranges 0.05-3.4 kg m^2 over its workspace; docs/baselines.md). The design
+here therefore weights the feedback by M(q) itself: every configuration then sees the same loop a = w dt,
+which is placed at a fixed fraction of the bound.
 """
 
 from __future__ import annotations

@@ -91,7 +91,7 @@ class PayloadEstimator:
     its weight wherever gravity acts through the joints, so the estimate converges even from the
     straight-up start where the weight alone is invisible. The estimate follows the normalised
     gradient m_dot = -rate (w . r) / (|w|^2 + floor^2) and stays >= 0 (a negative payload would make
-    M(q) indefinite; measured: the estimate dipped below zero at 100 Hz and the law diverged).
+    M(q) indefinite, and the law diverges).
 
     Args:
         model: the policy's own `RobotModel` (its payload is changed).

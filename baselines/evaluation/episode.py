@@ -100,6 +100,70 @@ class EpisodeResult:
         return out
 
 
+@dataclass
+class _Record:
+    """What the episode loop keeps at each step; every score is computed after the loop."""
+
+    times: list[float] = field(default_factory=list)
+    q: list[np.ndarray] = field(default_factory=list)
+    dq: list[np.ndarray] = field(default_factory=list)
+    p_world_ee: list[np.ndarray] = field(default_factory=list)
+    tau: list[np.ndarray] = field(default_factory=list)
+    clipped: list[np.ndarray] = field(default_factory=list)
+    at_limit: list[np.ndarray] = field(default_factory=list)
+    compute_s: list[float] = field(default_factory=list)
+    info: dict = field(default_factory=dict)
+    terminated: bool = False
+    wall_time_s: float = 0.0
+
+
+def _play(env: Any, act: Callable[[Any], Any], obs: Any) -> _Record:
+    """Step `act` from `obs` to the episode's end; the loop only records, so wall_time_s is the episode's
+    own cost (policy + env), not the evaluator's."""
+    base = env.unwrapped
+    record = _Record()
+    wall_start = time.perf_counter()
+    done = False
+    while not done:
+        t0 = time.perf_counter()
+        action = act(obs)
+        record.compute_s.append(time.perf_counter() - t0)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+        record.times.append(info["time_s"])
+        record.q.append(base.qpos)
+        record.dq.append(base.qvel)
+        record.p_world_ee.append(info["ee_pos"])
+        record.tau.append(info["tau"])
+        record.clipped.append(info["torque_clipped"])
+        record.at_limit.append(info["joints_at_position_limit"])
+    record.wall_time_s = time.perf_counter() - wall_start
+    record.info, record.terminated = info, terminated
+    return record
+
+
+def _trace(base: Any, act: Any, record: _Record, p_des: np.ndarray | None) -> EpisodeTrace:
+    """The time series of a played episode, with the policy's references where it has them."""
+    q, dq = np.array(record.q), np.array(record.dq)
+    reference_joints = getattr(act, "reference_joints", None)
+    joint_refs = [reference_joints(t) for t in record.times] if reference_joints is not None else [None]
+    if joint_refs[0] is None:  # the policy has no joint-space reference
+        joint_refs = None
+    return EpisodeTrace(
+        t_s=np.array(record.times),
+        q=q,
+        dq=dq,
+        p_world_ee=np.array(record.p_world_ee),
+        v_world_ee=np.array([base.model.jacobian(qk) @ dqk for qk, dqk in zip(q, dq, strict=True)]),
+        q_des=np.array([r[0] for r in joint_refs]) if joint_refs else None,
+        dq_des=np.array([r[1] for r in joint_refs]) if joint_refs else None,
+        p_des=p_des,
+        v_des=np.gradient(p_des, base.dt, axis=0) if p_des is not None else None,
+        deadlines_s=base.task.deadlines.copy(),
+        goals=base.task.goals.copy(),
+    )
+
+
 def run_episode(
     env: Any, policy: Any, seed: int | None = None, record: bool = False, name: str | None = None
 ) -> EpisodeResult:
@@ -115,86 +179,41 @@ def run_episode(
     act = as_policy(policy)
     base = env.unwrapped
     spec = base.spec_robot
-    model = base.model
     tau_max, dq_max = np.asarray(spec.torque_limits), np.asarray(spec.velocity_limits)
     label = name or getattr(policy, "name", type(policy).__name__)
-
     obs, info = env.reset(seed=seed)
     if hasattr(act, "reset"):
         act.reset(obs, info)
-    reference_ee = getattr(act, "reference_ee", None)
-    reference_joints = getattr(act, "reference_joints", None)
-
-    # The loop only records; metrics and references are computed after it, so wall_time_s is the
-    # episode's own cost (policy + env), not the evaluator's.
-    compute_s: list[float] = []
-    times, qs, dqs_list, ps, taus_list, clipped, at_limit = [], [], [], [], [], [], []
-    wall_start = time.perf_counter()
-    done = False
-    while not done:
-        t0 = time.perf_counter()
-        action = act(obs)
-        compute_s.append(time.perf_counter() - t0)
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-        times.append(info["time_s"])
-        qs.append(base.qpos)
-        dqs_list.append(base.qvel)
-        ps.append(info["ee_pos"])
-        taus_list.append(info["tau"])
-        clipped.append(info["torque_clipped"])
-        at_limit.append(info["joints_at_position_limit"])
-    wall_time_s = time.perf_counter() - wall_start
+    played = _play(env, act, obs)
+    info = played.info
     last_deadline_s = float(base.task.deadlines[-1])
-    if not terminated and info["time_s"] < last_deadline_s - 1e-9:
+    if not played.terminated and info["time_s"] < last_deadline_s - 1e-9:
         raise ValueError(
             f"{label}: the episode was truncated at t = {info['time_s']:.3f} s, before its last deadline "
             f"{last_deadline_s:g} s (a TimeLimit wrapper shorter than the task?); it cannot be scored"
         )
-
     dt = base.dt
-    taus = np.array(taus_list)
-    dqs = np.array(dqs_list)
-    p = np.array(ps)
-    saturated = np.any(np.array(clipped), axis=1) | np.any(np.abs(taus) >= tau_max * (1 - 1e-9), axis=1)
-    p_des = np.array([reference_ee(t) for t in times]) if reference_ee is not None else None
+    taus, dqs, p = np.array(played.tau), np.array(played.dq), np.array(played.p_world_ee)
+    saturated = np.any(np.array(played.clipped), axis=1) | np.any(np.abs(taus) >= tau_max * (1 - 1e-9), axis=1)
+    reference_ee = getattr(act, "reference_ee", None)
+    p_des = np.array([reference_ee(t) for t in played.times]) if reference_ee is not None else None
     rms = float(np.sqrt(np.mean(np.sum((p - p_des) ** 2, axis=1)))) if p_des is not None else float("nan")
-    deadline_errors = [float(e) for e in info["deadline_errors"]]
-    trace = None
-    if record:
-        q = np.array(qs)
-        joint_refs = [reference_joints(t) for t in times] if reference_joints is not None else [None]
-        if joint_refs[0] is None:  # the policy has no joint-space reference
-            joint_refs = None
-        trace = EpisodeTrace(
-            t_s=np.array(times),
-            q=q,
-            dq=dqs,
-            p_world_ee=p,
-            v_world_ee=np.array([model.jacobian(qk) @ dqk for qk, dqk in zip(q, dqs, strict=True)]),
-            q_des=np.array([r[0] for r in joint_refs]) if joint_refs else None,
-            dq_des=np.array([r[1] for r in joint_refs]) if joint_refs else None,
-            p_des=p_des,
-            v_des=np.gradient(p_des, dt, axis=0) if p_des is not None else None,
-            deadlines_s=base.task.deadlines.copy(),
-            goals=base.task.goals.copy(),
-        )
     return EpisodeResult(
         policy=label,
         seed=seed,
-        deadline_errors_m=deadline_errors,
+        deadline_errors_m=[float(e) for e in info["deadline_errors"]],
         success=bool(info.get("is_success", False)),
         rms_tracking_error_m=rms,
         peak_tau_fraction=(np.max(np.abs(taus), axis=0) / tau_max).tolist(),
         torque_sq_integral=float(np.sum(taus**2) * dt),
         clipped_fraction=float(np.mean(saturated)),
         peak_speed_fraction=(np.max(np.abs(dqs), axis=0) / dq_max).tolist(),
-        limit_clearance_rad=float(np.min(spec.limit_clearance_rad(np.array(qs)))),
-        at_limit_fraction=float(np.mean(np.any(np.array(at_limit), axis=1))),
-        wall_time_s=wall_time_s,
+        limit_clearance_rad=float(np.min(spec.limit_clearance_rad(np.array(played.q)))),
+        at_limit_fraction=float(np.mean(np.any(np.array(played.at_limit), axis=1))),
+        wall_time_s=played.wall_time_s,
         sim_time_s=float(len(taus) * dt),
-        median_compute_us=float(np.median(compute_s) * 1e6),
-        trace=trace,
+        median_compute_us=float(np.median(played.compute_s) * 1e6),
+        trace=_trace(base, act, played, p_des) if record else None,
     )
 
 

@@ -15,19 +15,16 @@ stable-baselines3 (and torch) are imported only when an agent is loaded.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from baselines.learning.run_folder import BEST_MODEL_NAME, CHECKPOINT_PREFIX, RunFolder, stats_path_for
 from baselines.policies.env_protocol import unwrapped
 from iiwa_env.actuation import Actuation
 from iiwa_env.env import PHYSICS_HZ
 from iiwa_env.observation import ObsLayout
-
-CONFIG_NAME = "config.json"
-VECNORMALIZE_NAME = "vecnormalize.pkl"
 
 
 def algorithm_classes() -> dict[str, type]:
@@ -154,20 +151,6 @@ class BoundAgent:
         return self.actuation.action(self.trained_actuation.torque(self._action, q, dq), q, dq)
 
 
-CHECKPOINT_PREFIX = "rl_model_"  # SB3 CheckpointCallback's naming: rl_model_<n>_steps.zip
-BEST_MODEL_NAME = "best_model.zip"  # what SB3's EvalCallback saves in best_model_save_path
-
-
-def stats_path_for(model_path: str | Path) -> Path:
-    """Where scripts/train.py keeps the VecNormalize statistics of a model file: a checkpoint's
-    rl_model_vecnormalize_<n>_steps.pkl beside it, or vecnormalize.pkl in the model's folder."""
-    model_path = Path(model_path)
-    if model_path.name.startswith(CHECKPOINT_PREFIX):
-        stats_name = model_path.name.replace(CHECKPOINT_PREFIX, CHECKPOINT_PREFIX + "vecnormalize_", 1)
-        return model_path.with_name(stats_name).with_suffix(".pkl")
-    return model_path.parent / VECNORMALIZE_NAME
-
-
 def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
     """Load an agent written by scripts/train.py: `path` is its folder, its model .zip, or one of
     its checkpoints (checkpoints/rl_model_<n>_steps.zip).
@@ -177,12 +160,11 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
     """
     path = Path(path)
     folder = path if path.is_dir() else path.parent
-    model_path = folder / "model.zip" if path.is_dir() else path
+    model_path = RunFolder(folder).model_path if path.is_dir() else path
     if not model_path.is_file():
         raise FileNotFoundError(f"no model file at {model_path}")
     # A checkpoint (checkpoints/rl_model_<n>_steps.zip) takes the run's config.json from the folder above.
-    config_path = next((f / CONFIG_NAME for f in (folder, folder.parent) if (f / CONFIG_NAME).is_file()), None)
-    config = json.loads(config_path.read_text()) if config_path else {}
+    config = RunFolder.of_model(model_path).read_config()
     algo = algo or config.get("algo")
     algos = algorithm_classes()
     if algo not in algos:

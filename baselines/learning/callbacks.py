@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import time
 from pathlib import Path
 from typing import Any
@@ -10,21 +9,20 @@ from typing import Any
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback, EvalCallback
 
-from baselines.learning.agents import VECNORMALIZE_NAME
-
-DEADLINE_LOG = "deadline_log.csv"
+from baselines.learning.run_folder import VECNORMALIZE_NAME, RunFolder
 
 
 class DeadlineEvalCallback(EvalCallback):
     """SB3's EvalCallback (with `n_goals`, the goals per episode) that also logs each evaluation's
     wall minutes since training started, success rate and mean end-effector error at every deadline [m]
-    to `<log_path>/deadline_log.csv`
+    to the eval/deadline_log.csv of `run` (a `RunFolder`)
     (read by scripts/learning_curve.py), and saves the VecNormalize statistics next to each new best
     model (`best/vecnormalize.pkl`), without which a model trained on normalised observations
     cannot be scored."""
 
-    def __init__(self, *args: Any, n_goals: int, **kwargs: Any) -> None:
+    def __init__(self, *args: Any, run: RunFolder, n_goals: int, **kwargs: Any) -> None:
         super().__init__(*args, **kwargs)
+        self.run = run
         self.n_goals = int(n_goals)
         self._deadline_errors: list[np.ndarray] = []
         self._start = time.perf_counter()
@@ -45,7 +43,7 @@ class DeadlineEvalCallback(EvalCallback):
             self._deadline_errors = []
         best_before = self.best_mean_reward
         keep_going = super()._on_step()
-        if evaluating and self.log_path is not None:
+        if evaluating:
             self._write_row()
         if self.best_mean_reward > best_before and self.best_model_save_path:  # a new best model was saved
             vec_normalize = self.model.get_vec_normalize_env()
@@ -54,23 +52,14 @@ class DeadlineEvalCallback(EvalCallback):
         return keep_going
 
     def _write_row(self) -> None:
-        path = Path(self.log_path).parent / DEADLINE_LOG
         errors = np.array(self._deadline_errors) if self._deadline_errors else np.full((1, self.n_goals), np.nan)
         success = float(np.mean(self._is_success_buffer)) if self._is_success_buffer else float("nan")
-        new = not path.is_file()
-        with path.open("a", newline="") as handle:
-            writer = csv.writer(handle)
-            if new:
-                writer.writerow(
-                    [
-                        "timesteps",
-                        "wall_minutes",
-                        "success_rate",
-                        *[f"goal{i + 1}_error_m" for i in range(errors.shape[1])],
-                    ]
-                )
-            wall_minutes = (time.perf_counter() - self._start) / 60.0
-            writer.writerow([self.num_timesteps, wall_minutes, success, *np.mean(errors, axis=0).tolist()])
+        self.run.append_evaluation(
+            env_steps=self.num_timesteps,
+            wall_minutes=(time.perf_counter() - self._start) / 60.0,
+            success_rate=success,
+            deadline_errors_m=np.mean(errors, axis=0),
+        )
 
 
 class WallTimeLimit(BaseCallback):

@@ -19,8 +19,6 @@ it with PPO.
 
 from __future__ import annotations
 
-import csv
-import json
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
@@ -35,8 +33,8 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines.evaluation.episode import run_episode
-from baselines.learning.agents import CONFIG_NAME, VECNORMALIZE_NAME, training_interface
-from baselines.learning.callbacks import DEADLINE_LOG
+from baselines.learning.agents import training_interface
+from baselines.learning.run_folder import RunFolder
 from baselines.policies.experts import EXPERTS
 from baselines.policies.scripted import make_policy
 
@@ -189,9 +187,8 @@ def train_dagger(
     train_seed = TRAIN_SEED_BASE + config.seed * 1_000_000
     eval_seeds = [2 * TRAIN_SEED_BASE + config.seed * 1_000_000 + i for i in range(config.eval_episodes)]
     env_steps = 0
-    (out / "eval").mkdir(parents=True, exist_ok=True)
-    log_path = out / "eval" / DEADLINE_LOG
-    log_path.unlink(missing_ok=True)
+    run = RunFolder(out)
+    run.deadline_log_path.unlink(missing_ok=True)
     try:
         for round_index in range(config.rounds):
             beta = config.beta_decay**round_index
@@ -212,8 +209,19 @@ def train_dagger(
             loss = fit_actor(learner, all_obs, all_act, config, rng)
             success, errors = score(env, learner, eval_seeds) if eval_seeds else (float("nan"), no_errors)
             wall_min = (time.perf_counter() - start) / 60.0
-            _append_row(log_path, env_steps, wall_min, success, errors)
-            save_run(learner, out, env_id, env_kwargs, interface, config, env_steps, wall_min * 60.0)
+            run.append_evaluation(
+                env_steps=env_steps, wall_minutes=wall_min, success_rate=success, deadline_errors_m=errors
+            )
+            save_run(
+                learner,
+                run,
+                env_id=env_id,
+                env_kwargs=env_kwargs,
+                interface=interface,
+                config=config,
+                env_steps=env_steps,
+                wall_s=wall_min * 60.0,
+            )
             log(
                 f"round {round_index}: beta {beta:.3f}, {len(all_obs)} samples, driver success "
                 f"{np.mean(expert_success):.0%}, loss {loss:.4f}, learner {success:.0%} of {len(eval_seeds)}, "
@@ -227,20 +235,10 @@ def train_dagger(
     return learner
 
 
-def _append_row(path: Path, env_steps: int, wall_min: float, success: float, errors: np.ndarray) -> None:
-    new = not path.is_file()
-    with path.open("a", newline="") as handle:
-        writer = csv.writer(handle)
-        if new:
-            writer.writerow(
-                ["timesteps", "wall_minutes", "success_rate", *[f"goal{i + 1}_error_m" for i in range(len(errors))]]
-            )
-        writer.writerow([env_steps, wall_min, success, *np.asarray(errors).tolist()])
-
-
 def save_run(
     learner: Learner,
-    out: Path,
+    run: RunFolder,
+    *,
     env_id: str,
     env_kwargs: dict,
     interface: dict[str, Any],
@@ -250,8 +248,8 @@ def save_run(
 ) -> None:
     """model.zip, vecnormalize.pkl and config.json in the layout of scripts/train.py (`interface`: the
     training env's `training_interface`)."""
-    learner.model.save(str(out / "model.zip"))
-    learner.normalizer.save(str(out / VECNORMALIZE_NAME))
+    learner.model.save(str(run.model_path))
+    learner.normalizer.save(str(run.stats_path))
     config_json = {
         "algo": "ppo",
         "env_id": env_id,
@@ -267,4 +265,4 @@ def save_run(
         "method": "dagger",
         "dagger": asdict(config),
     }
-    (out / CONFIG_NAME).write_text(json.dumps(config_json, indent=1))
+    run.write_config(config_json)

@@ -2,7 +2,7 @@
 
 The report's three baselines follow a plan made at reset (an IK solution, a quintic in time), so their
 action depends on what the observation does not show, and a learner cloned from them cannot match
-their labels off their own path (session 7's DAgger runs: 0 %). `GoalImpedance` has no plan: it pulls
+their labels off their own path (docs/agents.md). `GoalImpedance` has no plan: it pulls
 the end effector straight at the active goal with a saturated Cartesian spring,
 
     tau = g(q) + J^T (K sat(e) - D J dq) + P (k_post (q_post - q) - d_post dq + k_limit push(q)),
@@ -32,13 +32,8 @@ from iiwa_env import validation
 
 @dataclass(frozen=True)
 class GoalImpedanceGains:
-    """Gains of `GoalImpedance`. Measured on random-goal episodes of IiwaReachRL-v0, seeds 1000-1099: all
-    reach, median deadline error 0.29 / 0.33 mm, peak joint speed 0.91 of the limits. The stiffness is what
-    a learner's precision rests on (a torque error dtau leaves the end effector about dtau / (K r^2) off):
-    cloned from K = 600 N/m, e_sat = 0.05 m (the same force bound; the expert's median error 0.8 mm), a
-    DAgger learner reached 90 % of 100 episodes at 1 kHz after 10 rounds, missing by 10-42 mm; from these
-    gains, 100 % (README, the agent section).
-    """
+    """Gains of `GoalImpedance`, set for IiwaReachRL-v0. The stiffness is what a learner's precision rests
+    on: a torque error dtau leaves the end effector about dtau / (K r^2) off (docs/agents.md)."""
 
     stiffness_npm: float = 1500.0
     """K [N/m], isotropic."""
@@ -69,7 +64,7 @@ class GoalImpedance:
 
     Args:
         env: the env (wrapped or not) whose observations and actions the policy uses.
-        gains: `GoalImpedanceGains` (default: the measured defaults).
+        gains: `GoalImpedanceGains` (default: its defaults).
         posture_rad: q_post [rad], (n,) (default: q = 0, the start; on an arm whose range excludes it,
             the middle of each joint's range).
     """

@@ -141,23 +141,6 @@ class RobotModel:
         mass[self._lower_triangle] = mass.T[self._lower_triangle]
         return mass
 
-    def payload_gravity_per_kg(self, q: np.ndarray) -> np.ndarray:
-        """d g(q) / d payload_kg [N m/kg]: the gravity torque of 1 kg at the end-effector link's centre
-        of mass, J_c(q)^T (0, 0, 9.81) with J_c the linear Jacobian of that point."""
-        pin.computeJointJacobians(self.model, self.data, q)
-        jac_world = pin.getJointJacobian(self.model, self.data, self._ee_joint, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-        lever_world = self.data.oMi[self._ee_joint].rotation @ self._ee_body_inertia.lever
-        # v_c = v_o + w x r = v_o - r x w: the point's linear Jacobian in world-aligned axes.
-        skew = np.array(
-            [
-                [0.0, -lever_world[2], lever_world[1]],
-                [lever_world[2], 0.0, -lever_world[0]],
-                [-lever_world[1], lever_world[0], 0.0],
-            ]
-        )
-        jac_point = jac_world[:3] - skew @ jac_world[3:]
-        return -jac_point.T @ self.model.gravity.linear
-
     def coriolis_matrix(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Coriolis matrix C(q, dq) [N m s/rad], shape (n, n), with C dq the Coriolis and centrifugal
         torques and M_dot - 2 C skew-symmetric (Pinocchio's choice)."""

@@ -1,0 +1,145 @@
+"""EnvParts: the parts an env is composed of, built once from the `gym.make` keywords by `make_parts`.
+
+spec -> model -> (task, layout, actuation, perturbations, limits); the env (`IiwaReachEnv`) and the
+vector env (`IiwaReachVectorEnv`) both take these parts and add only their simulators: nothing is
+built twice, and no part reads another's private fields.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from types import MappingProxyType
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+from iiwa_env import validation
+from iiwa_env.actuation import Actuation
+from iiwa_env.limits import StateLimits
+from iiwa_env.observation import OBS_MODES, ObsLayout
+from iiwa_env.perturbations import Perturbations
+from iiwa_env.robots import IIWA14, RobotModel, RobotSpec, resolve_robot
+from iiwa_env.sim import MAX_JOINT_SPEED_RADPS
+from iiwa_env.task import ReachTask, RewardConfig
+
+PHYSICS_HZ = 1000
+REPORT_DEADLINES_S = (5.0, 10.0)
+
+
+@dataclass(frozen=True)
+class EnvParts:
+    """One env's parts (see the module docstring); `keywords` are the arguments they were built from,
+    so a copy or a pickle rebuilds them (`make_parts(**keywords)`)."""
+
+    spec_robot: RobotSpec
+    model: RobotModel
+    actuation: Actuation
+    task: ReachTask
+    obs_layout: ObsLayout
+    perturbations: Perturbations
+    limits: StateLimits
+    substeps: int
+    init_qpos_noise: float
+    terminate_on_violation: bool
+    keywords: MappingProxyType
+
+    @property
+    def dt(self) -> float:
+        """Control period [s]: one env step of `substeps` physics steps."""
+        return self.substeps / PHYSICS_HZ
+
+    @property
+    def action_space(self) -> spaces.Box:
+        """Box(-1, 1, (n,), float32): torques as fractions of `actuation.tau_per_action_nm`."""
+        return spaces.Box(-1.0, 1.0, shape=(self.spec_robot.n_joints,), dtype=np.float32)
+
+    @property
+    def observation_space(self) -> spaces.Space:
+        """The layout's space (widened for the joints when observations carry noise)."""
+        return self.obs_layout.space(MAX_JOINT_SPEED_RADPS, self.perturbations.noisy_observations)
+
+    @property
+    def physics_steps_per_call(self) -> int:
+        """Physics steps per simulator call: the whole control period when the action is held as it is;
+        one at a time with background torques (g(q), -D dq), which change at every physics step."""
+        return 1 if self.actuation.has_background_torques else self.substeps
+
+
+def make_parts(
+    goals: Any = None,
+    deadlines: Any = REPORT_DEADLINES_S,
+    goal_sampling: str = "fixed",
+    control_freq: int = 1000,
+    gravity_compensation: bool = False,
+    background_damping: Any = 0.0,
+    action_scale: Any = 1.0,
+    obs_mode: str = "flat",
+    obs_error_scale_m: float | None = None,
+    success_tolerance: float = 0.01,
+    init_qpos_noise: float = 0.0,
+    terminate_on_violation: bool = False,
+    payload_mass: Any = 0.0,
+    joint_damping: Any = 0.0,
+    joint_friction: Any = 0.0,
+    obs_noise_std: Any = 0.0,
+    action_delay: Any = 0,
+    robot: RobotSpec | str = IIWA14,
+    reward: RewardConfig | None = None,
+    **reward_settings: Any,
+) -> EnvParts:
+    """The parts of an env from its keywords (`IiwaReachEnv`'s table; each checked with a `ValueError`
+    that names it)."""
+    keywords = {name: value for name, value in locals().items() if name not in ("reward_settings",)}
+    keywords.update(reward_settings)
+    robot = resolve_robot(robot)
+    control_freq = validation.integer(
+        "control_freq", control_freq, f"a positive integer divisor of {PHYSICS_HZ} Hz", _divides_physics_rate
+    )
+    validation.choice("obs_mode", obs_mode, OBS_MODES)
+    noise_rad = validation.real(
+        "init_qpos_noise", init_qpos_noise, "a half-width in [0, 2 pi] rad", lambda x: 0 <= x <= 2 * math.pi
+    )
+    model = RobotModel(robot)
+    substeps = PHYSICS_HZ // control_freq
+    task = ReachTask(
+        model,
+        goals=robot.default_goals_m if goals is None else goals,
+        deadlines=deadlines,
+        goal_sampling=goal_sampling,
+        success_tolerance=success_tolerance,
+        reward=_reward_config(reward, reward_settings),
+        control_dt_s=substeps / PHYSICS_HZ,
+    )
+    return EnvParts(
+        spec_robot=robot,
+        model=model,
+        actuation=Actuation(model, action_scale, gravity_compensation, background_damping),
+        task=task,
+        obs_layout=ObsLayout(robot.n_joints, task.n_goals, float(task.deadlines[-1]), obs_mode, obs_error_scale_m),
+        perturbations=Perturbations(model, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay),
+        limits=StateLimits.of(robot),
+        substeps=substeps,
+        init_qpos_noise=abs(noise_rad),  # abs: -0.0 is accepted as 0
+        terminate_on_violation=validation.flag("terminate_on_violation", terminate_on_violation),
+        keywords=MappingProxyType(keywords),
+    )
+
+
+def _divides_physics_rate(freq: int) -> bool:
+    return freq > 0 and PHYSICS_HZ % freq == 0
+
+
+def _reward_config(reward: RewardConfig | None, settings: dict[str, Any]) -> RewardConfig:
+    """The reward settings from a `RewardConfig` or from its fields as keyword arguments (not both)."""
+    unknown = sorted(set(settings) - set(RewardConfig.field_names()))
+    if unknown:
+        raise TypeError(f"IiwaReachEnv got unexpected keyword arguments {unknown}")
+    if reward is None:
+        return RewardConfig(**settings)
+    if not isinstance(reward, RewardConfig):
+        raise ValueError(f"reward must be a RewardConfig or None, got {reward!r}")
+    if settings:
+        raise ValueError(f"give the reward settings as reward=RewardConfig(...) or as keywords, not both: {settings}")
+    return reward
