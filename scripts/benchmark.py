@@ -481,18 +481,38 @@ def policy_step_figures(tree: Path, seeds: list[int], steps: int) -> dict[str, d
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-def evaluate_wall_s(tree: Path) -> float:
-    """Wall time [s] of the main job, `python scripts/evaluate.py`, in the code of `tree`."""
+TIME_COLUMNS = ("compute us/step", "real-time factor")
+"""The main job's table columns that are times (they change with the machine's load)."""
+
+
+def evaluate_run(tree: Path) -> tuple[float, list[list[str]]]:
+    """Wall time [s] of the main job, `python scripts/evaluate.py`, in the code of `tree`, and the rows of
+    the tables it printed without their time columns."""
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
-        subprocess.run(
+        done = subprocess.run(
             [sys.executable, "scripts/evaluate.py", "--out", out],
             cwd=tree,
             env={**os.environ, "PYTHONPATH": str(tree)},
             capture_output=True,
+            text=True,
             check=True,
         )
-        return time.perf_counter() - start
+        return time.perf_counter() - start, table_rows_without_times(done.stdout)
+
+
+def table_rows_without_times(text: str) -> list[list[str]]:
+    """The cells of every Markdown table row in `text`, the `TIME_COLUMNS` left out."""
+    rows, keep = [], None
+    for line in text.splitlines():
+        if not line.startswith("|"):
+            keep = None
+            continue
+        cells = [cell.strip() for cell in line.strip().strip("|").split("|")]
+        if keep is None:  # a header row
+            keep = [i for i, cell in enumerate(cells) if cell not in TIME_COLUMNS]
+        rows.append([cells[i] for i in keep if i < len(cells)])
+    return rows
 
 
 @contextlib.contextmanager
@@ -514,13 +534,17 @@ def against_figures(rev: str, repeats: int, *, evaluate: bool, steps: int) -> di
     tree, run alternately `repeats` times; medians and new / old ratios."""
     runs: dict[str, list] = {"old": [], "new": []}
     walls: dict[str, list[float]] = {"old": [], "new": []}
+    tables: dict[str, list] = {}
     with checkout(rev) as old_tree:
         for _ in range(repeats):
             for label, tree in (("old", old_tree), ("new", ROOT)):
                 runs[label].append(policy_step_figures(tree, [1000, 1001], steps))
                 if evaluate:
-                    walls[label].append(evaluate_wall_s(tree))
+                    wall_s, tables[label] = evaluate_run(tree)
+                    walls[label].append(wall_s)
     figures: dict[str, object] = {"rev": rev, "repeats": repeats}
+    if evaluate:
+        figures["tables_equal_but_times"] = tables["old"] == tables["new"]
     for label, samples in runs.items():
         figures[label] = {
             name: {key: statistics.median(run[name][key] for run in samples) for key in samples[0][name]}
@@ -550,7 +574,9 @@ def against_markdown(fig: dict) -> list[str]:
         lines += [
             "",
             f"`python scripts/evaluate.py`: {old_s:.0f} s on {fig['rev']}, {new_s:.0f} s on this tree "
-            f"({new_s / old_s:.2f} of the old wall time; medians of {fig['repeats']} alternating runs).",
+            f"({new_s / old_s:.2f} of the old wall time; medians of {fig['repeats']} alternating runs); its tables "
+            + ("equal" if fig["tables_equal_but_times"] else "DIFFER")
+            + f" in every column but {' and '.join(TIME_COLUMNS)}.",
         ]
     return lines
 

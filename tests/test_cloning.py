@@ -79,7 +79,7 @@ def test_a_dagger_run_is_loaded_and_scored_like_a_trained_agent(tmp_path):
         (["--expert", "lqr"], "unknown expert 'lqr'"),
         (["--rounds", "0"], "rounds must be an integer >= 1"),
         (["--net-arch", "a,b"], "--net-arch must be comma-separated integers"),
-        (["--expert-gains", '{"kd": 1e9}'], "unstable"),
+        (["--expert", "joint_pd_ik", "--expert-gains", '{"kd": 1e9}'], "unstable"),
         (
             ["--expert", "goal_impedance", "--expert-gains", '{"stiffness_npm": -1}'],
             "stiffness_npm must be a number > 0",
