@@ -1,4 +1,4 @@
-# PPO with many envs in one process on random goals (issue 15, session 6: 39 % of 100 random-goal episodes
+# PPO with many envs in one process on random goals (39 % of 100 random-goal episodes
 # at 1 kHz after 55 min, 5.5 M steps):
 #   python scripts/train.py --algo ppo --n-envs 16 --vec-env dummy --env-kwargs '{"goal_sampling": "random"}' \
 #       --hyperparams hyperparams/ppo_random.yml --max-wall-minutes 55 --eval-freq 500000 --eval-episodes 20 --threads 1

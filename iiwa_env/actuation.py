@@ -158,7 +158,7 @@ class Actuation:
         return self._with_background(0.0, q, dq)
 
     def policy_torque(self, action: np.ndarray) -> np.ndarray:
-        """The torque part of an action in [-1, 1] [N m]: action * tau_per_action_nm."""
+        """The torque [N m] of the policy's part of an action in [-1, 1]: action * tau_per_action_nm."""
         return action * self.tau_per_action_nm
 
     def applied_torque(self, tau_policy_nm: np.ndarray, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

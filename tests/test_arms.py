@@ -1,5 +1,5 @@
 """Every arm of the catalogue: its URDF in both engines, its limits, start, goals and reach, IK, the env
-and the three baselines (issue 13). Dynamics are checked per arm in tests/test_robot.py."""
+and the three baselines. Dynamics are checked per arm in tests/test_robot.py."""
 
 from __future__ import annotations
 
@@ -221,7 +221,7 @@ def test_baselines_reach_on_every_arm_without_clipping_or_overspeed(name, law):
 
 @pytest.mark.parametrize("name", ["ur5", "ur10"])
 def test_cartesian_posture_is_continuous_at_the_deadlines_and_within_the_line_speed_bound(name):
-    """The designed laws' plan (issue 13): each segment's posture starts where the previous one ended (it
+    """The designed laws' plan: each segment's posture starts where the previous one ended (it
     jumped 3.6 rad at the first deadline on UR5 seed 39 when the next line started from the goal's other
     IK branch), and a straight segment is kept only where its posture stays within LINE_SPEED_FRACTION of
     the speed limits (measured here by finite differences of the sampled plan, not by the plan's check)."""

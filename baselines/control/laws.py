@@ -63,9 +63,13 @@ def joint_pd(
     `inertia_weighted` g(q) + M(q) (kp (q_des - q) + kd (dq_des - dq)) (the state needs M).
 
     Args:
-        state: the state at q [rad]; dq: joint velocities [rad/s].
-        q_des, dq_des: reference positions [rad] and velocities [rad/s].
-        kp: stiffness per joint [N m/rad, or 1/s^2]; kd: damping per joint [N m s/rad, or 1/s].
+        state: the state at q [rad].
+        dq: joint velocities [rad/s].
+        q_des: reference positions [rad].
+        dq_des: reference velocities [rad/s].
+        kp: stiffness per joint [N m/rad, or 1/s^2].
+        kd: damping per joint [N m s/rad, or 1/s].
+        inertia_weighted: multiply the feedback by M(q).
     """
     q = state.q
     if not inertia_weighted:
@@ -97,15 +101,19 @@ def resolved_rate(
     g(q) + M(q) (kd (dq_des - dq) - brake) with `inertia_weighted`.
 
     Args:
-        state: the state at q with FK and J (and M with `inertia_weighted`); dq [rad/s].
-        p_des, pdot_des: end-effector reference [m] and [m/s] in the world frame.
-        task_gain: end-effector position gain [1/s]; kd: joint velocity gain [N m s/rad, or 1/s].
+        state: the state at q with FK and J (and M with `inertia_weighted`).
+        dq: joint velocities [rad/s].
+        p_des: end-effector reference [m] in the world frame.
+        pdot_des: its velocity [m/s].
+        task_gain: end-effector position gain [1/s].
+        kd: joint velocity gain [N m s/rad, or 1/s].
         pinv_damping_m: Tikhonov damping of the pseudo-inverse [m].
         dq_max: joint speed limits [rad/s]: dq_des is scaled down (direction kept) so that no joint is
             asked to go faster, the null velocity first (the task has priority). None: no scaling.
         null_velocity: joint velocities [rad/s] wanted in the task's null space; None: none (the report's law).
         band: dq_des is clipped to it at the end (`velocity_band`); None: no clipping.
         brake: a `SpeedBrake` on the measured dq; None: no brake.
+        inertia_weighted: multiply the joint feedback by M(q).
     """
     damping_sq = pinv_damping_m * pinv_damping_m
     jac = state.jac
@@ -151,10 +159,16 @@ def cartesian_impedance(
     term is multiplied by M(q). brake = posture = None and joint_damping_gain = 0.1 is the report's law.
 
     Args:
-        state: the state at q with FK and J (and M with `inertia_weighted`); dq [rad/s].
-        p_des, pdot_des: end-effector reference [m] and [m/s] in the world frame.
-        stiffness: K, (3,) [N/m] (diagonal); cartesian_damping: D, (3,) [N s/m] (diagonal).
+        state: the state at q with FK and J (and M with `inertia_weighted`).
+        dq: joint velocities [rad/s].
+        p_des: end-effector reference [m] in the world frame.
+        pdot_des: its velocity [m/s].
+        stiffness: K, (3,) [N/m] (diagonal).
+        cartesian_damping: D, (3,) [N s/m] (diagonal).
         joint_damping_gain: joint-space damping gain [N m s/rad], scalar or per joint.
+        brake: a `SpeedBrake` on the measured dq; None: no brake.
+        posture: a `PostureTerm` in the task's null space; None: none.
+        inertia_weighted: Lambda-weight the Cartesian force and M-weight the joint terms.
     """
     jac = state.jac
     force = stiffness * (p_des - state.p_world_ee) + cartesian_damping * (pdot_des - jac @ dq)

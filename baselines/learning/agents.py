@@ -20,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.learning.run_folder import BEST_MODEL_NAME, CHECKPOINT_PREFIX, RunFolder, stats_path_for
+from baselines.learning.run_folder import BEST_MODEL_NAME, CHECKPOINT_PREFIX, RunFolder, resolve_run, stats_path_for
 from baselines.policies.env_protocol import unwrapped
 from iiwa_env.actuation import Actuation
 from iiwa_env.env import PHYSICS_HZ
@@ -152,13 +152,14 @@ class BoundAgent:
 
 
 def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
-    """Load an agent written by scripts/train.py: `path` is its folder, its model .zip, or one of
-    its checkpoints (checkpoints/rl_model_<n>_steps.zip).
+    """Load an agent written by scripts/train.py or scripts/clone.py: `path` is its folder, its model .zip,
+    one of its checkpoints (checkpoints/rl_model_<n>_steps.zip), or the name of a shipped agent
+    (`load_agent("iiwa14-reach-random")`, from the installed package; `run_folder.shipped_agents()` lists them).
 
     The algorithm comes from `algo` or the run's config.json; the matching VecNormalize statistics
     are loaded when present. Raises FileNotFoundError or ValueError with a clear message.
     """
-    path = Path(path)
+    path = resolve_run(path)
     folder = path if path.is_dir() else path.parent
     model_path = RunFolder(folder).model_path if path.is_dir() else path
     if not model_path.is_file():

@@ -15,6 +15,7 @@ No SB3 here: the folder's layout and its files, for the scripts, the agents and 
 from __future__ import annotations
 
 import csv
+import importlib.resources
 import json
 from pathlib import Path
 from typing import Any
@@ -103,3 +104,33 @@ def stats_path_for(model_path: str | Path) -> Path:
         stats_name = model_path.name.replace(CHECKPOINT_PREFIX, CHECKPOINT_PREFIX + "vecnormalize_", 1)
         return model_path.with_name(stats_name).with_suffix(".pkl")
     return model_path.parent / VECNORMALIZE_NAME
+
+
+SHIPPED_PACKAGE = "iiwa_reach_models"
+"""The package the shipped agents install as (the repository's models/ folder)."""
+
+
+def _shipped_root() -> Path:
+    try:
+        return Path(str(importlib.resources.files(SHIPPED_PACKAGE)))
+    except ModuleNotFoundError:  # an install older than the shipped package, or a bare source tree
+        raise FileNotFoundError(f"the shipped agents ({SHIPPED_PACKAGE}) are not installed: pip install -e .") from None
+
+
+def shipped_agents() -> list[str]:
+    """The names of the agents shipped with the package (folders of `SHIPPED_PACKAGE` with a model)."""
+    return sorted(entry.name for entry in _shipped_root().iterdir() if (entry / MODEL_NAME).is_file())
+
+
+def resolve_run(path_or_name: str | Path) -> Path:
+    """A run's folder or model file as given, or, where no such path exists, the shipped agent of that name."""
+    path = Path(path_or_name)
+    if path.exists() or path.parent != Path("."):
+        return path
+    shipped = _shipped_root() / path.name
+    if not (shipped / MODEL_NAME).is_file():
+        raise FileNotFoundError(
+            f"no run folder or model at {path_or_name!r}, and no shipped agent of that name (shipped: "
+            f"{', '.join(shipped_agents())})"
+        )
+    return shipped
