@@ -29,7 +29,7 @@ def parse_env_kwargs(text: str, prog: str) -> dict:
 
 def check_env_kwargs(env_id: str, env_kwargs: dict, prog: str) -> None:
     """Make and close `env_id` with `env_kwargs` once, or fail with one line saying why (a bad
-    argument, an unknown id, or a GUI without a display)."""
+    argument, an unknown id, a GUI without a display, or an arm whose extra is not installed)."""
     import gymnasium as gym
 
     import iiwa_env  # noqa: F401  (registers the env ids)
@@ -38,6 +38,8 @@ def check_env_kwargs(env_id: str, env_kwargs: dict, prog: str) -> None:
         gym.make(env_id, **env_kwargs).close()
     except (ValueError, TypeError, RuntimeError, gym.error.Error) as error:
         fail(prog, f"cannot make {env_id} with {env_kwargs}: {error}")
+    except ImportError as error:  # the message names the extra (e.g. the arms of example-robot-data)
+        fail(prog, str(error))
 
 
 def make_out_dir(path: str, prog: str) -> Path:

@@ -106,6 +106,11 @@ def main(argv: list[str] | None = None) -> int:
     if not 0.0 <= args.loop_delay_s <= 1.0:
         fail(PROG, f"--loop-delay-s must be a delay in [0, 1] s, got {args.loop_delay_s}")
     robots = [None] if args.robot is None else list(ROBOTS) if args.robot == "all" else [args.robot]
+    for robot in robots:  # before any episode: an arm whose extra is missing says so in one line
+        try:
+            ROBOTS[robot or "iiwa14"]
+        except ImportError as error:
+            fail(PROG, str(error))
     if args.robot is not None and args.env_id == DEFAULT_ENV_ID:
         args.env_id = "ArmReach-v0"  # the same task on any arm (IiwaReach-v0 is its iiwa 14 instance)
     out = make_out_dir(args.out, PROG)

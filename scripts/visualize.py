@@ -68,7 +68,12 @@ def main(argv: list[str] | None = None) -> int:
         if path:
             make_out_dir(str(Path(path).parent), PROG)
 
-    from baselines.evaluation.replay import VideoRecorder, meshcat_replay_html, progress_policy
+    from baselines.evaluation.replay import VideoRecorder, check_installed, meshcat_replay_html, progress_policy
+
+    try:
+        check_installed(html=bool(args.html), video=bool(args.video))
+    except ImportError as error:
+        fail(PROG, str(error))
 
     env = gym.make(args.env_id, **env_kwargs)
     if args.model:

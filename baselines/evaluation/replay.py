@@ -40,6 +40,17 @@ def _require(module: str) -> Any:
         raise ImportError(f'{module} is needed for replays and videos: pip install -e ".[viz]"') from None
 
 
+def check_installed(*, html: bool, video: bool) -> None:
+    """ImportError naming the `viz` extra when a replay page (`html`) or a video (`video`) cannot be made here,
+    before any episode runs."""
+    modules = [
+        *(("meshcat", "pinocchio.visualize") if html else ()),
+        *(("imageio.v2", "imageio_ffmpeg") if video else ()),
+    ]
+    for module in modules:
+        _require(module)
+
+
 def _hex(rgba: tuple[float, float, float, float]) -> int:
     r, g, b, _ = (round(255 * c) for c in rgba)
     return (r << 16) | (g << 8) | b

@@ -45,6 +45,10 @@ class RobotCatalogue(Mapping):
     def __getitem__(self, name: str) -> RobotSpec:
         return self._factories[name]()
 
+    def __contains__(self, name: object) -> bool:
+        """Whether the catalogue has an arm of that name (without building its spec)."""
+        return name in self._factories
+
     def __iter__(self) -> Iterator[str]:
         return iter(self._factories)
 
