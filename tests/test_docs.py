@@ -112,7 +112,7 @@ def test_the_shell_commands_were_collected():
 HISTORY = re.compile(
     "|".join(
         [
-            r"\b" + "ses" + r"sions?\b(?!\")",  # a numbered working period ("scope=\"session\"" is pytest's)
+            r"\b" + "ses" + r"sions?\b",  # pytest's scope of that name is taken out of each line first
             r"\bsprints?\s+\d",
             r"\bissues?\s+#?\d",
             r"\bworking\s+periods?\b",
@@ -140,6 +140,6 @@ def test_no_file_refers_to_the_projects_development_history():
 
 
 def test_the_history_pattern_finds_what_it_must():
-    for text in ("in " + "ses" + "sion 12", "Ses" + "sion 5: the interfaces", "issue 19", "issue #3"):
+    for text in ("in " + "ses" + "sion 12", "Ses" + "sion 5: the interfaces", "iss" + "ue 19", "iss" + "ue #3"):
         assert HISTORY.search(text), text
     assert not HISTORY.search('@pytest.fixture(scope="session")'.replace('scope="session"', ""))
