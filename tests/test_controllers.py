@@ -55,11 +55,17 @@ class PlainArm:
         self.client.disconnect()
 
 
-@pytest.mark.parametrize("gravity_by_robot", [False, True])
-@pytest.mark.parametrize("name", list(CONTROLLERS))
-def test_a_controller_drives_a_plain_pybullet_arm_to_both_report_goals(name, gravity_by_robot):
+PLAIN_LOOP_CASES = [
+    *[(name, False, gravity_by_robot) for name in CONTROLLERS for gravity_by_robot in (False, True)],
+    # robust under the robot's own gravity compensation: its observer must count that torque as applied
+    *[(name, True, True) for name in CONTROLLERS],
+]
+
+
+@pytest.mark.parametrize(("name", "robust", "gravity_by_robot"), PLAIN_LOOP_CASES)
+def test_a_controller_drives_a_plain_pybullet_arm_to_both_report_goals(name, robust, gravity_by_robot):
     arm = PlainArm()
-    ctrl = make_controller(name, robot="iiwa14", control_freq=1000, gravity_by_robot=gravity_by_robot)
+    ctrl = make_controller(name, robot="iiwa14", control_freq=1000, robust=robust, gravity_by_robot=gravity_by_robot)
     q, dq = arm.state()
     goals = np.array(REPORT_GOALS_M)
     ctrl.reset(q, goals, DEADLINES_S)
