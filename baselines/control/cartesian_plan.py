@@ -67,7 +67,9 @@ class CartesianPlan:
         # last IK sample, another in the goal's IK solved from the segment's start), so the arm keeps its IK
         # branch across deadlines.
         waypoints = [np.array(q0, dtype=np.float64)]
-        self.tangents: list[np.ndarray | None] = []
+        # d posture / d blend at the line's samples, times the samples' spacing (the Hermite curve's form).
+        self._scaled_tangents: list[np.ndarray | None] = []
+        spacing = 1.0 / (LINE_SAMPLES - 1)
         for k in range(len(goals)):
             postures = self._line_posture(self.points[k], self.points[k + 1], waypoints[k], q_null)
             verdict = "straight"
@@ -83,12 +85,10 @@ class CartesianPlan:
             self.line_verdicts.append(verdict)
             clear = verdict == "straight"
             self.line_postures.append(postures if clear else None)
-            self.tangents.append(tangents if clear else None)
+            self._scaled_tangents.append(tangents * spacing if clear else None)
             waypoints.append(postures[-1] if clear else goal_posture(waypoints[k], k))
         self._times_list = self.times_s.tolist()
         self._steps = [self.points[k + 1] - self.points[k] for k in range(len(goals))]
-        spacing = 1.0 / (LINE_SAMPLES - 1)
-        self._scaled_tangents = [None if m is None else m * spacing for m in self.tangents]
         self.joint_waypoints = np.array(waypoints)
         """(k + 1, n) [rad]: the joint posture at t = 0 and at each deadline, continuous across segments."""
         self.joint_plan = WaypointPlan(self.times_s, self.joint_waypoints)

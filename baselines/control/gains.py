@@ -79,13 +79,14 @@ def is_stable(gains: Gains, model: RobotModel, timing: LoopTiming) -> bool:
     the linear feedback plus the speed brake (where there is one) stays under the stability bound."""
     if not timing.accepts(model, functools.partial(gains.damping, model)):
         return False
-    if gains.brake_damping(model, model.spec.q_start) is None:
-        return True
     return timing.loop_gain(model, functools.partial(_linear_and_brake, gains, model)) <= timing.stability_bound
 
 
 def _linear_and_brake(gains: Gains, model: RobotModel, q: np.ndarray) -> np.ndarray:
-    return gains.damping(model, q) + gains.brake_damping(model, q)
+    """The linear velocity feedback plus the speed brake's (none for a law without one) at q [N m s/rad]."""
+    linear = gains.damping(model, q)
+    brake = gains.brake_damping(model, q)
+    return linear if brake is None else linear + brake
 
 
 @dataclass(frozen=True)
