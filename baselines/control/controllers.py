@@ -409,7 +409,9 @@ class Impedance(CartesianController):
         g = self.gains
         posture = None
         if g.posture_damping is not None:
-            posture = laws.PostureTerm(self.posture_velocity(q, q_post, dq_post), g.posture_damping)
+            posture = laws.PostureTerm(
+                self.posture_velocity(q, q_post, dq_post), g.posture_damping, g.projector_damping_m
+            )
         state = self.model.state(q, mass=g.inertia_weighted)
         return state, laws.cartesian_impedance(
             state,

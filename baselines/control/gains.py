@@ -172,6 +172,9 @@ class ImpedanceGains:
     speed_fraction: float = 0.5
     speed_gain: np.ndarray = field(default_factory=_impedance_speed_gains)
     posture_damping: np.ndarray | None = field(default_factory=iiwa_velocity_gains)
+    projector_damping_m: float = 0.01
+    """lambda [m] of the posture term's damped null-space projector (`laws.PostureTerm`): the arm starts
+    straight up, where J loses a rank and the exact projector depends on rounding (docs/baselines.md)."""
     inertia_weighted: bool = False
 
     @classmethod
@@ -199,7 +202,8 @@ class ImpedanceGains:
         jac = model.jacobian(q)
         joint = _diagonal(self.joint_damping_gain, n)
         if self.posture_damping is not None:
-            joint = joint + null_space_projector(jac).T @ _diagonal(self.posture_damping, n)
+            projector = null_space_projector(jac, self.projector_damping_m * self.projector_damping_m)
+            joint = joint + projector.T @ _diagonal(self.posture_damping, n)
         if not self.inertia_weighted:
             return jac.T @ np.diag(self.cartesian_damping) @ jac + joint
         mass = model.mass_matrix(q)

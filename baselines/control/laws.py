@@ -43,10 +43,13 @@ class SpeedBrake(NamedTuple):
 
 class PostureTerm(NamedTuple):
     """Drive the task's null space at joint velocity `velocity_radps` through the velocity gain
-    `damping` [N m s/rad] (per joint)."""
+    `damping` [N m s/rad] (per joint), projected by the damped I - J^T (J J^T + lambda^2 I)^-1 J with
+    lambda = `projector_damping_m` [m] (> 0: smooth through a singularity, where the exact projector
+    switches to a rank-truncated SVD whose null-space basis rounding decides)."""
 
     velocity_radps: np.ndarray
     damping: np.ndarray
+    projector_damping_m: float
 
 
 def joint_pd(
@@ -175,7 +178,8 @@ def cartesian_impedance(
     braking = speed_brake(dq, brake)
     posture_torque = None
     if posture is not None:
-        posture_torque = null_space_projector(jac).T @ (posture.damping * (posture.velocity_radps - dq))
+        projector = null_space_projector(jac, posture.projector_damping_m * posture.projector_damping_m)
+        posture_torque = projector.T @ (posture.damping * (posture.velocity_radps - dq))
     if not inertia_weighted:
         tau = jac.T @ force + state.gravity_nm - joint_damping_gain * dq
         if braking is not None:
