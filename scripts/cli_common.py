@@ -16,6 +16,22 @@ def fail(prog: str, message: str) -> NoReturn:
     sys.exit(2)
 
 
+def interrupted(prog: str, saved: str, path: Path) -> NoReturn:
+    """After a Ctrl-C: one line saying what is saved (`saved`, e.g. "12 episodes") and how to finish, and
+    exit status 130 (SIGINT's)."""
+    print(f"{prog}: interrupted: {saved} saved in {path}; rerun with --resume to run only the rest", file=sys.stderr)
+    sys.exit(130)
+
+
+def add_resume_argument(parser: argparse.ArgumentParser) -> None:
+    """--resume: keep what an interrupted run with the same settings saved in --out (`journal.Journal`)."""
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="keep the finished jobs an interrupted run with the same settings saved in --out; run only the rest",
+    )
+
+
 def parse_env_kwargs(text: str, prog: str) -> dict:
     """The --env-kwargs JSON object, or a one-line error naming what is wrong with it."""
     try:

@@ -15,13 +15,16 @@ import argparse
 import csv
 import json
 import sys
+from pathlib import Path
 
 import gymnasium as gym
 from cli_common import (
+    add_resume_argument,
     add_scale_arguments,
     check_env_kwargs,
     check_scale_arguments,
     fail,
+    interrupted,
     make_out_dir,
     parse_env_kwargs,
 )
@@ -29,7 +32,8 @@ from tqdm import tqdm
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
-from baselines.evaluation.episode import evaluate, markdown_table, run_episode, summarize
+from baselines.evaluation.episode import EpisodeResult, evaluate, markdown_table, run_episode, summarize
+from baselines.evaluation.journal import Journal, JournalMismatchError
 from baselines.evaluation.plots import plot_episode
 from iiwa_env.robots import ROBOTS
 
@@ -80,6 +84,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--out", default="results", help="output folder")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    add_resume_argument(parser)
     add_scale_arguments(parser)
     return parser.parse_args(argv)
 
@@ -122,26 +127,20 @@ def main(argv: list[str] | None = None) -> int:
 
 
 def score_arm(args: argparse.Namespace, env_kwargs: dict, out, label: str) -> None:
-    """Score the policies and agents of `args` on one arm's env; print its tables and write its outputs."""
+    """Score the policies and agents of `args` on one arm's env; print its tables and write its outputs.
+    Each finished episode is saved in `out/episodes.jsonl` as it finishes (`--resume` keeps them)."""
     check_env_kwargs(args.env_id, env_kwargs, PROG)
     factories, overrides = policy_factories(args, env_kwargs)
-    fixed_kwargs = {**env_kwargs, "goal_sampling": env_kwargs.get("goal_sampling", "fixed")}
-    random_kwargs = {**env_kwargs, "goal_sampling": "random"}
-    report = {}
-    for key, kwargs, n_episodes in (
-        ("report_goals", fixed_kwargs, args.fixed_episodes),
-        ("random_goals", random_kwargs, args.episodes),
-    ):
-        if n_episodes:
-            report[key] = evaluate(
-                lambda kwargs=kwargs, **extra: gym.make(args.env_id, **{**kwargs, **extra}),
-                factories,
-                seeds=range(args.seed, args.seed + n_episodes),
-                progress=lambda jobs, key=key: tqdm(jobs, desc=key.replace("_", " "), file=sys.stderr),
-                env_overrides=overrides,
-                workers=args.workers,
-                ray_address=args.ray_address,
-            )
+    header = {"env_id": args.env_id, "env_kwargs": env_kwargs, "loop_delay_s": args.loop_delay_s}
+    header["models"] = [str(Path(m).resolve()) for m in args.model]
+    try:
+        journal = Journal(out / "episodes.jsonl", header, resume=args.resume)
+    except JournalMismatchError as error:
+        fail(PROG, str(error))
+    try:
+        report = score_goal_sets(args, env_kwargs, factories, overrides, journal)
+    except KeyboardInterrupt:
+        interrupted(PROG, f"{journal.count_saved()} episodes", journal.path)
     titles = {
         "report_goals": f"{label}{args.env_id}, "
         + ("the report's goals" if "robot" not in env_kwargs else "the arm's default goals")
@@ -155,14 +154,50 @@ def score_arm(args: argparse.Namespace, env_kwargs: dict, out, label: str) -> No
         print()
     write_results(out, args.env_id, env_kwargs, report, summaries)
     if not args.no_plots:
-        for name in args.policies:
-            env = gym.make(args.env_id, **fixed_kwargs)
-            result = run_episode(
-                env, make_policy(name, env, loop_delay_s=args.loop_delay_s), seed=args.seed, record=True
-            )
-            env.close()
-            plot_episode(result.trace, out / "figures", name)
+        plot_report_episodes(args, env_kwargs, out)
     print(f"wrote {out / 'results.json'}, {out / 'results.csv'}" + ("" if args.no_plots else f", {out / 'figures'}/"))
+
+
+def plot_report_episodes(args: argparse.Namespace, env_kwargs: dict, out) -> None:
+    """The report's figures of each scripted policy's first episode on the report's goals."""
+    fixed_kwargs = {**env_kwargs, "goal_sampling": env_kwargs.get("goal_sampling", "fixed")}
+    for name in args.policies:
+        env = gym.make(args.env_id, **fixed_kwargs)
+        result = run_episode(env, make_policy(name, env, loop_delay_s=args.loop_delay_s), seed=args.seed, record=True)
+        env.close()
+        plot_episode(result.trace, out / "figures", name)
+
+
+def score_goal_sets(
+    args: argparse.Namespace, env_kwargs: dict, factories: dict, overrides: dict, journal: Journal
+) -> dict[str, list[EpisodeResult]]:
+    """The episodes of each goal set ("report_goals", "random_goals"), those in `journal` read back, the
+    rest run and saved there one by one."""
+    fixed_kwargs = {**env_kwargs, "goal_sampling": env_kwargs.get("goal_sampling", "fixed")}
+    random_kwargs = {**env_kwargs, "goal_sampling": "random"}
+    report = {}
+    for key, kwargs, n_episodes in (
+        ("report_goals", fixed_kwargs, args.fixed_episodes),
+        ("random_goals", random_kwargs, args.episodes),
+    ):
+        if not n_episodes:
+            continue
+        done = {}
+        for saved_key, scores in journal.done.items():
+            if saved_key.startswith(f"{key}/"):
+                done[(scores["policy"], scores["seed"])] = EpisodeResult.from_dict(scores)
+        report[key] = evaluate(
+            lambda kwargs=kwargs, **extra: gym.make(args.env_id, **{**kwargs, **extra}),
+            factories,
+            seeds=range(args.seed, args.seed + n_episodes),
+            progress=lambda jobs, key=key: tqdm(jobs, desc=key.replace("_", " "), file=sys.stderr),
+            env_overrides=overrides,
+            workers=args.workers,
+            ray_address=args.ray_address,
+            done=done,
+            on_result=lambda r, key=key: journal.record(f"{key}/{r.policy}/{r.seed}", r.to_dict()),
+        )
+    return report
 
 
 def policy_factories(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, dict[str, dict]]:

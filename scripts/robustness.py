@@ -19,12 +19,20 @@ import time
 from pathlib import Path
 
 import matplotlib
-from cli_common import add_scale_arguments, check_scale_arguments, fail, make_out_dir
+from cli_common import (
+    add_resume_argument,
+    add_scale_arguments,
+    check_scale_arguments,
+    fail,
+    interrupted,
+    make_out_dir,
+)
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
 from baselines import POLICIES
+from baselines.evaluation.journal import Journal, JournalMismatchError
 from baselines.evaluation.robustness import COMBINED, QUICK_SWEEPS, SWEEPS, VARIANTS, run_sweeps
 
 
@@ -78,6 +86,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--robust", choices=tuple(VARIANTS), default="both", help="which variants of each law")
     parser.add_argument("--quick", action="store_true", help="three points per sweep, one episode")
     parser.add_argument("--out", default="results/robustness")
+    add_resume_argument(parser)
     add_scale_arguments(parser)
     args = parser.parse_args(argv)
     prog = "robustness.py"
@@ -92,25 +101,40 @@ def main(argv: list[str] | None = None) -> int:
     sweeps = QUICK_SWEEPS if args.quick else SWEEPS
     episodes = 1 if args.quick else args.episodes
     out = make_out_dir(args.out, prog)
+    # A point's row depends on its key, its episode count and the first seed: the journal's header.
+    header = {"episodes": episodes, "combined_episodes": args.combined_episodes, "seed": args.seed}
+    try:
+        journal = Journal(out / "points.jsonl", header, resume=args.resume)
+    except JournalMismatchError as error:
+        fail(prog, str(error))
+    resumed_episodes = sum(r["episodes"] for r in journal.done.values())
     start = time.perf_counter()
-    rows = run_sweeps(
-        sweeps,
-        episodes,
-        args.policies,
-        args.workers,
-        args.ray_address,
-        VARIANTS[args.robust],
-        args.seed,
-        args.combined_episodes,
-    )
+    try:
+        rows = run_sweeps(
+            sweeps,
+            episodes,
+            args.policies,
+            workers=args.workers,
+            ray_address=args.ray_address,
+            variants=VARIANTS[args.robust],
+            first_seed=args.seed,
+            combined_episodes=args.combined_episodes,
+            done=journal.done,
+            on_result=journal.record,
+        )
+    except KeyboardInterrupt:
+        interrupted(prog, f"{journal.count_saved()} sweep points", journal.path)
     wall_s = time.perf_counter() - start
-    n_episodes = sum(r["episodes"] for r in rows)
+    n_episodes = sum(r["episodes"] for r in rows) - resumed_episodes
     table = markdown(rows)
     print(table)
     (out / "table.md").write_text(table + "\n")
     (out / "results.json").write_text(json.dumps(rows, indent=1))
     plot(rows, sweeps, out)
-    print(f"{n_episodes} episodes in {wall_s:.1f} s ({n_episodes / wall_s:.2f} episodes/s, workers {args.workers})")
+    print(
+        f"{n_episodes} episodes in {wall_s:.1f} s ({n_episodes / wall_s:.2f} episodes/s, workers {args.workers}; "
+        f"{journal.resumed} points read back from {journal.path.name})"
+    )
     print(f"wrote {out}/table.md, results.json and {len(sweeps)} figures")
     return 0
 

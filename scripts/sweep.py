@@ -15,12 +15,21 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
 from typing import Any
 
-from cli_common import add_scale_arguments, check_scale_arguments, fail, make_out_dir, parse_env_kwargs
+from cli_common import (
+    add_resume_argument,
+    add_scale_arguments,
+    check_scale_arguments,
+    fail,
+    interrupted,
+    make_out_dir,
+    parse_env_kwargs,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 PROG = "sweep.py"
@@ -39,6 +48,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--fixed-episodes", type=int, default=5, help="report-goal scoring episodes per trial")
     parser.add_argument("--train-args", default="", help="more scripts/train.py arguments, as one string")
     parser.add_argument("--out", default="runs/sweep")
+    add_resume_argument(parser)
     add_scale_arguments(parser)
     return parser.parse_args(argv)
 
@@ -94,7 +104,7 @@ def run_trial(config: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any
     done = subprocess.run(command, capture_output=True, text=True)
     if done.returncode != 0:
         row = {"trial": trial_name(config), "seed": config["seed"], "error": done.stderr.strip().splitlines()[-1:]}
-        (out / "scores.json").write_text(json.dumps(row, indent=1))
+        write_atomically(out / "scores.json", row)
         return row
     trained = RunFolder(out / "run").read_config()
     agent = load_agent(out / "run")
@@ -119,8 +129,37 @@ def run_trial(config: dict[str, Any], settings: dict[str, Any]) -> dict[str, Any
         row[f"{key}_success"] = float(np.mean([r.success for r in results]))
         row[f"{key}_mean_error_mm"] = float(errors_mm.mean())
         row[f"{key}_peak_speed"] = float(np.max([r.peak_speed_fraction for r in results]))
-    (out / "scores.json").write_text(json.dumps(row, indent=1))
+    write_atomically(out / "scores.json", row)
     return row
+
+
+def write_atomically(path: Path, value: Any) -> None:
+    """`value` as JSON at `path`, through a renamed temporary file: a killed trial leaves no half a file."""
+    temporary = path.with_name(path.name + ".tmp")
+    temporary.write_text(json.dumps(value, indent=1))
+    os.replace(temporary, path)
+
+
+def finished_trials(out: Path, settings: dict[str, Any], configs: list[dict], resume: bool) -> set[str]:
+    """Names of the trials of `configs` an earlier run with the same `settings` finished (their
+    scores.json, written last, holds no error); writes the settings for the next --resume. A trial cut
+    short reruns from its start: an SB3 checkpoint holds neither the replay buffer nor the random state,
+    so continuing it would not give the uninterrupted run's agent."""
+    saved_path = out / "settings.json"
+    if resume and saved_path.is_file():
+        saved = json.loads(saved_path.read_text())
+        if saved != settings:
+            changed = sorted(k for k in {*saved, *settings} if saved.get(k) != settings.get(k))
+            fail(PROG, f"--resume: {out} was swept with other settings ({', '.join(changed)}); rerun without --resume")
+    write_atomically(saved_path, settings)
+    if not resume:
+        return set()
+    names = set()
+    for config in configs:
+        scores = out / trial_name(config) / "scores.json"
+        if scores.is_file() and "error" not in json.loads(scores.read_text()):
+            names.add(trial_name(config))
+    return names
 
 
 def markdown(rows: list[dict[str, Any]]) -> str:
@@ -143,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     if not all(isinstance(values, list) and values for values in grid.values()):
         fail(PROG, "--grid must map hyperparameter names to non-empty lists, e.g. '{\"learning_rate\": [3e-4]}'")
     try:
-        from ray import tune
+        from ray import tune  # noqa: F401
     except ImportError:
         fail(PROG, 'Ray Tune is not installed: pip install -e ".[scale]"')
     out = make_out_dir(args.out, PROG).resolve()
@@ -158,7 +197,37 @@ def main(argv: list[str] | None = None) -> int:
         "train_args": args.train_args.split(),
         "out": str(out),
     }
+    configs = trial_configs(args, grid)
+    finished = finished_trials(out, settings, configs, args.resume)
+    todo = [c for c in configs if trial_name(c) not in finished]
+    for config in todo:  # a row of an earlier run with other settings must not stand in for this one's
+        (out / trial_name(config) / "scores.json").unlink(missing_ok=True)
+    try:
+        errors = run_tuner(args, settings, todo, out) if todo else []
+    except KeyboardInterrupt:
+        errors = []
+    rows = [
+        json.loads(path.read_text())
+        for path in (out / trial_name(c) / "scores.json" for c in configs)
+        if path.is_file()
+    ]
+    if len(rows) < len(configs):
+        interrupted(PROG, f"{len(rows)} of {len(configs)} trials", out)
+    if errors:
+        fail(PROG, f"{len(errors)} trial(s) failed inside Ray Tune: {errors[0].splitlines()[-1]}")
+    table = markdown(rows)
+    print(table)
+    (out / "summary.md").write_text(table + "\n")
+    (out / "summary.json").write_text(json.dumps(rows, indent=1))
+    print(f"wrote {out / 'summary.md'} and summary.json ({len(rows)} trials, {len(finished)} kept from the saved run)")
+    return 0 if all("error" not in r for r in rows) else 1
+
+
+def run_tuner(args: argparse.Namespace, settings: dict[str, Any], configs: list[dict], out: Path) -> list[str]:
+    """Run `configs` as Ray Tune trials (one CPU each); each trial writes its own scores.json as it
+    finishes. Returns the errors of trials that failed inside Tune."""
     import ray
+    from ray import tune
 
     if args.ray_address:
         ray.init(address=args.ray_address, log_to_driver=False)
@@ -168,26 +237,17 @@ def main(argv: list[str] | None = None) -> int:
     def trainable(config: dict[str, Any]) -> None:
         tune.report(run_trial(config["trial"], settings))
 
-    configs = trial_configs(args, grid)
     tuner = tune.Tuner(
         tune.with_resources(trainable, {"cpu": 1}),
         param_space={"trial": tune.grid_search(configs)},
         tune_config=tune.TuneConfig(max_concurrent_trials=args.workers if not args.ray_address else None),
         run_config=tune.RunConfig(storage_path=str(out / "tune"), name="sweep", verbose=0),
     )
-    results = tuner.fit()
-    ray.shutdown()
-    errors = [str(r.error) for r in results if r.error is not None]
-    if errors:
-        fail(PROG, f"{len(errors)} trial(s) failed inside Ray Tune: {errors[0].splitlines()[-1]}")
-    # Each trial wrote its own row (without the keys Tune adds to every report): read them in trial order.
-    rows = [json.loads((out / trial_name(c) / "scores.json").read_text()) for c in configs]
-    table = markdown(rows)
-    print(table)
-    (out / "summary.md").write_text(table + "\n")
-    (out / "summary.json").write_text(json.dumps(rows, indent=1))
-    print(f"wrote {out / 'summary.md'} and summary.json ({len(rows)} trials)")
-    return 0 if all("error" not in r for r in rows) else 1
+    try:
+        results = tuner.fit()
+    finally:
+        ray.shutdown()
+    return [str(r.error) for r in results if r.error is not None]
 
 
 if __name__ == "__main__":

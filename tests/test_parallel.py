@@ -1,5 +1,6 @@
 """Episodes, sweep points and training runs as Ray tasks: the serial results, episode by episode, on a
-local Ray instance and on a simulated two-node cluster; sweep.py end to end on a tiny budget."""
+local Ray instance and on a simulated two-node cluster, also when a worker is killed or a node removed
+mid-run (sweep.py end to end: tests/test_resume.py)."""
 
 from __future__ import annotations
 
@@ -88,44 +89,6 @@ def test_robustness_quick_on_local_ray_equals_the_serial_run(tmp_path):
     assert len(rows[0]) > 10 and rows[0] == rows[1]  # every sweep point, joint_pd_ik only
 
 
-def test_sweep_trains_and_scores_two_trials_end_to_end(tmp_path):
-    pytest.importorskip("stable_baselines3")
-    done = run_script(
-        "sweep.py",
-        "--algo",
-        "sac",
-        "--seeds",
-        "0",
-        "1",
-        "--timesteps",
-        "300",
-        "--env-kwargs",
-        json.dumps({"deadlines": [0.2, 0.4]}),
-        "--eval-env-kwargs",
-        json.dumps({"deadlines": [0.2, 0.4]}),
-        "--episodes",
-        "1",
-        "--fixed-episodes",
-        "1",
-        "--grid",
-        json.dumps({"learning_starts": [100], "batch_size": [32], "buffer_size": [2000]}),
-        "--train-args",
-        "--eval-freq 200 --eval-episodes 1 --checkpoint-freq 200",
-        "--workers",
-        "2",
-        "--out",
-        str(tmp_path / "sweep"),
-    )
-    assert done.returncode == 0, done.stderr[-3000:]
-    rows = json.loads((tmp_path / "sweep" / "summary.json").read_text())
-    assert [row["seed"] for row in rows] == [0, 1]
-    for row in rows:
-        assert row["steps"] >= 300 and 0.0 <= row["random_success"] <= 1.0
-        assert row["report_mean_error_mm"] > 0 and row["batch_size"] == 32
-        assert (tmp_path / "sweep" / row["trial"] / "run" / "model.zip").is_file()
-    assert "| trial |" in (tmp_path / "sweep" / "summary.md").read_text()
-
-
 def test_a_loaded_agent_travels_to_ray_workers_as_its_files(tmp_path):
     """A loaded VecNormalize cannot be pickled: the agent is reloaded from its run in each worker."""
     import pickle
@@ -159,3 +122,86 @@ def test_scale_scripts_answer_bad_arguments_with_one_line(args, message):
     assert done.returncode == 2
     lines = [line for line in done.stderr.splitlines() if not line.startswith("pybullet build time")]
     assert len(lines) == 1 and message in lines[0], done.stderr
+
+
+def slow_episode(seed: int, pid_folder: str) -> str:
+    """One short episode that leaves its worker's pid in `pid_folder` and takes a second, so that a
+    test can kill the worker (or its node) while the task runs."""
+    import os
+    import time
+
+    import ray as worker_ray
+
+    node = worker_ray.get_runtime_context().get_node_id()
+    Path(pid_folder, f"{seed}.{os.getpid()}.{node}").touch()
+    result = episode_job(make_short_env, POLICIES["joint_pd_ik"], {}, "joint_pd_ik", seed)
+    time.sleep(1.0)
+    return scores(result)
+
+
+def serial_scores(seeds: range) -> list[str]:
+    return [scores(r) for r in evaluate(make_short_env, {"joint_pd_ik": POLICIES["joint_pd_ik"]}, seeds=seeds)]
+
+
+def test_a_killed_worker_s_task_runs_again_and_every_episode_is_scored_once(tmp_path, capsys):
+    """SIGKILL of the Ray worker process running seed 2's episode: the driver resubmits that task."""
+    import os
+    import signal
+    import threading
+
+    def kill_first_worker_of_seed_2() -> None:
+        for _ in range(3000):
+            found = sorted(tmp_path.glob("2.*"))
+            if found:
+                os.kill(int(found[0].name.split(".")[1]), signal.SIGKILL)
+                return
+            threading.Event().wait(0.01)
+
+    killer = threading.Thread(target=kill_first_worker_of_seed_2)
+    killer.start()
+    seeds = range(6)
+    out = run_jobs(slow_episode, [(seed, str(tmp_path)) for seed in seeds], workers=2)
+    killer.join()
+    assert "ray: 6 tasks, 1 retried after a worker or node failure" in capsys.readouterr().err
+    assert len(list(tmp_path.glob("2.*"))) == 2  # seed 2 ran twice, in two workers; its result counts once
+    assert out == serial_scores(seeds)
+
+
+def test_a_node_removed_while_its_tasks_run_loses_no_episode(tmp_path, capsys):
+    """A two-node ray.cluster_utils.Cluster; the second node is removed while it runs a task: that task
+    is resubmitted to the head node and the results are the serial run's."""
+    import threading
+
+    from ray.cluster_utils import Cluster
+
+    cluster = Cluster(initialize_head=True, head_node_args={"num_cpus": 1})
+    node = cluster.add_node(num_cpus=1)
+    cluster.wait_for_nodes()
+    removed: list[str] = []
+
+    def remove_the_node_while_it_runs_a_task() -> None:
+        for _ in range(3000):
+            running = sorted(tmp_path.glob(f"*.{node.node_id}"))
+            if running:
+                threading.Event().wait(0.3)  # inside the task's second of sleep
+                cluster.remove_node(node)
+                removed.append(running[0].name.split(".")[0])
+                return
+            threading.Event().wait(0.01)
+
+    remover = threading.Thread(target=remove_the_node_while_it_runs_a_task)
+    seeds = range(6)
+    try:
+        ray.init(address=cluster.address, log_to_driver=False)
+        remover.start()
+        out = run_jobs(slow_episode, [(seed, str(tmp_path)) for seed in seeds], ray_address=cluster.address)
+        remover.join()
+        alive = [n for n in ray.nodes() if n["Alive"]]
+    finally:
+        ray.shutdown()
+        cluster.shutdown()
+    retried = capsys.readouterr().err
+    assert removed and len(alive) == 1
+    assert "ray: 6 tasks, 1 retried after a worker or node failure" in retried, retried[-500:]
+    assert len(list(tmp_path.glob(f"{removed[0]}.*"))) == 2  # the lost task ran again, on the head node
+    assert out == serial_scores(seeds)

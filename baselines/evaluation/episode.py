@@ -8,7 +8,7 @@ called at each reset. Stable-Baselines3 models plug in through `SB3Policy` (or a
 from __future__ import annotations
 
 import time
-from collections.abc import Callable, Iterable
+from collections.abc import Callable, Iterable, Mapping
 from dataclasses import asdict, dataclass, field
 from typing import Any
 
@@ -98,6 +98,11 @@ class EpisodeResult:
         out = asdict(self)
         out.pop("trace")
         return out
+
+    @classmethod
+    def from_dict(cls, scores: Mapping[str, Any]) -> EpisodeResult:
+        """The result whose `to_dict` is `scores` (e.g. read back from a journal)."""
+        return cls(**scores)
 
 
 @dataclass
@@ -225,6 +230,8 @@ def evaluate(
     env_overrides: dict[str, dict] | None = None,
     workers: int = 1,
     ray_address: str | None = None,
+    done: Mapping[tuple[str, int | None], EpisodeResult] | None = None,
+    on_result: Callable[[EpisodeResult], None] | None = None,
 ) -> list[EpisodeResult]:
     """Run every policy for every seed; `policies` maps names to `factory(env) -> policy`.
 
@@ -232,26 +239,46 @@ def evaluate(
     (e.g. a goal-dict env for an agent trained with HER), and closed at the end. With `workers` > 1 or
     a `ray_address`: one Ray task per episode, each with its own env (`baselines.evaluation.parallel`); the
     episodes are seeded, so the scores are the serial run's. `progress` wraps the loop (e.g. tqdm).
-    Results come in (policy, seed) order either way.
+    `done` holds results of an earlier run by (policy, seed), which are not run again; `on_result` is
+    called with each new result as it finishes (to save it). Results come in (policy, seed) order.
     """
     env_overrides = env_overrides or {}
+    done = done or {}
     seeds = list(seeds)
     jobs = [(name, seed) for name in policies for seed in seeds]
+    todo = [job for job in jobs if job not in done]
     if workers > 1 or ray_address:
         from baselines.evaluation.parallel import run_jobs
 
-        tasks = [(make_env, policies[name], env_overrides.get(name, {}), name, seed) for name, seed in jobs]
-        return run_jobs(episode_job, tasks, workers, ray_address, progress)
-    iterator = progress(jobs) if progress else jobs
+        tasks = [(make_env, policies[name], env_overrides.get(name, {}), name, seed) for name, seed in todo]
+        report = None if on_result is None else lambda _index, result: on_result(result)
+        new = run_jobs(episode_job, tasks, workers, ray_address, progress, on_result=report)
+    else:
+        new = _evaluate_serially(make_env, policies, todo, progress, env_overrides, on_result)
+    fresh = dict(zip(todo, new, strict=True))
+    return [done[job] if job in done else fresh[job] for job in jobs]
+
+
+def _evaluate_serially(
+    make_env: Callable[..., Any],
+    policies: dict[str, Callable[[Any], Any]],
+    jobs: list[tuple[str, int | None]],
+    progress: Callable[[Iterable], Iterable] | None,
+    env_overrides: dict[str, dict],
+    on_result: Callable[[EpisodeResult], None] | None,
+) -> list[EpisodeResult]:
+    """The serial loop of `evaluate`: one env and policy per name, reused across its seeds."""
     envs: dict[str, Any] = {}
     built: dict[str, Any] = {}
     results = []
     try:
-        for name, seed in iterator:
+        for name, seed in progress(jobs) if progress else jobs:
             if name not in envs:
                 envs[name] = make_env(**env_overrides.get(name, {}))
                 built[name] = policies[name](envs[name])
             results.append(run_episode(envs[name], built[name], seed=seed, name=name))
+            if on_result is not None:
+                on_result(results[-1])
     finally:
         for env in envs.values():
             env.close()

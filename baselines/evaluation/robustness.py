@@ -9,6 +9,7 @@ face (`make_policy(..., loop_delay_s=...)`), as a user who measured the loop wou
 from __future__ import annotations
 
 import sys
+from collections.abc import Callable, Mapping
 
 import gymnasium as gym
 import numpy as np
@@ -85,18 +86,28 @@ def sweep_point(option: str, value: float, name: str, robust: bool, episodes: in
     }
 
 
+def point_key(option: str, value: float, name: str, robust: bool) -> str:
+    """The name of one sweep point's job, e.g. "payload_mass/14.0/impedance+robust" (a journal key)."""
+    return f"{option}/{float(value)!r}/{name}{'+robust' if robust else ''}"
+
+
 def run_sweeps(
     sweeps: dict,
     episodes: int,
     policies: list[str],
+    *,
     workers: int = 1,
     ray_address: str | None = None,
     variants: tuple[bool, ...] = (False,),
     first_seed: int = 1000,
     combined_episodes: int = 0,
+    done: Mapping[str, dict] | None = None,
+    on_result: Callable[[str, dict], None] | None = None,
 ) -> list[dict]:
     """Every sweep point (and the combined one with `combined_episodes` > 0), one job each (Ray tasks
-    with `workers` > 1 or a `ray_address`), in order."""
+    with `workers` > 1 or a `ray_address`), in order. `done` holds rows of an earlier run by `point_key`,
+    which are not run again; `on_result(key, row)` is called as each new point finishes (to save it)."""
+    done = done or {}
     jobs = [
         (option, value, name, robust, episodes, first_seed)
         for option, (_, values) in sweeps.items()
@@ -108,5 +119,9 @@ def run_sweeps(
         jobs += [
             (COMBINED, 0.0, name, robust, combined_episodes, first_seed) for name in policies for robust in variants
         ]
-    progress = lambda done: tqdm(done, total=len(jobs), desc="robustness", file=sys.stderr)  # noqa: E731
-    return run_jobs(sweep_point, jobs, workers, ray_address, progress)
+    todo = [job for job in jobs if point_key(*job[:4]) not in done]
+    progress = lambda finished: tqdm(finished, total=len(todo), desc="robustness", file=sys.stderr)  # noqa: E731
+    report = None if on_result is None else lambda index, row: on_result(point_key(*todo[index][:4]), row)
+    rows = run_jobs(sweep_point, todo, workers, ray_address, progress, on_result=report)
+    fresh = {point_key(*job[:4]): row for job, row in zip(todo, rows, strict=True)}
+    return [done[key] if key in done else fresh[key] for key in (point_key(*job[:4]) for job in jobs)]
