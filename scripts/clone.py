@@ -14,7 +14,7 @@ import sys
 import time
 from pathlib import Path
 
-from cli_common import fail, make_out_dir, parse_env_kwargs
+from cli_common import fail, interrupted, make_out_dir, parse_env_kwargs
 
 PROG = "clone.py"
 ROOT = Path(__file__).resolve().parents[1]
@@ -44,6 +44,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--max-wall-minutes", type=float, default=None, help="stop after the round that passes it")
     parser.add_argument("--out", default=None, help="output folder (default runs/dagger)")
+    parser.add_argument(
+        "--resume",
+        action="store_true",
+        help="continue the run in --out from its last finished round (its dagger_state.npz); --rounds may grow",
+    )
     return parser.parse_args(argv)
 
 
@@ -58,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
 
     import iiwa_env  # noqa: F401
     from baselines.learning.dagger import DaggerConfig, make_expert, train_dagger
+    from baselines.learning.run_folder import RunFolder
     from baselines.policies.experts import EXPERTS
     from baselines.policies.scripted import POLICIES
 
@@ -96,7 +102,20 @@ def main(argv: list[str] | None = None) -> int:
     out = make_out_dir(str(args.out or ROOT / "runs" / "dagger"), PROG)
     start = time.perf_counter()
     max_wall_s = None if args.max_wall_minutes is None else 60.0 * args.max_wall_minutes
-    train_dagger(args.env_id, env_kwargs, config, out, max_wall_s=max_wall_s, log=lambda line: print(line, flush=True))
+    try:
+        train_dagger(
+            args.env_id,
+            env_kwargs,
+            config,
+            out,
+            max_wall_s=max_wall_s,
+            resume=args.resume,
+            log=lambda line: print(line, flush=True),
+        )
+    except ValueError as error:  # a --resume of a run made with other settings
+        fail(PROG, str(error))
+    except KeyboardInterrupt:
+        interrupted(PROG, "the rounds finished", RunFolder(out).dagger_state_path)
     print(f"trained by DAgger on {args.expert} in {time.perf_counter() - start:.0f} s; wrote {out}")
     return 0
 

@@ -73,6 +73,31 @@ def test_a_dagger_run_is_loaded_and_scored_like_a_trained_agent(tmp_path):
     assert len(result.deadline_errors_m) == 2 and np.isfinite(result.deadline_errors_m).all()
 
 
+def test_a_resumed_dagger_run_is_the_uninterrupted_run_to_the_bit(tmp_path):
+    """A run stopped after round 0 (its last saved state) and resumed to 3 rounds equals a 3-round run:
+    the actor's parameters, the normaliser, the data and the evaluation log (but its wall minutes)."""
+    tiny = {"episodes_per_round": 2, "updates_per_round": 20, "net_arch": (32, 32), "eval_episodes": 2}
+    whole, cut = tmp_path / "whole", tmp_path / "cut"
+    train_dagger("IiwaReachRL-v0", SHORT, DaggerConfig(rounds=3, **tiny), whole, log=lambda line: None)
+    train_dagger("IiwaReachRL-v0", SHORT, DaggerConfig(rounds=1, **tiny), cut, log=lambda line: None)
+    lines: list[str] = []
+    train_dagger("IiwaReachRL-v0", SHORT, DaggerConfig(rounds=3, **tiny), cut, resume=True, log=lines.append)
+    assert lines[0] == "resumed after round 0 (120 env steps)" and len(lines) == 3
+    with np.load(whole / "dagger_state.npz") as a, np.load(cut / "dagger_state.npz") as b:
+        assert sorted(a.files) == sorted(b.files) and len(a.files) > 8
+        for name in a.files:
+            if name != "meta":
+                assert np.array_equal(a[name], b[name]), name
+    logs = [list(csv.DictReader((run / "eval" / "deadline_log.csv").open())) for run in (whole, cut)]
+    assert len(logs[0]) == 3 and [{k: v for k, v in row.items() if k != "wall_minutes"} for row in logs[0]] == [
+        {k: v for k, v in row.items() if k != "wall_minutes"} for row in logs[1]
+    ]
+    with pytest.raises(ValueError, match="other settings \\(updates_per_round\\)"):
+        train_dagger(
+            "IiwaReachRL-v0", SHORT, DaggerConfig(rounds=3, **{**tiny, "updates_per_round": 21}), cut, resume=True
+        )
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [

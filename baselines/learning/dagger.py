@@ -19,6 +19,8 @@ it with PPO.
 
 from __future__ import annotations
 
+import json
+import os
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass, fields
@@ -164,53 +166,65 @@ def make_learner(env_id: str, env_kwargs: dict, config: DaggerConfig) -> Learner
     return Learner(model, vec)
 
 
+@dataclass
+class DaggerProgress:
+    """Where a run stands after its last finished round: all that resuming it needs (`save_progress`)."""
+
+    next_round: int = 0
+    env_steps: int = 0
+    train_seed: int = 0
+    wall_s: float = 0.0
+    obs: np.ndarray | None = None
+    act: np.ndarray | None = None
+
+
 def train_dagger(
     env_id: str,
     env_kwargs: dict,
     config: DaggerConfig,
     out: Path,
+    *,
     max_wall_s: float | None = None,
+    resume: bool = False,
     log: Callable[[str], None] = print,
 ) -> Learner:
     """Run DAgger (see the module docstring) and write the run to `out` after every round, with one row
     per round in `out/eval/deadline_log.csv` (env steps, wall minutes, the learner's success and mean
-    deadline errors on `config.eval_episodes` seeded episodes). Stops early once `max_wall_s` has passed."""
+    deadline errors on `config.eval_episodes` seeded episodes). Stops early once `max_wall_s` has passed
+    (counting the wall time of the rounds a resumed run kept). `resume`: continue from the last round
+    `out` finished (`load_progress`); the rounds that follow are those of an uninterrupted run, to the bit."""
     start = time.perf_counter()
-    rng = np.random.default_rng(config.seed)
     env = gym.make(env_id, **env_kwargs)
-    interface = training_interface(env)
-    no_errors = np.full(env.unwrapped.task.n_goals, np.nan)
     expert = make_expert(config.expert, env, config.expert_gains)
     learner = make_learner(env_id, env_kwargs, config)
-    data_obs: list[np.ndarray] = []
-    data_act: list[np.ndarray] = []
-    train_seed = TRAIN_SEED_BASE + config.seed * 1_000_000
-    eval_seeds = [2 * TRAIN_SEED_BASE + config.seed * 1_000_000 + i for i in range(config.eval_episodes)]
-    env_steps = 0
     run = RunFolder(out)
-    run.deadline_log_path.unlink(missing_ok=True)
+    rng = np.random.default_rng(config.seed)
+    progress = DaggerProgress(train_seed=TRAIN_SEED_BASE + config.seed * 1_000_000)
+    if resume and run.dagger_state_path.is_file():
+        saved = run.read_config()
+        if (saved.get("env_id"), saved.get("env_kwargs")) != (env_id, json.loads(json.dumps(env_kwargs))):
+            raise ValueError(
+                f"cannot resume {run.path}: it was trained on {saved.get('env_id')} {saved.get('env_kwargs')}"
+            )
+        progress = load_progress(run, learner, config, rng)
+        log(f"resumed after round {progress.next_round - 1} ({progress.env_steps} env steps)")
+    else:
+        run.deadline_log_path.unlink(missing_ok=True)
+    eval_seeds = [2 * TRAIN_SEED_BASE + config.seed * 1_000_000 + i for i in range(config.eval_episodes)]
+    interface = training_interface(env)
     try:
-        for round_index in range(config.rounds):
-            beta = config.beta_decay**round_index
-            driver = None if round_index == 0 else learner
-            expert_success = []
-            for _ in range(config.episodes_per_round):
-                obs, act, info = rollout(env, expert, driver, beta, rng, train_seed)
-                train_seed += 1
-                env_steps += len(obs)
-                data_obs.append(obs)
-                data_act.append(act)
-                expert_success.append(bool(info["is_success"]))
-            all_obs, all_act = np.concatenate(data_obs), np.concatenate(data_act)
-            if round_index == 0:  # the normaliser's statistics: the expert's own states
-                learner.normalizer.obs_rms.mean = all_obs.mean(axis=0).astype(np.float64)
-                learner.normalizer.obs_rms.var = all_obs.var(axis=0).astype(np.float64)
-                learner.normalizer.obs_rms.count = float(len(all_obs))
-            loss = fit_actor(learner, all_obs, all_act, config, rng)
-            success, errors = score(env, learner, eval_seeds) if eval_seeds else (float("nan"), no_errors)
-            wall_min = (time.perf_counter() - start) / 60.0
+        for round_index in range(progress.next_round, config.rounds):
+            line = dagger_round(env, expert, learner, progress, round_index, config=config, rng=rng)
+            success, errors = score(env, learner, eval_seeds) if eval_seeds else (float("nan"), None)
+            if errors is None:
+                errors = np.full(env.unwrapped.task.n_goals, np.nan)
+            progress.wall_s += time.perf_counter() - start
+            start = time.perf_counter()
             run.append_evaluation(
-                env_steps=env_steps, wall_minutes=wall_min, success_rate=success, deadline_errors_m=errors
+                env_steps=progress.env_steps,
+                wall_minutes=progress.wall_s / 60.0,
+                success_rate=success,
+                deadline_errors_m=errors,
             )
             save_run(
                 learner,
@@ -219,20 +233,110 @@ def train_dagger(
                 env_kwargs=env_kwargs,
                 interface=interface,
                 config=config,
-                env_steps=env_steps,
-                wall_s=wall_min * 60.0,
+                progress=progress,
             )
+            save_progress(run, learner, config, progress, rng)
             log(
-                f"round {round_index}: beta {beta:.3f}, {len(all_obs)} samples, driver success "
-                f"{np.mean(expert_success):.0%}, loss {loss:.4f}, learner {success:.0%} of {len(eval_seeds)}, "
-                f"errors {np.round(1e3 * errors, 1)} mm, {wall_min:.1f} min"
+                f"{line}, learner {success:.0%} of {len(eval_seeds)}, errors {np.round(1e3 * errors, 1)} mm, "
+                f"{progress.wall_s / 60.0:.1f} min"
             )
-            if max_wall_s is not None and time.perf_counter() - start > max_wall_s:
+            if max_wall_s is not None and progress.wall_s > max_wall_s:
                 log(f"stopped after round {round_index}: wall time limit")
                 break
     finally:
         env.close()
     return learner
+
+
+def dagger_round(
+    env: Any,
+    expert: Any,
+    learner: Learner,
+    progress: DaggerProgress,
+    round_index: int,
+    *,
+    config: DaggerConfig,
+    rng: np.random.Generator,
+) -> str:
+    """One round: `config.episodes_per_round` episodes driven by the expert (round 0) or the beta mixture,
+    their states labelled by the expert and added to `progress`, then the actor refitted on all of it.
+    Returns the round's log line."""
+    beta = config.beta_decay**round_index
+    driver = None if round_index == 0 else learner
+    new_obs, new_act, driver_success = [], [], []
+    for _ in range(config.episodes_per_round):
+        obs, act, info = rollout(env, expert, driver, beta, rng, progress.train_seed)
+        progress.train_seed += 1
+        progress.env_steps += len(obs)
+        new_obs.append(obs)
+        new_act.append(act)
+        driver_success.append(bool(info["is_success"]))
+    progress.obs = np.concatenate([a for a in (progress.obs, *new_obs) if a is not None])
+    progress.act = np.concatenate([a for a in (progress.act, *new_act) if a is not None])
+    progress.next_round = round_index + 1
+    if round_index == 0:  # the normaliser's statistics: the expert's own states
+        learner.normalizer.obs_rms.mean = progress.obs.mean(axis=0).astype(np.float64)
+        learner.normalizer.obs_rms.var = progress.obs.var(axis=0).astype(np.float64)
+        learner.normalizer.obs_rms.count = float(len(progress.obs))
+    loss = fit_actor(learner, progress.obs, progress.act, config, rng)
+    return (
+        f"round {round_index}: beta {beta:.3f}, {len(progress.obs)} samples, driver success "
+        f"{np.mean(driver_success):.0%}, loss {loss:.4f}"
+    )
+
+
+def save_progress(
+    run: RunFolder, learner: Learner, config: DaggerConfig, progress: DaggerProgress, rng: np.random.Generator
+) -> None:
+    """The run's state after a round in one file, `run.dagger_state_path` (an .npz written to a temporary
+    name and renamed, so a kill leaves the last round's state whole): the data, the actor's parameters,
+    the normaliser, the random generator's state, the counters and the config."""
+    meta = {
+        "config": asdict(config),
+        **{k: getattr(progress, k) for k in ("next_round", "env_steps", "train_seed", "wall_s")},
+        "rng_state": rng.bit_generator.state,
+        "log_rows": progress.next_round,
+    }
+    arrays = {f"param/{k}": v.detach().numpy() for k, v in learner.model.policy.state_dict().items()}
+    rms = learner.normalizer.obs_rms
+    temporary = run.dagger_state_path.with_name("tmp_" + run.dagger_state_path.name)
+    with temporary.open("wb") as handle:
+        np.savez(
+            handle,
+            obs=progress.obs,
+            act=progress.act,
+            obs_mean=rms.mean,
+            obs_var=rms.var,
+            obs_count=np.float64(rms.count),
+            meta=np.array(json.dumps(meta)),
+            **arrays,
+        )
+        handle.flush()
+        os.fsync(handle.fileno())
+    os.replace(temporary, run.dagger_state_path)
+
+
+def load_progress(run: RunFolder, learner: Learner, config: DaggerConfig, rng: np.random.Generator) -> DaggerProgress:
+    """Restore what `save_progress` wrote into `learner` and `rng`; ValueError when the saved run's config
+    differs from `config` in anything but `rounds` (more rounds may be asked of a resumed run)."""
+    with np.load(run.dagger_state_path) as saved:
+        meta = json.loads(str(saved["meta"]))
+        wanted = json.loads(json.dumps(asdict(config)))
+        changed = sorted(k for k in wanted if k != "rounds" and meta["config"].get(k) != wanted[k])
+        if changed:
+            raise ValueError(f"cannot resume {run.path}: it was trained with other settings ({', '.join(changed)})")
+        state = {k.removeprefix("param/"): torch.as_tensor(saved[k]) for k in saved.files if k.startswith("param/")}
+        learner.model.policy.load_state_dict(state)
+        rms = learner.normalizer.obs_rms
+        rms.mean, rms.var, rms.count = saved["obs_mean"], saved["obs_var"], float(saved["obs_count"])
+        progress = DaggerProgress(
+            **{k: meta[k] for k in ("next_round", "env_steps", "train_seed", "wall_s")},
+            obs=saved["obs"],
+            act=saved["act"],
+        )
+    rng.bit_generator.state = meta["rng_state"]
+    run.keep_evaluations(meta["log_rows"])
+    return progress
 
 
 def save_run(
@@ -243,8 +347,7 @@ def save_run(
     env_kwargs: dict,
     interface: dict[str, Any],
     config: DaggerConfig,
-    env_steps: int,
-    wall_s: float,
+    progress: DaggerProgress,
 ) -> None:
     """model.zip, vecnormalize.pkl and config.json in the layout of scripts/train.py (`interface`: the
     training env's `training_interface`)."""
@@ -257,10 +360,10 @@ def save_run(
         "env_kwargs_resolved": {**gym.spec(env_id).kwargs, **env_kwargs},
         **interface,
         "her": False,
-        "timesteps": int(env_steps),
+        "timesteps": int(progress.env_steps),
         "seed": config.seed,
         "n_envs": 1,
-        "wall_time_s": wall_s,
+        "wall_time_s": progress.wall_s,
         "normalize": True,
         "method": "dagger",
         "dagger": asdict(config),

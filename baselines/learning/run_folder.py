@@ -8,6 +8,8 @@
                                mean end-effector error at each deadline [m]
     <run>/checkpoints/rl_model_<n>_steps.zip (and rl_model_vecnormalize_<n>_steps.pkl beside it)
     <run>/best/best_model.zip  SB3's EvalCallback's best model (and vecnormalize.pkl beside it)
+    <run>/dagger_state.npz     a DAgger run after its last finished round: data, actor, normaliser,
+                               random state (what scripts/clone.py --resume continues from)
 
 No SB3 here: the folder's layout and its files, for the scripts, the agents and the callbacks alike.
 """
@@ -28,6 +30,7 @@ MODEL_NAME = "model.zip"
 DEADLINE_LOG = Path("eval") / "deadline_log.csv"
 CHECKPOINT_PREFIX = "rl_model_"  # SB3 CheckpointCallback's naming: rl_model_<n>_steps.zip
 BEST_MODEL_NAME = "best_model.zip"  # what SB3's EvalCallback saves in best_model_save_path
+DAGGER_STATE_NAME = "dagger_state.npz"
 
 
 class RunFolder:
@@ -51,6 +54,10 @@ class RunFolder:
     @property
     def deadline_log_path(self) -> Path:
         return self.path / DEADLINE_LOG
+
+    @property
+    def dagger_state_path(self) -> Path:
+        return self.path / DAGGER_STATE_NAME
 
     def write_config(self, config: dict[str, Any]) -> None:
         """config.json, written whole (a run writes it before training and again at the end)."""
@@ -76,6 +83,14 @@ class RunFolder:
                     ["timesteps", "wall_minutes", "success_rate", *[f"goal{i + 1}_error_m" for i in range(len(errors))]]
                 )
             writer.writerow([env_steps, wall_minutes, success_rate, *errors])
+
+    def keep_evaluations(self, n_rows: int) -> None:
+        """Cut eval/deadline_log.csv to its first `n_rows` rows (a resumed run drops the rows of a round
+        it will run again)."""
+        path = self.deadline_log_path
+        if path.is_file():
+            lines = path.read_text().splitlines(keepends=True)
+            path.write_text("".join(lines[: 1 + n_rows]))
 
     def read_evaluations(self) -> dict[str, np.ndarray]:
         """eval/deadline_log.csv as columns; FileNotFoundError or ValueError saying what is missing."""
