@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -86,6 +87,14 @@ def test_soak_script_passes_a_short_soak():
     done = run_named("soak.py", "--steps", "3000", "--resets", "200", "--episode-steps", "500")
     assert done.returncode == 0, done.stdout + done.stderr
     assert "non-finite observations or rewards: 0" in done.stdout and "PASS" in done.stdout
+
+
+def test_soak_script_watches_the_vector_env():
+    done = run_named("soak.py", "--target", "vector", "--steps", "32000", "--arms", "16", "--episode-steps", "500")
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "32,000 arm-steps (16 arms x 2,000) in 64 finished episodes" in done.stdout
+    assert "non-finite observation or reward: 0" in done.stdout
+    assert re.search(r"file descriptors (\d+) -> \1 \(largest \1,", done.stdout), done.stdout
 
 
 def test_robustness_script_writes_table_and_figures(tmp_path):
