@@ -642,6 +642,57 @@ def ik_markdown(per_arm: dict[str, dict[str, float]]) -> list[str]:
     return lines
 
 
+TRAC_IK_PUBLISHED = {"iiwa14": (99.92, 0.28, 38.0), "panda": (99.88, 0.37, 62.0)}
+"""TRAC-IK's README table: (TRAC-IK success %, its mean ms per solved pose, KDL's success %) on 10,000 poses."""
+
+
+def pose_ik_figures(n_poses: int, spec: RobotSpec = IIWA14, tol: float = 1e-5) -> dict[str, float]:
+    """Pose IK on TRAC-IK's benchmark protocol (trac_ik_examples/src/ik_tests.cpp): targets are the poses
+    of uniform random in-limit configurations, every solve starts from the configuration midway between
+    the limits, success is the position [m] and rotation [rad] errors within `tol`, in the limits."""
+    model = RobotModel(spec)
+    rng = np.random.default_rng(1)
+    lower, upper = spec.position_limits
+    nominal = 0.5 * (lower + upper)
+    targets = [model.pose_and_jacobian(rng.uniform(lower, upper))[0] for _ in range(n_poses)]
+    times, solved_times, failures = [], [], []
+    for index, target in enumerate(targets):
+        start = time.perf_counter()
+        result = solve_ik(model, target, q_init=nominal, tol=tol, seed=index)
+        elapsed = time.perf_counter() - start
+        times.append(elapsed)
+        if result.converged and np.all(result.q >= lower) and np.all(result.q <= upper):
+            solved_times.append(elapsed)
+        else:
+            failures.append(index)
+    return {
+        "poses": n_poses,
+        "success_rate": len(solved_times) / n_poses,
+        "mean_solved_ms": 1e3 * float(np.mean(solved_times)),
+        "median_ms": 1e3 * float(np.median(times)),
+        "p99_ms": 1e3 * float(np.percentile(times, 99)),
+        "max_ms": 1e3 * float(np.max(times)),
+        "failures": failures[:10],
+    }
+
+
+def pose_ik_markdown(per_arm: dict[str, dict[str, float]]) -> list[str]:
+    """Pose IK beside TRAC-IK's and KDL's published figures."""
+    lines = [
+        "| arm | poses | solved (tol 1e-5) | mean ms per solved pose | median / p99 / max ms | failures (pose index) | "
+        "TRAC-IK: solved, mean ms | KDL: solved |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for name, ik in per_arm.items():
+        trac = TRAC_IK_PUBLISHED.get(name)
+        published = f"{trac[0]:.2f} %, {trac[1]:.2f} | {trac[2]:.0f} %" if trac else "- | -"
+        lines.append(
+            f"| {name} | {ik['poses']:,} | {100 * ik['success_rate']:.2f} % | {ik['mean_solved_ms']:.3f} | "
+            f"{ik['median_ms']:.3f} / {ik['p99_ms']:.2f} / {ik['max_ms']:.1f} | {ik['failures'] or '-'} | {published} |"
+        )
+    return lines
+
+
 def control_dt_s(env: gym.Env) -> float:
     """A peer env's control period [s]: its `dt`, or its simulation's (panda-gym keeps it there)."""
     return float(getattr(env.unwrapped, "dt", None) or env.unwrapped.sim.dt)
@@ -786,11 +837,11 @@ def markdown(figures: dict) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--quick", action="store_true", help="fewer steps, repeats and IK targets")
     parser.add_argument("--repeats", type=int, default=5)
-    parser.add_argument("--ik-targets", type=int, default=2000)
+    parser.add_argument("--ik-targets", type=int, default=None, help="IK targets (default 2,000; 10,000 with --ik)")
     parser.add_argument("--json", default=None, help="write the figures to this JSON file")
     parser.add_argument("--markdown", default=None, help="write the tables to this Markdown file")
     parser.add_argument(
@@ -798,6 +849,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     parser.add_argument("--ray-only", action="store_true", help="only the Ray figure")
     parser.add_argument("--ik-only", action="store_true", help="only the IK figures, on every arm of the catalogue")
+    parser.add_argument(
+        "--ik",
+        nargs="*",
+        metavar="ARM",
+        default=None,
+        help="only pose IK on TRAC-IK's protocol (--ik-targets poses, default 10,000) for these arms "
+        "(default: iiwa14 panda)",
+    )
     parser.add_argument(
         "--batched-only", action="store_true", help="only the vector env's figures (N arms in one world)"
     )
@@ -811,7 +870,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument(
         "--evaluate", action="store_true", help="with --against: also time the main job (scripts/evaluate.py) on both"
     )
-    args = parser.parse_args(argv)
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    if args.ik_targets is None:
+        args.ik_targets = 10_000 if args.ik is not None else 2000
     if args.repeats < 1 or args.ik_targets < 1:
         fail("benchmark.py", "--repeats and --ik-targets must be >= 1")
     calls = 2000 if args.quick else 20000
@@ -824,6 +889,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.ik_only:
         print("\n".join(ik_markdown(ik_per_arm(args.ik_targets))))
         return 0
+    if args.ik is not None:
+        return pose_ik_only(args)
 
     if args.policies_only:
         return policies_only(args, repeats)
@@ -854,6 +921,23 @@ def main(argv: list[str] | None = None) -> int:
         Path(args.json).write_text(json.dumps(figures, indent=1))
     if args.markdown:
         Path(args.markdown).write_text(text + "\n")
+    return 0
+
+
+def pose_ik_only(args: argparse.Namespace) -> int:
+    """`--ik`: pose IK on TRAC-IK's protocol for the named arms."""
+    arms = args.ik or ["iiwa14", "panda"]
+    unknown = [arm for arm in arms if arm not in ROBOTS]
+    if unknown:
+        fail("benchmark.py", f"unknown arm {unknown[0]!r}; known: {', '.join(ROBOTS)}")
+    try:
+        per_arm = {arm: pose_ik_figures(args.ik_targets, ROBOTS[arm]) for arm in arms}
+    except ImportError as error:
+        fail("benchmark.py", str(error))
+    print(f"pose IK on {cpu_model()}, one core")
+    print("\n".join(pose_ik_markdown(per_arm)))
+    if args.json:
+        Path(args.json).write_text(json.dumps(per_arm, indent=1))
     return 0
 
 

@@ -22,3 +22,12 @@ def ee_position(sim: BulletSim) -> np.ndarray:
         sim.robot_id, sim.ee_link_index, computeForwardKinematics=True, physicsClientId=sim.client_id
     )
     return np.asarray(state[4], dtype=np.float64)
+
+
+def ee_pose(sim: BulletSim) -> np.ndarray:
+    """The end-effector link frame's pose from PyBullet's forward kinematics: (x, y, z) [m] and the
+    unit quaternion (qx, qy, qz, qw), Pinocchio's XYZQUAT order."""
+    state = pybullet.getLinkState(
+        sim.robot_id, sim.ee_link_index, computeForwardKinematics=True, physicsClientId=sim.client_id
+    )
+    return np.concatenate((np.asarray(state[4], dtype=np.float64), np.asarray(state[5], dtype=np.float64)))

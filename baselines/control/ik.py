@@ -1,4 +1,5 @@
-"""Position inverse kinematics: damped least squares, joint limits, null-space posture, restarts.
+"""Inverse kinematics: damped least squares, joint limits, null-space posture, restarts; a position target
+here, a pose target (`pinocchio.SE3` or XYZQUAT 7-vector) through `baselines.control.pose_ik`.
 
 `solve_ik` either reaches the target to `tol` or says it did not (`converged=False`) with the
 closest configuration it found; it never raises for an unreachable target.
@@ -6,35 +7,17 @@ closest configuration it found; it never raises for an unreachable target.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
+import pinocchio as pin
 
+from baselines.control.ik_steps import IKResult, clamped_step, limited_step
 from baselines.control.linalg import damped_least_squares, null_space_projector
+from baselines.control.pose_ik import solve_pose_ik
 from iiwa_env.robots import RobotModel
 
 OUT_OF_REACH_SLACK_M = 0.005
 """For a target beyond the reach sphere, restarts stop once the error is within this of the distance
 from the target to the sphere [m] (the least error any configuration can have)."""
-
-
-@dataclass(frozen=True)
-class IKResult:
-    """Outcome of `solve_ik`.
-
-    Attributes:
-        q: joint positions [rad], within the joint limits.
-        error: distance from fk(q) to the target [m].
-        converged: True iff error <= tol.
-        iterations: Newton iterations over all restarts.
-        restarts: random restarts used.
-    """
-
-    q: np.ndarray
-    error: float
-    converged: bool
-    iterations: int
-    restarts: int
 
 
 def solve_ik(
@@ -84,6 +67,21 @@ def solve_ik(
         An `IKResult`; `converged=False` with the best configuration found when the target
         cannot be reached.
     """
+    if isinstance(p_target, pin.SE3) or np.shape(p_target) == (7,):
+        return solve_pose_ik(
+            model,
+            p_target,
+            q_init=q_init,
+            q_null=q_null,
+            tol=tol,
+            max_iters=max_iters,
+            posture_iters=posture_iters,
+            max_restarts=max_restarts,
+            null_gain=null_gain,
+            max_step_rad=max_step_rad,
+            seed=seed,
+            limit_margin_rad=limit_margin_rad,
+        )
     p_target = np.asarray(p_target, dtype=np.float64)
     if p_target.shape != (3,) or not np.all(np.isfinite(p_target)):
         raise ValueError(f"p_target must be a finite (3,) position in metres, got {p_target!r}")
@@ -146,28 +144,8 @@ def _reach(
             return q, error, iteration
         if len(errors) > 10 and error > 0.9 * errors[-11]:
             return q, error, iteration  # stalled (a joint pinned at a limit, a local minimum)
-        q = _limited_step(q, _clamped_step(jac, err, error * error + 1e-9, q, lower, upper), max_step_rad, lower, upper)
+        q = limited_step(q, clamped_step(jac, err, error * error + 1e-9, q, lower, upper), max_step_rad, lower, upper)
     return q, float(np.linalg.norm(p_target - model.fk(q))), max_iters
-
-
-def _clamped_step(
-    jac: np.ndarray, err: np.ndarray, damping_sq: float, q: np.ndarray, lower: np.ndarray, upper: np.ndarray
-) -> np.ndarray:
-    """The damped least-squares step toward err, solved again without the joints it would push past a
-    bound they already sit on (their columns of J removed), so the free joints make up for them.
-
-    Clipping alone leaves the pinned joint's share of the step undone, and an iterate on a bound then stalls
-    short of a target the other joints can reach."""
-    dq = damped_least_squares(jac, err, damping_sq)
-    free = np.ones(q.shape[0], dtype=bool)
-    while True:
-        pinned = free & (((q <= lower) & (dq < 0.0)) | ((q >= upper) & (dq > 0.0)))
-        if not pinned.any():
-            return dq
-        free &= ~pinned
-        dq = np.zeros_like(dq)
-        if free.any():
-            dq[free] = damped_least_squares(jac[:, free], err, damping_sq)
 
 
 def _improve_posture(
@@ -199,15 +177,5 @@ def _improve_posture(
             if np.max(np.abs(posture_step)) < posture_tol_rad:
                 return best_q, best_error, iteration
         dq = damped_least_squares(jac, err, error * error + 1e-9) + posture_step
-        q = _limited_step(q, dq, max_step_rad, lower, upper)
+        q = limited_step(q, dq, max_step_rad, lower, upper)
     return best_q, best_error, max_iters
-
-
-def _limited_step(
-    q: np.ndarray, dq: np.ndarray, max_step_rad: float, lower: np.ndarray, upper: np.ndarray
-) -> np.ndarray:
-    """q + dq, scaled so no joint moves more than max_step_rad, clipped to the joint limits."""
-    largest = float(np.max(np.abs(dq)))
-    if largest > max_step_rad:
-        dq = dq * (max_step_rad / largest)
-    return np.minimum(np.maximum(q + dq, lower), upper)

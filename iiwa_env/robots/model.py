@@ -107,6 +107,14 @@ class RobotModel:
         p_world_ee = pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).translation
         return p_world_ee.copy(), jac[:3].copy()
 
+    def pose_and_jacobian(self, q: np.ndarray) -> tuple[pin.SE3, np.ndarray]:
+        """The end-effector frame's pose in the world (`pinocchio.SE3`) and its 6-D Jacobian (6, n),
+        linear rows [m/rad] over angular rows [rad/rad], world-aligned, from one kinematics pass."""
+        jac = pin.computeFrameJacobian(
+            self.model, self.data, q, self.ee_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+        )
+        return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).copy(), jac.copy()
+
     def state(self, q: np.ndarray, *, jacobian: bool = True, mass: bool = False) -> KinematicState:
         """Everything a law reads at q in one call: FK and J from one kinematics pass (when `jacobian`),
         g(q), and M(q) when `mass`."""
