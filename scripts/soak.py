@@ -49,16 +49,37 @@ def process_tree(root: int) -> list[int]:
     return tree
 
 
-def usage(pids: list[int]) -> tuple[float, int]:
-    """(resident memory [MiB], open file descriptors) summed over `pids`."""
-    memory_mb, fds = 0.0, 0
+def role(pid: int) -> str:
+    """What a process is, from its command line: "this process", Ray's worker, raylet, GCS, ... ."""
+    if pid == os.getpid():
+        return "this process"
+    try:
+        words = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        title = Path(f"/proc/{pid}/comm").read_text().strip()
+    except OSError:
+        return "ended"
+    name = words[0].decode(errors="replace").split()[0] if words and words[0] else title
+    if name.startswith("ray::") and not name.endswith("Agent"):
+        return "ray workers"  # a worker's title follows its task (ray::IDLE, ray::episode_job)
+    if name.startswith("ray::"):
+        return name
+    scripts = [w.decode(errors="replace") for w in words if w.endswith(b".py")]
+    return Path(scripts[0] if scripts else name).name  # a Python helper by its script (log_monitor.py)
+
+
+def usage(pids: list[int]) -> dict[str, tuple[float, int]]:
+    """Resident memory [MiB] and open file descriptors of `pids`, summed by `role`."""
+    out: dict[str, tuple[float, int]] = {}
     for pid in pids:
         try:
-            memory_mb += int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * 4096 / 2**20
-            fds += len(os.listdir(f"/proc/{pid}/fd"))
+            memory_mb = int(Path(f"/proc/{pid}/statm").read_text().split()[1]) * 4096 / 2**20
+            fds = len(os.listdir(f"/proc/{pid}/fd"))
         except OSError:
             continue
-    return memory_mb, fds
+        name = role(pid)
+        total_mb, total_fds = out.get(name, (0.0, 0))
+        out[name] = (total_mb + memory_mb, total_fds + fds)
+    return out
 
 
 class Watch:
@@ -67,14 +88,23 @@ class Watch:
     def __init__(self, tree: bool = False) -> None:
         self.tree = tree
         self.samples: list[tuple[float, int]] = []
+        self.by_role: list[dict[str, tuple[float, int]]] = []
 
     def sample(self) -> None:
-        self.samples.append(usage(process_tree(os.getpid()) if self.tree else [os.getpid()]))
+        roles = usage(process_tree(os.getpid()) if self.tree else [os.getpid()])
+        self.by_role.append(roles)
+        self.samples.append((sum(m for m, _ in roles.values()), sum(f for _, f in roles.values())))
 
     def report(self, what: str, max_growth_mb: float, max_fd_growth: int) -> bool:
-        """Print the first, largest and last samples; True when the growth stays within the limits."""
+        """Print the first, largest and last samples (and, with `tree`, each role's growth); True when the
+        growth stays within the limits."""
         memory = [m for m, _ in self.samples]
         fds = [f for _, f in self.samples]
+        if self.tree:
+            first, last = self.by_role[0], self.by_role[-1]
+            for name in sorted({*first, *last}):
+                (m0, f0), (m1, f1) = first.get(name, (0.0, 0)), last.get(name, (0.0, 0))
+                print(f"  {name}: {m0:.1f} -> {m1:.1f} MiB, {f0} -> {f1} descriptors")
         growth_mb, fd_growth = memory[-1] - memory[0], fds[-1] - fds[0]
         print(
             f"{what}: resident memory {memory[0]:.1f} -> {memory[-1]:.1f} MiB (largest {max(memory):.1f}, "
