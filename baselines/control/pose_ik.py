@@ -3,7 +3,7 @@
 The error of a configuration q is the 6-vector e = (p_target - p(q), log3(R_target R(q)^T)): the
 position error [m] and the rotation vector [rad] that turns R(q) into R_target, both in world axes, so
 that e is driven by the world-aligned frame Jacobian J (6 x n): de = -J dq to first order. Each step is
-the Levenberg-Marquardt step dq = J^T (J J^T + lambda I)^-1 e with lambda = |e|^2 + 1e-9 (Sugihara's
+the Levenberg-Marquardt step dq = J^T (J J^T + lambda I)^-1 e with lambda = w |e|^2 + 1e-9 (Sugihara's
 error-dependent damping: robust far from the target and at singularities, quadratic near a solution),
 solved without the joints it would push past a limit they sit on, limited to `max_step_rad` per joint and
 clipped to the limits. A stalled attempt restarts from a uniform in-limit configuration. With `q_null`
@@ -24,6 +24,9 @@ from baselines.control.ik_steps import IKResult, clamped_step, limited_step
 from baselines.control.linalg import damped_least_squares, null_space_projector
 from iiwa_env.robots import RobotModel
 
+LM_DAMPING_WEIGHT = 0.1
+"""w in lambda = w |e|^2 + 1e-9 [m^2 or rad^2]: Sugihara's error-dependent damping, scaled down so a step
+far from the target is closer to Gauss-Newton's (fewer iterations and restarts: docs/baselines.md)."""
 QUATERNION_NORM_TOL = 1e-6
 """A quaternion of a pose target must have a norm within this of 1."""
 
@@ -156,7 +159,7 @@ def _reach_pose(
         norms.append(errors[0] + errors[1])
         if len(norms) > 8 and norms[-1] > 0.5 * norms[-9]:
             return q, iteration, errors  # stalled: a joint pinned at a limit, a local minimum
-        damping_sq = errors[0] * errors[0] + errors[1] * errors[1] + 1e-9
+        damping_sq = LM_DAMPING_WEIGHT * (errors[0] * errors[0] + errors[1] * errors[1]) + 1e-9
         if (q <= lower).any() or (q >= upper).any():
             dq = clamped_step(jac, err, damping_sq, q, lower, upper)
         else:
