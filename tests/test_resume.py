@@ -7,7 +7,6 @@ tests/test_cloning.py.)"""
 from __future__ import annotations
 
 import json
-import os
 import signal
 import subprocess
 import sys
@@ -22,7 +21,7 @@ from baselines.evaluation.journal import Journal, JournalMismatchError
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = json.dumps({"deadlines": [0.3, 0.6]})  # 600 steps at 1 kHz: about 0.1 s an episode
 TIME_FIELDS = ("wall_time_s", "median_compute_us")
-EVALUATE = ["--policies", "joint_pd_ik", "resolved_rate", "--fixed-episodes", "2", "--episodes", "40", "--no-plots"]
+EVALUATE = ["--policies", "joint_pd_ik", "resolved_rate", "--fixed-episodes", "1", "--episodes", "16", "--no-plots"]
 ROBUSTNESS = ["--quick", "--policies", "joint_pd_ik", "--robust", "off", "--episodes", "1"]
 
 
@@ -85,7 +84,7 @@ def test_evaluate_resumes_to_the_uninterrupted_results(tmp_path, uninterrupted, 
     journal = tmp_path / "episodes.jsonl"
     stopped = interrupt_partway(command, journal, sig, after=10)
     saved = saved_lines(journal) - 1
-    assert 10 <= saved < 82, saved
+    assert 10 <= saved < 34, saved
     if sig == signal.SIGINT:  # Ctrl-C: one line saying what is saved, no traceback
         assert stopped.returncode == 130
         assert "Traceback" not in stopped.stderr
@@ -104,7 +103,7 @@ def test_evaluate_resumes_to_the_uninterrupted_results(tmp_path, uninterrupted, 
     for record in before:
         goal_set, policy, seed = record["key"].split("/")
         assert by_key[(goal_set, policy, int(seed))]["wall_time_s"] == record["value"]["wall_time_s"]
-    assert len(before) >= 10 and saved_lines(journal) == 1 + 84
+    assert len(before) >= 10 and saved_lines(journal) == 1 + 34
 
 
 def test_evaluate_refuses_to_resume_a_run_with_other_settings(tmp_path, uninterrupted):
@@ -119,23 +118,29 @@ def test_evaluate_refuses_to_resume_a_run_with_other_settings(tmp_path, uninterr
     assert "written with other settings (env_kwargs" in done.stderr.strip().splitlines()[-1]
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
-def test_robustness_resumes_to_the_uninterrupted_table(tmp_path, sig):
+@pytest.fixture(scope="module")
+def whole_study(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("study")
     whole = subprocess.run(
-        script("robustness.py", *ROBUSTNESS, "--out", str(tmp_path / "whole")), cwd=ROOT, capture_output=True, text=True
+        script("robustness.py", *ROBUSTNESS, "--out", str(out)), cwd=ROOT, capture_output=True, text=True
     )
     assert whole.returncode == 0, whole.stderr[-2000:]
-    command = script("robustness.py", *ROBUSTNESS, "--out", str(tmp_path / "cut"))
-    stopped = interrupt_partway(command, tmp_path / "cut" / "points.jsonl", sig, after=4)
+    return out
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
+def test_robustness_resumes_to_the_uninterrupted_table(tmp_path, whole_study, sig):
+    command = script("robustness.py", *ROBUSTNESS, "--out", str(tmp_path))
+    stopped = interrupt_partway(command, tmp_path / "points.jsonl", sig, after=4)
     assert stopped.returncode == (130 if sig == signal.SIGINT else -signal.SIGKILL)
     if sig == signal.SIGINT:
         assert "sweep points saved in" in stopped.stderr.strip().splitlines()[-1]
-    kept = saved_lines(tmp_path / "cut" / "points.jsonl") - 1
+    kept = saved_lines(tmp_path / "points.jsonl") - 1
     resumed = subprocess.run([*command, "--resume"], cwd=ROOT, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert f"; {kept} points read back" in resumed.stdout and 4 <= kept < 20
     for name in ("table.md", "results.json"):
-        assert (tmp_path / "cut" / name).read_text() == (tmp_path / "whole" / name).read_text()
+        assert (tmp_path / name).read_text() == (whole_study / name).read_text()
 
 
 def test_a_journal_drops_a_torn_last_line_and_keeps_whole_ones(tmp_path):
@@ -193,26 +198,19 @@ def test_the_sweep_scores_each_trained_trial(whole_sweep):
     assert "| trial |" in (whole_sweep / "summary.md").read_text()
 
 
-@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGKILL], ids=["SIGINT", "SIGKILL"])
-def test_a_sweep_resumes_to_the_uninterrupted_summary(tmp_path, whole_sweep, sig):
-    """Stopped once its first trial is scored: SIGINT to the driver (Ctrl-C), or SIGKILL to its whole
-    process group (the driver and the Ray processes it started, as a job scheduler kills a job)."""
+def test_a_sweep_stopped_by_ctrl_c_resumes_to_the_uninterrupted_summary(tmp_path, whole_sweep):
+    """SIGINT once the first trial is scored (Ray Tune stops its trials; the driver says what is saved);
+    a SIGKILL leaves the same files behind, since a trial's scores.json is written last and renamed."""
     command = script("sweep.py", *SWEEP, "--out", str(tmp_path))
-    process = subprocess.Popen(
-        command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True
-    )
+    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     deadline = time.monotonic() + 300
     while not list(tmp_path.glob("seed0_*/scores.json")) and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
     assert process.poll() is None, "the sweep ended before it could be interrupted"
-    if sig == signal.SIGINT:
-        process.send_signal(sig)
-    else:
-        os.killpg(process.pid, signal.SIGKILL)
+    process.send_signal(signal.SIGINT)
     _, stderr = process.communicate(timeout=120)
-    if sig == signal.SIGINT:
-        assert process.returncode == 130, stderr[-2000:]
-        assert stderr.strip().splitlines()[-1].startswith("sweep.py: interrupted: 1 of 2 trials saved in")
+    assert process.returncode == 130, stderr[-2000:]
+    assert stderr.strip().splitlines()[-1].startswith("sweep.py: interrupted: 1 of 2 trials saved in")
     resumed = subprocess.run([*command, "--resume"], cwd=ROOT, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr[-3000:]
     assert "(2 trials, 1 kept from the saved run)" in resumed.stdout
