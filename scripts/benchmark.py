@@ -656,6 +656,7 @@ def pose_ik_figures(n_poses: int, spec: RobotSpec = IIWA14, tol: float = 1e-5) -
     nominal = 0.5 * (lower + upper)
     targets = [model.pose_and_jacobian(rng.uniform(lower, upper))[0] for _ in range(n_poses)]
     times, solved_times, failures = [], [], []
+    timeout_s = 0.005  # TRAC-IK's benchmark gives each solve 5 ms
     for index, target in enumerate(targets):
         start = time.perf_counter()
         result = solve_ik(model, target, q_init=nominal, tol=tol, seed=index)
@@ -668,6 +669,7 @@ def pose_ik_figures(n_poses: int, spec: RobotSpec = IIWA14, tol: float = 1e-5) -
     return {
         "poses": n_poses,
         "success_rate": len(solved_times) / n_poses,
+        "within_timeout_rate": sum(t <= timeout_s for t in solved_times) / n_poses,
         "mean_solved_ms": 1e3 * float(np.mean(solved_times)),
         "median_ms": 1e3 * float(np.median(times)),
         "p99_ms": 1e3 * float(np.percentile(times, 99)),
@@ -679,15 +681,16 @@ def pose_ik_figures(n_poses: int, spec: RobotSpec = IIWA14, tol: float = 1e-5) -
 def pose_ik_markdown(per_arm: dict[str, dict[str, float]]) -> list[str]:
     """Pose IK beside TRAC-IK's and KDL's published figures."""
     lines = [
-        "| arm | poses | solved (tol 1e-5) | mean ms per solved pose | median / p99 / max ms | failures (pose index) | "
-        "TRAC-IK: solved, mean ms | KDL: solved |",
-        "|---|---|---|---|---|---|---|---|",
+        "| arm | poses | solved (tol 1e-5) | solved within 5 ms | mean ms per solved pose | median / p99 / max ms | "
+        "failures (pose index) | TRAC-IK (5 ms): solved, mean ms | KDL: solved |",
+        "|---|---|---|---|---|---|---|---|---|",
     ]
     for name, ik in per_arm.items():
         trac = TRAC_IK_PUBLISHED.get(name)
         published = f"{trac[0]:.2f} %, {trac[1]:.2f} | {trac[2]:.0f} %" if trac else "- | -"
         lines.append(
-            f"| {name} | {ik['poses']:,} | {100 * ik['success_rate']:.2f} % | {ik['mean_solved_ms']:.3f} | "
+            f"| {name} | {ik['poses']:,} | {100 * ik['success_rate']:.2f} % | "
+            f"{100 * ik['within_timeout_rate']:.2f} % | {ik['mean_solved_ms']:.3f} | "
             f"{ik['median_ms']:.3f} / {ik['p99_ms']:.2f} / {ik['max_ms']:.1f} | {ik['failures'] or '-'} | {published} |"
         )
     return lines

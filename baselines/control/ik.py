@@ -15,6 +15,10 @@ from baselines.control.linalg import damped_least_squares, null_space_projector
 from baselines.control.pose_ik import solve_pose_ik
 from iiwa_env.robots import RobotModel
 
+POSITION_MAX_RESTARTS = 20
+POSE_MAX_RESTARTS = 50
+"""Random restarts at most by default: a pose pins more joints at their limits than a position does (on TRAC-IK's
+protocol 7 of 10,000 Panda poses needed 23-81 restarts)."""
 OUT_OF_REACH_SLACK_M = 0.005
 """For a target beyond the reach sphere, restarts stop once the error is within this of the distance
 from the target to the sphere [m] (the least error any configuration can have)."""
@@ -28,7 +32,7 @@ def solve_ik(
     tol: float = 1e-6,
     max_iters: int = 30,
     posture_iters: int = 100,
-    max_restarts: int = 20,
+    max_restarts: int | None = None,
     null_gain: float = 0.5,
     max_step_rad: float = 0.5,
     seed: int = 0,
@@ -55,7 +59,8 @@ def solve_ik(
         tol: position tolerance [m].
         max_iters: iterations per attempt before a restart (a converging attempt needs about 10).
         posture_iters: iterations of the null-space posture phase at most.
-        max_restarts: random restarts at most.
+        max_restarts: random restarts at most (None: `POSITION_MAX_RESTARTS` for a position target,
+            `POSE_MAX_RESTARTS` for a pose).
         null_gain: gain of the null-space posture term [1/iteration].
         max_step_rad: largest joint change per iteration [rad].
         seed: seed of the restart generator, so results are reproducible.
@@ -76,12 +81,13 @@ def solve_ik(
             tol=tol,
             max_iters=max_iters,
             posture_iters=posture_iters,
-            max_restarts=max_restarts,
+            max_restarts=POSE_MAX_RESTARTS if max_restarts is None else max_restarts,
             null_gain=null_gain,
             max_step_rad=max_step_rad,
             seed=seed,
             limit_margin_rad=limit_margin_rad,
         )
+    max_restarts = POSITION_MAX_RESTARTS if max_restarts is None else max_restarts
     p_target = np.asarray(p_target, dtype=np.float64)
     if p_target.shape != (3,) or not np.all(np.isfinite(p_target)):
         raise ValueError(f"p_target must be a finite (3,) position in metres, got {p_target!r}")
