@@ -10,8 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pinocchio as pin
 
-from baselines.control.ik_steps import IKResult, clamped_step, limited_step
-from baselines.control.linalg import damped_least_squares, null_space_projector
+from baselines.control.ik_steps import IKResult, Residual, clamped_step, improve_posture, limited_step
 from baselines.control.pose_ik import solve_pose_ik
 from iiwa_env.robots import RobotModel
 
@@ -122,8 +121,16 @@ def solve_ik(
         restarts += 1
         q = rng.uniform(lower, upper)
     if q_null is not None and best_error <= tol:
-        best_q, best_error, used = _improve_posture(
-            model, p_target, best_q, q_null, tol, posture_iters, null_gain, max_step_rad, lower, upper
+        best_q, (best_error,), used = improve_posture(
+            _position_residual(model, p_target),
+            best_q,
+            q_null,
+            tol=tol,
+            max_iters=posture_iters,
+            null_gain=null_gain,
+            max_step_rad=max_step_rad,
+            bounds=(lower, upper),
+            projector_damping_sq=0.0,
         )
         iterations += used
     return IKResult(best_q, float(best_error), bool(best_error <= tol), iterations, restarts)
@@ -154,34 +161,13 @@ def _reach(
     return q, float(np.linalg.norm(p_target - model.fk(q))), max_iters
 
 
-def _improve_posture(
-    model: RobotModel,
-    p_target: np.ndarray,
-    q: np.ndarray,
-    q_null: np.ndarray,
-    tol: float,
-    max_iters: int,
-    null_gain: float,
-    max_step_rad: float,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    posture_tol_rad: float = 1e-5,
-) -> tuple[np.ndarray, float, int]:
-    """From a solution q, move along the null space towards q_null while keeping the position.
+def _position_residual(model: RobotModel, p_target: np.ndarray) -> Residual:
+    """The position error p_target - p(q) [m], its Jacobian, its norm and the damping |e|^2 + 1e-9."""
 
-    Each step is the position correction plus (I - J^# J) null_gain (q_null - q). Returns the
-    last configuration within tol (at worst the q it started from), its error and iterations.
-    """
-    best_q, best_error = q, float(np.linalg.norm(p_target - model.fk(q)))
-    for iteration in range(1, max_iters + 1):
+    def residual(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[float, ...], float]:
         p, jac = model.fk_and_jacobian(q)
         err = p_target - p
         error = float(np.sqrt(err @ err))
-        posture_step = null_space_projector(jac) @ (null_gain * (q_null - q))
-        if error <= tol:
-            best_q, best_error = q, error
-            if np.max(np.abs(posture_step)) < posture_tol_rad:
-                return best_q, best_error, iteration
-        dq = damped_least_squares(jac, err, error * error + 1e-9) + posture_step
-        q = limited_step(q, dq, max_step_rad, lower, upper)
-    return best_q, best_error, max_iters
+        return err, jac, (error,), error * error + 1e-9
+
+    return residual

@@ -3,11 +3,12 @@ the joint limits."""
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
 
-from baselines.control.linalg import damped_least_squares
+from baselines.control.linalg import damped_least_squares, null_space_projector
 
 
 @dataclass(frozen=True)
@@ -60,3 +61,40 @@ def limited_step(
     if largest > max_step_rad:
         dq = dq * (max_step_rad / largest)
     return np.minimum(np.maximum(q + dq, lower), upper)
+
+
+Residual = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, tuple[float, ...], float]]
+"""q -> (error vector e, its Jacobian J with de = -J dq, the error norms that must be within tol, the
+step's damping lambda^2)."""
+
+
+def improve_posture(
+    residual: Residual,
+    q: np.ndarray,
+    q_null: np.ndarray,
+    *,
+    tol: float,
+    max_iters: int,
+    null_gain: float,
+    max_step_rad: float,
+    bounds: tuple[np.ndarray, np.ndarray],
+    projector_damping_sq: float,
+    posture_tol_rad: float = 1e-5,
+) -> tuple[np.ndarray, tuple[float, ...], int]:
+    """From a solution q, move along the null space of J toward q_null while keeping the target.
+
+    Each step is the damped correction of e plus (I - J^# J) null_gain (q_null - q) (the projector damped by
+    `projector_damping_sq`, 0: exact). Returns the last configuration within tol (at worst the q it
+    started from), its error norms and the iterations."""
+    lower, upper = bounds
+    best: tuple[np.ndarray, tuple[float, ...]] | None = None
+    for iteration in range(1, max_iters + 1):
+        err, jac, errors, damping_sq = residual(q)
+        posture_step = null_space_projector(jac, projector_damping_sq) @ (null_gain * (q_null - q))
+        if max(errors) <= tol or best is None:
+            best = (q, errors)
+            if max(errors) <= tol and np.max(np.abs(posture_step)) < posture_tol_rad:
+                return q, errors, iteration
+        dq = damped_least_squares(jac, err, damping_sq) + posture_step
+        q = limited_step(q, dq, max_step_rad, lower, upper)
+    return best[0], best[1], max_iters

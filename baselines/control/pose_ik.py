@@ -20,8 +20,8 @@ from typing import Any
 import numpy as np
 import pinocchio as pin
 
-from baselines.control.ik_steps import IKResult, clamped_step, limited_step
-from baselines.control.linalg import damped_least_squares, null_space_projector
+from baselines.control.ik_steps import IKResult, Residual, clamped_step, improve_posture, limited_step
+from baselines.control.linalg import damped_least_squares
 from iiwa_env.robots import RobotModel
 
 LM_DAMPING_WEIGHT = 0.1
@@ -111,17 +111,16 @@ def solve_pose_ik(
         q = rng.uniform(lower, upper)
     _, q, error_m, rotation_rad = best
     if q_null is not None and max(error_m, rotation_rad) <= tol:
-        q, error_m, rotation_rad, used = _improve_pose_posture(
-            model,
-            goal,
+        q, (error_m, rotation_rad), used = improve_posture(
+            _pose_residual(model, goal),
             q,
             np.asarray(q_null, dtype=np.float64),
-            tol,
-            posture_iters,
-            null_gain,
-            max_step_rad,
-            lower,
-            upper,
+            tol=tol,
+            max_iters=posture_iters,
+            null_gain=null_gain,
+            max_step_rad=max_step_rad,
+            bounds=(lower, upper),
+            projector_damping_sq=1e-8,
         )
         iterations += used
     converged = bool(max(error_m, rotation_rad) <= tol)
@@ -170,33 +169,12 @@ def _reach_pose(
     return q, max_iters, (float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])))
 
 
-def _improve_pose_posture(
-    model: RobotModel,
-    goal: pin.SE3,
-    q: np.ndarray,
-    q_null: np.ndarray,
-    tol: float,
-    max_iters: int,
-    null_gain: float,
-    max_step_rad: float,
-    lower: np.ndarray,
-    upper: np.ndarray,
-    posture_tol_rad: float = 1e-5,
-) -> tuple[np.ndarray, float, float, int]:
-    """From a solution q, move along the null space of the 6-D J toward q_null while keeping the pose;
-    returns the last configuration within tol, its errors [m], [rad] and the iterations."""
-    pose, _ = model.pose_and_jacobian(q)
-    err = pose_error(pose, goal)
-    best = (q, float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])))
-    for iteration in range(1, max_iters + 1):
+def _pose_residual(model: RobotModel, goal: pin.SE3) -> Residual:
+    """The pose error (`pose_error`), the 6-D Jacobian, the position and angle norms, damping |e|^2 + 1e-9."""
+
+    def residual(q: np.ndarray) -> tuple[np.ndarray, np.ndarray, tuple[float, ...], float]:
         pose, jac = model.pose_and_jacobian(q)
         err = pose_error(pose, goal)
-        errors = (float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:])))
-        posture_step = null_space_projector(jac, 1e-8) @ (null_gain * (q_null - q))
-        if max(errors) <= tol:
-            best = (q, *errors)
-            if np.max(np.abs(posture_step)) < posture_tol_rad:
-                return (*best, iteration)
-        dq = damped_least_squares(jac, err, float(err @ err) + 1e-9) + posture_step
-        q = limited_step(q, dq, max_step_rad, lower, upper)
-    return (*best, max_iters)
+        return err, jac, (float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))), float(err @ err) + 1e-9
+
+    return residual
