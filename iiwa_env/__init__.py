@@ -24,6 +24,7 @@ from iiwa_env.task import ReachTask, RewardConfig
 __all__ = [
     "ENV_IDS",
     "IIWA14",
+    "POSE_KWARGS",
     "RL_KWARGS",
     "ROBOTS",
     "Actuation",
@@ -78,13 +79,22 @@ report goals to 0.03 mm here. Agents trained here are scored on IiwaReach-v0 its
 `baselines.learning.agents.AgentPolicy.bind`, which adds the same g(q) and damping at every 1 kHz step.
 """
 
-ENV_IDS = ("IiwaReach-v0", "IiwaReachRL-v0", "ArmReach-v0")
-"""Every id this package registers: the report's task with the env's defaults, its RL setup, and the
-same task on any arm (`gym.make("ArmReach-v0", robot="panda")`: a name of `iiwa_env.robots.ROBOTS` or a
-`RobotSpec`; the iiwa 14 by default, where it is IiwaReach-v0). On each arm the episode starts at its
-`RobotSpec.q_start` and the fixed goals are its `default_goals_m`."""
+POSE_KWARGS = MappingProxyType({"goal_type": "pose"})
+"""IiwaPoseReach-v0: the report's task with 6-D pose goals (position and orientation at each deadline)."""
 
-_REGISTRATIONS = (("IiwaReach-v0", {}), ("IiwaReachRL-v0", RL_KWARGS), ("ArmReach-v0", {"robot": "iiwa14"}))
+ENV_IDS = ("IiwaReach-v0", "IiwaReachRL-v0", "ArmReach-v0", "IiwaPoseReach-v0")
+"""Every id this package registers: the report's task with the env's defaults, its RL setup, the same
+task on any arm (`gym.make("ArmReach-v0", robot="panda")`: a name of `iiwa_env.robots.ROBOTS` or a
+`RobotSpec`; the iiwa 14 by default, where it is IiwaReach-v0), and the report's task with pose goals
+(`goal_type="pose"`, a keyword of every id). On each arm the episode starts at its `RobotSpec.q_start`
+and the fixed goals are its `default_goals_m` (`default_pose_goals` for poses)."""
+
+_REGISTRATIONS = (
+    ("IiwaReach-v0", {}),
+    ("IiwaReachRL-v0", RL_KWARGS),
+    ("ArmReach-v0", {"robot": "iiwa14"}),
+    ("IiwaPoseReach-v0", POSE_KWARGS),
+)
 for _env_id, _kwargs in _REGISTRATIONS:
     if _env_id not in registry:
         # No max_episode_steps: the env truncates itself at its last deadline, whatever the deadlines

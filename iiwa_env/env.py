@@ -8,7 +8,7 @@ from typing import Any, ClassVar
 import gymnasium as gym
 import numpy as np
 
-from iiwa_env import validation
+from iiwa_env import rotations, validation
 from iiwa_env.parts import PHYSICS_HZ, REPORT_DEADLINES_S, EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.sim import BulletSim
@@ -105,7 +105,9 @@ class IiwaReachEnv(gym.Env):
 
     | argument | default | meaning |
     |----------|---------|---------|
-    | `goals` | the arm's (goals) | (n_goals, 3) positions [m]; a fixed goal out of reach is a `ValueError` |
+    | `goals` | the arm's (goals) | (n_goals, 3) positions [m], (n_goals, 7) poses; a goal out of reach: `ValueError` |
+    | `goal_type` | "position" | "position" or "pose": (x, y, z, qx, qy, qz, qw) goals, a unit quaternion (**) |
+    | `rotation_tolerance` | 0.05 | largest deadline angle counted as success [rad] (pose goals) |
     | `deadlines` | (5.0, 10.0) | one per goal, strictly increasing [s] |
     | `goal_sampling` | "fixed" | "fixed" or "random" |
     | `control_freq` | 1000 | env steps per second [Hz]; must divide 1000 |
@@ -128,7 +130,14 @@ class IiwaReachEnv(gym.Env):
     | `reward` | None | a `RewardConfig`, or its fields as keywords (`reward_type`, `effort_weight`, ...) |
     | `parts` | None | an `EnvParts` (`iiwa_env.parts.make_parts(**keywords)`) instead of the keywords above |
 
-    (goals) the arm's `RobotSpec.default_goals_m`: the report's two goals on the iiwa.
+    (goals) the arm's `RobotSpec.default_goals_m`: the report's two goals on the iiwa (poses:
+    `RobotSpec.default_pose_goals`).
+
+    (**) Pose goals (`IiwaPoseReach-v0`): the flat observation ends with `quat_world_ee`, `quat_world_goal`
+    (qw >= 0) and `r_world_goal` = log3(R_goal R_ee^T) [rad] (`ObsLayout`); the goal dict's goals are 7
+    numbers; the dense reward adds -rotation_weight * angle (`RewardConfig`); the info adds
+    `rotation_error` [rad], `ee_quat` and `deadline_rotation_errors` [rad]; success needs every deadline
+    angle within `rotation_tolerance` too. q and -q are the same goal everywhere (docs/environment.md).
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
     at each reset from the env's generator (`iiwa_env.perturbations`).
@@ -186,6 +195,7 @@ class IiwaReachEnv(gym.Env):
         self._set_state([0.0] * n, [0.0] * n, step=0)
         self._step_count: int | None = None  # None until the first reset
         self._deadline_errors = np.zeros(0)
+        self._deadline_rotation_errors = np.zeros(0)
 
     # ----------------------------------------------------------------------------------- state
     @property
@@ -220,8 +230,9 @@ class IiwaReachEnv(gym.Env):
             self._use_dynamics(self.perturbations.sample(self.np_random))
         self._set_state(*self.sim.joint_state_lists(), step=0)
         self._deadline_errors = np.zeros(0)
+        self._deadline_rotation_errors = np.zeros(0)
         if self.render_mode is not None:
-            self.sim.show_goals(goals)
+            self.sim.show_goals(self.task.p_goals)
         info = {
             "goals": goals.copy(),
             "deadlines": self.task.deadlines.copy(),
@@ -243,13 +254,15 @@ class IiwaReachEnv(gym.Env):
         self._set_state(*self.sim.joint_state_lists(), step=self._step_count + 1)
         # Distance between the float32 positions the observation shows, so that compute_reward on
         # observations reproduces the reward exactly (rounding: < 1e-7 m).
-        distance_m = goal_distance_scalar(self._p_world_ee_f32.tolist(), self.task.goals_f32_list[goal_index])
+        distance_m = goal_distance_scalar(self._p_world_ee_f32.tolist(), self.task.p_goals_f32_list[goal_index])
+        rotation_rad = self._rotation_error_rad(goal_index) if self.task.is_pose else None
         deviation = self.limits.deviation(self._state)
         terms = self.task.step_reward_terms(
             distance_m,
             tau_normalised=self.actuation.normalised_torque(a_clipped, tau_nm),
             limits=self.limits,
             deviation=deviation,
+            rotation_rad=rotation_rad,
         )
         self._deadline_errors = self.task.record_deadline(
             self._deadline_errors, step=self._step_count, goal_index=goal_index, distance_m=distance_m
@@ -269,9 +282,26 @@ class IiwaReachEnv(gym.Env):
             "joints_at_position_limit": at_limit,
             **terms,
         }
+        if rotation_rad is not None:
+            self._add_rotation_info(info, rotation_rad, goal_index)
         if truncated or terminated:
-            info["is_success"] = not terminated and self.task.is_success(self._deadline_errors)
+            reached = self.task.is_success(self._deadline_errors, self._deadline_rotation_errors)
+            info["is_success"] = not terminated and reached
         return self._observation(), sum(terms.values()), terminated, truncated and not terminated, info
+
+    def _rotation_error_rad(self, goal_index: int) -> float:
+        """Geodesic angle [rad] between the observed (float32) end-effector and goal quaternions, so that
+        `compute_reward` on observations reproduces the reward's rotation term exactly."""
+        return float(rotations.angle_rad(self._quat_world_ee_f32, self.task.quat_goals_f32[goal_index]))
+
+    def _add_rotation_info(self, info: dict[str, Any], rotation_rad: float, goal_index: int) -> None:
+        """Pose goals: the step's angle, the end-effector orientation and the deadline angles [rad]."""
+        self._deadline_rotation_errors = self.task.record_deadline(
+            self._deadline_rotation_errors, step=self._step_count, goal_index=goal_index, distance_m=rotation_rad
+        )
+        info["rotation_error"] = rotation_rad
+        info["ee_quat"] = self._quat_world_ee
+        info["deadline_rotation_errors"] = self._deadline_rotation_errors
 
     def _actuate(self, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The physics steps of one control period: the policy's torque held as it is (in one simulator
@@ -330,6 +360,7 @@ class IiwaReachEnv(gym.Env):
             "step": self._step_count if started else 0,
             "goals": self.task.goals.copy(),
             "deadline_errors": self._deadline_errors.copy(),
+            "deadline_rotation_errors": self._deadline_rotation_errors.copy(),
             "dynamics": self._dynamics,
             "delayed_actions": self._delay.pending(),
             "obs_flat": self._obs_flat.copy(),
@@ -358,12 +389,16 @@ class IiwaReachEnv(gym.Env):
         self._set_state(q.tolist(), dq.tolist(), step=snapshot["step"])
         self._obs_flat = snapshot["obs_flat"]  # with the noise drawn for it, not a new draw
         self._p_world_ee_f32 = self._obs_flat[self.obs_layout.p_world_ee]
+        if self.task.is_pose:
+            self._quat_world_ee_f32 = self._obs_flat[self.obs_layout.quat_world_ee].astype(np.float64)
         self._deadline_errors = snapshot["deadline_errors"]
         self._deadline_errors.setflags(write=False)
+        self._deadline_rotation_errors = snapshot["deadline_rotation_errors"]
+        self._deadline_rotation_errors.setflags(write=False)
         self._np_random, self._np_random_seed = snapshot["np_random"], snapshot["np_random_seed"]
         self._step_count = snapshot["step"] if snapshot["started"] else None
         if self.render_mode is not None:
-            self.sim.show_goals(self.task.goals)
+            self.sim.show_goals(self.task.p_goals)
 
     def _set_state(self, q: Sequence[float], dq: Sequence[float], step: int) -> None:
         """Store the state after a reset or step, and the flat observation derived from it.
@@ -374,7 +409,11 @@ class IiwaReachEnv(gym.Env):
         n = self.spec_robot.n_joints
         self._state = np.array(q + dq)  # (q, dq) in one array call; _q and _dq are views of it
         self._q, self._dq, self._step_count = self._state[:n], self._state[n:], step
-        p_world_ee = self._p_world_ee = self.model.fk(self._q)
+        if self.task.is_pose:
+            p_world_ee, rotation_world_ee = self.model.fk_pose(self._q)
+        else:
+            p_world_ee = self.model.fk(self._q)
+        self._p_world_ee = p_world_ee
         if step == 0 or step >= self._goal_switch_step:  # the active goal changes only at deadlines
             self._goal_index, self._goal_switch_step = self.task.active_goal(step)
         goal_index = self._goal_index
@@ -384,10 +423,20 @@ class IiwaReachEnv(gym.Env):
             q = [a + b for a, b in zip(q, noise, strict=False)]
             dq = [a + b for a, b in zip(dq, noise[n:], strict=False)]
         layout = self.obs_layout
+        orientation = self._orientation(rotation_world_ee, goal_index) if self.task.is_pose else None
         self._obs_flat = layout.pack(
-            q, dq, p_world_ee.tolist(), self.task.goals_list[goal_index], time_left_s, goal_index
+            q, dq, p_world_ee.tolist(), self.task.p_goals_list[goal_index], time_left_s, goal_index, orientation
         )
         self._p_world_ee_f32 = self._obs_flat[layout.p_world_ee]
+        if orientation is not None:
+            self._quat_world_ee_f32 = self._obs_flat[layout.quat_world_ee].astype(np.float64)
+
+    def _orientation(self, rotation_world_ee: np.ndarray, goal_index: int) -> tuple[list, list, list]:
+        """The observation's orientation parts (pose goals): end-effector and goal quaternions (qw >= 0)
+        and the rotation vector from the end-effector frame to the goal's, world axes [rad]."""
+        self._quat_world_ee = rotations.from_matrix(rotation_world_ee)
+        r_world_goal = rotations.rotation_vector_world(rotation_world_ee, self.task.rotation_goals[goal_index])
+        return self._quat_world_ee.tolist(), self.task.quat_goals_list[goal_index], r_world_goal.tolist()
 
     def _observation(self) -> Any:
         """The observation of the stored state: `_set_state` builds a new array at every reset and

@@ -12,9 +12,13 @@ The flat observation is, in this order (n joints):
 | `time_left_s` | 1 | time left to the active goal's deadline | s |
 | `goal_index` | 1 | index of the active goal (0 for goal 1) | - |
 | `error_features` | 3 | only with `error_scale_m` s: e / (norm(e) + s) | - |
+| `quat_world_ee` | 4 | pose goals only: end-effector orientation (qx, qy, qz, qw), qw >= 0 | - |
+| `quat_world_goal` | 4 | pose goals only: active goal's orientation, qw >= 0 | - |
+| `r_world_goal` | 3 | pose goals only: log3(R_goal R_ee^T), end-effector frame to goal's, world axes | rad |
 
 The goal-dict form (for Hindsight Experience Replay) holds `observation` (q, dq, p_world_ee,
-time_left_s, goal_index), `achieved_goal` (p_world_ee) and `desired_goal` (p_world_goal).
+time_left_s, goal_index), `achieved_goal` (p_world_ee; pose goals: p_world_ee and quat_world_ee, 7) and
+`desired_goal` (p_world_goal; pose goals: p_world_goal and quat_world_goal, 7).
 
 Everything that reads or writes an observation (the env, the scripted policies, the agents, the
 scripts, the tests) goes through an `ObsLayout`; no other module slices an observation by index.
@@ -29,7 +33,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from gymnasium import spaces
 
-from iiwa_env import validation
+from iiwa_env import rotations, validation
+from iiwa_env.robots import GOAL_TYPES
 
 OBS_MODES = ("flat", "goal_dict")
 POSITION_BOUND_M = 4.0
@@ -47,6 +52,9 @@ class ObsParts(NamedTuple):
     time_left_s: float
     goal_index: int
     error_features: np.ndarray | None
+    quat_world_ee: np.ndarray | None = None
+    quat_world_goal: np.ndarray | None = None
+    r_world_goal: np.ndarray | None = None
 
 
 def saturated_error(dx_m: float, dy_m: float, dz_m: float, scale_m: float) -> list[float]:
@@ -66,6 +74,7 @@ class ObsLayout:
         horizon_s: the last deadline [s]: bounds the time left.
         mode: "flat" or "goal_dict".
         error_scale_m: s [m] to append e / (norm(e) + s) to the flat observation, or None.
+        goal_type: "position" or "pose" (the orientation parts appended).
     """
 
     n_joints: int
@@ -73,6 +82,7 @@ class ObsLayout:
     horizon_s: float
     mode: str = "flat"
     error_scale_m: float | None = None
+    goal_type: str = "position"
     q: slice = field(init=False, repr=False)
     dq: slice = field(init=False, repr=False)
     p_world_ee: slice = field(init=False, repr=False)
@@ -81,14 +91,21 @@ class ObsLayout:
     time_left_s: int = field(init=False, repr=False)
     goal_index: int = field(init=False, repr=False)
     error_features: slice | None = field(init=False, repr=False)
+    quat_world_ee: slice | None = field(init=False, repr=False)
+    quat_world_goal: slice | None = field(init=False, repr=False)
+    r_world_goal: slice | None = field(init=False, repr=False)
     size: int = field(init=False, repr=False)
     goal_dict_observation: np.ndarray = field(init=False, repr=False, compare=False)
     """Indices of the flat observation that make the goal dict's `observation`."""
+    achieved_goal: np.ndarray = field(init=False, repr=False, compare=False)
+    desired_goal: np.ndarray = field(init=False, repr=False, compare=False)
+    """Indices of the flat observation that make the goal dict's `achieved_goal` and `desired_goal`."""
 
     def __post_init__(self) -> None:
         n = validation.integer("n_joints", self.n_joints, "a whole number >= 1", lambda k: k >= 1)
         validation.integer("n_goals", self.n_goals, "a whole number >= 1", lambda k: k >= 1)
         validation.choice("obs_mode", self.mode, OBS_MODES)
+        validation.choice("goal_type", self.goal_type, GOAL_TYPES)
         validation.real("horizon_s", self.horizon_s, "a time > 0 s", lambda t: t > 0)
         scale = self.error_scale_m
         if scale is not None:
@@ -99,6 +116,8 @@ class ObsLayout:
                     "relabelling changes); pass obs_error_scale_m=None with 'goal_dict'"
                 )
             object.__setattr__(self, "error_scale_m", float(scale))
+        end = 2 * n + 11 + (0 if scale is None else 3)
+        pose = self.goal_type == "pose"
         parts = {
             "q": slice(0, n),
             "dq": slice(n, 2 * n),
@@ -108,11 +127,21 @@ class ObsLayout:
             "time_left_s": 2 * n + 9,
             "goal_index": 2 * n + 10,
             "error_features": None if scale is None else slice(2 * n + 11, 2 * n + 14),
-            "size": 2 * n + 11 + (0 if scale is None else 3),
+            "quat_world_ee": slice(end, end + 4) if pose else None,
+            "quat_world_goal": slice(end + 4, end + 8) if pose else None,
+            "r_world_goal": slice(end + 8, end + 11) if pose else None,
+            "size": end + (11 if pose else 0),
             "goal_dict_observation": np.r_[0 : 2 * n + 3, 2 * n + 9, 2 * n + 10],
+            "achieved_goal": np.r_[2 * n : 2 * n + 3, end : end + 4] if pose else np.r_[2 * n : 2 * n + 3],
+            "desired_goal": np.r_[2 * n + 3 : 2 * n + 6, end + 4 : end + 8] if pose else np.r_[2 * n + 3 : 2 * n + 6],
         }
         for name, value in parts.items():
             object.__setattr__(self, name, value)
+
+    @property
+    def goal_size(self) -> int:
+        """Numbers of the goal dict's `achieved_goal` and `desired_goal`: 3, or 7 for pose goals."""
+        return int(self.achieved_goal.size)
 
     # ------------------------------------------------------------------------------ writing
     def pack(
@@ -123,15 +152,20 @@ class ObsLayout:
         p_world_goal: list[float],
         time_left_s: float,
         goal_index: int,
+        orientation: tuple[list[float], list[float], list[float]] | None = None,
     ) -> np.ndarray:
         """The flat float32 observation of one state, from Python lists (q, dq [rad, rad/s], positions
-        [m]). The env's hot path: one list and one array call, since numpy's per-call overhead on
-        7-vectors is most of the cost of a step."""
+        [m]; pose goals: `orientation` = (quat_world_ee, quat_world_goal, r_world_goal [rad])). The env's
+        hot path: one list and one array call, since numpy's per-call overhead on 7-vectors is most of
+        the cost of a step."""
         ex, ey, ez = p_world_ee
         gx, gy, gz = p_world_goal
         obs = [*q, *dq, ex, ey, ez, gx, gy, gz, gx - ex, gy - ey, gz - ez, time_left_s, float(goal_index)]
         if self.error_scale_m is not None:
             obs += saturated_error(gx - ex, gy - ey, gz - ez, self.error_scale_m)
+        if self.quat_world_ee is not None:
+            quat_world_ee, quat_world_goal, r_world_goal = orientation
+            obs += [*quat_world_ee, *quat_world_goal, *r_world_goal]
         return np.array(obs, dtype=np.float32)
 
     def pack_rows(
@@ -142,9 +176,11 @@ class ObsLayout:
         p_world_goal: np.ndarray,
         time_left_s: np.ndarray,
         goal_index: np.ndarray,
+        orientation: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     ) -> np.ndarray:
         """`pack` for a batch of arms, one per row: (batch, size) float32 from float64 arrays q, dq
-        (batch, n) [rad, rad/s], positions (batch, 3) [m], time left and goal index (batch,).
+        (batch, n) [rad, rad/s], positions (batch, 3) [m], time left and goal index (batch,), and for pose
+        goals `orientation` = (quaternions (batch, 4), (batch, 4), rotation vectors (batch, 3) [rad]).
 
         The same float64 operations as `pack` element by element (IEEE-exact), so each row equals
         `pack` of that arm to the bit."""
@@ -154,14 +190,16 @@ class ObsLayout:
             dx, dy, dz = e_world_goal[:, 0], e_world_goal[:, 1], e_world_goal[:, 2]
             k = 1.0 / (np.sqrt(dx * dx + dy * dy + dz * dz) + self.error_scale_m)
             columns.append(e_world_goal * k[:, None])
+        if self.quat_world_ee is not None:
+            columns.extend(orientation)
         return np.concatenate(columns, axis=1, dtype=np.float32)
 
     def to_goal_dict(self, flat: np.ndarray) -> dict[str, np.ndarray]:
         """The goal-dict form of a flat observation, or of a batch of them along the last axis (new arrays)."""
         return {
             "observation": flat[..., self.goal_dict_observation],
-            "achieved_goal": flat[..., self.p_world_ee].copy(),
-            "desired_goal": flat[..., self.p_world_goal].copy(),
+            "achieved_goal": flat[..., self.achieved_goal],
+            "desired_goal": flat[..., self.desired_goal],
         }
 
     def observation(self, flat: np.ndarray) -> Any:
@@ -175,7 +213,8 @@ class ObsLayout:
             raise ValueError("with_error_features needs a flat layout without error features")
         dx, dy, dz = obs[self.e_world_goal].tolist()
         features = np.asarray(saturated_error(dx, dy, dz, scale_m), dtype=np.float32)
-        return np.concatenate([obs, features])
+        split = self.goal_index + 1  # the features sit after the goal index, before any orientation parts
+        return np.concatenate([obs[:split], features, obs[split:]])
 
     # ------------------------------------------------------------------------------ reading
     def flat(self, obs: Any) -> np.ndarray:
@@ -183,10 +222,16 @@ class ObsLayout:
         if self.mode == "flat":
             return np.asarray(obs, dtype=np.float64)
         robot_and_clock = np.asarray(obs["observation"], dtype=np.float64)
-        ee = np.asarray(obs["achieved_goal"], dtype=np.float64)
-        goal = np.asarray(obs["desired_goal"], dtype=np.float64)
+        achieved = np.asarray(obs["achieved_goal"], dtype=np.float64)
+        desired = np.asarray(obs["desired_goal"], dtype=np.float64)
+        ee, goal = achieved[:3], desired[:3]
         head, clock = robot_and_clock[: self.p_world_ee.stop], robot_and_clock[self.p_world_ee.stop :]
-        return np.concatenate([head, goal, goal - ee, clock])
+        if self.quat_world_ee is None:
+            return np.concatenate([head, goal, goal - ee, clock])
+        # The rotation vector from the (float32) quaternions: within float32 rounding of the flat one.
+        quat_ee, quat_goal = achieved[3:], desired[3:]
+        r_world_goal = rotations.rotation_vector_world(rotations.to_matrix(quat_ee), rotations.to_matrix(quat_goal))
+        return np.concatenate([head, goal, goal - ee, clock, quat_ee, quat_goal, r_world_goal])
 
     def joint_state(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
         """(q [rad], dq [rad/s]) of an observation as float64 arrays: the part every step needs."""
@@ -209,6 +254,9 @@ class ObsLayout:
             time_left_s=float(flat[self.time_left_s]),
             goal_index=round(float(flat[self.goal_index])),
             error_features=features,
+            **{name: flat[getattr(self, name)] for name in ("quat_world_ee", "quat_world_goal", "r_world_goal")}
+            if self.quat_world_ee is not None
+            else {},
         )
 
     def clock(self, obs: Any) -> tuple[float, int]:
@@ -236,11 +284,15 @@ class ObsLayout:
         low[self.goal_index], high[self.goal_index] = 0.0, float(self.n_goals - 1)
         if self.error_features is not None:
             low[self.error_features], high[self.error_features] = -1.0, 1.0
+        if self.quat_world_ee is not None:
+            for part in (self.quat_world_ee, self.quat_world_goal):
+                low[part], high[part] = -1.0, 1.0
+            low[self.r_world_goal], high[self.r_world_goal] = -np.pi, np.pi
         low32, high32 = low.astype(np.float32), high.astype(np.float32)
         if self.mode == "flat":
             return spaces.Box(low32, high32, dtype=np.float32)
         keep = self.goal_dict_observation
-        goal_box = spaces.Box(low32[self.p_world_ee], high32[self.p_world_ee], dtype=np.float32)
+        goal_box = spaces.Box(low32[self.achieved_goal], high32[self.achieved_goal], dtype=np.float32)
         return spaces.Dict(
             {
                 "observation": spaces.Box(low32[keep], high32[keep], dtype=np.float32),
@@ -258,6 +310,7 @@ class ObsLayout:
             "horizon_s": self.horizon_s,
             "mode": self.mode,
             "error_scale_m": self.error_scale_m,
+            "goal_type": self.goal_type,
         }
 
     @classmethod

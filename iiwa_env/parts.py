@@ -20,7 +20,7 @@ from iiwa_env.actuation import Actuation
 from iiwa_env.limits import StateLimits
 from iiwa_env.observation import OBS_MODES, ObsLayout
 from iiwa_env.perturbations import Perturbations
-from iiwa_env.robots import IIWA14, RobotModel, RobotSpec, resolve_robot
+from iiwa_env.robots import GOAL_TYPES, IIWA14, RobotModel, RobotSpec, resolve_robot
 from iiwa_env.sim import MAX_JOINT_SPEED_RADPS
 from iiwa_env.task import ReachTask, RewardConfig
 
@@ -69,6 +69,7 @@ class EnvParts:
 
 def make_parts(
     goals: Any = None,
+    goal_type: str = "position",
     deadlines: Any = REPORT_DEADLINES_S,
     goal_sampling: str = "fixed",
     control_freq: int = 1000,
@@ -78,6 +79,7 @@ def make_parts(
     obs_mode: str = "flat",
     obs_error_scale_m: float | None = None,
     success_tolerance: float = 0.01,
+    rotation_tolerance: float = 0.05,
     init_qpos_noise: float = 0.0,
     terminate_on_violation: bool = False,
     payload_mass: Any = 0.0,
@@ -105,19 +107,29 @@ def make_parts(
     substeps = PHYSICS_HZ // control_freq
     task = ReachTask(
         model,
-        goals=robot.default_goals_m if goals is None else goals,
+        goals=_default_goals(robot, validation.choice("goal_type", goal_type, GOAL_TYPES)) if goals is None else goals,
         deadlines=deadlines,
         goal_sampling=goal_sampling,
         success_tolerance=success_tolerance,
         reward=_reward_config(reward, reward_settings),
         control_dt_s=substeps / PHYSICS_HZ,
+        goal_type=goal_type,
+        rotation_tolerance=rotation_tolerance,
+    )
+    layout = ObsLayout(
+        robot.n_joints,
+        task.n_goals,
+        float(task.deadlines[-1]),
+        obs_mode,
+        obs_error_scale_m,
+        goal_type=goal_type,
     )
     return EnvParts(
         spec_robot=robot,
         model=model,
         actuation=Actuation(model, action_scale, gravity_compensation, background_damping),
         task=task,
-        obs_layout=ObsLayout(robot.n_joints, task.n_goals, float(task.deadlines[-1]), obs_mode, obs_error_scale_m),
+        obs_layout=layout,
         perturbations=Perturbations(model, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay),
         limits=StateLimits.of(robot),
         substeps=substeps,
@@ -125,6 +137,19 @@ def make_parts(
         terminate_on_violation=validation.flag("terminate_on_violation", terminate_on_violation),
         keywords=MappingProxyType(keywords),
     )
+
+
+def _default_goals(robot: RobotSpec, goal_type: str) -> np.ndarray:
+    """The arm's fixed goals of this type: `default_goals_m`, or `default_pose_goals` (ValueError naming
+    `goals` when the arm has none)."""
+    if goal_type == "position":
+        return robot.default_goals_m
+    if robot.default_pose_goals is None:
+        raise ValueError(
+            f"goals: {robot.name} has no default pose goals (RobotSpec.default_goal_quats); "
+            "pass goals as (n_goals, 7) poses (x, y, z, qx, qy, qz, qw)"
+        )
+    return robot.default_pose_goals
 
 
 def _divides_physics_rate(freq: int) -> bool:

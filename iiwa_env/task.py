@@ -9,16 +9,22 @@ from __future__ import annotations
 import bisect
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
+from typing import Any
 
 import numpy as np
 
-from iiwa_env import validation
+from iiwa_env import rotations, validation
 from iiwa_env.limits import StateLimits
-from iiwa_env.robots import ReachSphere, RobotModel
+from iiwa_env.robots import GOAL_TYPES, ReachSphere, RobotModel
 
 REWARD_TYPES = ("dense", "sparse")
 GOAL_SAMPLING_MODES = ("fixed", "random")
+GOAL_SIZES = {"position": 3, "pose": 7}
+"""Numbers per goal: a position (x, y, z) [m], or a pose (x, y, z, qx, qy, qz, qw) in Pinocchio's XYZQUAT order."""
+DEFAULT_ROTATION_WEIGHT = 0.2
+"""`rotation_weight` of pose goals when not given [m/rad]: the success tolerances' ratio (1 cm per 0.05 rad),
+so a goal's position and orientation weigh alike at the edge of success."""
 
 
 @dataclass(frozen=True)
@@ -71,12 +77,16 @@ class GoalRegion:
         )
 
 
-def _as_goals(goals: object) -> np.ndarray:
-    array = validation.real_array("goals", goals, "(n_goals, 3) positions in metres")
-    if array.ndim == 1 and array.shape == (3,):
+def _as_goals(goals: object, goal_type: str) -> np.ndarray:
+    size = GOAL_SIZES[goal_type]
+    what = "(n_goals, 3) positions in metres" if size == 3 else "(n_goals, 7) poses (x, y, z [m], qx, qy, qz, qw)"
+    array = validation.real_array("goals", goals, what)
+    if array.ndim == 1 and array.shape == (size,):
         array = array[None, :]
-    if array.ndim != 2 or array.shape[1] != 3 or array.shape[0] < 1:
-        raise ValueError(f"goals must have shape (n_goals, 3) in metres, got shape {array.shape}")
+    if array.ndim != 2 or array.shape[1] != size or array.shape[0] < 1:
+        raise ValueError(f"goals must have shape {what} for goal_type={goal_type!r}, got shape {array.shape}")
+    if size == 7:
+        rotations.check_unit("goals", array[:, 3:])
     return array
 
 
@@ -104,8 +114,12 @@ class RewardConfig:
       to its nearer position limit [rad] after the step: zero farther than `limit_margin_rad` from
       both limits, -limit_weight per joint at a limit.
 
+    - `reward_rotation` (pose goals only) = -rotation_weight * angle, the geodesic angle [rad] between
+      the end-effector frame after the step and the active goal's orientation; rotation_weight [m/rad]
+      (None: `DEFAULT_ROTATION_WEIGHT`; position goals have no such term, and a weight is a ValueError).
+
     `reward_type="sparse"`: `reward_sparse` = -1 while the distance exceeds the task's success
-    tolerance, else 0.
+    tolerance (or, for pose goals, the angle exceeds the rotation tolerance), else 0.
 
     The env takes these fields as keyword arguments (`gym.make("IiwaReach-v0", effort_weight=0.01)`).
     """
@@ -118,6 +132,7 @@ class RewardConfig:
     speed_threshold: float = 0.8
     limit_weight: float = 0.0
     limit_margin_rad: float = 0.1745
+    rotation_weight: float | None = None
 
     def __post_init__(self) -> None:
         checked = {
@@ -138,6 +153,10 @@ class RewardConfig:
                 "limit_margin_rad", self.limit_margin_rad, "an angle > 0 rad", _positive
             ),
         }
+        if self.rotation_weight is not None:
+            checked["rotation_weight"] = validation.real(
+                "rotation_weight", self.rotation_weight, "None or a number >= 0 [m/rad]", _non_negative
+            )
         for name, value in checked.items():
             object.__setattr__(self, name, value)
 
@@ -163,14 +182,18 @@ class ReachTask:
 
     Args:
         model: the arm's model (used for the reach check and goal sampling).
-        goals: (n_goals, 3) goal positions in the world [m]; for "random" sampling, only their
-            number matters.
+        goals: (n_goals, 3) goal positions in the world [m], or with `goal_type="pose"` (n_goals, 7)
+            poses (x, y, z [m], qx, qy, qz, qw: a unit quaternion of the end-effector frame in the
+            world); for "random" sampling, only their number matters.
         deadlines: (n_goals,) strictly increasing deadlines [s].
         goal_sampling: "fixed" (always `goals`) or "random" (reachable goals drawn at each reset).
         success_tolerance: largest deadline error that counts as a success [m].
         reward: the reward's settings (`RewardConfig`, whose docstring defines every term).
         control_dt_s: control period [s]; deadlines are counted in whole control steps, rounded up
             when a deadline is not a multiple of it.
+        goal_type: "position" or "pose": a pose goal is reached when the position is within
+            `success_tolerance` [m] and the orientation within `rotation_tolerance` [rad, geodesic].
+        rotation_tolerance: largest deadline angle that counts as a success [rad] (pose goals).
     """
 
     def __init__(
@@ -182,16 +205,24 @@ class ReachTask:
         success_tolerance: float = 0.01,
         reward: RewardConfig | None = None,
         control_dt_s: float = 1e-3,
+        *,
+        goal_type: str = "position",
+        rotation_tolerance: float = 0.05,
     ) -> None:
         validation.choice("goal_sampling", goal_sampling, GOAL_SAMPLING_MODES)
+        self.goal_type = validation.choice("goal_type", goal_type, GOAL_TYPES)
+        self.is_pose = goal_type == "pose"
         self.success_tolerance = validation.real("success_tolerance", success_tolerance, "a distance > 0 m", _positive)
-        self.reward = reward if reward is not None else RewardConfig()
+        self.rotation_tolerance = validation.real(
+            "rotation_tolerance", rotation_tolerance, "an angle > 0 rad", _positive
+        )
+        self.reward = _resolved_reward(reward if reward is not None else RewardConfig(), goal_type)
         self.model = model
         self.sphere = model.reach_sphere
         self.goal_region = GoalRegion.of(self.sphere)
-        self.fixed_goals = _as_goals(goals)
+        self.fixed_goals = _as_goals(goals, goal_type)
         self.deadlines = _as_deadlines(deadlines, self.fixed_goals.shape[0])
-        for i, goal in enumerate(self.fixed_goals):
+        for i, goal in enumerate(self.fixed_goals[:, :3]):
             if goal_sampling == "fixed" and not self.sphere.within_reach(goal):
                 distance = self.sphere.distance_m(goal)
                 raise ValueError(
@@ -218,6 +249,8 @@ class ReachTask:
             self.success_tolerance,
             self.reward,
             self.control_dt_s,
+            goal_type=self.goal_type,
+            rotation_tolerance=self.rotation_tolerance,
         )
         task.set_goals(self.goals)
         return task
@@ -238,27 +271,46 @@ class ReachTask:
         self.set_goals(goals)
         return self.goals
 
+    @property
+    def goal_size(self) -> int:
+        """Numbers per goal: 3 (position) or 7 (pose)."""
+        return GOAL_SIZES[self.goal_type]
+
     def set_goals(self, goals: np.ndarray) -> None:
-        """Make `goals` (n_goals, 3) [m] this episode's goals (a copy is kept)."""
+        """Make `goals` (n_goals, 3) [m] or (n_goals, 7) poses this episode's goals (a copy is kept), with
+        their positions `p_goals` and, for poses, their canonical quaternions and rotation matrices."""
         self.goals = np.array(goals, dtype=np.float64)
-        self.goals_f32 = self.goals.astype(np.float32)
-        self.goals_f32_list = self.goals_f32.tolist()  # exact float32 values as Python floats
-        self.goals_list = self.goals.tolist()
+        self.p_goals = self.goals[:, :3].copy()
+        self.p_goals_f32 = self.p_goals.astype(np.float32)
+        self.p_goals_f32_list = self.p_goals_f32.tolist()  # exact float32 values as Python floats
+        self.p_goals_list = self.p_goals.tolist()
+        if self.is_pose:
+            self.quat_goals = rotations.canonical(self.goals[:, 3:])
+            self.quat_goals_list = self.quat_goals.tolist()
+            self.quat_goals_f32 = self.quat_goals.astype(np.float32).astype(np.float64)  # as observed
+            self.rotation_goals = np.stack([rotations.to_matrix(quat) for quat in self.quat_goals])
 
     def sample_goals(self, rng: np.random.Generator, p_world_start: np.ndarray) -> np.ndarray:
-        """Reachable goals: end-effector positions of uniform random in-limit configurations,
-        kept when they fall in the task's `GoalRegion`."""
+        """Reachable goals: end-effector positions (poses, for pose goals) of uniform random in-limit
+        configurations, kept when the position falls in the task's `GoalRegion`. Both goal types draw
+        the same configurations, so the positions of a seed's pose goals are its position goals."""
         lower, upper = self.model.spec.position_limits
-        goals = np.empty((self.n_goals, 3))
+        goals = np.empty((self.n_goals, self.goal_size))
         previous = np.asarray(p_world_start, dtype=np.float64)
         for i in range(self.n_goals):
             for _ in range(100_000):
-                candidate = self.model.fk(rng.uniform(lower, upper))
+                q = rng.uniform(lower, upper)
+                if self.is_pose:
+                    candidate, rotation = self.model.fk_pose(q)
+                else:
+                    candidate = self.model.fk(q)
                 if self.goal_region.accepts(candidate, previous):
                     break
             else:
                 raise RuntimeError("goal sampling found no goal in the goal region in 100000 draws")
-            goals[i] = previous = candidate
+            goals[i, :3] = previous = candidate
+            if self.is_pose:
+                goals[i, 3:] = rotations.from_matrix(rotation)
         return goals
 
     def goal_index(self, step: int) -> int:
@@ -306,33 +358,77 @@ class ReachTask:
         if at_deadline.any():
             errors_m[at_deadline, goal_index[at_deadline]] = distance_m[at_deadline]
 
-    def is_success_rows(self, deadline_errors_m: np.ndarray) -> np.ndarray:
-        """`is_success` per arm of (N, n_goals) errors [m] (NaN, a deadline not passed, is no success)."""
-        return np.all(deadline_errors_m <= self.success_tolerance, axis=1)
+    def is_success_rows(
+        self, deadline_errors_m: np.ndarray, deadline_rotation_errors_rad: np.ndarray | None = None
+    ) -> np.ndarray:
+        """`is_success` per arm of (N, n_goals) errors [m] and, for pose goals, angles [rad] (NaN, a
+        deadline not passed, is no success)."""
+        reached = np.all(deadline_errors_m <= self.success_tolerance, axis=1)
+        if self.is_pose:
+            reached &= np.all(deadline_rotation_errors_rad <= self.rotation_tolerance, axis=1)
+        return reached
 
-    def is_success(self, deadline_errors_m: Sequence[float]) -> bool:
-        """True iff every goal's error at its deadline [m] is within the tolerance."""
+    def is_success(
+        self, deadline_errors_m: Sequence[float], deadline_rotation_errors_rad: Sequence[float] | None = None
+    ) -> bool:
+        """True iff every goal's error at its deadline [m] is within the tolerance and, for pose goals,
+        every deadline angle [rad] within the rotation tolerance."""
         errors = np.asarray(deadline_errors_m)
-        return errors.shape == (self.n_goals,) and bool(np.all(errors <= self.success_tolerance))
+        reached = errors.shape == (self.n_goals,) and bool(np.all(errors <= self.success_tolerance))
+        if self.is_pose:
+            angles = np.asarray(deadline_rotation_errors_rad)
+            reached = reached and angles.shape == (self.n_goals,) and bool(np.all(angles <= self.rotation_tolerance))
+        return reached
 
     def step_reward_terms(
-        self, distance_m: float, *, tau_normalised: np.ndarray, limits: StateLimits, deviation: np.ndarray
+        self,
+        distance_m: float,
+        *,
+        tau_normalised: np.ndarray,
+        limits: StateLimits,
+        deviation: np.ndarray,
+        rotation_rad: float | None = None,
     ) -> dict[str, float]:
         """`reward_terms` of one step, reading the speed and limit inputs from the state's deviation
-        (`StateLimits.deviation`) only where their weights ask for them."""
+        (`StateLimits.deviation`) only where their weights ask for them; `rotation_rad` is the angle to
+        the goal's orientation (pose goals)."""
         r = self.reward
         speed = limits.speed_fraction(deviation) if r.speed_weight else None
         clearance = limits.clearance_rad(deviation) if r.limit_weight else None
-        return self.reward_terms(distance_m, tau_normalised, speed, clearance)
+        terms = self.reward_terms(distance_m, tau_normalised, speed, clearance)
+        if self.is_pose:
+            self._add_rotation_term(terms, distance_m, rotation_rad)
+        return terms
 
     def step_reward_terms_rows(
-        self, distance_m: np.ndarray, *, tau_normalised: np.ndarray, limits: StateLimits, deviation: np.ndarray
+        self,
+        distance_m: np.ndarray,
+        *,
+        tau_normalised: np.ndarray,
+        limits: StateLimits,
+        deviation: np.ndarray,
+        rotation_rad: np.ndarray | None = None,
     ) -> dict[str, np.ndarray]:
         """`step_reward_terms` for a batch of arms (`reward_terms_rows`)."""
         r = self.reward
         speed = limits.speed_fraction(deviation) if r.speed_weight else None
         clearance = limits.clearance_rad(deviation) if r.limit_weight else None
-        return self.reward_terms_rows(distance_m, tau_normalised, speed, clearance)
+        terms = self.reward_terms_rows(distance_m, tau_normalised, speed, clearance)
+        if self.is_pose:
+            self._add_rotation_term(terms, distance_m, rotation_rad)
+        return terms
+
+    def _add_rotation_term(self, terms: dict, distance_m: Any, rotation_rad: Any) -> None:
+        """Pose goals: `reward_rotation` after the other dense terms, or the sparse term's angle test
+        (one arm's floats or rows of them, in place)."""
+        if self.reward.reward_type == "sparse":
+            missed = (np.asarray(distance_m) > self.success_tolerance) | (
+                np.asarray(rotation_rad) > self.rotation_tolerance
+            )
+            terms["reward_sparse"] = -missed.astype(np.float64) if np.ndim(missed) else -float(missed)
+            return
+        rotation = -self.reward.rotation_weight * rotation_rad
+        terms["reward_rotation"] = float(rotation) if np.ndim(rotation) == 0 else rotation
 
     def reward_terms(
         self,
@@ -414,16 +510,22 @@ class ReachTask:
     def compute_reward(
         self, achieved_goal: np.ndarray, desired_goal: np.ndarray, info: Mapping | Sequence | None
     ) -> np.ndarray | float:
-        """Reward for achieved vs desired goals of shape (3,) or (batch, 3), for HER relabelling.
+        """Reward for achieved vs desired goals of shape (3,) or (batch, 3) (pose goals: 7 and (batch, 7),
+        q and -q the same orientation), for HER relabelling.
 
         Uses `reward_effort`, `reward_speed` and `reward_limit` from `info` (a dict, or one dict per batch
         row) for the dense reward: none depends on the goal. On the env's own observations it gives back
         the step reward to the bit (the same operations in the same order, `math.expm1` included).
         """
         r = self.reward
-        distance = goal_distance(achieved_goal, desired_goal)
+        achieved, desired = np.asarray(achieved_goal), np.asarray(desired_goal)
+        distance = goal_distance(achieved[..., :3], desired[..., :3])
+        angle = rotations.angle_rad(achieved[..., 3:], desired[..., 3:]) if self.is_pose else None
         if r.reward_type == "sparse":
-            return -(distance > self.success_tolerance).astype(np.float64)
+            missed = distance > self.success_tolerance
+            if angle is not None:
+                missed |= angle > self.rotation_tolerance
+            return -missed.astype(np.float64)
         effort = _term_from_info(info, "reward_effort", distance.shape)
         speed = _term_from_info(info, "reward_speed", distance.shape)
         # math.expm1 element by element, as the step does: numpy's expm1 differs from it by an ulp.
@@ -434,7 +536,21 @@ class ReachTask:
         total = -distance + effort + precision + speed
         if r.limit_weight:  # added only when the step has the term, so the other rewards keep their bits
             total = total + _term_from_info(info, "reward_limit", distance.shape)
+        if angle is not None:
+            total = total + -r.rotation_weight * angle
         return total
+
+
+def _resolved_reward(reward: RewardConfig, goal_type: str) -> RewardConfig:
+    """The reward settings with `rotation_weight` resolved: the default for pose goals; a ValueError when
+    one is given for position goals (which have no orientation to weigh)."""
+    if goal_type == "position":
+        if reward.rotation_weight is not None:
+            raise ValueError(f"rotation_weight needs goal_type='pose', got rotation_weight={reward.rotation_weight!r}")
+        return reward
+    if reward.rotation_weight is None:
+        return replace(reward, rotation_weight=DEFAULT_ROTATION_WEIGHT)
+    return reward
 
 
 def goal_distance(achieved_goal: np.ndarray, desired_goal: np.ndarray) -> np.ndarray:

@@ -16,6 +16,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from iiwa_env import rotations
 from iiwa_env.parts import PHYSICS_HZ, EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.sim import BulletSim
@@ -41,8 +42,9 @@ class IiwaReachVectorEnv(VectorEnv):
     `reset(options={"reset_mask": mask})` resets only the arms where mask is True.
 
     Infos hold one (N, ...) array per key of the single env's info with a boolean `_key` mask of
-    the arms it is valid for, as Gymnasium's vector envs do; `deadline_errors` is (N, n_goals),
-    NaN at deadlines not yet passed, and `is_success` is valid where an arm's episode ended.
+    the arms it is valid for, as Gymnasium's vector envs do; `deadline_errors` (and for pose goals
+    `deadline_rotation_errors`) is (N, n_goals), NaN at deadlines not yet passed, and `is_success` is
+    valid where an arm's episode ended.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -99,13 +101,20 @@ class IiwaReachVectorEnv(VectorEnv):
         n, task = self.spec_robot.n_joints, self.task
         self._rngs: list[np.random.Generator | None] = [None] * n_arms
         self._steps = np.zeros(n_arms, dtype=np.int64)
-        self._goals = np.stack([t.goals for t in self.tasks])  # (N, n_goals, 3) [m]
-        self._goals_f32 = self._goals.astype(np.float32).astype(np.float64)
+        self._goals = np.stack([t.goals for t in self.tasks])  # (N, n_goals, 3 or 7)
+        self._p_goals = self._goals[:, :, :3].copy()  # [m]
+        self._p_goals_f32 = self._p_goals.astype(np.float32).astype(np.float64)
+        if task.is_pose:
+            self._quat_goals = np.stack([t.quat_goals for t in self.tasks])  # (N, n_goals, 4), qw >= 0
+            self._quat_goals_f32 = np.stack([t.quat_goals_f32 for t in self.tasks])
+            self._rotation_goals = np.stack([t.rotation_goals for t in self.tasks])  # (N, n_goals, 3, 3)
+            self._deadline_rotation_errors = np.full((n_arms, task.n_goals), np.nan)
         self._deadline_errors = np.full((n_arms, task.n_goals), np.nan)
         # Nominal dynamics are constants: drawn once (without using any generator), shared by every arm.
         nominal = self.perturbations.sample(np.random.default_rng(0)) if self.perturbations.nominal else None
         self._dynamics: list[Dynamics | None] = [nominal] * n_arms
         self._p_world_ee = np.zeros((n_arms, 3))
+        self._quat_world_ee = np.zeros((n_arms, 4))
         self._update_active_goals()
         self._delays = [DelayLine(n) for _ in range(n_arms)]
         self._obs_noise_std = np.zeros(n_arms)
@@ -124,7 +133,7 @@ class IiwaReachVectorEnv(VectorEnv):
 
     @property
     def goals(self) -> np.ndarray:
-        """Every arm's goals of its current episode, (N, n_goals, 3) [m] (a copy)."""
+        """Every arm's goals of its current episode, (N, n_goals, 3) [m] or (N, n_goals, 7) poses (a copy)."""
         return self._goals.copy()
 
     # ------------------------------------------------------------------------------ gym API
@@ -169,18 +178,24 @@ class IiwaReachVectorEnv(VectorEnv):
             for arm in np.flatnonzero(stepping).tolist():
                 a_clipped[arm] = self._delays[arm].push(a_clipped[arm])
         goal_index, active_goal_f32 = self._goal_index, self._active_goal_f32  # the goals of this step
+        active_quat_f32 = self._active_quat_f32 if self.task.is_pose else None
         tau_nm, torque_clipped = self._actuate(self.actuation.policy_torque(a_clipped), torque_clipped)
         self._steps += stepping if any_resetting else 1
         self._state = self.sim.joint_states_rows()
         self._refresh_observation(stepping if any_resetting else None)
         p_ee_f32 = self._obs_flat[:, self.obs_layout.p_world_ee].astype(np.float64)
         distance_m = goal_distance(p_ee_f32, active_goal_f32)
+        rotation_rad = None
+        if active_quat_f32 is not None:  # the angle between the observed (float32) quaternions, as the env's
+            quat_ee_f32 = self._obs_flat[:, self.obs_layout.quat_world_ee].astype(np.float64)
+            rotation_rad = rotations.angle_rad(quat_ee_f32, active_quat_f32)
         deviation = self.limits.deviation(self._state)
         terms = self.task.step_reward_terms_rows(
             distance_m,
             tau_normalised=self.actuation.normalised_torque(a_clipped, tau_nm),
             limits=self.limits,
             deviation=deviation,
+            rotation_rad=rotation_rad,
         )
         self.task.record_deadline_rows(
             self._deadline_errors, steps=self._steps, goal_index=goal_index, distance_m=distance_m, rows=stepping
@@ -198,6 +213,17 @@ class IiwaReachVectorEnv(VectorEnv):
             "joints_at_position_limit": at_limit,
             **terms,
         }
+        if rotation_rad is not None:
+            self.task.record_deadline_rows(
+                self._deadline_rotation_errors,
+                steps=self._steps,
+                goal_index=goal_index,
+                distance_m=rotation_rad,
+                rows=stepping,
+            )
+            info["rotation_error"] = rotation_rad
+            info["ee_quat"] = self._quat_world_ee
+            info["deadline_rotation_errors"] = self._deadline_rotation_errors.copy()
         return self._end_step(info, sum(terms.values()), stepping=stepping, resetting=resetting, over_speed=over_speed)
 
     def _actuate(self, tau_nm: np.ndarray, torque_clipped: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -234,7 +260,9 @@ class IiwaReachVectorEnv(VectorEnv):
         for key in list(info):
             info["_" + key] = valid
         if ended.any():
-            reached = self.task.is_success_rows(self._deadline_errors)
+            reached = self.task.is_success_rows(
+                self._deadline_errors, self._deadline_rotation_errors if self.task.is_pose else None
+            )
             info["is_success"], info["_is_success"] = reached & ~terminated & ended, ended.copy()
         if self.autoreset_mode == AutoresetMode.SAME_STEP and ended.any():
             # As SyncVectorEnv: the ending step's info moves to final_info; the arms reset now
@@ -318,7 +346,12 @@ class IiwaReachVectorEnv(VectorEnv):
         task = self.tasks[arm]
         goals = task.reset(rng, self.model.fk(q0))
         self._goals[arm] = goals
-        self._goals_f32[arm] = task.goals_f32
+        self._p_goals[arm] = task.p_goals
+        self._p_goals_f32[arm] = task.p_goals_f32
+        if task.is_pose:
+            self._quat_goals[arm], self._quat_goals_f32[arm] = task.quat_goals, task.quat_goals_f32
+            self._rotation_goals[arm] = task.rotation_goals
+            self._deadline_rotation_errors[arm] = np.nan
         if not self.perturbations.nominal:
             dynamics = self._dynamics[arm] = self.perturbations.sample(rng)
             self.sim.apply_dynamics(dynamics, arm=arm)
@@ -336,7 +369,14 @@ class IiwaReachVectorEnv(VectorEnv):
         if rows is not None or (steps >= self._switch_steps).any():  # a reset, or an arm passed a deadline
             self._update_active_goals()
         time_left_s = self.task.time_left_s(steps, self._switch_steps)
-        p_world_ee = self.model.fk_rows(state[:, :n])
+        orientation = None
+        if self.task.is_pose:
+            p_world_ee, rotation_world_ee = self.model.fk_pose_rows(state[:, :n])
+            quat_world_ee = rotations.from_matrix_rows(rotation_world_ee)
+            r_world_goal = rotations.rotation_vector_world_rows(rotation_world_ee, self._active_rotation)
+            orientation = (quat_world_ee, self._active_quat, r_world_goal)
+        else:
+            p_world_ee = self.model.fk_rows(state[:, :n])
         sensed_state = state
         noisy = self._obs_noise_std > 0.0 if self._has_noise else None
         if noisy is not None and rows is not None:
@@ -346,21 +386,35 @@ class IiwaReachVectorEnv(VectorEnv):
             for arm in np.flatnonzero(noisy).tolist():
                 sensed_state[arm] += self._rngs[arm].normal(0.0, self._obs_noise_std[arm], 2 * n)
         obs = self.obs_layout.pack_rows(
-            sensed_state[:, :n], sensed_state[:, n:], p_world_ee, self._active_goal, time_left_s, self._goal_index_f64
+            sensed_state[:, :n],
+            sensed_state[:, n:],
+            p_world_ee,
+            self._active_goal,
+            time_left_s,
+            self._goal_index_f64,
+            orientation,
         )
         if rows is None:
             self._obs_flat, self._p_world_ee = obs, p_world_ee
         else:
             self._obs_flat = np.where(rows[:, None], obs, self._obs_flat)
             self._p_world_ee = np.where(rows[:, None], p_world_ee, self._p_world_ee)
+        if orientation is not None:
+            self._quat_world_ee = (
+                orientation[0] if rows is None else np.where(rows[:, None], orientation[0], self._quat_world_ee)
+            )
 
     def _update_active_goals(self) -> None:
         """Each arm's active goal index at its step count (`ReachTask.goal_index`), the step of its
         deadline, and that goal in float64 and float32: they change only at deadlines and resets."""
         goal_index, self._switch_steps = self.task.active_goal_rows(self._steps)
         self._goal_index, self._goal_index_f64 = goal_index, goal_index.astype(np.float64)
-        self._active_goal = self._goals[self._arange, goal_index]
-        self._active_goal_f32 = self._goals_f32[self._arange, goal_index]
+        self._active_goal = self._p_goals[self._arange, goal_index]
+        self._active_goal_f32 = self._p_goals_f32[self._arange, goal_index]
+        if self.task.is_pose:
+            self._active_quat = self._quat_goals[self._arange, goal_index]
+            self._active_quat_f32 = self._quat_goals_f32[self._arange, goal_index]
+            self._active_rotation = self._rotation_goals[self._arange, goal_index]
 
     def _observation(self) -> Any:
         """The batch of observations in the layout's mode (new arrays)."""

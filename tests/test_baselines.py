@@ -164,8 +164,8 @@ def test_each_controller_returns_gravity_at_zero_error_and_velocity(model):
             laws.resolved_rate(
                 state,
                 zero,
-                p_des=p,
-                pdot_des=np.zeros(3),
+                task_error=laws.task_error(state, p),
+                xdot_des=np.zeros(3),
                 task_gain=20.0,
                 kd=kd,
                 pinv_damping_m=0.01,
@@ -178,8 +178,8 @@ def test_each_controller_returns_gravity_at_zero_error_and_velocity(model):
             laws.cartesian_impedance(
                 state,
                 zero,
-                p_des=p,
-                pdot_des=np.zeros(3),
+                task_error=laws.task_error(state, p),
+                xdot_des=np.zeros(3),
                 stiffness=np.full(3, 1e3),
                 cartesian_damping=np.full(3, 50.0),
                 joint_damping_gain=0.1,
@@ -191,13 +191,13 @@ def test_each_controller_returns_gravity_at_zero_error_and_velocity(model):
 
 def test_impedance_force_maps_through_jacobian_transpose(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
-    p, jac = model.fk(q), model.jacobian(q)
+    jac = model.jacobian(q)
     offset = np.array([0.01, -0.02, 0.005])
     tau = laws.cartesian_impedance(
         model.state(q),
         np.zeros(7),
-        p_des=p + offset,
-        pdot_des=np.zeros(3),
+        task_error=offset,
+        xdot_des=np.zeros(3),
         stiffness=np.full(3, 1000.0),
         cartesian_damping=np.zeros(3),
         joint_damping_gain=0.0,
@@ -207,8 +207,12 @@ def test_impedance_force_maps_through_jacobian_transpose(model):
 
 def test_impedance_speed_brake_acts_only_above_its_threshold(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
-    p = model.fk(q)
-    terms = {"p_des": p, "pdot_des": np.zeros(3), "stiffness": np.full(3, 1e3), "cartesian_damping": np.zeros(3)}
+    terms = {
+        "task_error": np.zeros(3),
+        "xdot_des": np.zeros(3),
+        "stiffness": np.full(3, 1e3),
+        "cartesian_damping": np.zeros(3),
+    }
     brake = laws.SpeedBrake(laws.VelocityBand.symmetric(np.full(7, 1.0)), np.full(7, 5.0))
     dq = np.array([0.5, -2.0, 0.0, 0.0, 1.5, 0.0, -0.9])
     state = model.state(q)
@@ -221,7 +225,13 @@ def test_resolved_rate_speed_cap_keeps_direction(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
     kd = np.ones(7)
     far = model.fk(q) + np.array([0.5, 0.0, 0.0])
-    terms = {"p_des": far, "pdot_des": np.zeros(3), "task_gain": 20.0, "kd": kd, "pinv_damping_m": 0.01}
+    terms = {
+        "task_error": far - model.fk(q),
+        "xdot_des": np.zeros(3),
+        "task_gain": 20.0,
+        "kd": kd,
+        "pinv_damping_m": 0.01,
+    }
     state = model.state(q)
     uncapped = laws.resolved_rate(state, np.zeros(7), **terms) - model.gravity(q)
     capped = laws.resolved_rate(state, np.zeros(7), dq_max=np.full(7, 0.1), **terms) - model.gravity(q)
@@ -231,8 +241,13 @@ def test_resolved_rate_speed_cap_keeps_direction(model):
 
 def test_resolved_rate_speed_brake_acts_only_above_its_threshold(model):
     q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
-    p = model.fk(q)
-    terms = {"p_des": p, "pdot_des": np.zeros(3), "task_gain": 20.0, "kd": np.ones(7), "pinv_damping_m": 0.01}
+    terms = {
+        "task_error": np.zeros(3),
+        "xdot_des": np.zeros(3),
+        "task_gain": 20.0,
+        "kd": np.ones(7),
+        "pinv_damping_m": 0.01,
+    }
     brake = laws.SpeedBrake(laws.VelocityBand.symmetric(np.full(7, 1.0)), np.full(7, 5.0))
     dq = np.array([0.5, -2.0, 0.0, 0.0, 1.5, 0.0, -0.9])
     state = model.state(q)

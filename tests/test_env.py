@@ -435,8 +435,9 @@ def test_error_features_saturate_the_goal_error_at_their_scale():
     for _ in range(3):
         env = featured.unwrapped
         parts, parts_plain = env.obs_layout.unpack(obs), plain.unwrapped.obs_layout.unpack(obs_plain)
-        for name in parts._fields[:-1]:  # all but the features
-            np.testing.assert_array_equal(getattr(parts, name), getattr(parts_plain, name))
+        for name in parts._fields:
+            if name != "error_features":
+                np.testing.assert_array_equal(getattr(parts, name), getattr(parts_plain, name))
         error = env.task.goals[0] - env.model.fk(env.qpos)
         np.testing.assert_allclose(parts.error_features, error / (np.linalg.norm(error) + 0.05), rtol=1e-6)
         assert featured.observation_space.contains(obs)

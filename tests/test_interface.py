@@ -133,7 +133,7 @@ def test_no_module_but_the_layout_slices_observations_by_index():
     allowed = {ROOT / "iiwa_env" / "observation.py", Path(__file__).resolve()}
     offenders = []
     for path in sorted(ROOT.glob("**/*.py")):
-        if ".venv" in path.parts or path in allowed:
+        if {".venv", "build"} & set(path.relative_to(ROOT).parts) or path in allowed:  # build/: a wheel's copy
             continue
         for number, line in enumerate(path.read_text().splitlines(), 1):
             if OBS_INDEXING.search(line):

@@ -71,6 +71,9 @@ def test_every_figure_agrees_across_kernels(results, index):
     for field, value in first.items():
         if field in ("policy", "seed", "success"):
             continue
+        if value is None:  # a pose figure of a position episode
+            assert second[field] is None, field
+            continue
         a, b = np.asarray(value, dtype=float), np.asarray(second[field], dtype=float)
         atol = ABSOLUTE_TOLERANCE.get(field, 0.0)
         assert np.allclose(a, b, rtol=RELATIVE_TOLERANCE, atol=atol), (field, value, second[field])

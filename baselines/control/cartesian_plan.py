@@ -8,14 +8,20 @@ line would drive a redundant law into the limit, and the segment follows the end
 quintic from the segment's start posture to the goal's IK solution instead, a path whose joints stay
 inside their limits. For a law that tracks the posture, a line whose posture needs a joint faster than
 `max_speed` (near a singularity) is refused the same way.
+
+Pose goals (k, 7) add the orientation: a straight segment turns along the geodesic R0 exp(b log3(R0^T R1))
+with the same quintic blend b(t) as the position (its posture from pose IK along the way), and a joint-path
+segment takes the orientation of the joint path's image.
 """
 
 from __future__ import annotations
 
 import bisect
 from collections.abc import Callable
+from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
 from baselines.control.ik import solve_ik
 from baselines.control.trajectory import WaypointPlan, quintic_blend
@@ -32,11 +38,24 @@ SPEED_SAMPLES = 201
 """Times per segment at which a straight segment's posture speed is checked against `max_speed`."""
 
 
+class PoseReference(NamedTuple):
+    """The reference of a pose plan at one time: position p_des [m], velocity pdot_des [m/s], orientation
+    R_des (3, 3), angular velocity omega_des [rad/s] (world axes), posture q_post [rad], dq_post [rad/s]."""
+
+    p_des: np.ndarray
+    pdot_des: np.ndarray
+    rotation_des: np.ndarray
+    omega_des: np.ndarray
+    q_post: np.ndarray
+    dq_post: np.ndarray
+
+
 class CartesianPlan:
     """End-effector reference and null-space posture through timed goals.
 
     Args:
-        model: the arm's model; q0: start configuration [rad]; goals: (k, 3) [m];
+        model: the arm's model; q0: start configuration [rad]; goals: (k, 3) [m], or (k, 7) poses
+        (x, y, z [m], qx, qy, qz, qw);
         deadlines_s: (k,) [s]; goal_posture: (q_from, k) -> the arm's posture at goal k [rad] when it
         comes from q_from (IK solved from there); q_null: the IK null posture [rad].
         max_speed: joint speeds [rad/s] a straight segment's posture may need; a line whose posture
@@ -57,7 +76,13 @@ class CartesianPlan:
     ) -> None:
         self.model = model
         self.times_s = np.concatenate([[0.0], deadlines_s])
-        self.points = np.vstack([model.fk(q0), goals])
+        self.is_pose = goals.shape[1] == 7
+        p_world_start, rotation_world_start = model.fk_pose(q0)
+        self.points = np.vstack([p_world_start, goals[:, :3]])
+        if self.is_pose:
+            self.rotations = [rotation_world_start, *(pin.XYZQUATToSE3(goal).rotation for goal in goals)]
+            # The rotation vector of each segment in its start frame: R(b) = R0 exp(b w).
+            self._turns = [pin.log3(r0.T @ r1) for r0, r1 in zip(self.rotations[:-1], self.rotations[1:], strict=True)]
         lower, upper = model.spec.position_limits
         margin = LIMIT_MARGIN_FRACTION * (upper - lower)
         self.line_postures: list[np.ndarray | None] = []
@@ -71,7 +96,7 @@ class CartesianPlan:
         self._scaled_tangents: list[np.ndarray | None] = []
         spacing = 1.0 / (LINE_SAMPLES - 1)
         for k in range(len(goals)):
-            postures = self._line_posture(self.points[k], self.points[k + 1], waypoints[k], q_null)
+            postures = self._line_posture(k, waypoints[k], q_null)
             verdict = "straight"
             if postures is None:
                 verdict = "no IK along the line"
@@ -93,14 +118,24 @@ class CartesianPlan:
         """(k + 1, n) [rad]: the joint posture at t = 0 and at each deadline, continuous across segments."""
         self.joint_plan = WaypointPlan(self.times_s, self.joint_waypoints)
 
-    def _line_posture(self, p0: np.ndarray, p1: np.ndarray, q: np.ndarray, q_null: np.ndarray) -> np.ndarray | None:
+    def _line_posture(self, k: int, q: np.ndarray, q_null: np.ndarray) -> np.ndarray | None:
+        """IK along segment k's straight line (and geodesic, for poses), each sample solved from the last."""
         postures = [q]
         for blend in np.linspace(0.0, 1.0, LINE_SAMPLES)[1:]:
-            result = solve_ik(self.model, p0 + blend * (p1 - p0), q_init=postures[-1], q_null=q_null, max_restarts=0)
+            target = self._line_target(k, float(blend))
+            result = solve_ik(self.model, target, q_init=postures[-1], q_null=q_null, max_restarts=0)
             if not result.converged:
                 return None
             postures.append(result.q)
         return np.array(postures)
+
+    def _line_target(self, k: int, blend: float) -> np.ndarray | pin.SE3:
+        """The point (a pose, for pose goals) a fraction `blend` along segment k's straight line."""
+        p0, p1 = self.points[k], self.points[k + 1]
+        point = p0 + blend * (p1 - p0)
+        if not self.is_pose:
+            return point
+        return pin.SE3(self.rotations[k] @ pin.exp3(blend * self._turns[k]), point)
 
     def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """(p_des [m], pdot_des [m/s], q_post [rad], dq_post [rad/s]) at t_s."""
@@ -117,6 +152,21 @@ class CartesianPlan:
         step = self._steps[k]
         q_post, dq_db = _hermite(postures, self._scaled_tangents[k], blend)
         return self.points[k] + blend * step, blend_rate * step, q_post, dq_db * blend_rate
+
+    def sample_pose(self, t_s: float) -> PoseReference:
+        """The pose reference at t_s (pose goals): `sample`'s position and posture with the orientation."""
+        k = min(max(bisect.bisect_right(self._times_list, t_s) - 1, 0), len(self.times_s) - 2)
+        if self.line_postures[k] is None:
+            q_post, dq_post, _ = self.joint_plan.sample(t_s)
+            placement, jac = self.model.pose_and_jacobian(q_post)
+            twist = jac @ dq_post
+            return PoseReference(placement.translation, twist[:3], placement.rotation, twist[3:], q_post, dq_post)
+        p_des, pdot_des, q_post, dq_post = self.sample(t_s)
+        blend, blend_rate = _blend(t_s - self.times_s[k], self.times_s[k + 1] - self.times_s[k])
+        rotation_start, turn = self.rotations[k], self._turns[k]
+        # R(t) = R0 exp(b(t) w): its angular velocity in world axes is db/dt R0 w (exp(b w) leaves w fixed).
+        rotation_des = rotation_start @ pin.exp3(blend * turn)
+        return PoseReference(p_des, pdot_des, rotation_des, blend_rate * (rotation_start @ turn), q_post, dq_post)
 
 
 def _peak_speed(postures: np.ndarray, tangents: np.ndarray, duration_s: float) -> np.ndarray:

@@ -4,6 +4,11 @@
     ctrl.reset(q, goals, deadlines)          # plans: IK of the goals, the quintic reference
     tau_nm = ctrl.torque(t_s, q, dq)         # joint torques [N m] at that instant
 
+With `goal_type="pose"` the goals are (n_goals, 7) poses (x, y, z [m], qx, qy, qz, qw): `joint_pd_ik` runs on
+their pose IK, and the Cartesian laws on the 6-D error (position, rotation vector) through the 6-D
+Jacobian, with gains designed from the mass matrix (the report tuned its gains for points only); a
+7-joint arm keeps a one-dimensional null space for the posture, a 6-joint arm has none and gets none.
+
 A controller runs in any loop that reads q [rad] and dq [rad/s] and applies joint torques at
 `control_freq`: the env (`baselines.policies.make_policy` binds one to an env's observation layout and
 actuation), a plain PyBullet loop, another engine, a real arm. With `gravity_by_robot=True` the torque
@@ -22,7 +27,7 @@ docs/baselines.md.
 from __future__ import annotations
 
 from dataclasses import fields, replace
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -35,7 +40,7 @@ from baselines.control.observer import MomentumObserver, PayloadEstimator
 from baselines.control.state_filter import JointPositionFilter
 from baselines.control.trajectory import WaypointPlan
 from iiwa_env import validation
-from iiwa_env.robots import KinematicState, RobotModel, RobotSpec, resolve_robot
+from iiwa_env.robots import GOAL_TYPES, KinematicState, RobotModel, RobotSpec, resolve_robot
 
 POSTURE_GAIN_PER_S = 5.0
 """How fast the Cartesian laws' null space pulls toward the plan's joint posture [1/s]."""
@@ -105,6 +110,17 @@ def plan_joint_waypoints(
     return np.array(waypoints)
 
 
+class TaskReference(NamedTuple):
+    """What a Cartesian law reads at one instant: the state at q, the task error e and reference velocity
+    xdot_des (3 or 6 values, `laws.task_error`), and the plan's posture q_post [rad], dq_post [rad/s]."""
+
+    state: KinematicState
+    task_error: np.ndarray
+    xdot_des: np.ndarray
+    q_post: np.ndarray
+    dq_post: np.ndarray
+
+
 class Compensation:
     """The robust variants' additions: a momentum observer of the unmodelled torques, the payload estimate
     it feeds into the controller's own `model`, and the complementary filter of q."""
@@ -146,6 +162,7 @@ class Controller:
         loop_delay_s: the delay from measured state to applied torque the gains are designed for [s].
         gravity_by_robot: leave g(q) out of the torque (the robot adds its own gravity compensation).
         q_null: the IK's preferred posture [rad] (default: the spec's `q_null`).
+        goal_type: "position" (goals (n_goals, 3) [m]) or "pose" (goals (n_goals, 7)).
 
     Raises `ValueError` when the gains are unstable at this period and delay, or when no design reaches
     the task's bandwidth there (`LoopTiming.check_designable`).
@@ -164,7 +181,9 @@ class Controller:
         loop_delay_s: float = 0.0,
         gravity_by_robot: bool = False,
         q_null: Any = None,
+        goal_type: str = "position",
     ) -> None:
+        self.pose = validation.choice("goal_type", goal_type, GOAL_TYPES) == "pose"
         self.spec_robot = resolve_robot(robot)
         self.model = RobotModel(self.spec_robot)  # its own: the payload estimate changes it
         self.n_joints = self.model.n_joints
@@ -190,13 +209,14 @@ class Controller:
 
     def gains_for_timing(self) -> Gains:
         """On the arm the report tuned its gains for (`RobotSpec.report_tuned`), those gains if they are
-        stable at this timing; otherwise, and on every other arm, the gains designed for the timing."""
-        if self.spec_robot.report_tuned:
+        stable at this timing; otherwise, on every other arm, and for a Cartesian law's pose goals, the gains
+        designed for the timing."""
+        if self.spec_robot.report_tuned and not (self.pose and self.gains_cls is not JointPDGains):
             report = self.gains_cls()
             if is_stable(report, self.model, self.timing):
                 return report
         self.timing.check_designable(self.name)
-        return self.gains_cls.designed(self.n_joints, self.timing)
+        return self.gains_cls.designed(self.n_joints, self.timing, pose=self.pose)
 
     def check_stable(self, gains: Gains) -> None:
         """ValueError when `gains` are unstable at this timing (`gains.is_stable`)."""
@@ -222,10 +242,18 @@ class Controller:
     def reset(
         self, q: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray, tau_before_nm: np.ndarray | None = None
     ) -> None:
-        """Plan an episode from q [rad] through `goals` (n_goals, 3) [m] reached at `deadlines_s` [s];
-        `tau_before_nm` is what acts until the first command arrives (robust variants, delayed loops)."""
+        """Plan an episode from q [rad] through `goals` (n_goals, 3) [m], or (n_goals, 7) poses for
+        `goal_type="pose"`, reached at `deadlines_s` [s]; `tau_before_nm` is what acts until the first
+        command arrives (robust variants, delayed loops)."""
+        goals = np.asarray(goals, dtype=np.float64)
+        size = 7 if self.pose else 3
+        if goals.ndim != 2 or goals.shape[1] != size:
+            raise ValueError(
+                f"{self.name}: goals must have shape (n_goals, {size}) for goal_type="
+                f"{'pose' if self.pose else 'position'!r}, got shape {goals.shape}"
+            )
         self.deadlines_s = np.asarray(deadlines_s, dtype=np.float64)
-        self.plan(np.asarray(q, dtype=np.float64), np.asarray(goals, dtype=np.float64), self.deadlines_s)
+        self.plan(np.asarray(q, dtype=np.float64), goals, self.deadlines_s)
         if self.compensation is not None:
             self.compensation.reset(np.zeros(self.n_joints) if tau_before_nm is None else tau_before_nm)
 
@@ -333,6 +361,25 @@ class CartesianController(Controller):
         _, _, q_post, dq_post = self.ee_plan.sample(t_s)
         return q_post, dq_post
 
+    @property
+    def has_null_space(self) -> bool:
+        """Whether the task leaves joints free for a posture: not for a pose on a 6-joint arm."""
+        return not (self.pose and self.n_joints <= 6)
+
+    def task_reference(self, t_s: float, q: np.ndarray, *, mass: bool) -> TaskReference:
+        """The state at q (with M when `mass`) and the plan's reference at t_s as a task error and velocity:
+        3-D for position goals, 6-D (position, rotation vector) for pose goals (`laws.task_error`)."""
+        if not self.pose:
+            p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
+            state = self.model.state(q, mass=mass)
+            return TaskReference(state, laws.task_error(state, p_des), pdot_des, q_post, dq_post)
+        ref = self.ee_plan.sample_pose(t_s)
+        state = self.model.state(q, mass=mass, pose=True)
+        xdot_des = np.concatenate((ref.pdot_des, ref.omega_des))
+        return TaskReference(
+            state, laws.task_error(state, ref.p_des, ref.rotation_des), xdot_des, ref.q_post, ref.dq_post
+        )
+
     def velocity_band(self, q: np.ndarray, speed_fraction: float) -> laws.VelocityBand:
         """The joint velocities [rad/s] the law keeps to at q: speed_fraction of the limits, and slower
         toward a near position limit (`laws.velocity_band`)."""
@@ -366,27 +413,28 @@ class ResolvedRate(CartesianController):
     gains_cls = ResolvedRateGains
 
     def law(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> tuple[KinematicState, np.ndarray]:
-        p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
         g = self.gains
-        null_velocity = laws.limit_avoidance_velocity(
-            q,
-            position_limits=self.position_limits,
-            zone_rad=LIMIT_AVOIDANCE_ZONE_RAD,
-            gain_per_s=LIMIT_AVOIDANCE_GAIN_PER_S,
-        )
-        if g.posture:
-            null_velocity = null_velocity + self.posture_velocity(q, q_post, dq_post)
-        elif not null_velocity.any():
-            null_velocity = None  # away from every limit: the report's law
+        state, task_error, xdot_des, q_post, dq_post = self.task_reference(t_s, q, mass=g.inertia_weighted)
+        null_velocity = None
+        if self.has_null_space:
+            null_velocity = laws.limit_avoidance_velocity(
+                q,
+                position_limits=self.position_limits,
+                zone_rad=LIMIT_AVOIDANCE_ZONE_RAD,
+                gain_per_s=LIMIT_AVOIDANCE_GAIN_PER_S,
+            )
+            if g.posture:
+                null_velocity = null_velocity + self.posture_velocity(q, q_post, dq_post)
+            elif not null_velocity.any():
+                null_velocity = None  # away from every limit: the report's law
         brake = None
         if g.speed_gain is not None:
             brake = laws.SpeedBrake(laws.VelocityBand.symmetric(self._speed_fraction(g.brake_fraction)), g.speed_gain)
-        state = self.model.state(q, mass=g.inertia_weighted)
         return state, laws.resolved_rate(
             state,
             dq,
-            p_des=p_des,
-            pdot_des=pdot_des,
+            task_error=task_error,
+            xdot_des=xdot_des,
             task_gain=g.task_gain,
             kd=g.kd,
             pinv_damping_m=g.pinv_damping_m,
@@ -405,19 +453,18 @@ class Impedance(CartesianController):
     gains_cls = ImpedanceGains
 
     def law(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> tuple[KinematicState, np.ndarray]:
-        p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
         g = self.gains
+        state, task_error, xdot_des, q_post, dq_post = self.task_reference(t_s, q, mass=g.inertia_weighted)
         posture = None
-        if g.posture_damping is not None:
+        if g.posture_damping is not None and self.has_null_space:
             posture = laws.PostureTerm(
                 self.posture_velocity(q, q_post, dq_post), g.posture_damping, g.projector_damping_m
             )
-        state = self.model.state(q, mass=g.inertia_weighted)
         return state, laws.cartesian_impedance(
             state,
             dq,
-            p_des=p_des,
-            pdot_des=pdot_des,
+            task_error=task_error,
+            xdot_des=xdot_des,
             stiffness=g.stiffness,
             cartesian_damping=g.cartesian_damping,
             joint_damping_gain=g.joint_damping_gain,
@@ -438,6 +485,7 @@ def make_controller(
     robust: bool = False,
     loop_delay_s: float = 0.0,
     gravity_by_robot: bool = False,
+    goal_type: str = "position",
     **gains: Any,
 ) -> Controller:
     """An env-free controller by name ("joint_pd_ik", "resolved_rate", "impedance") for `robot` (a name
@@ -447,6 +495,7 @@ def make_controller(
         robust: add the compensation of unmodelled torques and the filter of q.
         loop_delay_s: expected loop delay [s] the gains are designed for.
         gravity_by_robot: leave g(q) out of the torques (KUKA FRI torque mode adds its own).
+        goal_type: "position" (goals (n_goals, 3)) or "pose" (goals (n_goals, 7)).
         gains: fields of the law's gains class overriding the ones chosen for the timing (e.g. `kp=[...]`,
             `stiffness=[...]`); the result must still be stable there.
     """
@@ -458,16 +507,17 @@ def make_controller(
         robust=robust,
         loop_delay_s=loop_delay_s,
         gravity_by_robot=gravity_by_robot,
+        goal_type=goal_type,
         **gains,
     )
 
 
 def build_controller(name: str, *, robot: RobotSpec | str, control_dt_s: float, **options: Any) -> Controller:
     """`make_controller` with the control period [s] itself (an env's `dt`, kept to its bits); `options`
-    are the controller's keywords (`robust`, `loop_delay_s`, `gravity_by_robot`) and gains fields."""
+    are the controller's keywords (`robust`, `loop_delay_s`, `gravity_by_robot`, `goal_type`) and gains fields."""
     if name not in CONTROLLERS:
         raise ValueError(f"unknown policy {name!r}; known policies: {', '.join(CONTROLLERS)}")
-    keywords = ("robust", "loop_delay_s", "gravity_by_robot")
+    keywords = ("robust", "loop_delay_s", "gravity_by_robot", "goal_type")
     controller = CONTROLLERS[name](
         robot, control_dt_s=control_dt_s, **{k: options.pop(k) for k in keywords if k in options}
     )

@@ -1,9 +1,9 @@
 """The gains of the three laws: the report's hand-tuned iiwa gains as defaults, the gains `designed` for
 any arm and timing from its mass matrix, and the one stability check every gains class answers to.
 
-Every gains class follows `Gains`: `designed(n_joints, timing)`, `damping(model, q)` (the linear
-velocity feedback), `brake_damping(model, q)` (the speed brake's, None without one) and
-`tracks_posture` (whether the law follows the plan's null-space posture). `is_stable` is the check.
+Every gains class follows `Gains`: `designed(n_joints, timing, pose=...)` (`pose`: for 6-D pose goals),
+`damping(model, q)` (the linear velocity feedback), `brake_damping(model, q)` (the speed brake's, None
+without one) and `tracks_posture` (whether the law follows the plan's null-space posture). `is_stable` is the check.
 Where each default comes from: docs/baselines.md, "Gains".
 """
 
@@ -64,7 +64,7 @@ class Gains(Protocol):
     inertia_weighted: bool
 
     @classmethod
-    def designed(cls, n_joints: int, timing: LoopTiming) -> Gains: ...
+    def designed(cls, n_joints: int, timing: LoopTiming, *, pose: bool = False) -> Gains: ...
 
     def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray: ...
 
@@ -100,8 +100,9 @@ class JointPDGains:
     tracks_posture: ClassVar[bool] = False
 
     @classmethod
-    def designed(cls, n_joints: int, timing: LoopTiming) -> JointPDGains:
-        """Inertia-weighted gains for a timing: kd = the designed bandwidth, kp = kd^2 / 4 (critical)."""
+    def designed(cls, n_joints: int, timing: LoopTiming, *, pose: bool = False) -> JointPDGains:
+        """Inertia-weighted gains for a timing: kd = the designed bandwidth, kp = kd^2 / 4 (critical); the
+        same for pose goals (the joint law never sees the task)."""
         w = timing.velocity_bandwidth_per_s
         return cls(kp=np.full(n_joints, w * w / 4.0), kd=np.full(n_joints, w), inertia_weighted=True)
 
@@ -132,13 +133,14 @@ class ResolvedRateGains:
     speed_gain: np.ndarray | None = field(default_factory=_twice_iiwa_velocity_gains)
 
     @classmethod
-    def designed(cls, n_joints: int, timing: LoopTiming) -> ResolvedRateGains:
-        """Inertia-weighted velocity loop at the designed bandwidth; task gain at most the position bandwidth."""
+    def designed(cls, n_joints: int, timing: LoopTiming, *, pose: bool = False) -> ResolvedRateGains:
+        """Inertia-weighted velocity loop at the designed bandwidth; task gain at most the position bandwidth
+        (on the rotation vector too, for pose goals); the posture where the task leaves a null space."""
         w = timing.velocity_bandwidth_per_s
         return cls(
             task_gain=min(cls.task_gain, timing.position_bandwidth_per_s),
             kd=np.full(n_joints, w),
-            posture=True,
+            posture=not (pose and n_joints <= 6),
             inertia_weighted=True,
             speed_gain=np.full(n_joints, w),
         )
@@ -160,7 +162,8 @@ class ResolvedRateGains:
 
 @dataclass(frozen=True)
 class ImpedanceGains:
-    """Gains of `cartesian_impedance`: stiffness K [N/m] and Cartesian damping D [N s/m] per axis, the
+    """Gains of `cartesian_impedance`: stiffness K [N/m] and Cartesian damping D [N s/m] per axis (6 values
+    for pose goals: the translation's, then the rotation's [N m/rad, N m s/rad] about each world axis), the
     report's joint damping gain [N m s/rad], a joint speed brake (above speed_fraction of a joint's
     limit, speed_gain * excess [N m s/rad] opposes the motion) and a null-space posture term through the
     velocity gain posture_damping [N m s/rad] (None: none). speed_gain = 0 and posture_damping = None
@@ -178,16 +181,19 @@ class ImpedanceGains:
     inertia_weighted: bool = False
 
     @classmethod
-    def designed(cls, n_joints: int, timing: LoopTiming) -> ImpedanceGains:
+    def designed(cls, n_joints: int, timing: LoopTiming, *, pose: bool = False) -> ImpedanceGains:
         """Per-unit-inertia gains for a timing: Cartesian damping at the designed bandwidth, stiffness
-        critical with it, the posture velocity loop at half that bandwidth, the brake at the bandwidth."""
+        critical with it (for pose goals on all 6 axes: Lambda-weighted, rotation and translation get the
+        same loop), the posture velocity loop at half that bandwidth where the task leaves a null space,
+        the brake at the bandwidth."""
         w = timing.velocity_bandwidth_per_s
+        axes = 6 if pose else 3
         return cls(
-            stiffness=np.full(3, w * w / 4.0),
-            cartesian_damping=np.full(3, w),
+            stiffness=np.full(axes, w * w / 4.0),
+            cartesian_damping=np.full(axes, w),
             joint_damping_gain=0.0,
             speed_gain=np.full(n_joints, w),
-            posture_damping=np.full(n_joints, 0.5 * w),
+            posture_damping=None if pose and n_joints <= 6 else np.full(n_joints, 0.5 * w),
             inertia_weighted=True,
         )
 
@@ -199,7 +205,7 @@ class ImpedanceGains:
     def damping(self, model: RobotModel, q: np.ndarray) -> np.ndarray:
         """The linear velocity feedback at q: J^T D J (Lambda-weighted), joint damping and posture damping."""
         n = model.n_joints
-        jac = model.jacobian(q)
+        jac = model.pose_and_jacobian(q)[1] if len(self.cartesian_damping) == 6 else model.jacobian(q)
         joint = _diagonal(self.joint_damping_gain, n)
         if self.posture_damping is not None:
             projector = null_space_projector(jac, self.projector_damping_m * self.projector_damping_m)

@@ -6,6 +6,11 @@ exactly g(q). `velocity_band`, `speed_brake` and `limit_avoidance_velocity` are 
 built from. None keeps state between calls; gains are keyword arguments, and the laws with several
 optional parts take them as small term objects (`VelocityBand`, `SpeedBrake`, `PostureTerm`).
 
+The Cartesian laws act on a task error e and reference velocity xdot_des with the state's Jacobian J
+of the same rows (`task_error`): a position task, e = p_des - p [m] with the 3-row J, or a pose task,
+e = (p_des - p [m], log3(R_des R^T) [rad]) with the 6-row J, whose reference velocity stacks the linear
+[m/s] over the angular [rad/s], all in world axes.
+
 With `inertia_weighted=True` the joint-space feedback is multiplied by M(q) (and the Cartesian one by
 the end effector's inertia Lambda(q)), so gains are bandwidths [1/s] and stiffnesses [1/s^2] that give
 every configuration the same loop (`baselines.control.loop_design`); False is the report's constant gains.
@@ -16,6 +21,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+import pinocchio as pin
 
 from baselines.control.linalg import damped_least_squares, null_space_projector
 from iiwa_env.robots import KinematicState
@@ -84,8 +90,8 @@ def resolved_rate(
     state: KinematicState,
     dq: np.ndarray,
     *,
-    p_des: np.ndarray,
-    pdot_des: np.ndarray,
+    task_error: np.ndarray,
+    xdot_des: np.ndarray,
     task_gain: float,
     kd: np.ndarray,
     pinv_damping_m: float,
@@ -97,7 +103,7 @@ def resolved_rate(
 ) -> np.ndarray:
     """Resolved-rate control: the end-effector error mapped to desired joint velocities,
 
-        dq_des = J^+ (task_gain (p_des - p) + pdot_des) + (I - J^+ J) null_velocity,
+        dq_des = J^+ (task_gain e + xdot_des) + (I - J^+ J) null_velocity,
 
     with the same Tikhonov-damped J^+ in both terms (the exact I - J^# J jumps at a singularity),
     tracked by g(q) + kd (dq_des - dq) - brake (joint-space P gains zero, as in the report), or
@@ -106,9 +112,9 @@ def resolved_rate(
     Args:
         state: the state at q with FK and J (and M with `inertia_weighted`).
         dq: joint velocities [rad/s].
-        p_des: end-effector reference [m] in the world frame.
-        pdot_des: its velocity [m/s].
-        task_gain: end-effector position gain [1/s].
+        task_error: e, the reference minus the end effector (`task_error`), 3 or 6 values.
+        xdot_des: the reference's velocity [m/s; rad/s], as many values.
+        task_gain: end-effector error gain [1/s].
         kd: joint velocity gain [N m s/rad, or 1/s].
         pinv_damping_m: Tikhonov damping of the pseudo-inverse [m].
         dq_max: joint speed limits [rad/s]: dq_des is scaled down (direction kept) so that no joint is
@@ -120,7 +126,7 @@ def resolved_rate(
     """
     damping_sq = pinv_damping_m * pinv_damping_m
     jac = state.jac
-    dq_des = damped_least_squares(jac, task_gain * (p_des - state.p_world_ee) + pdot_des, damping_sq)
+    dq_des = damped_least_squares(jac, task_gain * task_error + xdot_des, damping_sq)
     if null_velocity is not None:
         dq_null = null_space_projector(jac, damping_sq) @ null_velocity
         if dq_max is not None:
@@ -143,8 +149,8 @@ def cartesian_impedance(
     state: KinematicState,
     dq: np.ndarray,
     *,
-    p_des: np.ndarray,
-    pdot_des: np.ndarray,
+    task_error: np.ndarray,
+    xdot_des: np.ndarray,
     stiffness: np.ndarray,
     cartesian_damping: np.ndarray,
     joint_damping_gain: float | np.ndarray,
@@ -154,7 +160,7 @@ def cartesian_impedance(
 ) -> np.ndarray:
     """Cartesian impedance with gravity compensation,
 
-        tau = J^T (K (p_des - p) + D (pdot_des - J dq)) + g(q) - joint_damping_gain dq - tau_brake + tau_post,
+        tau = J^T (K e + D (xdot_des - J dq)) + g(q) - joint_damping_gain dq - tau_brake + tau_post,
 
     tau_brake the `speed_brake` (zero inside its band) and tau_post = (I - J^# J)^T kd_post (v_post - dq)
     the `PostureTerm` in the task's null space. With `inertia_weighted` the Cartesian force is
@@ -164,17 +170,17 @@ def cartesian_impedance(
     Args:
         state: the state at q with FK and J (and M with `inertia_weighted`).
         dq: joint velocities [rad/s].
-        p_des: end-effector reference [m] in the world frame.
-        pdot_des: its velocity [m/s].
-        stiffness: K, (3,) [N/m] (diagonal).
-        cartesian_damping: D, (3,) [N s/m] (diagonal).
+        task_error: e, the reference minus the end effector (`task_error`), 3 or 6 values.
+        xdot_des: the reference's velocity [m/s; rad/s], as many values.
+        stiffness: K, (3,) [N/m] or (6,) [N/m; N m/rad] (diagonal).
+        cartesian_damping: D, (3,) [N s/m] or (6,) [N s/m; N m s/rad] (diagonal).
         joint_damping_gain: joint-space damping gain [N m s/rad], scalar or per joint.
         brake: a `SpeedBrake` on the measured dq; None: no brake.
         posture: a `PostureTerm` in the task's null space; None: none.
         inertia_weighted: Lambda-weight the Cartesian force and M-weight the joint terms.
     """
     jac = state.jac
-    force = stiffness * (p_des - state.p_world_ee) + cartesian_damping * (pdot_des - jac @ dq)
+    force = stiffness * task_error + cartesian_damping * (xdot_des - jac @ dq)
     braking = speed_brake(dq, brake)
     posture_torque = None
     if posture is not None:
@@ -196,6 +202,15 @@ def cartesian_impedance(
     if posture_torque is not None:
         joint_torque = joint_torque + posture_torque
     return jac.T @ force + state.gravity_nm + mass @ joint_torque
+
+
+def task_error(state: KinematicState, p_des: np.ndarray, rotation_des: np.ndarray | None = None) -> np.ndarray:
+    """e = p_des - p [m] (3,), or with `rotation_des` (e_p, log3(R_des R^T) [rad]) (6,), world axes: the
+    rotation vector turning the end-effector frame into the reference's (the state needs `pose`)."""
+    position_error = p_des - state.p_world_ee
+    if rotation_des is None:
+        return position_error
+    return np.concatenate((position_error, pin.log3(rotation_des @ state.rotation_world_ee.T)))
 
 
 def end_effector_mobility(jac: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -55,6 +55,8 @@ class EpisodeTrace:
     v_des: np.ndarray | None
     deadlines_s: np.ndarray
     goals: np.ndarray
+    rotation_error_rad: np.ndarray | None = None
+    """Pose goals: the angle to the active goal's orientation after each step [rad]."""
 
 
 @dataclass
@@ -75,6 +77,8 @@ class EpisodeResult:
         at_limit_fraction: fraction of steps with a joint at its position limit (within 1e-3 rad).
         wall_time_s: wall time of the episode [s]; sim_time_s: simulated time [s].
         median_compute_us: median policy time per step [us].
+        deadline_rotation_errors_rad: pose goals: the geodesic angle to each goal's orientation at its
+            deadline [rad]; None for position goals.
     """
 
     policy: str
@@ -92,6 +96,7 @@ class EpisodeResult:
     sim_time_s: float
     median_compute_us: float
     trace: EpisodeTrace | None = field(default=None, repr=False)
+    deadline_rotation_errors_rad: list[float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready scores (without the trace)."""
@@ -117,6 +122,7 @@ class _Record:
     clipped: list[np.ndarray] = field(default_factory=list)
     at_limit: list[np.ndarray] = field(default_factory=list)
     compute_s: list[float] = field(default_factory=list)
+    rotation_error_rad: list[float] = field(default_factory=list)
     info: dict = field(default_factory=dict)
     terminated: bool = False
     wall_time_s: float = 0.0
@@ -142,6 +148,8 @@ def _play(env: Any, act: Callable[[Any], Any], obs: Any) -> _Record:
         record.tau.append(info["tau"])
         record.clipped.append(info["torque_clipped"])
         record.at_limit.append(info["joints_at_position_limit"])
+        if "rotation_error" in info:
+            record.rotation_error_rad.append(info["rotation_error"])
     record.wall_time_s = time.perf_counter() - wall_start
     record.info, record.terminated = info, terminated
     return record
@@ -166,6 +174,7 @@ def _trace(base: Any, act: Any, record: _Record, p_des: np.ndarray | None) -> Ep
         v_des=np.gradient(p_des, base.dt, axis=0) if p_des is not None else None,
         deadlines_s=base.task.deadlines.copy(),
         goals=base.task.goals.copy(),
+        rotation_error_rad=np.array(record.rotation_error_rad) if record.rotation_error_rad else None,
     )
 
 
@@ -219,6 +228,9 @@ def run_episode(
         sim_time_s=float(len(taus) * dt),
         median_compute_us=float(np.median(played.compute_s) * 1e6),
         trace=_trace(base, act, played, p_des) if record else None,
+        deadline_rotation_errors_rad=[float(e) for e in info["deadline_rotation_errors"]]
+        if "deadline_rotation_errors" in info
+        else None,
     )
 
 
@@ -297,12 +309,18 @@ def episode_job(
 
 
 def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
-    """One row per policy: mean and max deadline errors [mm], success rate, integral of tau^2, saturation,
-    peak speed fraction, compute time, real-time factor."""
+    """One row per policy: mean and max deadline errors [mm] (and for pose goals the deadline angles
+    [mrad] and the medians of both), success rate, integral of tau^2, saturation, peak speed fraction,
+    compute time, real-time factor. The worst seed has the largest deadline error (for pose goals, the
+    largest of error / 1 cm and angle / 0.05 rad, the default tolerances)."""
     rows = []
     for name in dict.fromkeys(r.policy for r in results):
         mine = [r for r in results if r.policy == name]
         errors_mm = np.array([r.deadline_errors_m for r in mine]) * 1e3
+        rotation = _rotation_columns(mine)
+        badness = errors_mm.max(axis=1) / 10.0
+        if rotation:
+            badness = np.maximum(badness, np.array([r.deadline_rotation_errors_rad for r in mine]).max(axis=1) / 0.05)
         rows.append(
             {
                 "policy": name,
@@ -321,16 +339,35 @@ def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
                 "episodes_over_speed": sum(max(r.peak_speed_fraction) > 1.0 for r in mine),
                 "episodes_at_limit": sum(r.at_limit_fraction > 0.0 for r in mine),
                 "limit_clearance_deg": float(np.rad2deg(min(r.limit_clearance_rad for r in mine))),
-                "worst_seed": mine[int(np.argmax(errors_mm.max(axis=1)))].seed,
+                "worst_seed": mine[int(np.argmax(badness))].seed,
+                **rotation,
             }
         )
     return rows
+
+
+def _rotation_columns(results: list[EpisodeResult]) -> dict[str, float]:
+    """Pose goals: mean and max deadline angle per goal [mrad], and the medians over every deadline of the
+    position error [mm] and the angle [mrad]; empty for position goals."""
+    if any(r.deadline_rotation_errors_rad is None for r in results):
+        return {}
+    angles_mrad = np.array([r.deadline_rotation_errors_rad for r in results]) * 1e3
+    errors_mm = np.array([r.deadline_errors_m for r in results]) * 1e3
+    columns = {f"goal{i + 1}_rotation_mrad_mean": float(angles_mrad[:, i].mean()) for i in range(angles_mrad.shape[1])}
+    columns |= {f"goal{i + 1}_rotation_mrad_max": float(angles_mrad[:, i].max()) for i in range(angles_mrad.shape[1])}
+    columns["median_error_mm"] = float(np.median(errors_mm))
+    columns["median_rotation_mrad"] = float(np.median(angles_mrad))
+    return columns
 
 
 def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
     """The summary rows as a Markdown table, with one error column per goal."""
     n_goals = max((sum(1 for key in r if key.endswith("_error_mm_mean")) for r in rows), default=0)
     goal_headers = [f"goal {i} error mm (mean / max)" for i in range(1, n_goals + 1)]
+    pose = any("median_rotation_mrad" in r for r in rows)
+    if pose:
+        goal_headers += [f"goal {i} angle mrad (mean / max)" for i in range(1, n_goals + 1)]
+        goal_headers.append("median mm / mrad")
     headers = [
         "policy",
         "episodes",
@@ -355,6 +392,8 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
             f"{r.get(f'goal{i}_error_mm_mean', nan):.3f} / {r.get(f'goal{i}_error_mm_max', nan):.3f}"
             for i in range(1, n_goals + 1)
         ]
+        if pose:
+            goal_cells += _rotation_cells(r, n_goals)
         cells = [
             r["policy"],
             str(r["episodes"]),
@@ -379,6 +418,17 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
             "steps, ran a joint past its speed limit (a safety stop on the real arm) or into its position limit",
         ]
     return "\n".join(lines)
+
+
+def _rotation_cells(row: dict[str, Any], n_goals: int) -> list[str]:
+    """A pose row's angle cells per goal and its medians ("-" in a row without them)."""
+    if "median_rotation_mrad" not in row:
+        return ["-"] * (n_goals + 1)
+    cells = [
+        f"{row[f'goal{i}_rotation_mrad_mean']:.3f} / {row[f'goal{i}_rotation_mrad_max']:.3f}"
+        for i in range(1, n_goals + 1)
+    ]
+    return [*cells, f"{row['median_error_mm']:.3f} / {row['median_rotation_mrad']:.3f}"]
 
 
 def _percent(rate: float) -> str:

@@ -36,14 +36,17 @@ def plot_episode(trace: EpisodeTrace, out_dir: str | Path, name: str) -> list[Pa
     """Write the four figures of one episode as PNG files; returns their paths.
 
     `<name>_joint_positions.png`, `<name>_joint_velocities.png`, `<name>_ee_positions.png`,
-    `<name>_ee_velocities.png`. Desired curves appear where the policy has a reference (joint
+    `<name>_ee_velocities.png`, and for pose goals `<name>_rotation_error.png` (the angle to the active
+    goal's orientation, log scale). Desired curves appear where the policy has a reference (joint
     references for joint_pd_ik, end-effector references for all three baselines).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     joints = [f"q{i + 1}" for i in range(trace.q.shape[1])]
     axes = ["x", "y", "z"]
+    rotation = [] if trace.rotation_error_rad is None else [_rotation_panel(trace, name, out)]
     return [
+        *rotation,
         _panels(
             trace, trace.q, trace.q_des, joints, "rad", f"{name}: joint positions", out / f"{name}_joint_positions.png"
         ),
@@ -75,3 +78,19 @@ def plot_episode(trace: EpisodeTrace, out_dir: str | Path, name: str) -> list[Pa
             out / f"{name}_ee_velocities.png",
         ),
     ]
+
+
+def _rotation_panel(trace: EpisodeTrace, name: str, out: Path) -> Path:
+    """The angle [rad] between the end-effector frame and the active goal's orientation over the episode."""
+    fig = Figure(figsize=(8, 2.6))
+    ax = fig.subplots()
+    ax.semilogy(trace.t_s, trace.rotation_error_rad, color="tab:blue")
+    for deadline in trace.deadlines_s:
+        ax.axvline(deadline, color="grey", lw=0.8, ls=":")
+    ax.set_ylabel("angle to goal [rad]")
+    ax.set_xlabel("time [s] (dotted: deadlines)")
+    fig.suptitle(f"{name}: orientation error")
+    fig.tight_layout()
+    path = out / f"{name}_rotation_error.png"
+    fig.savefig(path, dpi=90)
+    return path

@@ -1,8 +1,9 @@
 """See a scored episode: a Meshcat replay page (one self-contained HTML file) and MP4 videos.
 
 The replay draws the arm's meshes from the same URDF the env loads (Pinocchio's geometry model
-of it), the goals as spheres in the report's colours, the end-effector path and the policy's
-reference path, and animates the episode at `fps` frames per simulated second; Meshcat's page has
+of it), the goals as spheres in the report's colours (pose goals with their frame as a triad, x red,
+y green, z blue, beside an end-effector triad that moves with the arm), the end-effector path and the
+policy's reference path, and animates the episode at `fps` frames per simulated second; Meshcat's page has
 the time controls (play, pause, scrub) in its "Animations" panel. The video streams frames of the
 env's headless renderer to ffmpeg (imageio-ffmpeg) as the episode runs, `fps` frames per
 simulated second, so memory stays bounded whatever the episode's length.
@@ -25,6 +26,8 @@ from iiwa_env.sim import GOAL_COLOURS_RGBA
 
 EE_PATH_COLOUR = 0x1F77B4  # blue: where the end effector went
 REFERENCE_PATH_COLOUR = 0x2CA02C  # green: where the policy wanted it
+TRIAD_LENGTH_M = 0.12
+"""Length of the axes drawn for a pose goal's frame and the end-effector frame [m]."""
 CAMERA_POSITION = (0.9, 1.1, -2.6)
 """Meshcat's camera position in its y-up frame [m]: world (0.9, 2.6, 1.1), beside the arm on the +y
 side, so reaches along +x are seen side on, not end on (meshcat's default looks along -x)."""
@@ -92,12 +95,28 @@ def _load_arm(viewer: Any, spec: RobotSpec, q0: np.ndarray, goals: np.ndarray) -
     # Meshcat's player does not apply an animation track whose value never changes (link 1's
     # position, the base's pose): every link is placed at q0 first, so such a track keeps its value.
     visualizer.display(q0)
+    goals = np.asarray(goals, dtype=np.float64)
     for i, goal in enumerate(goals):
         node = viewer[f"goals/goal_{i + 1}"]
         colour = GOAL_COLOURS_RGBA[i % len(GOAL_COLOURS_RGBA)]
         node.set_object(g.Sphere(0.03), g.MeshLambertMaterial(color=_hex(colour), opacity=colour[3]))
-        node.set_transform(pin.SE3(np.eye(3), np.asarray(goal)).homogeneous)
+        node.set_transform(pin.SE3(np.eye(3), goal[:3]).homogeneous)
+        if goal.shape[0] == 7:  # a pose goal: its frame
+            viewer[f"goals/frame_{i + 1}"].set_object(g.triad(TRIAD_LENGTH_M))
+            viewer[f"goals/frame_{i + 1}"].set_transform(pin.XYZQUATToSE3(goal).homogeneous)
+    if goals.shape[1] == 7:
+        viewer["end_effector/frame"].set_object(g.triad(TRIAD_LENGTH_M))
+        viewer["end_effector/frame"].set_transform(_ee_placement(model, spec, q0).homogeneous)
     return model, visual_model, visualizer
+
+
+def _ee_placement(model: Any, spec: RobotSpec, q: np.ndarray) -> Any:
+    """The end-effector frame's placement (`pinocchio.SE3`) at q in the replay's own model."""
+    import pinocchio as pin
+
+    data = model.createData()
+    pin.forwardKinematics(model, data, q)
+    return pin.updateFramePlacement(model, data, model.getFrameId(spec.ee_frame))
 
 
 def meshcat_pose_html(spec: RobotSpec, q: np.ndarray, goals: np.ndarray) -> str:
@@ -127,12 +146,18 @@ def meshcat_replay_html(spec: RobotSpec, trace: EpisodeTrace, fps: float = 30.0,
         names = [visualizer.getViewerNodeName(obj, pin.GeometryType.VISUAL) for obj in visual_model.geometryObjects]
         scales = [np.append(obj.meshScale, 1.0) for obj in visual_model.geometryObjects]
         animation = Animation(default_framerate=fps)
+        pose_goals = np.asarray(trace.goals).shape[1] == 7
+        ee_frame = model.getFrameId(spec.ee_frame)
         for frame_number, step in enumerate(frame_indices(trace.t_s, fps)):
             pin.forwardKinematics(model, data, trace.q[step])
             pin.updateGeometryPlacements(model, data, visual_model, visual_data)
             with animation.at_frame(viewer, frame_number) as frame:
                 for name, scale, placement in zip(names, scales, visual_data.oMg, strict=True):
                     frame[name].set_transform(placement.homogeneous * scale[None, :])
+                if pose_goals:
+                    frame["end_effector/frame"].set_transform(
+                        pin.updateFramePlacement(model, data, ee_frame).homogeneous
+                    )
         viewer.set_animation(animation, play=True, repetitions=1)
         return viewer.static_html()
 

@@ -76,8 +76,8 @@ class ScriptedPolicy:
 
 def make_policy(name: str, env: Any, robust: bool = False, loop_delay_s: float = 0.0, **gains: Any) -> ScriptedPolicy:
     """A scripted policy by name ("joint_pd_ik", "resolved_rate", "impedance") for `env` (wrapped or not):
-    the controller of `baselines.make_controller` on the env's arm at its control period, bound to its
-    layout and actuation.
+    the controller of `baselines.make_controller` on the env's arm at its control period and goal type
+    (positions or poses), bound to its layout and actuation.
 
     Args:
         robust: add the momentum-observer compensation of unmodelled torques and the filter of q.
@@ -87,6 +87,12 @@ def make_policy(name: str, env: Any, robust: bool = False, loop_delay_s: float =
     """
     base = unwrapped(env)
     controller = build_controller(
-        name, robot=base.spec_robot, control_dt_s=base.dt, robust=robust, loop_delay_s=loop_delay_s, **gains
+        name,
+        robot=base.spec_robot,
+        control_dt_s=base.dt,
+        robust=robust,
+        loop_delay_s=loop_delay_s,
+        goal_type=base.task.goal_type,
+        **gains,
     )
     return ScriptedPolicy(controller, base.obs_layout, base.actuation)

@@ -8,9 +8,10 @@ kinematics and dynamics; `ROBOTS` (`catalogue`) names the arms; `arms` adapts ex
 
 from iiwa_env.robots.catalogue import ROBOTS, ROBOTS_DIR, RobotCatalogue, iiwa14_cad, resolve_robot
 from iiwa_env.robots.model import KinematicState, ReachSphere, RobotModel, workspace_configurations
-from iiwa_env.robots.spec import IIWA14, REPORT_GOALS_M, REPORT_NULL_POSTURE, RobotSpec
+from iiwa_env.robots.spec import GOAL_TYPES, IIWA14, REPORT_GOALS_M, REPORT_NULL_POSTURE, RobotSpec
 
 __all__ = [
+    "GOAL_TYPES",
     "IIWA14",
     "REPORT_GOALS_M",
     "REPORT_NULL_POSTURE",

@@ -60,6 +60,7 @@ class _Arm:
     position_limits: np.ndarray
     q_start: list[float]
     default_goals_m: tuple[tuple[float, float, float], ...]
+    default_goal_quats: tuple[tuple[float, float, float, float], ...]  # the rule: RobotSpec's docstring
     rated_payload_kg: float
     max_reach_m: float
     edits: UrdfEdits = field(default_factory=UrdfEdits)
@@ -86,6 +87,7 @@ ARMS: dict[str, _Arm] = {
         ),
         q_start=[0.0, -PI / 4, 0.0, -3 * PI / 4, 0.0, PI / 2, PI / 4],  # Franka's "ready" posture
         default_goals_m=((0.55, 0.15, 0.45), (0.3, 0.4, 0.6)),
+        default_goal_quats=((-0.9855, -0.1191, -0.1183, 0.0245), (-0.8996, -0.3697, -0.2248, 0.0598)),
         rated_payload_kg=3.0,  # Franka Emika Panda datasheet
         max_reach_m=0.948,  # measured: largest distance from the reach centre, tests/test_arms.py
         # The gripper's fingers locked: the arm is the 7 joints; the fingers' mass stays on the hand.
@@ -101,6 +103,7 @@ ARMS: dict[str, _Arm] = {
         position_limits=np.stack([-_UR_RANGE, _UR_RANGE]),
         q_start=_UR_HOME,
         default_goals_m=((0.45, 0.25, 0.35), (0.2, 0.5, 0.55)),
+        default_goal_quats=((0.796, -0.5983, -0.072, 0.0578), (-0.942, 0.2828, 0.031, 0.1781)),
         rated_payload_kg=5.0,  # UR5 technical specifications
         max_reach_m=0.950,  # measured: largest distance from the reach centre, tests/test_arms.py
     ),
@@ -115,6 +118,7 @@ ARMS: dict[str, _Arm] = {
         position_limits=np.stack([-_UR_RANGE, _UR_RANGE]),
         q_start=_UR_HOME,
         default_goals_m=((0.75, 0.3, 0.5), (0.35, 0.8, 0.8)),
+        default_goal_quats=((0.7619, -0.6419, -0.0653, 0.0567), (-0.9368, 0.2844, 0.0031, 0.2036)),
         rated_payload_kg=10.0,  # UR10 technical specifications
         max_reach_m=1.345,  # measured: largest distance from the reach centre, tests/test_arms.py
     ),
@@ -135,6 +139,7 @@ ARMS: dict[str, _Arm] = {
         ),
         q_start=[0.0, -0.3, 0.0, 1.2, 0.0, 1.5, 0.0],  # elbow bent, flange pointing down and forward
         default_goals_m=((0.45, 0.15, 0.35), (0.25, 0.4, 0.5)),
+        default_goal_quats=((-0.978, -0.1548, 0.14, 0.0), (-0.8835, -0.4651, -0.0306, 0.0456)),
         rated_payload_kg=3.5,  # xArm 7 user manual
         max_reach_m=0.773,  # measured: largest distance from the reach centre, tests/test_arms.py
         # link_eef has no <inertial>: PyBullet would give it 1 kg, Pinocchio 0.
@@ -160,6 +165,7 @@ def example_robot_data_arm(name: str) -> RobotSpec:
         mesh_dirs=(str(share),),
         q_start=arm.q_start,
         default_goals_m=arm.default_goals_m,
+        default_goal_quats=arm.default_goal_quats,
         rated_payload_kg=arm.rated_payload_kg,
         max_reach_m=arm.max_reach_m,
     )

@@ -30,6 +30,7 @@ def iiwa14_cad() -> RobotSpec:
         position_limits=IIWA14.position_limits,
         mesh_dirs=(data,),
         q_null=IIWA14.q_null,
+        default_goal_quats=IIWA14.default_goal_quats,
         rated_payload_kg=IIWA14.rated_payload_kg,
         report_tuned=True,
     )

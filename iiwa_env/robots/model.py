@@ -21,9 +21,11 @@ class KinematicState(NamedTuple):
     Attributes:
         q: joint positions [rad], (n,).
         p_world_ee: end-effector position [m], (3,), or None when not asked for.
-        jac: linear end-effector Jacobian, world-aligned [m/rad], (3, n), or None when not asked for.
+        jac: linear end-effector Jacobian, world-aligned [m/rad], (3, n), or None when not asked for;
+            with `pose`, the 6-D Jacobian (6, n): linear rows over angular rows [rad/rad].
         gravity_nm: g(q) = rnea(q, 0, 0) [N m], (n,).
         mass: M(q) [kg m^2], (n, n), or None when not asked for.
+        rotation_world_ee: end-effector orientation R_world_ee, (3, 3), with `pose`; else None.
     """
 
     q: np.ndarray
@@ -31,6 +33,7 @@ class KinematicState(NamedTuple):
     jac: np.ndarray | None
     gravity_nm: np.ndarray
     mass: np.ndarray | None
+    rotation_world_ee: np.ndarray | None = None
 
 
 class RobotModel:
@@ -92,6 +95,22 @@ class RobotModel:
             p_world_ee[row] = pin.updateFramePlacement(model, data, frame).translation
         return p_world_ee
 
+    def fk_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """End-effector position p_world_ee [m], (3,), and orientation R_world_ee, (3, 3), at q [rad]."""
+        pin.forwardKinematics(self.model, self.data, q)
+        placement = pin.updateFramePlacement(self.model, self.data, self.ee_frame_id)
+        return placement.translation.copy(), placement.rotation.copy()
+
+    def fk_pose_rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """`fk_pose` of each row of q (batch, n) [rad]: positions (batch, 3) [m], rotations (batch, 3, 3)."""
+        model, data, frame = self.model, self.data, self.ee_frame_id
+        p_world_ee, rotation_world_ee = np.empty((q.shape[0], 3)), np.empty((q.shape[0], 3, 3))
+        for row, q_row in enumerate(q):
+            pin.forwardKinematics(model, data, q_row)
+            placement = pin.updateFramePlacement(model, data, frame)
+            p_world_ee[row], rotation_world_ee[row] = placement.translation, placement.rotation
+        return p_world_ee, rotation_world_ee
+
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Linear end-effector Jacobian, world-aligned, shape (3, n) [m/rad]."""
         jac = pin.computeFrameJacobian(
@@ -115,9 +134,14 @@ class RobotModel:
         )
         return pin.updateFramePlacement(self.model, self.data, self.ee_frame_id).copy(), jac.copy()
 
-    def state(self, q: np.ndarray, *, jacobian: bool = True, mass: bool = False) -> KinematicState:
-        """Everything a law reads at q in one call: FK and J from one kinematics pass (when `jacobian`),
-        g(q), and M(q) when `mass`."""
+    def state(self, q: np.ndarray, *, jacobian: bool = True, mass: bool = False, pose: bool = False) -> KinematicState:
+        """Everything a law reads at q in one call: FK and J from one kinematics pass (when `jacobian`;
+        with `pose` the orientation and the 6-D J), g(q), and M(q) when `mass`."""
+        if pose:
+            placement, jac = self.pose_and_jacobian(q)
+            gravity_nm = self.gravity(q)
+            mass_matrix = self.mass_matrix(q) if mass else None
+            return KinematicState(q, placement.translation, jac, gravity_nm, mass_matrix, placement.rotation)
         p_world_ee, jac = self.fk_and_jacobian(q) if jacobian else (None, None)
         return KinematicState(q, p_world_ee, jac, self.gravity(q), self.mass_matrix(q) if mass else None)
 

@@ -20,6 +20,11 @@ def _frozen(values: object) -> np.ndarray:
     return array
 
 
+GOAL_TYPES = ("position", "pose")
+"""The kinds of goal of the reaching task: a point (x, y, z) [m], or a pose (x, y, z [m], qx, qy, qz, qw) of
+the end-effector frame; an arm's fixed goals of each kind are `RobotSpec.default_goals_m` and
+`RobotSpec.default_pose_goals`."""
+
 REPORT_GOALS_M = ((0.7, 0.2, 0.7), (0.3, 0.5, 0.9))
 """The report's two goals [m] in the iiwa's base frame (reached at 5 s and 10 s)."""
 
@@ -46,6 +51,12 @@ class RobotSpec:
             (default q_start).
         default_goals_m: the fixed goals of the task on this arm [m], shape (n_goals, 3) (default:
             the report's two goals).
+        default_goal_quats: the orientations of the fixed pose goals (`goal_type="pose"`), unit
+            quaternions (qx, qy, qz, qw) of the end-effector frame in the world, shape (n_goals, 4)
+            (normalised here); None: the arm has no default pose goals. The catalogue's arms have the
+            orientation of `joint_pd_ik`'s IK solution of each position goal, solved from q_start
+            toward q_null at least 5 degrees inside the limits, rounded to 4 decimals: an orientation
+            the arm reaches there within its limits, in the posture it already takes for the point.
         rated_payload_kg: the datasheet's rated payload [kg] (0: not stated).
         max_reach_m: the largest distance of the end effector from the reach centre over the joint
             ranges [m] (`iiwa_env.robots.model.ReachSphere`), where the chain-length bound is loose (arms with
@@ -64,6 +75,7 @@ class RobotSpec:
     q_start: np.ndarray | None = field(default=None, repr=False)
     q_null: np.ndarray | None = field(default=None, repr=False)
     default_goals_m: np.ndarray = field(default=REPORT_GOALS_M, repr=False)
+    default_goal_quats: np.ndarray | None = field(default=None, repr=False)
     rated_payload_kg: float = 0.0
     max_reach_m: float | None = None
     report_tuned: bool = False
@@ -90,6 +102,14 @@ class RobotSpec:
             object.__setattr__(self, attr, value)
         if self.default_goals_m.ndim != 2 or self.default_goals_m.shape[1] != 3 or len(self.default_goals_m) < 1:
             raise ValueError(f"default_goals_m must have shape (n_goals, 3) in m, got {self.default_goals_m.shape}")
+        if self.default_goal_quats is not None:
+            quats = _frozen(self.default_goal_quats)
+            if quats.shape != (len(self.default_goals_m), 4) or np.any(np.linalg.norm(quats, axis=1) < 0.5):
+                raise ValueError(
+                    f"default_goal_quats must have shape ({len(self.default_goals_m)}, 4), one near-unit quaternion "
+                    f"(qx, qy, qz, qw) per default goal, got {self.default_goal_quats!r}"
+                )
+            object.__setattr__(self, "default_goal_quats", _frozen(quats / np.linalg.norm(quats, axis=1)[:, None]))
         if not os.path.isfile(self.urdf_path):
             raise ValueError(f"urdf_path does not exist: {self.urdf_path}")
 
@@ -97,6 +117,14 @@ class RobotSpec:
     def n_joints(self) -> int:
         """Number of actuated joints."""
         return int(self.torque_limits.shape[0])
+
+    @property
+    def default_pose_goals(self) -> np.ndarray | None:
+        """The fixed pose goals (n_goals, 7): `default_goals_m` and `default_goal_quats` side by side
+        (x, y, z [m], qx, qy, qz, qw); None without `default_goal_quats`."""
+        if self.default_goal_quats is None:
+            return None
+        return np.hstack([self.default_goals_m, self.default_goal_quats])
 
     def limit_clearance_rad(self, q: np.ndarray) -> np.ndarray:
         """Each joint's distance [rad] to its nearer position limit, for q of shape (..., n)."""
@@ -117,6 +145,9 @@ def _deg(values: list[float]) -> np.ndarray:
     return np.deg2rad(np.asarray(values, dtype=np.float64))
 
 
+IIWA14_GOAL_QUATS = ((0.4504, 0.7502, 0.3181, 0.3648), (0.0955, 0.8288, 0.5484, 0.0562))
+"""The orientations (qx, qy, qz, qw) of the iiwa's default pose goals (`RobotSpec.default_goal_quats`)."""
+
 _IIWA14_RANGE_DEG = [170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0]
 
 IIWA14 = RobotSpec(
@@ -128,6 +159,7 @@ IIWA14 = RobotSpec(
     velocity_limits=_deg([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0]),
     position_limits=np.stack([-_deg(_IIWA14_RANGE_DEG), _deg(_IIWA14_RANGE_DEG)]),
     q_null=REPORT_NULL_POSTURE,
+    default_goal_quats=IIWA14_GOAL_QUATS,
     rated_payload_kg=14.0,  # datasheet: rated payload 14 kg
     report_tuned=True,
 )

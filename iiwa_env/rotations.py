@@ -1,0 +1,85 @@
+"""Orientations of pose goals: unit quaternions in Pinocchio's (qx, qy, qz, qw) order, their geodesic
+angle and the rotation vector between two frames, for one pose or rows of them.
+
+q and -q are the same rotation: `canonical` picks the one with qw >= 0 (what observations show), and
+`angle_rad` and `rotation_vector_world` give the same value for either sign.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+QUATERNION_NORM_TOL = 1e-6
+"""A goal's or target's quaternion must have a norm within this of 1."""
+
+
+def check_unit(name: str, quats: np.ndarray) -> None:
+    """ValueError naming `name` unless every quaternion (the last axis, 4 values) has norm 1 within
+    `QUATERNION_NORM_TOL`."""
+    norms = np.linalg.norm(quats, axis=-1)
+    bad = np.abs(norms - 1.0) > QUATERNION_NORM_TOL
+    if np.any(bad):
+        worst = float(np.ravel(norms)[np.argmax(np.ravel(np.abs(norms - 1.0)))])
+        raise ValueError(
+            f"{name}: every quaternion (qx, qy, qz, qw) must have norm 1 within {QUATERNION_NORM_TOL}, "
+            f"got norm {worst!r}"
+        )
+
+
+def canonical(quats: np.ndarray) -> np.ndarray:
+    """The same rotations with qw >= 0 (a new float64 array; the last axis holds (qx, qy, qz, qw))."""
+    quats = np.array(quats, dtype=np.float64)
+    return np.where(quats[..., 3:4] < 0.0, -quats, quats)
+
+
+def from_matrix(rotation: np.ndarray) -> np.ndarray:
+    """The canonical unit quaternion (qx, qy, qz, qw) of a rotation matrix (3, 3)."""
+    return canonical(pin.Quaternion(rotation).coeffs())
+
+
+def to_matrix(quat: np.ndarray) -> np.ndarray:
+    """The rotation matrix (3, 3) of a unit quaternion (qx, qy, qz, qw)."""
+    x, y, z, w = np.asarray(quat, dtype=np.float64) / np.linalg.norm(quat)
+    return np.array(
+        [
+            [1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+            [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+            [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)],
+        ]
+    )
+
+
+def angle_rad(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
+    """Geodesic angle [rad, 0 to pi] between the rotations of quaternions (..., 4), over the last axis.
+
+    With r = conj(a) b: angle = 2 atan2(|r_xyz|, |r_w|), where r_w = a . b. The atan2 form is accurate
+    near 0 (2 acos(a . b) loses half the digits there), the absolute value makes q and -q the same
+    rotation, and both arguments scale alike, so float32-rounded quaternions need no renormalising.
+    """
+    a = np.asarray(quat_a, dtype=np.float64)
+    b = np.asarray(quat_b, dtype=np.float64)
+    a_xyz, b_xyz = a[..., :3], b[..., :3]
+    a_w, b_w = a[..., 3:4], b[..., 3:4]
+    r_xyz = a_w * b_xyz - b_w * a_xyz - np.cross(a_xyz, b_xyz)
+    r_w = (a * b).sum(axis=-1)
+    return 2.0 * np.arctan2(np.sqrt((r_xyz * r_xyz).sum(axis=-1)), np.abs(r_w))
+
+
+def rotation_vector_world(rotation_world_ee: np.ndarray, rotation_world_goal: np.ndarray) -> np.ndarray:
+    """The rotation vector [rad] that turns the end-effector frame into the goal's, in world axes:
+    R_ee log3(R_ee^T R_goal) = log3(R_goal R_ee^T), shape (3,); its norm is the geodesic angle."""
+    return pin.log3(rotation_world_goal @ rotation_world_ee.T)
+
+
+def rotation_vector_world_rows(rotation_world_ee: np.ndarray, rotation_world_goal: np.ndarray) -> np.ndarray:
+    """`rotation_vector_world` of rows of rotation matrices (batch, 3, 3) each: (batch, 3) [rad]."""
+    out = np.empty((rotation_world_ee.shape[0], 3))
+    for row, (rotation_ee, rotation_goal) in enumerate(zip(rotation_world_ee, rotation_world_goal, strict=True)):
+        out[row] = rotation_vector_world(rotation_ee, rotation_goal)
+    return out
+
+
+def from_matrix_rows(rotations: np.ndarray) -> np.ndarray:
+    """`from_matrix` of rows of rotation matrices (batch, 3, 3): canonical quaternions (batch, 4)."""
+    return np.stack([from_matrix(rotation) for rotation in rotations])

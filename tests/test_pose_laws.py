@@ -1,0 +1,128 @@
+"""The three laws on pose goals: the 6-D error and reference against Pinocchio and finite differences,
+and closed-loop episodes on the iiwa (nominal and robust at its rated payload) and on a 6-joint arm."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import iiwa_env  # noqa: F401
+from baselines import make_controller, make_policy
+from baselines.control import laws
+from baselines.control.cartesian_plan import CartesianPlan
+from baselines.control.controllers import goal_posture
+from baselines.evaluation.episode import run_episode
+from iiwa_env.robots import ROBOTS, RobotModel
+
+DEADLINES_S = (3.0, 6.0)
+
+
+def test_task_error_is_pinocchio_log6_in_world_axes(model):
+    """(p_des - p, log3(R_des R^T)) equals the world-axes form of log6(oMee^-1 oMdes): its angular part
+    rotated by R_ee, its linear part the position difference (a pure check of the error's frame)."""
+    rng = np.random.default_rng(0)
+    lower, upper = model.spec.position_limits
+    for _ in range(10):
+        q = rng.uniform(lower, upper)
+        state = model.state(q, pose=True)
+        desired = pin.SE3(pin.exp3(0.3 * rng.normal(size=3)) @ state.rotation_world_ee, rng.normal(size=3))
+        error = laws.task_error(state, desired.translation, desired.rotation)
+        placement = pin.SE3(state.rotation_world_ee, state.p_world_ee)
+        angular_local = pin.log6(placement.inverse() * desired).angular
+        np.testing.assert_allclose(error[3:], state.rotation_world_ee @ angular_local, atol=1e-12)
+        np.testing.assert_allclose(error[:3], desired.translation - state.p_world_ee, atol=1e-15)
+        assert state.jac.shape == (6, 7)
+
+
+def test_pose_laws_return_gravity_at_zero_error_and_map_a_wrench_through_the_6d_jacobian(model):
+    q = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
+    state = model.state(q, pose=True)
+    zero6, zero7 = np.zeros(6), np.zeros(7)
+    common = {"xdot_des": zero6, "cartesian_damping": np.full(6, 10.0), "joint_damping_gain": 0.0}
+    tau = laws.cartesian_impedance(state, zero7, task_error=zero6, stiffness=np.full(6, 100.0), **common)
+    np.testing.assert_allclose(tau, model.gravity(q), atol=1e-12)
+    offset = np.array([0.0, 0.0, 0.0, 0.02, -0.01, 0.03])  # a pure rotation error [rad]
+    stiffness = np.array([1e3, 1e3, 1e3, 50.0, 60.0, 70.0])
+    tau = laws.cartesian_impedance(state, zero7, task_error=offset, stiffness=stiffness, **common)
+    jac = pin.computeFrameJacobian(
+        model.model, model.data, q, model.ee_frame_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
+    )
+    np.testing.assert_allclose(tau - model.gravity(q), jac[3:].T @ (stiffness[3:] * offset[3:]), atol=1e-10)
+    rates = laws.resolved_rate(
+        state, zero7, task_error=zero6, xdot_des=zero6, task_gain=20.0, kd=np.ones(7), pinv_damping_m=0.01
+    )
+    np.testing.assert_allclose(rates, model.gravity(q), atol=1e-12)
+
+
+@pytest.mark.parametrize("goal_sampling", ["fixed", "random"])
+def test_pose_plan_reaches_the_goals_and_its_angular_velocity_is_the_derivative_of_its_orientation(goal_sampling):
+    """The plan's orientation is the goal's at each deadline, and omega_des equals the finite difference
+    log3(R(t + h) R(t - h)^T) / 2h, on straight segments and joint-path ones alike."""
+    env = gym.make("IiwaPoseReach-v0", goal_sampling=goal_sampling)
+    _, info = env.reset(seed=4)
+    goals = info["goals"]
+    model = RobotModel(ROBOTS["iiwa14"])
+    q0 = np.zeros(7)
+
+    def posture_at(q_from: np.ndarray, k: int) -> np.ndarray:
+        return goal_posture(model, law="test", q_from=q_from, goal=goals[k], index=k, q_null=model.spec.q_null)
+
+    plan = CartesianPlan(model, q0, goals, np.array(info["deadlines"]), posture_at, model.spec.q_null)
+    for k, deadline in enumerate(info["deadlines"]):
+        ref = plan.sample_pose(float(deadline))
+        np.testing.assert_allclose(ref.p_des, goals[k, :3], atol=1e-6)  # the IK tolerance
+        assert np.linalg.norm(pin.log3(ref.rotation_des.T @ pin.XYZQUATToSE3(goals[k]).rotation)) < 1e-6
+    h = 1e-5
+    for t_s in np.linspace(0.3, 9.7, 17):
+        before, now, after = plan.sample_pose(t_s - h), plan.sample_pose(t_s), plan.sample_pose(t_s + h)
+        finite_difference = pin.log3(after.rotation_des @ before.rotation_des.T) / (2 * h)
+        np.testing.assert_allclose(now.omega_des, finite_difference, atol=1e-5 * max(1.0, np.abs(now.omega_des).max()))
+        np.testing.assert_allclose(now.pdot_des, (after.p_des - before.p_des) / (2 * h), atol=1e-5)
+    env.close()
+
+
+def _episode(name: str, *, robot: str = "iiwa14", robust: bool = False, seed: int | None = None, **env_kwargs):
+    env = gym.make(
+        "ArmReach-v0",
+        robot=robot,
+        goal_type="pose",
+        deadlines=DEADLINES_S,
+        goal_sampling="fixed" if seed is None else "random",
+        **env_kwargs,
+    )
+    result = run_episode(env, make_policy(name, env, robust=robust), seed=seed)
+    env.close()
+    return result
+
+
+def _assert_clean(result, *, max_error_m: float = 1e-3, max_angle_rad: float = 0.01) -> None:
+    assert result.success
+    assert max(result.deadline_errors_m) < max_error_m, result.deadline_errors_m
+    assert max(result.deadline_rotation_errors_rad) < max_angle_rad, result.deadline_rotation_errors_rad
+    assert result.clipped_fraction == 0.0 and max(result.peak_speed_fraction) < 1.0 and result.at_limit_fraction == 0.0
+
+
+@pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])
+def test_each_law_reaches_the_default_pose_goals_on_the_iiwa(name):
+    _assert_clean(_episode(name))
+
+
+@pytest.mark.parametrize("name", ["resolved_rate", "impedance"])
+def test_cartesian_laws_reach_pose_goals_on_a_six_joint_arm_without_a_null_space(name):
+    controller = make_controller(name, robot="ur5", goal_type="pose")
+    assert not controller.has_null_space and controller.gains.tracks_posture is False
+    _assert_clean(_episode(name, robot="ur5", seed=2))
+
+
+def test_robust_impedance_holds_the_rated_payload_on_pose_goals():
+    _assert_clean(_episode("impedance", robust=True, seed=1, payload_mass=14.0))
+
+
+def test_pose_controller_rejects_position_goals_by_name():
+    controller = make_controller("impedance", goal_type="pose")
+    with pytest.raises(ValueError, match=r"goals must have shape \(n_goals, 7\)"):
+        controller.reset(np.zeros(7), ROBOTS["iiwa14"].default_goals_m, [5.0, 10.0])
+    with pytest.raises(ValueError, match="goal_type must be one of"):
+        make_controller("impedance", goal_type="orientation")
