@@ -89,6 +89,26 @@ def test_replay_page_draws_the_arm_and_animates_it_in_a_real_browser(tmp_path):
     assert np.any(np.abs(during - expected) > 40, axis=2).sum() > 500
 
 
+def test_pose_replay_draws_goal_and_end_effector_frames_that_end_where_the_arm_ends(tmp_path):
+    env = gym.make("IiwaPoseReach-v0", **SHORT)
+    result = run_episode(env, make_policy("impedance", env), seed=0, record=True)
+    spec = env.unwrapped.spec_robot
+    env.close()
+    goals = result.trace.goals
+    bare = tmp_path / "bare.html"
+    bare.write_text(meshcat_replay_html(spec, result.trace, fps=30, paths=False))
+    with_frames = tmp_path / "still.html"
+    with_frames.write_text(meshcat_pose_html(spec, result.trace.q[-1], goals))
+    without = tmp_path / "points.html"
+    without.write_text(meshcat_pose_html(spec, result.trace.q[-1], goals[:, :3]))
+    end = screenshot(bare, tmp_path / "end.png", 3000)
+    framed = screenshot(with_frames, tmp_path / "framed.png", 1000)
+    plain = screenshot(without, tmp_path / "plain.png", 1000)
+    drawn = np.any(np.abs(framed - plain) > 40, axis=2).sum()  # the goal and end-effector triads
+    moved = np.any(np.abs(end - framed) > 40, axis=2).sum()
+    assert drawn > 60 and moved < 0.2 * drawn, (drawn, moved)  # the animated triad ends at the last q
+
+
 def test_replay_frames_sample_the_episode_at_the_frame_rate():
     t_s = np.arange(1, 1001) * 1e-3  # 1 s at 1 kHz
     indices = frame_indices(t_s, fps=40)
