@@ -214,17 +214,23 @@ class IiwaReachVectorEnv(VectorEnv):
             **terms,
         }
         if rotation_rad is not None:
-            self.task.record_deadline_rows(
-                self._deadline_rotation_errors,
-                steps=self._steps,
-                goal_index=goal_index,
-                distance_m=rotation_rad,
-                rows=stepping,
-            )
-            info["rotation_error"] = rotation_rad
-            info["ee_quat"] = self._quat_world_ee
-            info["deadline_rotation_errors"] = self._deadline_rotation_errors.copy()
+            self._add_rotation_info(info, rotation_rad, goal_index=goal_index, stepping=stepping)
         return self._end_step(info, sum(terms.values()), stepping=stepping, resetting=resetting, over_speed=over_speed)
+
+    def _add_rotation_info(
+        self, info: dict[str, Any], rotation_rad: np.ndarray, *, goal_index: np.ndarray, stepping: np.ndarray
+    ) -> None:
+        """Pose goals: each arm's angle after the step, its end-effector orientation and deadline angles [rad]."""
+        self.task.record_deadline_rows(
+            self._deadline_rotation_errors,
+            steps=self._steps,
+            goal_index=goal_index,
+            distance_m=rotation_rad,
+            rows=stepping,
+        )
+        info["rotation_error"] = rotation_rad
+        info["ee_quat"] = self._quat_world_ee
+        info["deadline_rotation_errors"] = self._deadline_rotation_errors.copy()
 
     def _actuate(self, tau_nm: np.ndarray, torque_clipped: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`IiwaReachEnv._actuate` for every arm: the last applied torques (N, n) and the clip flags."""
