@@ -24,6 +24,7 @@ import numpy as np
 import pinocchio as pin
 
 from baselines.control.ik import solve_ik
+from baselines.control.pose_branch import well_conditioned
 from baselines.control.trajectory import WaypointPlan, quintic_blend
 from iiwa_env.robots import RobotModel
 
@@ -87,7 +88,8 @@ class CartesianPlan:
         margin = LIMIT_MARGIN_FRACTION * (upper - lower)
         self.line_postures: list[np.ndarray | None] = []
         self.line_verdicts: list[str] = []
-        """Per segment: "straight", or why not ("no IK along the line", "near a joint limit", "too fast")."""
+        """Per segment: "straight", or why not ("no IK along the line", "near a joint limit", "near a
+        singularity" (pose goals: `pose_branch.well_conditioned`), "too fast")."""
         # Each segment starts from the posture the previous one ended in (a straight segment in its line's
         # last IK sample, another in the goal's IK solved from the segment's start), so the arm keeps its IK
         # branch across deadlines.
@@ -102,6 +104,8 @@ class CartesianPlan:
                 verdict = "no IK along the line"
             elif not np.all((postures > lower + margin) & (postures < upper - margin)):
                 verdict = "near a joint limit"
+            elif self.is_pose and not well_conditioned(model, postures):
+                verdict = "near a singularity"
             tangents = np.gradient(postures, 1.0 / (LINE_SAMPLES - 1), axis=0) if verdict == "straight" else None
             if verdict == "straight" and max_speed is not None:
                 duration_s = self.times_s[k + 1] - self.times_s[k]

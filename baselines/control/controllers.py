@@ -37,6 +37,7 @@ from baselines.control.gains import Gains, ImpedanceGains, JointPDGains, Resolve
 from baselines.control.ik import solve_ik
 from baselines.control.loop_design import LoopTiming
 from baselines.control.observer import MomentumObserver, PayloadEstimator
+from baselines.control.pose_branch import pose_goal_posture
 from baselines.control.state_filter import JointPositionFilter
 from baselines.control.trajectory import WaypointPlan
 from iiwa_env import validation
@@ -80,13 +81,29 @@ PAYLOAD_RATE_PER_S = 5.0
 
 
 def goal_posture(
-    model: RobotModel, *, law: str, q_from: np.ndarray, goal: np.ndarray, index: int, q_null: np.ndarray
+    model: RobotModel,
+    *,
+    law: str,
+    q_from: np.ndarray,
+    goal: np.ndarray,
+    index: int,
+    q_null: np.ndarray,
+    conditioned: bool = False,
 ) -> np.ndarray:
     """IK of goal `index` solved from q_from with the null posture. A solution closer than
     LIMIT_MARGIN_RAD to a position limit is moved inside that margin from where it is (no restarts, so
-    the arm keeps its IK branch), where the goal allows it.
+    the arm keeps its IK branch), where the goal allows it. A pose goal (7 values) takes the branch
+    `pose_branch.pose_goal_posture` chooses (inside the margin, and with `conditioned` reached without
+    crossing a singularity).
 
     Raises `ValueError` naming `law` when the goal has no IK solution (out of reach)."""
+    if goal.shape == (7,):
+        q = pose_goal_posture(
+            model, goal=goal, q_from=q_from, q_null=q_null, margin_rad=LIMIT_MARGIN_RAD, conditioned=conditioned
+        )
+        if q is None:
+            raise ValueError(f"{law}: pose goal {index} {goal.tolist()} is unreachable: no IK solution converged")
+        return q
     result = solve_ik(model, goal, q_init=q_from, q_null=q_null)
     if result.converged and np.min(model.spec.limit_clearance_rad(result.q)) < LIMIT_MARGIN_RAD:
         inside = solve_ik(
@@ -346,7 +363,9 @@ class CartesianController(Controller):
         max_speed = LINE_SPEED_FRACTION * self.dq_max if self.gains.tracks_posture else None
 
         def posture_at(q_from: np.ndarray, k: int) -> np.ndarray:
-            return goal_posture(self.model, law=self.name, q_from=q_from, goal=goals[k], index=k, q_null=self.q_null)
+            return goal_posture(
+                self.model, law=self.name, q_from=q_from, goal=goals[k], index=k, q_null=self.q_null, conditioned=True
+            )
 
         self.ee_plan = CartesianPlan(self.model, q0, goals, deadlines_s, posture_at, self.q_null, max_speed)
         # A goal may need a joint closer to its limit than the margin (the elbow, for a goal next to

@@ -26,6 +26,17 @@ inverse inertia of each joint over the workspace (at the straight-up q = 0, wher
 coaxial and light), so that the spectral radius of dt M^-1 kd stays below 0.6 everywhere."""
 
 
+POSE_PINV_DAMPING = 0.03
+"""`resolved_rate`'s Tikhonov damping for pose goals [m, rad]: some random pose goals lie at the 6-D
+Jacobian's singularity (the iiwa's elbow straight in every IK solution); with 0.01 the arm left one of
+them on the other elbow branch and stopped 51 mm short of the next goal (docs/baselines.md)."""
+
+POSE_PROJECTOR_DAMPING = 0.05
+"""`impedance`'s null-space projector damping for pose goals [m, rad]: where a singular value of the 6-D
+Jacobian is below it the posture (whose image is the reference) takes that direction over; with 0.01 the
+arm leaving such a goal ran joint 4 to 1.31x its speed limit (docs/baselines.md)."""
+
+
 def iiwa_velocity_gains() -> np.ndarray:
     """`IIWA_VELOCITY_GAINS_NMS` as a new array [N m s/rad]."""
     return np.array(IIWA_VELOCITY_GAINS_NMS)
@@ -135,11 +146,13 @@ class ResolvedRateGains:
     @classmethod
     def designed(cls, n_joints: int, timing: LoopTiming, *, pose: bool = False) -> ResolvedRateGains:
         """Inertia-weighted velocity loop at the designed bandwidth; task gain at most the position bandwidth
-        (on the rotation vector too, for pose goals); the posture where the task leaves a null space."""
+        (on the rotation vector too, for pose goals); the posture where the task leaves a null space. Pose
+        goals damp the pseudo-inverse with POSE_PINV_DAMPING."""
         w = timing.velocity_bandwidth_per_s
         return cls(
             task_gain=min(cls.task_gain, timing.position_bandwidth_per_s),
             kd=np.full(n_joints, w),
+            pinv_damping_m=POSE_PINV_DAMPING if pose else cls.pinv_damping_m,
             posture=not (pose and n_joints <= 6),
             inertia_weighted=True,
             speed_gain=np.full(n_joints, w),
@@ -194,6 +207,7 @@ class ImpedanceGains:
             joint_damping_gain=0.0,
             speed_gain=np.full(n_joints, w),
             posture_damping=None if pose and n_joints <= 6 else np.full(n_joints, 0.5 * w),
+            projector_damping_m=POSE_PROJECTOR_DAMPING if pose else cls.projector_damping_m,
             inertia_weighted=True,
         )
 

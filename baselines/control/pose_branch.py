@@ -1,0 +1,93 @@
+"""Which IK solution of a pose goal a plan goes to: inside the joint limits, away from singularities, and
+the nearest of those.
+
+A 7-joint arm reaches a pose in a one-dimensional family of configurations, on up to eight branches (the
+iiwa's shoulder, elbow and wrist signs); a point leaves it four more dimensions, and the position plans take
+the IK solution nearest to where the arm is. For a pose that solution can sit on a position limit, or at a
+singularity of the 6-D Jacobian (the iiwa's elbow straight, q4 = 0), or on the other elbow branch, so that the
+joint path to it crosses the singularity: a Cartesian law then needs unbounded joint speeds there (random pose
+goals ran joint 4 to 1.5x its speed limit, and one stopped 51 mm short on the wrong branch). So the solution
+from the previous posture is kept only if it passes both checks; otherwise seeded restarts look for
+solutions that do, and the one with the shortest joint motion (in units of the speed limits) is taken.
+
+"Conditioned" is measured by the smallest singular value of the world-aligned 6 x n Jacobian (mixed units:
+m/rad over rad/rad; at the iiwa's well-spread postures 0.1-0.3).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from baselines.control.ik import solve_ik
+from iiwa_env.robots import RobotModel
+
+MIN_SINGULAR_VALUE = 0.05
+"""A posture is well conditioned when the 6-D Jacobian's smallest singular value is at least this: below it
+a law following a pose reference through it ran a joint past its speed limit."""
+BRANCH_RESTARTS = 24
+"""Seeded restarts that look for another IK solution of a pose goal when the nearest one fails a check."""
+PATH_SAMPLES = 21
+"""Postures along a joint path (ends included) at which its conditioning is checked."""
+
+
+def smallest_singular_value(model: RobotModel, q: np.ndarray) -> float:
+    """The 6-D end-effector Jacobian's smallest singular value at q (0 at a singularity)."""
+    return float(np.linalg.svd(model.pose_and_jacobian(q)[1], compute_uv=False)[-1])
+
+
+def well_conditioned(model: RobotModel, postures: np.ndarray) -> bool:
+    """Whether a path through `postures` (first to last) stays clear of singularities: every posture after
+    the first at least `MIN_SINGULAR_VALUE` or the first's value where that is lower (a path may leave a
+    singular start, as the iiwa's straight-up q = 0), and the last one at least `MIN_SINGULAR_VALUE`."""
+    values = [smallest_singular_value(model, q) for q in postures]
+    floor = min(MIN_SINGULAR_VALUE, values[0])
+    return values[-1] >= MIN_SINGULAR_VALUE and min(values[1:]) >= floor
+
+
+def pose_goal_posture(
+    model: RobotModel,
+    *,
+    goal: np.ndarray,
+    q_from: np.ndarray,
+    q_null: np.ndarray,
+    margin_rad: float,
+    conditioned: bool,
+) -> np.ndarray | None:
+    """An IK solution of the pose `goal` (7-vector) for a plan arriving from q_from: margin_rad inside the
+    position limits and, with `conditioned` (the Cartesian laws), joined to q_from by a well-conditioned
+    joint path; the nearest such solution in max_j |q_j - q_from,j| / dq_max,j. Without one: the solution
+    nearest to q_from that converged (the plan is then as good as the arm allows), or None."""
+    found = solve_ik(model, goal, q_init=q_from, q_null=q_null)
+    if not found.converged:
+        return None
+    first = _inside(model, goal, found.q, q_null, margin_rad)
+    if _acceptable(model, q_from, first, margin_rad, conditioned):
+        return first
+    lower, upper = model.spec.position_limits
+    rng = np.random.default_rng(0)
+    best, best_cost = None, np.inf
+    for _ in range(BRANCH_RESTARTS):
+        result = solve_ik(model, goal, q_init=rng.uniform(lower, upper), q_null=q_null, max_restarts=0)
+        if not result.converged:
+            continue
+        q = _inside(model, goal, result.q, q_null, margin_rad)
+        cost = float(np.max(np.abs(q - q_from) / model.spec.velocity_limits))
+        if cost < best_cost and _acceptable(model, q_from, q, margin_rad, conditioned):
+            best, best_cost = q, cost
+    return first if best is None else best
+
+
+def _inside(model: RobotModel, goal: np.ndarray, q: np.ndarray, q_null: np.ndarray, margin_rad: float) -> np.ndarray:
+    """q moved margin_rad inside the limits on its own branch (no restarts) where the pose allows it."""
+    if np.min(model.spec.limit_clearance_rad(q)) >= margin_rad:
+        return q
+    inside = solve_ik(model, goal, q_init=q, q_null=q_null, limit_margin_rad=margin_rad, max_restarts=0)
+    return inside.q if inside.converged else q
+
+
+def _acceptable(model: RobotModel, q_from: np.ndarray, q: np.ndarray, margin_rad: float, conditioned: bool) -> bool:
+    if np.min(model.spec.limit_clearance_rad(q)) < margin_rad - 1e-9:
+        return False
+    if not conditioned:
+        return True
+    return well_conditioned(model, q_from + np.linspace(0.0, 1.0, PATH_SAMPLES)[:, None] * (q - q_from))
