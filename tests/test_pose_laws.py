@@ -10,9 +10,10 @@ import pytest
 
 import iiwa_env  # noqa: F401
 from baselines import make_controller, make_policy
-from baselines.control import laws
+from baselines.control import laws, pose_branch
 from baselines.control.cartesian_plan import CartesianPlan
 from baselines.control.controllers import goal_posture
+from baselines.control.ik import solve_ik
 from baselines.evaluation.episode import run_episode
 from iiwa_env.robots import ROBOTS, RobotModel
 
@@ -126,3 +127,28 @@ def test_pose_controller_rejects_position_goals_by_name():
         controller.reset(np.zeros(7), ROBOTS["iiwa14"].default_goals_m, [5.0, 10.0])
     with pytest.raises(ValueError, match="goal_type must be one of"):
         make_controller("impedance", goal_type="orientation")
+
+
+def test_pose_branch_avoids_a_goal_posture_across_the_elbow_singularity():
+    """Random pose goal 1040: goal 2's IK solution nearest to goal 1's posture is on the other elbow branch
+    (q4 changes sign), so the joint path between them crosses q4 = 0, where the 6-D Jacobian is singular;
+    the chosen one is reached without crossing, inside the limits."""
+    env = gym.make("IiwaPoseReach-v0", goal_sampling="random")
+    _, info = env.reset(seed=1040)
+    env.close()
+    model = RobotModel(ROBOTS["iiwa14"])
+    spec, goals = model.spec, info["goals"]
+    margin = np.deg2rad(5.0)
+    q1 = pose_branch.pose_goal_posture(
+        model, goal=goals[0], q_from=np.zeros(7), q_null=spec.q_null, margin_rad=margin, conditioned=True
+    )
+    nearest = solve_ik(model, goals[1], q_init=q1, q_null=spec.q_null).q
+    path = q1 + np.linspace(0.0, 1.0, 21)[:, None] * (nearest - q1)
+    assert np.sign(nearest[3]) != np.sign(q1[3]) and not pose_branch.well_conditioned(model, path)
+    q2 = pose_branch.pose_goal_posture(
+        model, goal=goals[1], q_from=q1, q_null=spec.q_null, margin_rad=margin, conditioned=True
+    )
+    assert pose_branch.well_conditioned(model, q1 + np.linspace(0.0, 1.0, 21)[:, None] * (q2 - q1))
+    assert np.min(spec.limit_clearance_rad(q2)) >= margin - 1e-9
+    result = solve_ik(model, goals[1], q_init=q2, q_null=spec.q_null, max_restarts=0)
+    assert result.error < 1e-6 and result.rotation_error < 1e-6
