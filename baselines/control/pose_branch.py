@@ -55,8 +55,9 @@ def pose_goal_posture(
 ) -> np.ndarray | None:
     """An IK solution of the pose `goal` (7-vector) for a plan arriving from q_from: margin_rad inside the
     position limits and, with `conditioned` (the Cartesian laws), joined to q_from by a well-conditioned
-    joint path; the nearest such solution in max_j |q_j - q_from,j| / dq_max,j. Without one: the solution
-    nearest to q_from that converged (the plan is then as good as the arm allows), or None."""
+    joint path; the nearest such solution in max_j |q_j - q_from,j| / dq_max,j. Without one (a pose whose
+    every solution lies closer to a limit than the margin): the solution farthest from the limits, among the
+    well-conditioned ones where there are any; None when no IK converged."""
     found = solve_ik(model, goal, q_init=q_from, q_null=q_null)
     if not found.converged:
         return None
@@ -66,15 +67,25 @@ def pose_goal_posture(
     lower, upper = model.spec.position_limits
     rng = np.random.default_rng(0)
     best, best_cost = None, np.inf
+    candidates = [first]
     for _ in range(BRANCH_RESTARTS):
         result = solve_ik(model, goal, q_init=rng.uniform(lower, upper), q_null=q_null, max_restarts=0)
         if not result.converged:
             continue
         q = _inside(model, goal, result.q, q_null, margin_rad)
+        candidates.append(q)
         cost = float(np.max(np.abs(q - q_from) / model.spec.velocity_limits))
         if cost < best_cost and _acceptable(model, q_from, q, margin_rad, conditioned):
             best, best_cost = q, cost
-    return first if best is None else best
+    return _farthest_from_limits(model, q_from, candidates, conditioned) if best is None else best
+
+
+def _farthest_from_limits(model: RobotModel, q_from: np.ndarray, candidates: list, conditioned: bool) -> np.ndarray:
+    """The candidate with the largest clearance to the limits, among the well-conditioned ones if any."""
+    if conditioned:
+        clear = [q for q in candidates if _acceptable(model, q_from, q, -np.inf, conditioned)]
+        candidates = clear or candidates
+    return max(candidates, key=lambda q: float(np.min(model.spec.limit_clearance_rad(q))))
 
 
 def _inside(model: RobotModel, goal: np.ndarray, q: np.ndarray, q_null: np.ndarray, margin_rad: float) -> np.ndarray:
