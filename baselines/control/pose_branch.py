@@ -56,8 +56,8 @@ def pose_goal_posture(
     """An IK solution of the pose `goal` (7-vector) for a plan arriving from q_from: margin_rad inside the
     position limits and, with `conditioned` (the Cartesian laws), joined to q_from by a well-conditioned
     joint path; the nearest such solution in max_j |q_j - q_from,j| / dq_max,j. Without one (a pose whose
-    every solution lies closer to a limit than the margin): the solution farthest from the limits, among the
-    well-conditioned ones where there are any; None when no IK converged."""
+    every solution lies closer to a limit than the margin): the nearest of those clear of the limits
+    (`_clear_of_limits`); None when no IK converged."""
     found = solve_ik(model, goal, q_init=q_from, q_null=q_null)
     if not found.converged:
         return None
@@ -77,15 +77,24 @@ def pose_goal_posture(
         cost = float(np.max(np.abs(q - q_from) / model.spec.velocity_limits))
         if cost < best_cost and _acceptable(model, q_from, q, margin_rad, conditioned):
             best, best_cost = q, cost
-    return _farthest_from_limits(model, q_from, candidates, conditioned) if best is None else best
+    if best is None:
+        return _clear_of_limits(model, q_from, candidates, margin_rad=margin_rad, conditioned=conditioned)
+    return best
 
 
-def _farthest_from_limits(model: RobotModel, q_from: np.ndarray, candidates: list, conditioned: bool) -> np.ndarray:
-    """The candidate with the largest clearance to the limits, among the well-conditioned ones if any."""
+def _clear_of_limits(
+    model: RobotModel, q_from: np.ndarray, candidates: list, *, margin_rad: float, conditioned: bool
+) -> np.ndarray:
+    """The nearest candidate (in units of the speed limits) among those at least half as far from the limits
+    as the farthest one (or half the margin), among the well-conditioned ones if any: off the limits without
+    a long detour to a far branch."""
     if conditioned:
         clear = [q for q in candidates if _acceptable(model, q_from, q, -np.inf, conditioned)]
         candidates = clear or candidates
-    return max(candidates, key=lambda q: float(np.min(model.spec.limit_clearance_rad(q))))
+    clearances = [float(np.min(model.spec.limit_clearance_rad(q))) for q in candidates]
+    floor = 0.5 * min(margin_rad, max(clearances))
+    kept = [q for q, c in zip(candidates, clearances, strict=True) if c >= floor]
+    return min(kept, key=lambda q: float(np.max(np.abs(q - q_from) / model.spec.velocity_limits)))
 
 
 def _inside(model: RobotModel, goal: np.ndarray, q: np.ndarray, q_null: np.ndarray, margin_rad: float) -> np.ndarray:
