@@ -29,13 +29,21 @@ def script(name: str, *args: str) -> list[str]:
     return [sys.executable, str(ROOT / "scripts" / name), *args]
 
 
+def default_sigint() -> None:
+    """In the child: SIGINT raises KeyboardInterrupt, as at a terminal, even where the test runner was started
+    in the background (a shell's `&` makes a job ignore SIGINT, and Python keeps an inherited ignore)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def saved_lines(path: Path) -> int:
     return len(path.read_text().splitlines()) if path.is_file() else 0
 
 
 def interrupt_partway(command: list[str], journal: Path, sig: int, after: int) -> subprocess.CompletedProcess:
     """Start `command`, send `sig` once `journal` holds `after` finished jobs, and wait for the end."""
-    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint
+    )
     deadline = time.monotonic() + 300
     while saved_lines(journal) < 1 + after and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.01)
@@ -202,7 +210,9 @@ def test_a_sweep_stopped_by_ctrl_c_resumes_to_the_uninterrupted_summary(tmp_path
     """SIGINT once the first trial is scored (Ray Tune stops its trials; the driver says what is saved);
     a SIGKILL leaves the same files behind, since a trial's scores.json is written last and renamed."""
     command = script("sweep.py", *SWEEP, "--out", str(tmp_path))
-    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    process = subprocess.Popen(
+        command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint
+    )
     deadline = time.monotonic() + 300
     while not list(tmp_path.glob("seed0_*/scores.json")) and process.poll() is None and time.monotonic() < deadline:
         time.sleep(0.05)
