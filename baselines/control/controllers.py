@@ -34,7 +34,7 @@ import numpy as np
 from baselines.control import laws
 from baselines.control.cartesian_plan import CartesianPlan
 from baselines.control.gains import Gains, ImpedanceGains, JointPDGains, ResolvedRateGains, is_stable
-from baselines.control.ik import solve_ik
+from baselines.control.ik import moved_inside_limits, solve_ik
 from baselines.control.loop_design import LoopTiming
 from baselines.control.observer import MomentumObserver, PayloadEstimator
 from baselines.control.pose_branch import pose_goal_posture
@@ -105,16 +105,11 @@ def goal_posture(
             raise ValueError(f"{law}: pose goal {index} {goal.tolist()} is unreachable: no IK solution converged")
         return q
     result = solve_ik(model, goal, q_init=q_from, q_null=q_null)
-    if result.converged and np.min(model.spec.limit_clearance_rad(result.q)) < LIMIT_MARGIN_RAD:
-        inside = solve_ik(
-            model, goal, q_init=result.q, q_null=q_null, limit_margin_rad=LIMIT_MARGIN_RAD, max_restarts=0
-        )
-        result = inside if inside.converged else result
     if not result.converged:
         raise ValueError(
             f"{law}: goal {index} {goal.tolist()} is unreachable: the closest IK solution is {result.error:.4f} m away"
         )
-    return result.q
+    return moved_inside_limits(model, goal, result.q, q_null=q_null, margin_rad=LIMIT_MARGIN_RAD)
 
 
 def plan_joint_waypoints(

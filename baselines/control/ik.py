@@ -136,6 +136,17 @@ def solve_ik(
     return IKResult(best_q, float(best_error), bool(best_error <= tol), iterations, restarts)
 
 
+def moved_inside_limits(
+    model: RobotModel, target: np.ndarray, q: np.ndarray, *, q_null: np.ndarray | None, margin_rad: float
+) -> np.ndarray:
+    """An IK solution q of `target` moved margin_rad inside the position limits on its own branch (solved
+    from q, no restarts), where the target allows it; q itself when it is already inside or it does not."""
+    if np.min(model.spec.limit_clearance_rad(q)) >= margin_rad:
+        return q
+    inside = solve_ik(model, target, q_init=q, q_null=q_null, limit_margin_rad=margin_rad, max_restarts=0)
+    return inside.q if inside.converged else q
+
+
 def _reach(
     model: RobotModel,
     p_target: np.ndarray,

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from baselines.control.ik import solve_ik
+from baselines.control.ik import moved_inside_limits, solve_ik
 from iiwa_env.robots import RobotModel
 
 MIN_SINGULAR_VALUE = 0.05
@@ -61,7 +61,7 @@ def pose_goal_posture(
     found = solve_ik(model, goal, q_init=q_from, q_null=q_null)
     if not found.converged:
         return None
-    first = _inside(model, goal, found.q, q_null, margin_rad)
+    first = moved_inside_limits(model, goal, found.q, q_null=q_null, margin_rad=margin_rad)
     if _acceptable(model, q_from, first, margin_rad, conditioned):
         return first
     lower, upper = model.spec.position_limits
@@ -72,7 +72,7 @@ def pose_goal_posture(
         result = solve_ik(model, goal, q_init=rng.uniform(lower, upper), q_null=q_null, max_restarts=0)
         if not result.converged:
             continue
-        q = _inside(model, goal, result.q, q_null, margin_rad)
+        q = moved_inside_limits(model, goal, result.q, q_null=q_null, margin_rad=margin_rad)
         candidates.append(q)
         cost = float(np.max(np.abs(q - q_from) / model.spec.velocity_limits))
         if cost < best_cost and _acceptable(model, q_from, q, margin_rad, conditioned):
@@ -95,14 +95,6 @@ def _clear_of_limits(
     floor = 0.5 * min(margin_rad, max(clearances))
     kept = [q for q, c in zip(candidates, clearances, strict=True) if c >= floor]
     return min(kept, key=lambda q: float(np.max(np.abs(q - q_from) / model.spec.velocity_limits)))
-
-
-def _inside(model: RobotModel, goal: np.ndarray, q: np.ndarray, q_null: np.ndarray, margin_rad: float) -> np.ndarray:
-    """q moved margin_rad inside the limits on its own branch (no restarts) where the pose allows it."""
-    if np.min(model.spec.limit_clearance_rad(q)) >= margin_rad:
-        return q
-    inside = solve_ik(model, goal, q_init=q, q_null=q_null, limit_margin_rad=margin_rad, max_restarts=0)
-    return inside.q if inside.converged else q
 
 
 def _acceptable(model: RobotModel, q_from: np.ndarray, q: np.ndarray, margin_rad: float, conditioned: bool) -> bool:
