@@ -85,17 +85,18 @@ def test_pose_plan_reaches_the_goals_and_its_angular_velocity_is_the_derivative_
 
 
 def _episode(name: str, *, robot: str = "iiwa14", robust: bool = False, seed: int | None = None, **env_kwargs):
+    return _episode_and_policy(name, robot=robot, robust=robust, seed=seed, **env_kwargs)[0]
+
+
+def _episode_and_policy(name: str, *, robot: str, robust: bool = False, seed: int | None = None, **env_kwargs):
+    env_kwargs.setdefault("deadlines", DEADLINES_S)
     env = gym.make(
-        "ArmReach-v0",
-        robot=robot,
-        goal_type="pose",
-        deadlines=DEADLINES_S,
-        goal_sampling="fixed" if seed is None else "random",
-        **env_kwargs,
+        "ArmReach-v0", robot=robot, goal_type="pose", goal_sampling="fixed" if seed is None else "random", **env_kwargs
     )
-    result = run_episode(env, make_policy(name, env, robust=robust), seed=seed)
+    policy = make_policy(name, env, robust=robust)
+    result = run_episode(env, policy, seed=seed)
     env.close()
-    return result
+    return result, policy
 
 
 def _assert_clean(result, *, max_error_m: float = 1e-3, max_angle_rad: float = 0.01) -> None:
@@ -115,6 +116,45 @@ def test_cartesian_laws_reach_pose_goals_on_a_six_joint_arm_without_a_null_space
     controller = make_controller(name, robot="ur5", goal_type="pose")
     assert not controller.has_null_space and controller.gains.tracks_posture is False
     _assert_clean(_episode(name, robot="ur5", seed=2))
+
+
+def test_six_joint_pose_plans_go_to_the_nearest_turn_of_each_joint():
+    """Random pose goal 1035 on the UR5 (default deadlines): its first IK solution has joint 1 at 5.81 rad,
+    a detour of 2 pi from -0.47 rad that ran joint 4 to 1.15x its speed limit."""
+    result, policy = _episode_and_policy("joint_pd_ik", robot="ur5", seed=1035, deadlines=(5.0, 10.0))
+    _assert_clean(result)
+    assert np.all(np.abs(np.diff(policy.controller.joint_plan.points, axis=0)) < np.pi + 1e-9)
+
+
+def test_six_joint_pose_line_needing_joint_speed_takes_the_joint_path():
+    """Random pose goal 1024 on the UR5: a straight segment passes near the wrist singularity (joints 4
+    and 6 aligned), where the impedance, with no null space to leave it by, ran joint 4 to 1.38x its limit."""
+    result, policy = _episode_and_policy("impedance", robot="ur5", seed=1024, deadlines=(5.0, 10.0))
+    _assert_clean(result)
+    assert "too fast" in policy.controller.ee_plan.line_verdicts
+
+
+def test_nearest_turn_keeps_the_pose_and_stays_inside_the_limits():
+    model = RobotModel(ROBOTS["ur5"])
+    lower, upper = model.spec.position_limits
+    rng = np.random.default_rng(3)
+    margin = np.deg2rad(5.0)
+    shifted_joints = 0
+    for _ in range(200):
+        q, q_ref = rng.uniform(lower, upper), rng.uniform(lower, upper)
+        turned = pose_branch.nearest_turn(model, q, q_ref=q_ref, margin_rad=margin)
+        shifted_joints += int(np.sum(np.abs(turned - q) > 1.0))
+        assert np.allclose(np.round((turned - q) / (2 * np.pi)) * 2 * np.pi, turned - q, atol=1e-12)
+        assert np.all(turned >= lower) and np.all(turned <= upper)
+        p0, r0 = model.fk_pose(q)
+        p1, r1 = model.fk_pose(turned)
+        assert np.allclose(p0, p1, atol=1e-12) and np.allclose(r0, r1, atol=1e-12)
+        # No other turn inside the margin is nearer to q_ref.
+        for k in (-1, 1):
+            other = turned + k * 2 * np.pi
+            inside = (other >= lower + margin) & (other <= upper - margin)
+            assert np.all(~inside | (np.abs(other - q_ref) >= np.abs(turned - q_ref) - 1e-12))
+    assert shifted_joints > 100
 
 
 def test_robust_impedance_holds_the_rated_payload_on_pose_goals():

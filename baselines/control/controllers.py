@@ -64,8 +64,9 @@ POSTURE_SPEED_FRACTION = 0.3
 joint velocity where that is faster, and never past the speed limits."""
 
 LINE_SPEED_FRACTION = 0.5
-"""A law that tracks the null-space posture follows a straight segment only where the segment's posture
-stays within this fraction of every joint's speed limit; elsewhere the joint path's image."""
+"""A law that tracks the null-space posture, or has no null space (a pose on a 6-joint arm), follows a
+straight segment only where the segment's posture stays within this fraction of every joint's speed limit;
+elsewhere the joint path's image."""
 
 OBSERVER_TO_VELOCITY_BANDWIDTH = 0.5
 """The momentum observer's bandwidth over the designed velocity-loop bandwidth: fast, since the observer
@@ -355,7 +356,9 @@ class CartesianController(Controller):
         self._speed_fractions: dict[float, np.ndarray] = {}
 
     def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
-        max_speed = LINE_SPEED_FRACTION * self.dq_max if self.gains.tracks_posture else None
+        # Without a null space (a pose on a 6-joint arm) the line's posture is the arm's own motion.
+        checks_speed = self.gains.tracks_posture or not self.has_null_space
+        max_speed = LINE_SPEED_FRACTION * self.dq_max if checks_speed else None
 
         def posture_at(q_from: np.ndarray, k: int) -> np.ndarray:
             return goal_posture(

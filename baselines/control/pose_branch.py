@@ -61,7 +61,7 @@ def pose_goal_posture(
     found = solve_ik(model, goal, q_init=q_from, q_null=q_null)
     if not found.converged:
         return None
-    first = moved_inside_limits(model, goal, found.q, q_null=q_null, margin_rad=margin_rad)
+    first = _solution(model, goal, found.q, q_from=q_from, q_null=q_null, margin_rad=margin_rad)
     if _acceptable(model, q_from, first, margin_rad, conditioned):
         return first
     lower, upper = model.spec.position_limits
@@ -72,7 +72,7 @@ def pose_goal_posture(
         result = solve_ik(model, goal, q_init=rng.uniform(lower, upper), q_null=q_null, max_restarts=0)
         if not result.converged:
             continue
-        q = moved_inside_limits(model, goal, result.q, q_null=q_null, margin_rad=margin_rad)
+        q = _solution(model, goal, result.q, q_from=q_from, q_null=q_null, margin_rad=margin_rad)
         candidates.append(q)
         cost = float(np.max(np.abs(q - q_from) / model.spec.velocity_limits))
         if cost < best_cost and _acceptable(model, q_from, q, margin_rad, conditioned):
@@ -80,6 +80,34 @@ def pose_goal_posture(
     if best is None:
         return _clear_of_limits(model, q_from, candidates, margin_rad=margin_rad, conditioned=conditioned)
     return best
+
+
+def nearest_turn(model: RobotModel, q: np.ndarray, *, q_ref: np.ndarray, margin_rad: float) -> np.ndarray:
+    """q with each joint moved by whole turns (2 pi k, the same end-effector pose) to the value nearest
+    q_ref that lies margin_rad inside its limits (or, where none does, inside them): a joint whose range
+    spans more than a turn (the UR arms' +-2 pi) otherwise plans a detour of up to 4 pi rad."""
+    lower, upper = model.spec.position_limits
+    shifted = np.array(q, dtype=np.float64)
+    for j in range(len(shifted)):
+        turns = (
+            np.arange(-2.0, 3.0) * (2.0 * np.pi)
+            + shifted[j]
+            - 2.0 * np.pi * np.round((shifted[j] - q_ref[j]) / (2.0 * np.pi))
+        )
+        for slack in (margin_rad, 0.0):
+            inside = turns[(turns >= lower[j] + slack) & (turns <= upper[j] - slack)]
+            if inside.size:
+                shifted[j] = inside[np.argmin(np.abs(inside - q_ref[j]))]
+                break
+    return shifted
+
+
+def _solution(
+    model: RobotModel, goal: np.ndarray, q: np.ndarray, *, q_from: np.ndarray, q_null: np.ndarray, margin_rad: float
+) -> np.ndarray:
+    """An IK solution as a plan takes it: the turn nearest q_from of each joint, then moved inside the margin."""
+    q = nearest_turn(model, q, q_ref=q_from, margin_rad=margin_rad)
+    return moved_inside_limits(model, goal, q, q_null=q_null, margin_rad=margin_rad)
 
 
 def _clear_of_limits(
