@@ -27,6 +27,7 @@ import numpy as np
 
 from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
+from baselines.policies.rate_expert import GoalPostureRate
 from iiwa_env import validation
 
 
@@ -118,5 +119,5 @@ class GoalImpedance:
         return self.actuation.action(self.torques(parts.q, parts.dq, parts.e_world_goal), parts.q, parts.dq)
 
 
-EXPERTS: dict[str, type] = {GoalImpedance.name: GoalImpedance}
+EXPERTS: dict[str, type] = {GoalImpedance.name: GoalImpedance, GoalPostureRate.name: GoalPostureRate}
 """Experts for `baselines.learning.dagger` beside the scripted baselines of `baselines.policies.scripted.POLICIES`."""
