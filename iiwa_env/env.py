@@ -9,9 +9,9 @@ import gymnasium as gym
 import numpy as np
 
 from iiwa_env import rotations, validation
+from iiwa_env.engines import make_sim
 from iiwa_env.parts import PHYSICS_HZ, REPORT_DEADLINES_S, EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
-from iiwa_env.sim import BulletSim
 from iiwa_env.task import goal_distance_scalar
 
 __all__ = ["PHYSICS_HZ", "REPORT_DEADLINES_S", "IiwaReachEnv"]
@@ -128,6 +128,7 @@ class IiwaReachEnv(gym.Env):
     | `action_delay` | 0 | control steps between an action and its application (*) |
     | `robot` | `IIWA14` | the `RobotSpec` of the arm, or a name of `iiwa_env.robots.ROBOTS` |
     | `reward` | None | a `RewardConfig`, or its fields as keywords (`reward_type`, `effort_weight`, ...) |
+    | `backend` | "pybullet" | the physics engine: "pybullet" or "mujoco" (extra `mujoco`; no rendering) (***) |
     | `parts` | None | an `EnvParts` (`iiwa_env.parts.make_parts(**keywords)`) instead of the keywords above |
 
     (goals) the arm's `RobotSpec.default_goals_m`: the report's two goals on the iiwa (poses:
@@ -138,6 +139,9 @@ class IiwaReachEnv(gym.Env):
     numbers; the dense reward adds -rotation_weight * angle (`RewardConfig`); the info adds
     `rotation_error` [rad], `ee_quat` and `deadline_rotation_errors` [rad]; success needs every deadline
     angle within `rotation_tolerance` too. q and -q are the same goal everywhere (docs/environment.md).
+
+    (***) `backend="mujoco"` compiles the same URDF in MuJoCo (`iiwa_env.mujoco_sim`): the same spaces,
+    rewards, infos and actuation; the engines differ in their constraint solvers (joint limits, friction).
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
     at each reset from the env's generator (`iiwa_env.perturbations`).
@@ -180,7 +184,12 @@ class IiwaReachEnv(gym.Env):
         if self.obs_layout.mode == "goal_dict":
             # Only goal-dict envs have compute_reward: SB3 takes its presence to mean a goal env.
             self.compute_reward = self.task.compute_reward
-        self.sim = BulletSim(
+        if render_mode is not None and parts.backend != "pybullet":
+            raise ValueError(
+                f"render_mode={render_mode!r} needs backend='pybullet': the {parts.backend} backend does not render"
+            )
+        self.sim = make_sim(
+            parts.backend,
             self.spec_robot,
             time_step_s=1.0 / PHYSICS_HZ,
             gui=render_mode == "human",

@@ -7,6 +7,7 @@ built twice, and no part reads another's private fields.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 from types import MappingProxyType
@@ -17,6 +18,7 @@ from gymnasium import spaces
 
 from iiwa_env import validation
 from iiwa_env.actuation import Actuation
+from iiwa_env.engines import BACKENDS
 from iiwa_env.limits import StateLimits
 from iiwa_env.observation import OBS_MODES, ObsLayout
 from iiwa_env.perturbations import Perturbations
@@ -44,6 +46,7 @@ class EnvParts:
     init_qpos_noise: float
     terminate_on_violation: bool
     keywords: MappingProxyType
+    backend: str = "pybullet"
 
     @property
     def dt(self) -> float:
@@ -89,13 +92,15 @@ def make_parts(
     action_delay: Any = 0,
     robot: RobotSpec | str = IIWA14,
     reward: RewardConfig | None = None,
+    backend: str = "pybullet",
+    rotor_inertia: bool = False,
     **reward_settings: Any,
 ) -> EnvParts:
     """The parts of an env from its keywords (`IiwaReachEnv`'s table; each checked with a `ValueError`
     that names it)."""
     keywords = {name: value for name, value in locals().items() if name not in ("reward_settings",)}
     keywords.update(reward_settings)
-    robot = resolve_robot(robot)
+    robot = _with_rotor_inertia(resolve_robot(robot), rotor_inertia, validation.choice("backend", backend, BACKENDS))
     control_freq = validation.integer(
         "control_freq", control_freq, f"a positive integer divisor of {PHYSICS_HZ} Hz", _divides_physics_rate
     )
@@ -136,7 +141,20 @@ def make_parts(
         init_qpos_noise=abs(noise_rad),  # abs: -0.0 is accepted as 0
         terminate_on_violation=validation.flag("terminate_on_violation", terminate_on_violation),
         keywords=MappingProxyType(keywords),
+        backend=backend,
     )
+
+
+def _with_rotor_inertia(robot: RobotSpec, rotor_inertia: bool, backend: str) -> RobotSpec:
+    """The arm with its reflected rotor inertia in every model where `rotor_inertia` (MuJoCo only: a
+    ValueError naming `rotor_inertia` on PyBullet, which has no joint armature, or on an arm without the data)."""
+    if not validation.flag("rotor_inertia", rotor_inertia):
+        return robot
+    if backend != "mujoco":
+        raise ValueError("rotor_inertia needs backend='mujoco': PyBullet has no joint armature")
+    if robot.rotor_inertia_kgm2 is None:
+        raise ValueError(f"rotor_inertia: {robot.name} has no rotor inertia data (RobotSpec.rotor_inertia_kgm2)")
+    return dataclasses.replace(robot, with_rotor_inertia=True)
 
 
 def _default_goals(robot: RobotSpec, goal_type: str) -> np.ndarray:

@@ -142,6 +142,8 @@ class BulletSim:
             raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
         if not isinstance(n_arms, int) or n_arms < 1:
             raise ValueError(f"n_arms must be a whole number >= 1, got {n_arms!r}")
+        if spec.with_rotor_inertia:
+            raise ValueError("rotor_inertia needs backend='mujoco': PyBullet has no joint armature")
         self.spec = spec
         self.time_step_s = float(time_step_s)
         self._cid = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)

@@ -17,9 +17,9 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from iiwa_env import rotations
+from iiwa_env.engines import make_sim
 from iiwa_env.parts import PHYSICS_HZ, EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
-from iiwa_env.sim import BulletSim
 from iiwa_env.task import ReachTask, goal_distance
 
 AUTORESET_MODES = tuple(AutoresetMode)
@@ -86,7 +86,8 @@ class IiwaReachVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, n_arms)
         if self.obs_layout.mode == "goal_dict":
             self.compute_reward = parts.task.compute_reward
-        self.sim = BulletSim(
+        self.sim = make_sim(
+            parts.backend,
             self.spec_robot,
             time_step_s=1.0 / PHYSICS_HZ,
             steps_per_call=parts.physics_steps_per_call,

@@ -48,6 +48,12 @@ CASES = [
         ["visualize.py", "--policy", "impedance", "--robot", "panda", "--html", "{tmp}/x.html"],
     ),
     ("scale", ["ray"], [], ["evaluate.py", "--workers", "2", "--episodes", "1", "--out", "{tmp}"]),
+    (
+        "mujoco",
+        ["mujoco"],
+        [],
+        ["evaluate.py", "--env-kwargs", '{"backend": "mujoco"}', "--episodes", "1", "--out", "{tmp}"],
+    ),
     ("scale", ["ray"], [], ["robustness.py", "--quick", "--workers", "2", "--out", "{tmp}"]),
     ("scale", ["ray"], [], ["sweep.py", "--seeds", "0", "--out", "{tmp}"]),
     (

@@ -33,6 +33,7 @@ def iiwa14_cad() -> RobotSpec:
         default_goal_quats=IIWA14.default_goal_quats,
         rated_payload_kg=IIWA14.rated_payload_kg,
         report_tuned=True,
+        rotor_inertia_kgm2=IIWA14.rotor_inertia_kgm2,
     )
 
 

@@ -49,6 +49,8 @@ class RobotModel:
     def __init__(self, spec: RobotSpec) -> None:
         self.spec = spec
         self.model = pin.buildModelFromUrdf(spec.urdf_path)
+        # Reflected rotor inertia, where the spec includes it: in crba, rnea and aba alike.
+        self.model.armature[:] = spec.armature_kgm2
         self.data = self.model.createData()
         if self.model.nq != spec.n_joints or self.model.nv != spec.n_joints:
             raise ValueError(

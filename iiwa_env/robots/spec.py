@@ -63,6 +63,11 @@ class RobotSpec:
             offsets between their joints); None: that bound, which is tight on the iiwa.
         report_tuned: whether the report's hand-tuned gains were made for this arm (the iiwa 14);
             every other arm gets the gains designed from its own mass matrix.
+        rotor_inertia_kgm2: each joint's reflected motor rotor inertia (rotor inertia x gear ratio^2)
+            [kg m^2], shape (n,); None: not known for this arm.
+        with_rotor_inertia: whether the models include `rotor_inertia_kgm2` (Pinocchio's
+            `model.armature`, MuJoCo's joint armature; PyBullet has none), so that the controllers' model
+            is the plant (`gym.make(..., backend="mujoco", rotor_inertia=True)`).
     """
 
     name: str
@@ -79,6 +84,8 @@ class RobotSpec:
     rated_payload_kg: float = 0.0
     max_reach_m: float | None = None
     report_tuned: bool = False
+    rotor_inertia_kgm2: np.ndarray | None = field(default=None, repr=False)
+    with_rotor_inertia: bool = False
 
     def __post_init__(self) -> None:
         if not self.mesh_dirs:
@@ -110,8 +117,25 @@ class RobotSpec:
                     f"(qx, qy, qz, qw) per default goal, got {self.default_goal_quats!r}"
                 )
             object.__setattr__(self, "default_goal_quats", _frozen(quats / np.linalg.norm(quats, axis=1)[:, None]))
+        if self.rotor_inertia_kgm2 is not None:
+            rotor = _frozen(self.rotor_inertia_kgm2)
+            if rotor.shape != (n,) or np.any(rotor < 0) or not np.all(np.isfinite(rotor)):
+                raise ValueError(
+                    f"rotor_inertia_kgm2 must be ({n},) values >= 0 [kg m^2], got {self.rotor_inertia_kgm2!r}"
+                )
+            object.__setattr__(self, "rotor_inertia_kgm2", rotor)
+        if self.with_rotor_inertia and self.rotor_inertia_kgm2 is None:
+            raise ValueError(f"with_rotor_inertia needs rotor_inertia_kgm2, which {self.name} does not have")
         if not os.path.isfile(self.urdf_path):
             raise ValueError(f"urdf_path does not exist: {self.urdf_path}")
+
+    @property
+    def armature_kgm2(self) -> np.ndarray:
+        """The joint armature the models include [kg m^2], (n,): `rotor_inertia_kgm2` with
+        `with_rotor_inertia`, else zeros."""
+        if self.with_rotor_inertia:
+            return self.rotor_inertia_kgm2
+        return np.zeros(self.n_joints)
 
     @property
     def n_joints(self) -> int:
@@ -150,6 +174,11 @@ IIWA14_GOAL_QUATS = ((0.4504, 0.7502, 0.3181, 0.3648), (0.0955, 0.8288, 0.5484, 
 
 _IIWA14_RANGE_DEG = [170.0, 120.0, 170.0, 120.0, 170.0, 120.0, 175.0]
 
+IIWA14_ROTOR_INERTIA_KGM2 = (3.38176, 3.38176, 3.38176, 3.38176, 1.321, 1.16224, 1.16224)
+"""The iiwa 14's reflected rotor inertia per joint [kg m^2]: rotor inertia x gear ratio^2 (1.321e-4 kg m^2 x
+160^2 on joints 1-4, x 100^2 on joint 5; 4.54e-5 kg m^2 x 160^2 on joints 6-7), Drake's estimate from the
+DLR LWR III's motors and gears (RobotLocomotion/drake, merged as 4d4949aa)."""
+
 IIWA14 = RobotSpec(
     name="KUKA LBR iiwa 14 R820",
     urdf_path=os.path.join(pybullet_data.getDataPath(), "kuka_iiwa", "model.urdf"),
@@ -162,5 +191,6 @@ IIWA14 = RobotSpec(
     default_goal_quats=IIWA14_GOAL_QUATS,
     rated_payload_kg=14.0,  # datasheet: rated payload 14 kg
     report_tuned=True,
+    rotor_inertia_kgm2=IIWA14_ROTOR_INERTIA_KGM2,
 )
 """The KUKA LBR iiwa 14 R820 on pybullet_data's `kuka_iiwa/model.urdf`, with datasheet limits."""

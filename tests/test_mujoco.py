@@ -1,0 +1,145 @@
+"""The MuJoCo backend: its compiled arms against Pinocchio on the same URDF (inverse dynamics, one integration
+step), the env on it against the env on PyBullet, and its clear errors."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pinocchio as pin
+import pytest
+
+import iiwa_env  # noqa: F401
+from baselines import make_policy
+from baselines.evaluation.episode import run_episode
+from iiwa_env.mujoco_sim import MujocoSim, compile_arm, import_mujoco
+from iiwa_env.robots import ROBOTS, RobotModel
+
+mujoco = import_mujoco()
+
+
+def _states(spec, rng: np.random.Generator, count: int):
+    """Random (q, dq, ddq or tau) inside the limits (no limit constraint active) and the torque range."""
+    lower, upper = spec.position_limits
+    inside_lower, inside_upper = np.maximum(lower, -3.0) + 0.05, np.minimum(upper, 3.0) - 0.05
+    n = spec.n_joints
+    for _ in range(count):
+        yield rng.uniform(inside_lower, inside_upper), rng.uniform(-1.5, 1.5, n), rng.uniform(-3.0, 3.0, n)
+
+
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_mujoco_inverse_dynamics_is_pinocchio_rnea(name):
+    spec = ROBOTS[name]
+    model, pin_model = compile_arm(spec, 1e-3), RobotModel(spec).model
+    data, pin_data = mujoco.MjData(model), pin_model.createData()
+    worst = 0.0
+    for q, dq, ddq in _states(spec, np.random.default_rng(1), 25):
+        data.qpos[:], data.qvel[:], data.qacc[:] = q, dq, ddq
+        mujoco.mj_inverse(model, data)
+        worst = max(worst, float(np.abs(data.qfrc_inverse - pin.rnea(pin_model, pin_data, q, dq, ddq)).max()))
+    assert worst <= 1e-9, worst
+
+
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_one_mujoco_step_is_semi_implicit_euler_on_pinocchio_aba(name):
+    """v+ = v + dt aba(q, v, tau), q+ = q + dt v+: the integrator PyBullet steps with too."""
+    spec, dt = ROBOTS[name], 1e-3
+    sim = MujocoSim(spec, time_step_s=dt)
+    pin_model = RobotModel(spec).model
+    pin_data = pin_model.createData()
+    worst_dq = worst_q = 0.0
+    for q, dq, tau in _states(spec, np.random.default_rng(2), 25):
+        sim.reset_state(q, dq)
+        sim.step(tau)
+        q_next, dq_next = sim.joint_state()
+        dq_expected = dq + dt * pin.aba(pin_model, pin_data, q, dq, tau)
+        worst_dq = max(worst_dq, float(np.abs(dq_next - dq_expected).max()))
+        worst_q = max(worst_q, float(np.abs(q_next - (q + dt * dq_expected)).max()))
+    sim.close()
+    assert worst_dq <= 1e-9 and worst_q <= 1e-12, (worst_dq, worst_q)
+
+
+def test_the_payload_is_a_point_mass_at_the_end_effector_bodys_centre_of_mass():
+    """14 kg on MuJoCo's flange body against Pinocchio with the same point mass at the same point."""
+    spec = ROBOTS["iiwa14"]
+    sim = MujocoSim(spec)
+    sim.set_payload_mass(14.0)
+    model, data = sim.models[0], sim.datas[0]
+    robot = RobotModel(spec)
+    pin_model = robot.model.copy()
+    frame = pin_model.frames[pin_model.getFrameId(spec.ee_frame)]
+    # The end-effector body's centre of mass in its own frame (MuJoCo's body_ipos), moved into its joint's frame.
+    com_in_joint = frame.placement.act(model.body_ipos[sim.ee_body])
+    pin_model.inertias[frame.parentJoint] += pin.Inertia(14.0, com_in_joint, np.zeros((3, 3)))
+    pin_data = pin_model.createData()
+    for q, dq, ddq in _states(spec, np.random.default_rng(3), 10):
+        data.qpos[:], data.qvel[:], data.qacc[:] = q, dq, ddq
+        mujoco.mj_inverse(model, data)
+        np.testing.assert_allclose(data.qfrc_inverse, pin.rnea(pin_model, pin_data, q, dq, ddq), atol=1e-9)
+    sim.set_payload_mass(0.0)
+    assert model.body_mass[sim.ee_body] == pytest.approx(robot.model.inertias[frame.parentJoint].mass, abs=1e-12)
+    sim.close()
+
+
+@pytest.mark.parametrize("name", ["joint_pd_ik", "impedance"])
+def test_the_laws_reach_the_report_goals_on_mujoco_as_on_pybullet(name):
+    """The same rigid-body model and integration rule: the deadline errors agree to 1 um."""
+    errors = {}
+    for backend in ("pybullet", "mujoco"):
+        env = gym.make("IiwaReach-v0", backend=backend)
+        result = run_episode(env, make_policy(name, env))
+        env.close()
+        assert result.success and result.clipped_fraction == 0.0 and max(result.peak_speed_fraction) < 1.0
+        errors[backend] = np.array(result.deadline_errors_m)
+    np.testing.assert_allclose(errors["mujoco"], errors["pybullet"], atol=1e-6)
+
+
+def test_the_vector_env_on_mujoco_steps_each_arm_as_the_single_env():
+    single = gym.make("IiwaReachRL-v0", backend="mujoco", goal_sampling="random")
+    vector = gym.make_vec(
+        "IiwaReachRL-v0", num_envs=2, vectorization_mode="vector_entry_point", backend="mujoco", goal_sampling="random"
+    )
+    rows, _ = vector.reset(seed=[5, 6])
+    obs, _ = single.reset(seed=6)
+    np.testing.assert_array_equal(rows[1], obs)
+    rng = np.random.default_rng(0)
+    for _ in range(50):
+        actions = rng.uniform(-0.5, 0.5, (2, 7)).astype(np.float32)
+        rows, *_ = vector.step(actions)
+        obs, *_ = single.step(actions[1])
+        np.testing.assert_array_equal(rows[1], obs)
+    single.close()
+    vector.close()
+
+
+def test_with_rotor_inertia_mujoco_and_the_controllers_model_are_pinocchio_with_that_armature():
+    """MuJoCo's armature against a Pinocchio model of the URDF given the datasheet-derived rotor inertia
+    here, and the policy's own model the same: the controllers' model is still the plant."""
+    env = gym.make("IiwaReach-v0", backend="mujoco", rotor_inertia=True)
+    sim = env.unwrapped.sim
+    reference = pin.buildModelFromUrdf(ROBOTS["iiwa14"].urdf_path)
+    reference.armature[:] = [3.38176, 3.38176, 3.38176, 3.38176, 1.321, 1.16224, 1.16224]
+    reference_data = reference.createData()
+    policy = make_policy("impedance", env)
+    np.testing.assert_array_equal(policy.controller.model.model.armature, reference.armature)
+    model, data = sim.models[0], sim.datas[0]
+    for q, dq, ddq in _states(env.unwrapped.spec_robot, np.random.default_rng(4), 10):
+        data.qpos[:], data.qvel[:], data.qacc[:] = q, dq, ddq
+        mujoco.mj_inverse(model, data)
+        np.testing.assert_allclose(data.qfrc_inverse, pin.rnea(reference, reference_data, q, dq, ddq), atol=1e-9)
+    result = run_episode(env, policy)
+    env.close()
+    assert result.success and result.clipped_fraction == 0.0 and max(result.peak_speed_fraction) < 1.0
+
+
+def test_rotor_inertia_on_pybullet_or_on_an_arm_without_the_data_is_a_clear_value_error():
+    with pytest.raises(ValueError, match="rotor_inertia needs backend='mujoco'"):
+        gym.make("IiwaReach-v0", rotor_inertia=True)
+    with pytest.raises(ValueError, match=r"rotor_inertia: .* has no rotor inertia data"):
+        gym.make("ArmReach-v0", robot="ur5", backend="mujoco", rotor_inertia=True)
+
+
+def test_bad_backend_and_rendering_on_mujoco_are_clear_value_errors():
+    with pytest.raises(ValueError, match="backend must be one of"):
+        gym.make("IiwaReach-v0", backend="bullet")
+    with pytest.raises(ValueError, match="render_mode='rgb_array' needs backend='pybullet'"):
+        gym.make("IiwaReach-v0", backend="mujoco", render_mode="rgb_array")
