@@ -171,6 +171,70 @@ def vector_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
     return out
 
 
+def mujoco_torque_loop(sim) -> Callable[[], None]:
+    """MuJoCo's bare torque loop on the env's arm: set the torques, one `mj_step`, copy q and dq out."""
+    import mujoco
+
+    model, data = sim.models[0], sim.datas[0]
+    zeros = np.zeros(model.nv)
+
+    def loop() -> None:
+        data.qfrc_applied[:] = zeros
+        mujoco.mj_step(model, data)
+        data.qpos.copy(), data.qvel.copy()
+
+    return loop
+
+
+def engine_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
+    """PyBullet against MuJoCo, each pair measured in alternation in the same rounds: the bare torque loops,
+    the env at 1 kHz (IiwaReach-v0) and at 100 Hz with the RL env's background (IiwaReachRL-v0), and the
+    vector env of 16 arms (IiwaReachRL-v0, one MjData per arm stepped from Python on MuJoCo)."""
+    from iiwa_env.mujoco_sim import MujocoSim
+
+    out = {}
+    bullet, muj = BulletSim(IIWA14), MujocoSim(IIWA14)
+    rates = median_rates(
+        {"pybullet": (torque_loop(bullet), calls), "mujoco": (mujoco_torque_loop(muj), calls)}, repeats
+    )
+    out["bare torque loop (physics steps/s)"] = {**rates, "ratio": rates["mujoco"] / rates["pybullet"]}
+    bullet.close(), muj.close()
+    for label, env_id, env_calls in (
+        ("IiwaReach-v0, 1 kHz (steps/s)", "IiwaReach-v0", calls),
+        ("IiwaReachRL-v0, 100 Hz (steps/s)", "IiwaReachRL-v0", max(calls // 10, 200)),
+    ):
+        envs = {backend: gym.make(env_id, backend=backend).unwrapped for backend in ("pybullet", "mujoco")}
+        for env in envs.values():
+            env.reset(seed=0)
+        rates = median_rates({name: (stepper(env), env_calls) for name, env in envs.items()}, repeats)
+        out[label] = {**rates, "ratio": rates["mujoco"] / rates["pybullet"]}
+        for env in envs.values():
+            env.close()
+    n_arms = 16
+    vecs = {backend: make_batched(n_arms, "IiwaReachRL-v0", backend=backend) for backend in ("pybullet", "mujoco")}
+    rates = median_rates({name: (vector_stepper(vec), max(calls // 100, 20)) for name, vec in vecs.items()}, repeats)
+    rates = {name: rate * n_arms for name, rate in rates.items()}
+    out[f"vector env, {n_arms} arms, IiwaReachRL-v0 (arm-steps/s)"] = {
+        **rates,
+        "ratio": rates["mujoco"] / rates["pybullet"],
+    }
+    for vec in vecs.values():
+        vec.close()
+    return out
+
+
+def engine_markdown(figures: dict[str, dict[str, float]]) -> list[str]:
+    lines = [
+        f"PyBullet against MuJoCo on {cpu_model()}, alternating in one run (medians)",
+        "",
+        "| what | PyBullet | MuJoCo | MuJoCo / PyBullet |",
+        "|---|---|---|---|",
+    ]
+    for label, fig in figures.items():
+        lines.append(f"| {label} | {fig['pybullet']:,.0f} | {fig['mujoco']:,.0f} | {fig['ratio']:.2f} |")
+    return lines
+
+
 def world_torque_loop(sim: BulletSim) -> Callable[[], None]:
     """The bare torque loop over every arm of sim's world: send each arm's torques, one
     `stepSimulation`, read each arm's joint states."""
@@ -865,6 +929,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--policies-only", action="store_true", help="only each law's cost per step against env.step's")
     parser.add_argument(
+        "--engines-only", action="store_true", help="only PyBullet against MuJoCo (the mujoco extra), alternating"
+    )
+    parser.add_argument(
         "--against",
         default=None,
         metavar="REV",
@@ -897,6 +964,16 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.policies_only:
         return policies_only(args, repeats)
+
+    if args.engines_only:
+        try:
+            figures = engine_rates(calls, repeats)
+        except ImportError as error:
+            fail("benchmark.py", str(error))
+        print("\n".join(engine_markdown(figures)))
+        if args.json:
+            Path(args.json).write_text(json.dumps(figures, indent=1))
+        return 0
 
     if args.batched_only:
         figures = batched_figures(calls, repeats)
