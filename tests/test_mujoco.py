@@ -3,6 +3,8 @@ step), the env on it against the env on PyBullet, and its clear errors."""
 
 from __future__ import annotations
 
+import pickle
+
 import gymnasium as gym
 import numpy as np
 import pinocchio as pin
@@ -143,3 +145,18 @@ def test_bad_backend_and_rendering_on_mujoco_are_clear_value_errors():
         gym.make("IiwaReach-v0", backend="bullet")
     with pytest.raises(ValueError, match="render_mode='rgb_array' needs backend='pybullet'"):
         gym.make("IiwaReach-v0", backend="mujoco", render_mode="rgb_array")
+
+
+def test_a_pickled_mujoco_env_continues_the_episode_bit_for_bit():
+    env = gym.make("IiwaReachRL-v0", backend="mujoco", rotor_inertia=True, goal_sampling="random")
+    env.reset(seed=3)
+    rng = np.random.default_rng(0)
+    for _ in range(30):
+        env.step(rng.uniform(-1, 1, 7).astype(np.float32))
+    clone = pickle.loads(pickle.dumps(env))
+    assert clone.unwrapped.parts.backend == "mujoco" and clone.unwrapped.spec_robot.with_rotor_inertia
+    for _ in range(30):
+        action = rng.uniform(-1, 1, 7).astype(np.float32)
+        np.testing.assert_array_equal(clone.step(action)[0], env.step(action)[0])
+    env.close()
+    clone.close()
