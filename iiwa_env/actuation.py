@@ -177,7 +177,12 @@ class Actuation:
         """The action (float32, in [-1, 1]) whose applied torque at (q, dq) is `tau_nm` [N m], as
         close as the action range allows: the background torques taken back out, then scaled."""
         tau_policy = tau_nm - self.background_torque(q, dq) if self.has_background_torques else tau_nm
-        return np.minimum(np.maximum(tau_policy / self.tau_per_action_nm, -1.0), 1.0).astype(np.float32)
+        return self.policy_action(tau_policy)
+
+    def policy_action(self, tau_policy_nm: np.ndarray) -> np.ndarray:
+        """The action (float32, in [-1, 1]) whose policy part is `tau_policy_nm` [N m] (the background
+        torques not included): the inverse of `policy_torque`, clipped to the action range."""
+        return np.minimum(np.maximum(tau_policy_nm / self.tau_per_action_nm, -1.0), 1.0).astype(np.float32)
 
     # ------------------------------------------------------------------------------ saved runs
     def to_dict(self) -> dict[str, Any]:

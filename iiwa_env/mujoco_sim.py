@@ -25,7 +25,7 @@ import numpy as np
 
 from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
-from iiwa_env.sim import GRAVITY_MPS2
+from iiwa_env.sim import GRAVITY_MPS2, check_world
 
 INSTALL_HINT = 'the MuJoCo backend needs the mujoco extra: pip install -e ".[mujoco]"'
 
@@ -88,10 +88,7 @@ class MujocoSim:
     ) -> None:
         if gui:
             raise ValueError("render_mode='human' needs backend='pybullet': the MuJoCo backend has no window")
-        if steps_per_call < 1:
-            raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
-        if not isinstance(n_arms, int) or n_arms < 1:
-            raise ValueError(f"n_arms must be a whole number >= 1, got {n_arms!r}")
+        check_world(steps_per_call=steps_per_call, n_arms=n_arms)
         self._mujoco = import_mujoco()
         self.spec = spec
         self.time_step_s = float(time_step_s)

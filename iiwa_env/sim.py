@@ -99,6 +99,14 @@ def _load_arm(cid: int, spec: RobotSpec, base_position_m: tuple[float, float, fl
     return ArmBody(robot_id, joint_indices, ee_link_index, base_position_m, ee_dynamics[0], list(ee_dynamics[2]))
 
 
+def check_world(*, steps_per_call: int, n_arms: int) -> None:
+    """The checks both simulators make of their world's arguments (`ValueError` naming the argument)."""
+    if steps_per_call < 1:
+        raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
+    if not isinstance(n_arms, int) or n_arms < 1:
+        raise ValueError(f"n_arms must be a whole number >= 1, got {n_arms!r}")
+
+
 def arm_base_positions(n_arms: int, spacing_m: float = ARM_SPACING_M) -> list[tuple[float, float, float]]:
     """Base positions [m] of `n_arms` arms on a square grid in the z = 0 plane, arm 0 at the origin."""
     columns = max(1, math.ceil(math.sqrt(n_arms)))
@@ -138,10 +146,7 @@ class BulletSim:
                 "render_mode='human' needs a display (PyBullet GUI), but DISPLAY is not set; "
                 "use render_mode='rgb_array' for headless rendering"
             )
-        if steps_per_call < 1:
-            raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
-        if not isinstance(n_arms, int) or n_arms < 1:
-            raise ValueError(f"n_arms must be a whole number >= 1, got {n_arms!r}")
+        check_world(steps_per_call=steps_per_call, n_arms=n_arms)
         if spec.with_rotor_inertia:
             raise ValueError("rotor_inertia needs backend='mujoco': PyBullet has no joint armature")
         self.spec = spec

@@ -102,17 +102,19 @@ class GoalPostureRate:
     def speed_command(self, q: np.ndarray, *, q_goal: np.ndarray, task_error: np.ndarray) -> np.ndarray:
         """dq_cmd [rad/s] at q toward q_goal [rad], with the task error [e; r] (m, rad) or e (m)."""
         g = self.gains
-        inertia = np.diag(self.model.mass_matrix(q))
+        pose = task_error.shape[0] == 6
+        state = self.model.state(q, mass=True, pose=pose)  # M(q) and the task Jacobian from one call
+        inertia = np.diag(state.mass)
         rate = np.minimum(self.background_damping_nms / (4.0 * g.damping_ratio**2 * inertia), g.joint_rate_cap_per_s)
         toward_goal = rate * (q_goal - q)
         dq_joint = np.clip(toward_goal, -self.max_speed_radps, self.max_speed_radps)
         distance = np.linalg.norm(task_error[:3]) / g.near_m
-        if task_error.shape[0] == 6:
+        if pose:
             distance = max(distance, np.linalg.norm(task_error[3:]) / g.near_rad)
         weight = float(np.clip(2.0 - distance, 0.0, 1.0))
         if weight == 0.0:
             return dq_joint
-        jac = self.model.state(q, pose=task_error.shape[0] == 6).jac
+        jac = state.jac
         task = damped_least_squares(jac, g.task_rate_per_s * task_error, g.task_damping_sq)
         null = toward_goal - damped_least_squares(jac, jac @ toward_goal, g.task_damping_sq)
         dq_task = np.clip(task + null, -self.max_speed_radps, self.max_speed_radps)
@@ -127,5 +129,5 @@ class GoalPostureRate:
             task_error = np.concatenate([parts.e_world_goal, parts.r_world_goal])
         q_goal = self.goal_posture_rad(np.asarray(goal, dtype=np.float64))
         dq_cmd = self.speed_command(parts.q, q_goal=q_goal, task_error=np.asarray(task_error, dtype=np.float64))
-        tau = self.model.gravity(parts.q) + self.background_damping_nms * (dq_cmd - parts.dq)
-        return self.actuation.action(tau, parts.q, parts.dq)
+        # On top of the env's own g(q) - D dq, a policy torque D dq_cmd settles each joint at dq_cmd.
+        return self.actuation.policy_action(self.background_damping_nms * dq_cmd)
