@@ -36,6 +36,12 @@ POSE_PROJECTOR_DAMPING = 0.05
 Jacobian is below it the posture (whose image is the reference) takes that direction over; with 0.01 the
 arm leaving such a goal ran joint 4 to 1.31x its speed limit (docs/baselines.md)."""
 
+POSE_BRAKE_FRACTION = 0.8
+"""`impedance`'s speed brake threshold for pose goals, as a fraction of each joint's speed limit: a pose
+plan's joint-path segments need up to about 0.7 of a limit, and a brake below that fights the task force,
+the arm lags the plan and the lag carries it toward a singularity (at 0.5 with a 14 kg payload, joints ran
+to 12-31x their limits; docs/baselines.md)."""
+
 
 def iiwa_velocity_gains() -> np.ndarray:
     """`IIWA_VELOCITY_GAINS_NMS` as a new array [N m s/rad]."""
@@ -198,13 +204,14 @@ class ImpedanceGains:
         """Per-unit-inertia gains for a timing: Cartesian damping at the designed bandwidth, stiffness
         critical with it (for pose goals on all 6 axes: Lambda-weighted, rotation and translation get the
         same loop), the posture velocity loop at half that bandwidth where the task leaves a null space,
-        the brake at the bandwidth."""
+        the brake at the bandwidth (above `POSE_BRAKE_FRACTION` of the limits for pose goals)."""
         w = timing.velocity_bandwidth_per_s
         axes = 6 if pose else 3
         return cls(
             stiffness=np.full(axes, w * w / 4.0),
             cartesian_damping=np.full(axes, w),
             joint_damping_gain=0.0,
+            speed_fraction=POSE_BRAKE_FRACTION if pose else cls.speed_fraction,
             speed_gain=np.full(n_joints, w),
             posture_damping=None if pose and n_joints <= 6 else np.full(n_joints, 0.5 * w),
             projector_damping_m=POSE_PROJECTOR_DAMPING if pose else cls.projector_damping_m,
