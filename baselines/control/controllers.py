@@ -39,7 +39,7 @@ from baselines.control.loop_design import LoopTiming
 from baselines.control.observer import MomentumObserver, PayloadEstimator
 from baselines.control.pose_branch import pose_goal_posture
 from baselines.control.state_filter import JointPositionFilter
-from baselines.control.trajectory import WaypointPlan
+from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan
 from iiwa_env import validation
 from iiwa_env.robots import GOAL_TYPES, KinematicState, RobotModel, RobotSpec, resolve_robot
 
@@ -68,6 +68,12 @@ LINE_SPEED_FRACTION = 0.5
 straight segment only where the segment's posture stays within this fraction of every joint's speed limit;
 elsewhere the joint path's image."""
 
+JOINT_PATH_SPEED_FRACTION = 0.7
+"""A Cartesian law's pose plan goes by a joint path to the goal's IK solution nearest in the IK's sense
+only if that path stays within this fraction of every joint's speed limit, else to a nearer solution where
+seeded restarts find one: the laws brake above 0.8 of the limits, and a path past that is not tracked
+(a path at 0.95 of joint 3's limit clipped joint 2's torque)."""
+
 OBSERVER_TO_VELOCITY_BANDWIDTH = 0.5
 """The momentum observer's bandwidth over the designed velocity-loop bandwidth: fast, since the observer
 also sees an unknown payload's inertia as a disturbance, and compensating it through a slow filter is
@@ -90,17 +96,24 @@ def goal_posture(
     index: int,
     q_null: np.ndarray,
     conditioned: bool = False,
+    max_travel_s: float = np.inf,
 ) -> np.ndarray:
     """IK of goal `index` solved from q_from with the null posture. A solution closer than
     LIMIT_MARGIN_RAD to a position limit is moved inside that margin from where it is (no restarts, so
     the arm keeps its IK branch), where the goal allows it. A pose goal (7 values) takes the branch
-    `pose_branch.pose_goal_posture` chooses (inside the margin, and with `conditioned` reached without
-    crossing a singularity).
+    `pose_branch.pose_goal_posture` chooses (inside the margin, with `conditioned` reached without
+    crossing a singularity, and within `max_travel_s` of q_from at the speed limits where one is).
 
     Raises `ValueError` naming `law` when the goal has no IK solution (out of reach)."""
     if goal.shape == (7,):
         q = pose_goal_posture(
-            model, goal=goal, q_from=q_from, q_null=q_null, margin_rad=LIMIT_MARGIN_RAD, conditioned=conditioned
+            model,
+            goal=goal,
+            q_from=q_from,
+            q_null=q_null,
+            margin_rad=LIMIT_MARGIN_RAD,
+            conditioned=conditioned,
+            max_travel_s=max_travel_s,
         )
         if q is None:
             raise ValueError(f"{law}: pose goal {index} {goal.tolist()} is unreachable: no IK solution converged")
@@ -360,9 +373,20 @@ class CartesianController(Controller):
         checks_speed = self.gains.tracks_posture or not self.has_null_space
         max_speed = LINE_SPEED_FRACTION * self.dq_max if checks_speed else None
 
+        durations_s = np.diff(np.concatenate([[0.0], deadlines_s]))
+
         def posture_at(q_from: np.ndarray, k: int) -> np.ndarray:
+            # The joint path to it is a quintic: peak speed QUINTIC_PEAK_RATE * travel / duration.
+            max_travel_s = JOINT_PATH_SPEED_FRACTION * durations_s[k] / QUINTIC_PEAK_RATE
             return goal_posture(
-                self.model, law=self.name, q_from=q_from, goal=goals[k], index=k, q_null=self.q_null, conditioned=True
+                self.model,
+                law=self.name,
+                q_from=q_from,
+                goal=goals[k],
+                index=k,
+                q_null=self.q_null,
+                conditioned=True,
+                max_travel_s=max_travel_s,
             )
 
         self.ee_plan = CartesianPlan(self.model, q0, goals, deadlines_s, posture_at, self.q_null, max_speed)

@@ -52,21 +52,25 @@ def pose_goal_posture(
     q_null: np.ndarray,
     margin_rad: float,
     conditioned: bool,
+    max_travel_s: float = np.inf,
 ) -> np.ndarray | None:
     """An IK solution of the pose `goal` (7-vector) for a plan arriving from q_from: margin_rad inside the
     position limits and, with `conditioned` (the Cartesian laws), joined to q_from by a well-conditioned
-    joint path; the nearest such solution in max_j |q_j - q_from,j| / dq_max,j. Without one (a pose whose
-    every solution lies closer to a limit than the margin): the nearest of those clear of the limits
-    (`_clear_of_limits`); None when no IK converged."""
+    joint path; the nearest such solution in max_j |q_j - q_from,j| / dq_max,j [s] (`travel_s`). The
+    solution nearest in the IK's own sense is kept when it passes and its travel is within max_travel_s;
+    otherwise seeded restarts look for a nearer one. Without any that passes (a pose whose every solution
+    lies closer to a limit than the margin): the nearest of those clear of the limits (`_clear_of_limits`);
+    None when no IK converged."""
     found = solve_ik(model, goal, q_init=q_from, q_null=q_null)
     if not found.converged:
         return None
     first = _solution(model, goal, found.q, q_from=q_from, q_null=q_null, margin_rad=margin_rad)
-    if _acceptable(model, q_from, first, margin_rad, conditioned):
+    first_passes = _acceptable(model, q_from, first, margin_rad, conditioned)
+    if first_passes and travel_s(model, q_from, first) <= max_travel_s:
         return first
     lower, upper = model.spec.position_limits
     rng = np.random.default_rng(0)
-    best, best_cost = None, np.inf
+    best, best_cost = (first, travel_s(model, q_from, first)) if first_passes else (None, np.inf)
     candidates = [first]
     for _ in range(BRANCH_RESTARTS):
         result = solve_ik(model, goal, q_init=rng.uniform(lower, upper), q_null=q_null, max_restarts=0)
@@ -74,12 +78,17 @@ def pose_goal_posture(
             continue
         q = _solution(model, goal, result.q, q_from=q_from, q_null=q_null, margin_rad=margin_rad)
         candidates.append(q)
-        cost = float(np.max(np.abs(q - q_from) / model.spec.velocity_limits))
+        cost = travel_s(model, q_from, q)
         if cost < best_cost and _acceptable(model, q_from, q, margin_rad, conditioned):
             best, best_cost = q, cost
     if best is None:
         return _clear_of_limits(model, q_from, candidates, margin_rad=margin_rad, conditioned=conditioned)
     return best
+
+
+def travel_s(model: RobotModel, q_from: np.ndarray, q: np.ndarray) -> float:
+    """max_j |q_j - q_from,j| / dq_max,j [s]: the time the farthest-moving joint needs at its speed limit."""
+    return float(np.max(np.abs(q - q_from) / model.spec.velocity_limits))
 
 
 def nearest_turn(model: RobotModel, q: np.ndarray, *, q_ref: np.ndarray, margin_rad: float) -> np.ndarray:
@@ -122,7 +131,7 @@ def _clear_of_limits(
     clearances = [float(np.min(model.spec.limit_clearance_rad(q))) for q in candidates]
     floor = 0.5 * min(margin_rad, max(clearances))
     kept = [q for q, c in zip(candidates, clearances, strict=True) if c >= floor]
-    return min(kept, key=lambda q: float(np.max(np.abs(q - q_from) / model.spec.velocity_limits)))
+    return min(kept, key=lambda q: travel_s(model, q_from, q))
 
 
 def _acceptable(model: RobotModel, q_from: np.ndarray, q: np.ndarray, margin_rad: float, conditioned: bool) -> bool:

@@ -10,6 +10,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+QUINTIC_PEAK_RATE = 15.0 / 8.0
+"""The quintic blend's largest rate da/ds (at s = 1/2): a quintic over T moving |x1 - x0| peaks at
+15/8 |x1 - x0| / T."""
+
 
 def quintic(t_s: float, duration_s: float, x0: np.ndarray, x1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Position, velocity and acceleration at time t_s of the rest-to-rest quintic from x0 to x1
