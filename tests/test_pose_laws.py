@@ -12,8 +12,9 @@ import iiwa_env  # noqa: F401
 from baselines import make_controller, make_policy
 from baselines.control import laws, pose_branch
 from baselines.control.cartesian_plan import CartesianPlan
-from baselines.control.controllers import goal_posture
+from baselines.control.controllers import JOINT_PATH_SPEED_FRACTION, goal_posture
 from baselines.control.ik import solve_ik
+from baselines.control.trajectory import QUINTIC_PEAK_RATE
 from baselines.evaluation.episode import run_episode
 from iiwa_env.robots import ROBOTS, RobotModel
 
@@ -159,6 +160,48 @@ def test_nearest_turn_keeps_the_pose_and_stays_inside_the_limits():
 
 def test_robust_impedance_holds_the_rated_payload_on_pose_goals():
     _assert_clean(_episode("impedance", robust=True, seed=1, payload_mass=14.0))
+
+
+def test_robust_impedance_with_the_rated_payload_is_not_braked_below_the_plans_speed():
+    """Random pose goal 1104 with 14 kg: with the brake at half the speed limits, below the joint path's
+    own speeds, the arm lagged the plan toward a singularity and ran joint 5 to 31x its limit."""
+    result, policy = _episode_and_policy(
+        "impedance", robot="iiwa14", robust=True, seed=1104, deadlines=(5.0, 10.0), payload_mass=14.0
+    )
+    _assert_clean(result)
+    assert "straight" not in policy.controller.ee_plan.line_verdicts  # the joint paths were followed
+
+
+def test_pose_plan_goes_to_a_nearer_goal_posture_when_the_joint_path_would_be_too_fast():
+    """Random pose goal 1032: goal 2's first IK solution is 0.89 of a speed limit away along the joint path
+    (resolved_rate clipped a torque there); the restarts find one within JOINT_PATH_SPEED_FRACTION."""
+    result, policy = _episode_and_policy("resolved_rate", robot="iiwa14", seed=1032, deadlines=(5.0, 10.0))
+    _assert_clean(result)
+    controller = policy.controller
+    waypoints, goals = controller.ee_plan.joint_waypoints, result_goals(seed=1032)
+    margin = np.deg2rad(5.0)
+    first = pose_branch.pose_goal_posture(
+        controller.model,
+        goal=goals[1],
+        q_from=waypoints[1],
+        q_null=controller.q_null,
+        margin_rad=margin,
+        conditioned=True,
+    )
+    peak_fraction = QUINTIC_PEAK_RATE / 5.0  # per second of travel, over the 5 s segment
+    assert pose_branch.travel_s(controller.model, waypoints[1], first) * peak_fraction > 0.85
+    for k, verdict in enumerate(controller.ee_plan.line_verdicts):
+        if verdict != "straight":
+            travel = pose_branch.travel_s(controller.model, waypoints[k], waypoints[k + 1])
+            assert travel * peak_fraction <= JOINT_PATH_SPEED_FRACTION + 1e-12
+
+
+def result_goals(*, seed: int) -> np.ndarray:
+    """The random pose goals of an IiwaPoseReach-v0 episode."""
+    env = gym.make("IiwaPoseReach-v0", goal_sampling="random")
+    _, info = env.reset(seed=seed)
+    env.close()
+    return info["goals"]
 
 
 def test_pose_controller_rejects_position_goals_by_name():
