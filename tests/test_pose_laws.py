@@ -196,6 +196,17 @@ def test_pose_plan_goes_to_a_nearer_goal_posture_when_the_joint_path_would_be_to
             assert travel * peak_fraction <= JOINT_PATH_SPEED_FRACTION + 1e-12
 
 
+def test_pose_branch_restarts_until_a_solution_clears_the_limits():
+    """Random pose goal 1364: none of the first 24 restarts found a solution of goal 2 both inside the
+    margin and reached without crossing a singularity, and the plan put joint 6 on its limit for 3.3 % of
+    the episode; about one restart in nine finds one (the first at restart 34)."""
+    result, policy = _episode_and_policy("impedance", robot="iiwa14", seed=1364, deadlines=(5.0, 10.0))
+    _assert_clean(result)
+    controller = policy.controller
+    clearance = controller.spec_robot.limit_clearance_rad(controller.ee_plan.joint_waypoints[-1])
+    assert np.min(clearance) >= np.deg2rad(5.0) - 1e-9
+
+
 def result_goals(*, seed: int) -> np.ndarray:
     """The random pose goals of an IiwaPoseReach-v0 episode."""
     env = gym.make("IiwaPoseReach-v0", goal_sampling="random")

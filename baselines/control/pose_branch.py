@@ -26,6 +26,9 @@ MIN_SINGULAR_VALUE = 0.05
 a law following a pose reference through it ran a joint past its speed limit."""
 BRANCH_RESTARTS = 24
 """Seeded restarts that look for another IK solution of a pose goal when the nearest one fails a check."""
+BRANCH_RESTART_BATCHES = 4
+"""Batches of `BRANCH_RESTARTS` tried while none has found a solution that passes: a goal whose passing
+solutions are rare (about one restart in nine; the first at restart 34) is otherwise planned onto a limit."""
 PATH_SAMPLES = 21
 """Postures along a joint path (ends included) at which its conditioning is checked."""
 
@@ -58,7 +61,8 @@ def pose_goal_posture(
     position limits and, with `conditioned` (the Cartesian laws), joined to q_from by a well-conditioned
     joint path; the nearest such solution in max_j |q_j - q_from,j| / dq_max,j [s] (`travel_s`). The
     solution nearest in the IK's own sense is kept when it passes and its travel is within max_travel_s;
-    otherwise seeded restarts look for a nearer one. Without any that passes (a pose whose every solution
+    otherwise seeded restarts look for a nearer one (more batches of them while none passes). Without any
+    that passes (a pose whose every solution
     lies closer to a limit than the margin): the nearest of those clear of the limits (`_clear_of_limits`);
     None when no IK converged."""
     found = solve_ik(model, goal, q_init=q_from, q_null=q_null)
@@ -72,15 +76,16 @@ def pose_goal_posture(
     rng = np.random.default_rng(0)
     best, best_cost = (first, travel_s(model, q_from, first)) if first_passes else (None, np.inf)
     candidates = [first]
-    for _ in range(BRANCH_RESTARTS):
+    for restart in range(BRANCH_RESTART_BATCHES * BRANCH_RESTARTS):
         result = solve_ik(model, goal, q_init=rng.uniform(lower, upper), q_null=q_null, max_restarts=0)
-        if not result.converged:
-            continue
-        q = _solution(model, goal, result.q, q_from=q_from, q_null=q_null, margin_rad=margin_rad)
-        candidates.append(q)
-        cost = travel_s(model, q_from, q)
-        if cost < best_cost and _acceptable(model, q_from, q, margin_rad, conditioned):
-            best, best_cost = q, cost
+        if result.converged:
+            q = _solution(model, goal, result.q, q_from=q_from, q_null=q_null, margin_rad=margin_rad)
+            candidates.append(q)
+            cost = travel_s(model, q_from, q)
+            if cost < best_cost and _acceptable(model, q_from, q, margin_rad, conditioned):
+                best, best_cost = q, cost
+        if best is not None and (restart + 1) % BRANCH_RESTARTS == 0:
+            break  # a batch of restarts ended with a solution that passes
     if best is None:
         return _clear_of_limits(model, q_from, candidates, margin_rad=margin_rad, conditioned=conditioned)
     return best
