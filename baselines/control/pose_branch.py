@@ -27,8 +27,11 @@ a law following a pose reference through it ran a joint past its speed limit."""
 BRANCH_RESTARTS = 24
 """Seeded restarts that look for another IK solution of a pose goal when the nearest one fails a check."""
 BRANCH_RESTART_BATCHES = 4
-"""Batches of `BRANCH_RESTARTS` tried while none has found a solution that passes: a goal whose passing
-solutions are rare (about one restart in nine; the first at restart 34) is otherwise planned onto a limit."""
+"""Batches of `BRANCH_RESTARTS` tried while none has found a solution that passes and the fallback would sit
+on a limit (no candidate `FALLBACK_CLEARANCE_FRACTION` of the margin clear): a goal whose passing solutions
+are rare (about one restart in nine; the first at restart 34) is otherwise planned onto a limit."""
+FALLBACK_CLEARANCE_FRACTION = 0.1
+"""The fraction of the margin below which a fallback solution counts as on the limit."""
 PATH_SAMPLES = 21
 """Postures along a joint path (ends included) at which its conditioning is checked."""
 
@@ -61,8 +64,8 @@ def pose_goal_posture(
     position limits and, with `conditioned` (the Cartesian laws), joined to q_from by a well-conditioned
     joint path; the nearest such solution in max_j |q_j - q_from,j| / dq_max,j [s] (`travel_s`). The
     solution nearest in the IK's own sense is kept when it passes and its travel is within max_travel_s;
-    otherwise seeded restarts look for a nearer one (more batches of them while none passes). Without any
-    that passes (a pose whose every solution
+    otherwise seeded restarts look for a nearer one (more batches of them while none passes and the fallback
+    would sit on a limit). Without any that passes (a pose whose every solution
     lies closer to a limit than the margin): the nearest of those clear of the limits (`_clear_of_limits`);
     None when no IK converged."""
     found = solve_ik(model, goal, q_init=q_from, q_null=q_null)
@@ -84,8 +87,11 @@ def pose_goal_posture(
             cost = travel_s(model, q_from, q)
             if cost < best_cost and _acceptable(model, q_from, q, margin_rad, conditioned):
                 best, best_cost = q, cost
-        if best is not None and (restart + 1) % BRANCH_RESTARTS == 0:
-            break  # a batch of restarts ended with a solution that passes
+        if (restart + 1) % BRANCH_RESTARTS == 0 and (
+            best is not None
+            or _fallback_clear(model, q_from, candidates, margin_rad=margin_rad, conditioned=conditioned)
+        ):
+            break  # a batch ended with a solution that passes, or a fallback off the limits
     if best is None:
         return _clear_of_limits(model, q_from, candidates, margin_rad=margin_rad, conditioned=conditioned)
     return best
@@ -137,6 +143,17 @@ def _clear_of_limits(
     floor = 0.5 * min(margin_rad, max(clearances))
     kept = [q for q, c in zip(candidates, clearances, strict=True) if c >= floor]
     return min(kept, key=lambda q: travel_s(model, q_from, q))
+
+
+def _fallback_clear(
+    model: RobotModel, q_from: np.ndarray, candidates: list, *, margin_rad: float, conditioned: bool
+) -> bool:
+    """Whether `_clear_of_limits` has a candidate at least `FALLBACK_CLEARANCE_FRACTION` of the margin inside the
+    limits (a well-conditioned one, with `conditioned`, where there are any)."""
+    if conditioned:  # as `_clear_of_limits`: the well-conditioned candidates if any
+        candidates = [q for q in candidates if _acceptable(model, q_from, q, -np.inf, conditioned)] or candidates
+    floor_rad = FALLBACK_CLEARANCE_FRACTION * margin_rad
+    return any(np.min(model.spec.limit_clearance_rad(q)) >= floor_rad for q in candidates)
 
 
 def _acceptable(model: RobotModel, q_from: np.ndarray, q: np.ndarray, margin_rad: float, conditioned: bool) -> bool:
