@@ -10,7 +10,7 @@ from baselines import make_controller, make_policy
 from baselines.control import laws
 from baselines.control.ik import solve_ik
 from baselines.control.linalg import damped_least_squares, null_space_projector
-from baselines.control.trajectory import WaypointPlan, quintic
+from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan, cruise_blend, quintic
 from iiwa_env import RL_KWARGS
 from iiwa_env.robots import IIWA14, REPORT_NULL_POSTURE
 
@@ -37,6 +37,33 @@ def test_quintic_boundary_conditions_and_velocity_against_finite_difference():
         _, v, a = quintic(t, duration, x0, x1)
         np.testing.assert_allclose(v, (p_plus - p_minus) / (2 * eps), atol=1e-7)
         np.testing.assert_allclose(a, (v_plus - v_minus) / (2 * eps), atol=1e-6)
+
+
+def test_cruise_blend_is_rest_to_rest_with_its_rate_and_acceleration_the_derivatives():
+    """a(0) = 0, a(T) = 1 at rest, peak rate 1 / (T - tau) (below the quintic's 15 / 8T), and rate and
+    acceleration equal to central differences, across the ramp, cruise and fall, for several ramps."""
+    duration = 5.0
+    for ramp in (0.5, 1.38, 2.5):
+        for t, blend_ref in ((0.0, 0.0), (duration, 1.0)):
+            blend, rate, accel = cruise_blend(t, duration, ramp)
+            assert abs(blend - blend_ref) < 1e-12 and abs(rate) < 1e-12 and abs(accel) < 1e-12
+        times = np.linspace(0.0, duration, 2001)
+        rates = [cruise_blend(t, duration, ramp)[1] for t in times]
+        np.testing.assert_allclose(max(rates), 1.0 / (duration - ramp), rtol=1e-12)
+        eps = 1e-6
+        for t in np.linspace(0.05, duration - 0.05, 41):
+            _, rate, accel = cruise_blend(t, duration, ramp)
+            plus, minus = cruise_blend(t + eps, duration, ramp), cruise_blend(t - eps, duration, ramp)
+            assert abs(rate - (plus[0] - minus[0]) / (2 * eps)) < 1e-7
+            assert abs(accel - (plus[1] - minus[1]) / (2 * eps)) < 1e-5
+    assert 1.0 / (duration - 1.38) < QUINTIC_PEAK_RATE / duration
+    plan = WaypointPlan(np.array([0.0, 5.0, 10.0]), np.array([[0.0, 0.0], [1.0, 2.0], [3.0, 0.0]]), [1.0, 0.0])
+    np.testing.assert_allclose(plan.sample(2.5)[0], [0.5, 1.0], atol=1e-12)  # symmetric: halfway at T / 2
+    np.testing.assert_allclose(plan.sample(7.5)[0], quintic(2.5, 5.0, np.array([1.0, 2.0]), np.array([3.0, 0.0]))[0])
+    with pytest.raises(ValueError, match="ramp_s must be in"):
+        cruise_blend(1.0, 5.0, 3.0)
+    with pytest.raises(ValueError, match="ramps_s must be one value"):
+        WaypointPlan(np.array([0.0, 5.0]), np.zeros((2, 2)), [3.0])
 
 
 def test_damped_least_squares_matches_pinv_and_projector_annihilates_j(model):

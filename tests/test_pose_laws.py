@@ -207,6 +207,25 @@ def test_pose_branch_restarts_until_a_solution_clears_the_limits():
     assert np.min(clearance) >= np.deg2rad(5.0) - 1e-9
 
 
+@pytest.mark.parametrize("robust", [False, True])
+def test_a_fast_joint_path_cruises_within_the_speed_fraction(robust):
+    """Random pose goal 1075: every IK solution of goal 2 reached without crossing a singularity needs joint 3
+    at 0.95 of its limit as a quintic, past the laws' 0.8; resolved_rate clipped a torque there, and with 14 kg
+    its robust variant ran joint 5 to 5x its limit. The segment cruises at JOINT_PATH_SPEED_FRACTION."""
+    env_kwargs = {"payload_mass": 14.0} if robust else {}
+    result, policy = _episode_and_policy(
+        "resolved_rate", robot="iiwa14", robust=robust, seed=1075, deadlines=(5.0, 10.0), **env_kwargs
+    )
+    _assert_clean(result)
+    controller = policy.controller
+    plan = controller.ee_plan.joint_plan
+    assert plan.ramps_s[1] > 0.0
+    speeds = [np.abs(plan.sample(t)[1]) / controller.dq_max for t in np.linspace(5.0, 10.0, 501)]
+    assert np.max(speeds) <= JOINT_PATH_SPEED_FRACTION + 1e-9
+    step = np.abs(np.diff(controller.ee_plan.joint_waypoints[1:], axis=0)[0]) / controller.dq_max
+    assert QUINTIC_PEAK_RATE * np.max(step) / 5.0 > 0.9  # the quintic would have been this fast
+
+
 def result_goals(*, seed: int) -> np.ndarray:
     """The random pose goals of an IiwaPoseReach-v0 episode."""
     env = gym.make("IiwaPoseReach-v0", goal_sampling="random")

@@ -25,7 +25,7 @@ import pinocchio as pin
 
 from baselines.control.ik import solve_ik
 from baselines.control.pose_branch import well_conditioned
-from baselines.control.trajectory import WaypointPlan, quintic_blend
+from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan, quintic_blend
 from iiwa_env.robots import RobotModel
 
 LINE_SAMPLES = 21
@@ -34,6 +34,9 @@ LINE_SAMPLES = 21
 LIMIT_MARGIN_FRACTION = 0.05
 """A straight segment is kept only if its IK posture stays this fraction of each joint's range away
 from the limits."""
+
+MIN_RAMP_FRACTION = 0.1
+"""The shortest `cruise_blend` ramp a joint-path segment takes, as a fraction of the segment."""
 
 SPEED_SAMPLES = 201
 """Times per segment at which a straight segment's posture speed is checked against `max_speed`."""
@@ -63,6 +66,8 @@ class CartesianPlan:
             would move a joint faster (it passes near a singularity: on the UR5 the wrist over the base
             axis needed 2.3x joint 1's limit) follows the joint path's image instead. None: no check
             (for laws that do not track the posture, as the report's).
+        joint_path_speed: joint speeds [rad/s] a joint-path segment keeps to: one whose quintic would be
+            faster cruises instead (`trajectory.cruise_blend`, the same path in joint space). None: quintics.
     """
 
     def __init__(
@@ -74,6 +79,7 @@ class CartesianPlan:
         goal_posture: Callable[[np.ndarray, int], np.ndarray],
         q_null: np.ndarray,
         max_speed: np.ndarray | None = None,
+        joint_path_speed: np.ndarray | None = None,
     ) -> None:
         self.model = model
         self.times_s = np.concatenate([[0.0], deadlines_s])
@@ -120,7 +126,23 @@ class CartesianPlan:
         self._steps = [self.points[k + 1] - self.points[k] for k in range(len(goals))]
         self.joint_waypoints = np.array(waypoints)
         """(k + 1, n) [rad]: the joint posture at t = 0 and at each deadline, continuous across segments."""
-        self.joint_plan = WaypointPlan(self.times_s, self.joint_waypoints)
+        ramps_s = None if joint_path_speed is None else self._joint_path_ramps(joint_path_speed)
+        self.joint_plan = WaypointPlan(self.times_s, self.joint_waypoints, ramps_s)
+
+    def _joint_path_ramps(self, joint_path_speed: np.ndarray) -> np.ndarray:
+        """Per segment, the `cruise_blend` ramp [s] that keeps a joint-path segment within joint_path_speed
+        [rad/s] where its quintic would not (0: the quintic; at least a tenth of the segment, where even
+        that cannot), as T (1 - need), need = max_j |dq_j| / (T v_j) its mean speed over the bound."""
+        durations_s = np.diff(self.times_s)
+        ramps_s = np.zeros(len(durations_s))
+        for k, duration_s in enumerate(durations_s):
+            if self.line_postures[k] is not None:
+                continue
+            step = np.abs(self.joint_waypoints[k + 1] - self.joint_waypoints[k])
+            need = float(np.max(step / (duration_s * joint_path_speed)))
+            if QUINTIC_PEAK_RATE * need > 1.0:
+                ramps_s[k] = duration_s * max(1.0 - need, MIN_RAMP_FRACTION)
+        return ramps_s
 
     def _line_posture(self, k: int, q: np.ndarray, q_null: np.ndarray) -> np.ndarray | None:
         """IK along segment k's straight line (and geodesic, for poses), each sample solved from the last."""

@@ -71,8 +71,9 @@ elsewhere the joint path's image."""
 JOINT_PATH_SPEED_FRACTION = 0.7
 """A Cartesian law's pose plan goes by a joint path to the goal's IK solution nearest in the IK's sense
 only if that path stays within this fraction of every joint's speed limit, else to a nearer solution where
-seeded restarts find one: the laws brake above 0.8 of the limits, and a path past that is not tracked
-(a path at 0.95 of joint 3's limit clipped joint 2's torque)."""
+seeded restarts find one; a joint path still faster than that as a quintic cruises at it instead
+(`CartesianPlan(joint_path_speed=)`): the laws brake above 0.8 of the limits, and a path past that is not
+tracked (a quintic at 0.95 of joint 3's limit clipped joint 2's torque)."""
 
 OBSERVER_TO_VELOCITY_BANDWIDTH = 0.5
 """The momentum observer's bandwidth over the designed velocity-loop bandwidth: fast, since the observer
@@ -389,7 +390,10 @@ class CartesianController(Controller):
                 max_travel_s=max_travel_s,
             )
 
-        self.ee_plan = CartesianPlan(self.model, q0, goals, deadlines_s, posture_at, self.q_null, max_speed)
+        joint_path_speed = JOINT_PATH_SPEED_FRACTION * self.dq_max if self.pose else None
+        self.ee_plan = CartesianPlan(
+            self.model, q0, goals, deadlines_s, posture_at, self.q_null, max_speed, joint_path_speed=joint_path_speed
+        )
         # A goal may need a joint closer to its limit than the margin (the elbow, for a goal next to
         # the shoulder): there the margin shrinks to half the plan's own clearance.
         clearance = self.spec_robot.limit_clearance_rad(self.ee_plan.joint_waypoints).min(axis=0)
