@@ -17,7 +17,26 @@ import numpy as np
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-KERNELS = ("Haswell", "SkylakeX")  # the pair that differed most at the singular start
+
+
+def cpu_flags() -> set[str]:
+    """The CPU's feature flags (/proc/cpuinfo), empty where the file or its flags line is missing."""
+    cpuinfo = Path("/proc/cpuinfo")
+    if cpuinfo.exists():
+        for line in cpuinfo.read_text().splitlines():
+            if line.startswith("flags"):
+                return set(line.split(":", 1)[1].split())
+    return set()
+
+
+def kernel_pair(flags: set[str]) -> tuple[str, str]:
+    """Two OpenBLAS kernels this CPU can run: Haswell (AVX2, FMA) against SkylakeX (AVX-512), the pair that
+    differed most at the singular start, where AVX-512 exists; else against Prescott (SSE3, no FMA). A kernel
+    past the CPU's instruction set dies of an illegal instruction."""
+    return ("Haswell", "SkylakeX") if "avx512f" in flags else ("Haswell", "Prescott")
+
+
+KERNELS = kernel_pair(cpu_flags())
 EPISODES = [("impedance", 25), ("impedance", 33), ("resolved_rate", 25), ("joint_pd_ik", 25)]
 SCRIPT = """
 import json, sys
