@@ -377,7 +377,7 @@ class CartesianController(Controller):
         durations_s = np.diff(np.concatenate([[0.0], deadlines_s]))
 
         def posture_at(q_from: np.ndarray, k: int) -> np.ndarray:
-            # The joint path to it is a quintic: peak speed QUINTIC_PEAK_RATE * travel / duration.
+            # A quintic joint path to it peaks at QUINTIC_PEAK_RATE * travel / duration.
             max_travel_s = JOINT_PATH_SPEED_FRACTION * durations_s[k] / QUINTIC_PEAK_RATE
             return goal_posture(
                 self.model,

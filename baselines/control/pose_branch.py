@@ -72,12 +72,15 @@ def pose_goal_posture(
     if not found.converged:
         return None
     first = _solution(model, goal, found.q, q_from=q_from, q_null=q_null, margin_rad=margin_rad)
-    first_passes = _acceptable(model, q_from, first, margin_rad, conditioned)
-    if first_passes and travel_s(model, q_from, first) <= max_travel_s:
+    first_passes, first_cost = (
+        _acceptable(model, q_from, first, margin_rad, conditioned),
+        travel_s(model, q_from, first),
+    )
+    if first_passes and first_cost <= max_travel_s:
         return first
     lower, upper = model.spec.position_limits
     rng = np.random.default_rng(0)
-    best, best_cost = (first, travel_s(model, q_from, first)) if first_passes else (None, np.inf)
+    best, best_cost = (first, first_cost) if first_passes else (None, np.inf)
     candidates = [first]
     for restart in range(BRANCH_RESTART_BATCHES * BRANCH_RESTARTS):
         result = solve_ik(model, goal, q_init=rng.uniform(lower, upper), q_null=q_null, max_restarts=0)
@@ -136,9 +139,7 @@ def _clear_of_limits(
     """The nearest candidate (in units of the speed limits) among those at least half as far from the limits
     as the farthest one (or half the margin), among the well-conditioned ones if any: off the limits without
     a long detour to a far branch."""
-    if conditioned:
-        clear = [q for q in candidates if _acceptable(model, q_from, q, -np.inf, conditioned)]
-        candidates = clear or candidates
+    candidates = _fallback_pool(model, q_from, candidates, conditioned=conditioned)
     clearances = [float(np.min(model.spec.limit_clearance_rad(q))) for q in candidates]
     floor = 0.5 * min(margin_rad, max(clearances))
     kept = [q for q, c in zip(candidates, clearances, strict=True) if c >= floor]
@@ -150,10 +151,17 @@ def _fallback_clear(
 ) -> bool:
     """Whether `_clear_of_limits` has a candidate at least `FALLBACK_CLEARANCE_FRACTION` of the margin inside the
     limits (a well-conditioned one, with `conditioned`, where there are any)."""
-    if conditioned:  # as `_clear_of_limits`: the well-conditioned candidates if any
-        candidates = [q for q in candidates if _acceptable(model, q_from, q, -np.inf, conditioned)] or candidates
     floor_rad = FALLBACK_CLEARANCE_FRACTION * margin_rad
-    return any(np.min(model.spec.limit_clearance_rad(q)) >= floor_rad for q in candidates)
+    pool = _fallback_pool(model, q_from, candidates, conditioned=conditioned)
+    return any(np.min(model.spec.limit_clearance_rad(q)) >= floor_rad for q in pool)
+
+
+def _fallback_pool(model: RobotModel, q_from: np.ndarray, candidates: list, *, conditioned: bool) -> list:
+    """The candidates `_clear_of_limits` chooses among: with `conditioned`, those reached by a well-conditioned
+    joint path where there are any; otherwise all."""
+    if not conditioned:
+        return candidates
+    return [q for q in candidates if _acceptable(model, q_from, q, -np.inf, conditioned)] or candidates
 
 
 def _acceptable(model: RobotModel, q_from: np.ndarray, q: np.ndarray, margin_rad: float, conditioned: bool) -> bool:
