@@ -43,6 +43,17 @@ def damping_stability_margin(model: RobotModel, damping_nms: np.ndarray, dt_s: f
 
 
 @dataclass(frozen=True)
+class BackgroundTorques:
+    """The background part of `Actuation`'s formula, for an engine that applies it itself at every physics
+    step: tau = clip(tau_policy + g(q) [if gravity_compensation] - D dq, -tau_max_nm, tau_max_nm), where
+    g(q) is the arm's gravity torques without any payload (the controllers' model does not know one)."""
+
+    gravity_compensation: bool
+    damping_nms: np.ndarray
+    tau_max_nm: np.ndarray
+
+
+@dataclass(frozen=True)
 class Actuation:
     """The action-to-torque map of one env (see the module docstring). The torque methods take one
     arm's (n,) arrays or a batch of arms' (batch, n) rows.
@@ -152,6 +163,12 @@ class Actuation:
         if self.gravity_compensation:
             tau_nm = tau_nm + (self.model.gravity(q) if q.ndim == 1 else self.model.gravity_rows(q))
         return tau_nm
+
+    def background(self) -> BackgroundTorques | None:
+        """This actuation's background torques as an engine would apply them natively (None if none)."""
+        if not self.has_background_torques:
+            return None
+        return BackgroundTorques(self.gravity_compensation, self.background_damping_nms, self.tau_max_nm)
 
     def background_torque(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray | float:
         """What the env adds to the policy's torque at state (q, dq): g(q) and -D dq [N m] (0.0 if nothing)."""

@@ -130,6 +130,7 @@ class IiwaReachEnv(gym.Env):
     | `reward` | None | a `RewardConfig`, or its fields as keywords (`reward_type`, `effort_weight`, ...) |
     | `backend` | "pybullet" | the physics engine: "pybullet" or "mujoco" (extra `mujoco`; no rendering) (***) |
     | `rotor_inertia` | False | add the arm's reflected rotor inertia to the plant and the models (MuJoCo only) (***) |
+    | `physics_threads` | 0 | C threads of the rollout that steps arms with background torques (MuJoCo only) (***) |
     | `parts` | None | an `EnvParts` (`iiwa_env.parts.make_parts(**keywords)`) instead of the keywords above |
 
     (goals) the arm's `RobotSpec.default_goals_m`: the report's two goals on the iiwa (poses:
@@ -141,8 +142,9 @@ class IiwaReachEnv(gym.Env):
     `rotation_error` [rad], `ee_quat` and `deadline_rotation_errors` [rad]; success needs every deadline
     angle within `rotation_tolerance` too. q and -q are the same goal everywhere (docs/environment.md).
 
-    (***) `backend="mujoco"` compiles the same URDF in MuJoCo (`iiwa_env.mujoco_sim`): the same spaces,
-    rewards, infos and actuation; the engines differ in their constraint solvers (joint limits, friction).
+    (***) `backend="mujoco"` compiles the same URDF in MuJoCo (`iiwa_env.mujoco_model`): the same spaces,
+    rewards, infos and actuation (its actuators apply the background torques, `iiwa_env.mujoco_sim`); the
+    engines differ in their constraint solvers (joint limits, friction).
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
     at each reset from the env's generator (`iiwa_env.perturbations`).
@@ -195,6 +197,8 @@ class IiwaReachEnv(gym.Env):
             time_step_s=1.0 / PHYSICS_HZ,
             gui=render_mode == "human",
             steps_per_call=parts.physics_steps_per_call,
+            background=parts.native_background,
+            threads=parts.physics_threads,
         )
         self._dt = self.dt
         self._dynamics = self.perturbations.sample(self.np_random)
@@ -320,6 +324,9 @@ class IiwaReachEnv(gym.Env):
         if not self.actuation.has_background_torques:
             self.sim.step(tau_policy_nm)
             return tau_policy_nm, torque_clipped
+        if self.sim.applies_background:
+            tau_rows, clipped_rows = self.sim.step_background_rows(tau_policy_nm[None])
+            return tau_rows[0], torque_clipped | clipped_rows[0]
         q, dq = self._q, self._dq
         tau_nm = tau_policy_nm
         for substep in range(self.substeps):

@@ -1,79 +1,29 @@
 """MuJoCo simulation of fixed-base arms with `BulletSim`'s interface: the second physics engine (extra `mujoco`).
 
-MuJoCo compiles the same URDF PyBullet loads, with what would make it disagree with a rigid-body model
-of that URDF removed (each measured against Pinocchio in tests/test_mujoco.py):
-
-- visual and collision elements dropped before compiling: the arm moves in free space with no contacts
-  (as on PyBullet), and MuJoCo needs none of the meshes; rendering stays with the PyBullet backend;
-- `fusestatic="false"`: links on fixed joints stay bodies (a fused end-effector frame would vanish);
-- `balanceinertia="false"`: the URDF's inertia as written;
-- the URDF's joint damping and friction, which MuJoCo's URDF import reads, set to 0 (PyBullet's are switched
-  off too); the episode's drawn damping and friction set them again;
-- MuJoCo's semi-implicit Euler integrator (v+ = v + dt a, q+ = q + dt v+), the scheme PyBullet steps with,
-  so that the two engines differ in their solvers and not in the integration rule.
-
-Torques go into `qfrc_applied` (generalised forces, no actuator model), as PyBullet's torque control.
-Each arm has its own `MjModel` and `MjData` (an episode's payload or damping changes one arm's model).
+Each arm has its own `MjModel` and `MjData` (an episode's payload or damping changes one arm's model),
+compiled by `mujoco_model.compile_arm` from the URDF PyBullet loads. Torques go into `qfrc_applied`
+(generalised forces, no actuator model), as PyBullet's torque control, except in a simulation built with
+`BackgroundTorques`: there the model's actuators apply the policy's torque with g(q) and -D dq at every
+physics step, and `step_background_rows` advances all arms by one control period in one call of MuJoCo's
+`rollout` (C, `threads` threads; 0 steps them on the calling thread).
 """
 
 from __future__ import annotations
 
-import xml.etree.ElementTree as ET
-from typing import Any
-
 import numpy as np
 
+from iiwa_env.actuation import BackgroundTorques
+from iiwa_env.mujoco_model import PAYLOAD_BODY, compile_arm, import_mujoco
 from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
-from iiwa_env.sim import GRAVITY_MPS2, check_world
-
-INSTALL_HINT = 'the MuJoCo backend needs the mujoco extra: pip install -e ".[mujoco]"'
-
-
-def import_mujoco() -> Any:
-    """The `mujoco` module, or an ImportError that names the extra to install."""
-    try:
-        import mujoco
-    except ImportError as error:
-        raise ImportError(INSTALL_HINT) from error
-    return mujoco
-
-
-def mujoco_xml(spec: RobotSpec) -> str:
-    """`spec`'s URDF without visual and collision elements, with the compiler settings of the docstring."""
-    root = ET.parse(spec.urdf_path).getroot()
-    for link in root.iter("link"):
-        for tag in ("visual", "collision"):
-            for element in link.findall(tag):
-                link.remove(element)
-    extension = ET.SubElement(root, "mujoco")
-    ET.SubElement(extension, "compiler", {"fusestatic": "false", "discardvisual": "true", "balanceinertia": "false"})
-    return ET.tostring(root, encoding="unicode")
-
-
-def compile_arm(spec: RobotSpec, time_step_s: float) -> Any:
-    """`spec`'s arm compiled by MuJoCo: no damping or friction, the spec's armature (its rotor inertia with
-    `with_rotor_inertia`, else none), gravity along -z, semi-implicit Euler at time_step_s. Raises
-    ValueError when the compiled joints are not the spec's."""
-    mujoco = import_mujoco()
-    model = mujoco.MjModel.from_xml_string(mujoco_xml(spec))
-    names = [mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j) for j in range(model.njnt)]
-    hinge = int(mujoco.mjtJoint.mjJNT_HINGE)
-    if model.nv != spec.n_joints or any(int(t) != hinge for t in model.jnt_type):
-        raise ValueError(f"{spec.urdf_path} compiles to joints {names} in MuJoCo; the spec has {spec.n_joints} hinges")
-    model.dof_damping[:] = 0.0
-    model.dof_frictionloss[:] = 0.0
-    model.dof_armature[:] = spec.armature_kgm2
-    model.opt.gravity[:] = (0.0, 0.0, GRAVITY_MPS2)
-    model.opt.timestep = float(time_step_s)
-    model.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
-    return model
+from iiwa_env.sim import check_world
 
 
 class MujocoSim:
     """`n_arms` copies of one arm, each its own MuJoCo model and data, stepped at `time_step_s`,
     `steps_per_call` steps per `step` (the torque held over them). The arguments and methods are
-    `BulletSim`'s; `gui` (a window) and rendering are not offered on this backend.
+    `BulletSim`'s; `gui` (a window) and rendering are not offered on this backend. With `background`
+    the arms are stepped only by `step_background_rows` (`threads`: the rollout's C threads).
 
     Raises ImportError naming the `mujoco` extra when MuJoCo is not installed.
     """
@@ -85,6 +35,9 @@ class MujocoSim:
         gui: bool = False,
         steps_per_call: int = 1,
         n_arms: int = 1,
+        *,
+        background: BackgroundTorques | None = None,
+        threads: int = 0,
     ) -> None:
         if gui:
             raise ValueError("render_mode='human' needs backend='pybullet': the MuJoCo backend has no window")
@@ -93,15 +46,18 @@ class MujocoSim:
         self.spec = spec
         self.time_step_s = float(time_step_s)
         self.steps_per_call = int(steps_per_call)
-        first = compile_arm(spec, self.time_step_s)
-        self.models = [first] + [compile_arm(spec, self.time_step_s) for _ in range(n_arms - 1)]
+        self.background = background
+        self.models = [compile_arm(spec, self.time_step_s, background) for _ in range(n_arms)]
         self.datas = [self._mujoco.MjData(model) for model in self.models]
-        ee_body = self._mujoco.mj_name2id(first, self._mujoco.mjtObj.mjOBJ_BODY, spec.ee_frame)
-        if ee_body < 0:
-            raise ValueError(f"link {spec.ee_frame!r} is not a body of {spec.urdf_path} in MuJoCo")
-        self.ee_body = ee_body
-        self._ee_mass_kg = float(first.body_mass[ee_body])
+        self.ee_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, spec.ee_frame)
+        self.payload_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, PAYLOAD_BODY)
+        self._rollout = _BackgroundRollout(self, threads) if background is not None else None
         self._open = True
+
+    @property
+    def applies_background(self) -> bool:
+        """True when the model's actuators apply the background torques (`step_background_rows`)."""
+        return self._rollout is not None
 
     @property
     def n_arms(self) -> int:
@@ -130,11 +86,11 @@ class MujocoSim:
         self.set_joint_friction(dynamics.joint_friction, arm=arm)
 
     def set_payload_mass(self, payload_kg: float, arm: int = 0) -> None:
-        """Add a point mass [kg] at the end-effector body's centre of mass (its inertia about the centre of
-        mass unchanged, as on PyBullet; 0 restores the URDF)."""
+        """A point mass [kg] at the end-effector body's centre of mass: the payload body's mass (the
+        end-effector's inertia about that point unchanged, as on PyBullet; 0 restores the URDF)."""
         self._check_open()
         model = self.models[arm]
-        model.body_mass[self.ee_body] = self._ee_mass_kg + float(payload_kg)
+        model.body_mass[self.payload_body] = float(payload_kg)
         self._mujoco.mj_setConst(model, self.datas[arm])
 
     def set_joint_damping(self, damping: np.ndarray, arm: int = 0) -> None:
@@ -159,7 +115,7 @@ class MujocoSim:
 
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques tau [N m] to arm 0 for `steps_per_call` physics steps."""
-        self._check_open()
+        self._check_torque_stepping()
         data = self.datas[0]
         data.qfrc_applied[:] = tau
         self._mujoco.mj_step(self.models[0], data, self.steps_per_call)
@@ -167,11 +123,26 @@ class MujocoSim:
     def step_rows(self, tau_nm: np.ndarray) -> None:
         """Apply joint torques tau_nm (n_arms, n) [N m], row i to arm i, and advance every arm by
         `steps_per_call` physics steps."""
-        self._check_open()
+        self._check_torque_stepping()
         step = self._mujoco.mj_step
         for model, data, tau_row in zip(self.models, self.datas, tau_nm, strict=True):
             data.qfrc_applied[:] = tau_row
             step(model, data, self.steps_per_call)
+
+    def _check_torque_stepping(self) -> None:
+        self._check_open()
+        if self._rollout is not None:
+            raise RuntimeError("this simulation applies background torques: step it with step_background_rows")
+
+    def step_background_rows(self, tau_policy_nm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Advance every arm by `steps_per_call` physics steps with the policy's torques tau_policy_nm
+        (n_arms, n) [N m] held and the background torques added at each step (simulations built with
+        `background`). Returns the torques applied at the last step (n_arms, n) [N m] and whether each
+        joint's sum was clipped at any step (n_arms, n)."""
+        self._check_open()
+        if self._rollout is None:
+            raise RuntimeError("this simulation has no background torques: step it with step_rows")
+        return self._rollout.step(np.asarray(tau_policy_nm, dtype=np.float64))
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions q [rad] and velocities dq [rad/s] of arm 0, shape (n,) each."""
@@ -196,6 +167,55 @@ class MujocoSim:
         raise ValueError("render_mode='rgb_array' needs backend='pybullet': the MuJoCo backend does not render")
 
     def close(self) -> None:
-        """Release the models (idempotent)."""
+        """Release the models and the rollout's threads (idempotent)."""
+        if self._rollout is not None:
+            self._rollout.close()
+            self._rollout = None
         self._open = False
         self.models, self.datas = [], []
+
+
+class _BackgroundRollout:
+    """One control period of every arm of a `MujocoSim` with background torques in one `rollout` call:
+    each arm's state read out of its `MjData`, `steps_per_call` steps in C, the last state written back.
+    The constraint solver (active only with joint friction) starts each call cold, as rollout does; its
+    answer differs from continuous stepping by less than its tolerance."""
+
+    def __init__(self, sim: MujocoSim, threads: int) -> None:
+        from mujoco import rollout
+
+        mujoco = sim._mujoco
+        self._sim = sim
+        self._state_spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        model = sim.models[0]
+        n_state, n_steps = mujoco.mj_stateSize(model, self._state_spec), sim.steps_per_call
+        self._initial = np.zeros((sim.n_arms, n_state))
+        self._control = np.zeros((sim.n_arms, 1, model.nu))
+        self._states = np.zeros((sim.n_arms, n_steps, n_state))
+        self._tau_nm = np.zeros((sim.n_arms, n_steps, model.nsensordata))
+        self._tau_max_nm = np.asarray(sim.background.tau_max_nm, dtype=np.float64)
+        self._thread_datas = [mujoco.MjData(model) for _ in range(max(threads, 1))]
+        self._pool = rollout.Rollout(nthread=threads)
+
+    def step(self, tau_policy_nm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        mujoco, sim, spec = self._sim._mujoco, self._sim, self._state_spec
+        n = sim.spec.n_joints
+        for row, model, data in zip(self._initial, sim.models, sim.datas, strict=True):
+            mujoco.mj_getState(model, data, row, spec)
+        self._control[:, 0, :n] = tau_policy_nm
+        self._pool.rollout(
+            sim.models,
+            self._thread_datas,
+            self._initial,
+            self._control,
+            nstep=sim.steps_per_call,
+            state=self._states,
+            sensordata=self._tau_nm,
+        )
+        for row, model, data in zip(self._states[:, -1], sim.models, sim.datas, strict=True):
+            mujoco.mj_setState(model, data, row, spec)
+        clipped = (np.abs(self._tau_nm) >= self._tau_max_nm).any(axis=1)
+        return self._tau_nm[:, -1].copy(), clipped
+
+    def close(self) -> None:
+        self._pool.close()

@@ -17,7 +17,7 @@ import numpy as np
 from gymnasium import spaces
 
 from iiwa_env import validation
-from iiwa_env.actuation import Actuation
+from iiwa_env.actuation import Actuation, BackgroundTorques
 from iiwa_env.engines import BACKENDS
 from iiwa_env.limits import StateLimits
 from iiwa_env.observation import OBS_MODES, ObsLayout
@@ -47,6 +47,7 @@ class EnvParts:
     terminate_on_violation: bool
     keywords: MappingProxyType
     backend: str = "pybullet"
+    physics_threads: int = 0
 
     @property
     def dt(self) -> float:
@@ -64,10 +65,18 @@ class EnvParts:
         return self.obs_layout.space(MAX_JOINT_SPEED_RADPS, self.perturbations.noisy_observations)
 
     @property
+    def native_background(self) -> BackgroundTorques | None:
+        """The background torques the engine applies itself: MuJoCo's actuators do (`mujoco_model`); on
+        PyBullet (None) the env adds them at each physics step."""
+        return self.actuation.background() if self.backend == "mujoco" else None
+
+    @property
     def physics_steps_per_call(self) -> int:
-        """Physics steps per simulator call: the whole control period when the action is held as it is;
-        one at a time with background torques (g(q), -D dq), which change at every physics step."""
-        return 1 if self.actuation.has_background_torques else self.substeps
+        """Physics steps per simulator call: the whole control period when the action is held as it is or
+        the engine applies the background torques; one at a time when the env adds them (g(q), -D dq
+        change at every physics step)."""
+        env_adds_background = self.actuation.has_background_torques and self.native_background is None
+        return 1 if env_adds_background else self.substeps
 
 
 def make_parts(
@@ -94,6 +103,7 @@ def make_parts(
     reward: RewardConfig | None = None,
     backend: str = "pybullet",
     rotor_inertia: bool = False,
+    physics_threads: int = 0,
     **reward_settings: Any,
 ) -> EnvParts:
     """The parts of an env from its keywords (`IiwaReachEnv`'s table; each checked with a `ValueError`
@@ -142,7 +152,16 @@ def make_parts(
         terminate_on_violation=validation.flag("terminate_on_violation", terminate_on_violation),
         keywords=MappingProxyType(keywords),
         backend=backend,
+        physics_threads=_physics_threads(physics_threads, backend),
     )
+
+
+def _physics_threads(threads: Any, backend: str) -> int:
+    """MuJoCo's rollout threads: an integer >= 0 (0: the calling thread), and 0 on PyBullet."""
+    count = validation.integer("physics_threads", threads, "an integer >= 0", lambda x: x >= 0)
+    if count and backend != "mujoco":
+        raise ValueError("physics_threads needs backend='mujoco': PyBullet steps its world on one thread")
+    return count
 
 
 def _with_rotor_inertia(robot: RobotSpec, rotor_inertia: bool, backend: str) -> RobotSpec:

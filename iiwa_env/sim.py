@@ -224,6 +224,11 @@ class BulletSim:
         return self._cid
 
     @property
+    def applies_background(self) -> bool:
+        """False: on PyBullet the env adds the background torques (g(q), -D dq) at each physics step."""
+        return False
+
+    @property
     def is_open(self) -> bool:
         """False once `close` has run."""
         return self._open

@@ -91,6 +91,8 @@ class IiwaReachVectorEnv(VectorEnv):
             self.spec_robot,
             time_step_s=1.0 / PHYSICS_HZ,
             steps_per_call=parts.physics_steps_per_call,
+            background=parts.native_background,
+            threads=parts.physics_threads,
             n_arms=n_arms,
         )
         self._dt = parts.dt
@@ -238,6 +240,9 @@ class IiwaReachVectorEnv(VectorEnv):
         if not self.actuation.has_background_torques:
             self.sim.step_rows(tau_nm)
             return tau_nm, torque_clipped
+        if self.sim.applies_background:
+            tau_applied, clipped = self.sim.step_background_rows(tau_nm)
+            return tau_applied, torque_clipped | clipped
         n = self.spec_robot.n_joints
         state = self._state
         for substep in range(self.substeps):

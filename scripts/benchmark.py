@@ -189,7 +189,7 @@ def mujoco_torque_loop(sim) -> Callable[[], None]:
 def engine_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
     """PyBullet against MuJoCo, each pair measured in alternation in the same rounds: the bare torque loops,
     the env at 1 kHz (IiwaReach-v0) and at 100 Hz with the RL env's background (IiwaReachRL-v0), and the
-    vector env of 16 arms (IiwaReachRL-v0, one MjData per arm stepped from Python on MuJoCo)."""
+    vector env of 16 arms (`vector_engine_rates`)."""
     from iiwa_env.mujoco_sim import MujocoSim
 
     out = {}
@@ -210,17 +210,78 @@ def engine_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
         out[label] = {**rates, "ratio": rates["mujoco"] / rates["pybullet"]}
         for env in envs.values():
             env.close()
-    n_arms = 16
-    vecs = {backend: make_batched(n_arms, "IiwaReachRL-v0", backend=backend) for backend in ("pybullet", "mujoco")}
+    out.update(vector_engine_rates(calls, repeats))
+    return out
+
+
+def vector_engine_rates(calls: int, repeats: int, n_arms: int = 16) -> dict[str, dict[str, float]]:
+    """The vector env of `n_arms` arms on IiwaReachRL-v0: PyBullet against MuJoCo's rollout on the calling
+    thread and on 2 C threads (`physics_threads`), all three alternating in the same rounds."""
+    vecs = {
+        "pybullet": make_batched(n_arms, "IiwaReachRL-v0"),
+        "mujoco": make_batched(n_arms, "IiwaReachRL-v0", backend="mujoco"),
+        "mujoco, 2 threads": make_batched(n_arms, "IiwaReachRL-v0", backend="mujoco", physics_threads=2),
+    }
     rates = median_rates({name: (vector_stepper(vec), max(calls // 100, 20)) for name, vec in vecs.items()}, repeats)
     rates = {name: rate * n_arms for name, rate in rates.items()}
-    out[f"vector env, {n_arms} arms, IiwaReachRL-v0 (arm-steps/s)"] = {
-        **rates,
-        "ratio": rates["mujoco"] / rates["pybullet"],
-    }
     for vec in vecs.values():
         vec.close()
-    return out
+    label = f"vector env, {n_arms} arms, IiwaReachRL-v0 (arm-steps/s)"
+    return {
+        label: {"pybullet": rates["pybullet"], "mujoco": rates["mujoco"], "ratio": rates["mujoco"] / rates["pybullet"]},
+        f"{label}, rollout on 2 threads": {
+            "pybullet": rates["pybullet"],
+            "mujoco": rates["mujoco, 2 threads"],
+            "ratio": rates["mujoco, 2 threads"] / rates["pybullet"],
+        },
+    }
+
+
+def rollout_rates(calls: int, repeats: int, n_arms: int = 16) -> dict[str, float]:
+    """MuJoCo's physics of one 100 Hz control period of `n_arms` arms with IiwaReachRL-v0's background torques
+    (control periods/s): one MjData per arm stepped from Python with `Actuation` adding g(q) and -D dq at each
+    of the 10 physics steps (the env's path on PyBullet), against the model's own actuators in one `rollout`
+    call on the calling thread and on 2 threads; alternating in the same rounds."""
+    from iiwa_env.mujoco_sim import MujocoSim
+
+    env = gym.make("IiwaReachRL-v0", backend="mujoco")
+    actuation, spec, substeps = env.unwrapped.actuation, env.unwrapped.spec_robot, env.unwrapped.substeps
+    env.close()
+    tau_policy_nm = np.zeros((n_arms, spec.n_joints))
+    per_arm = MujocoSim(spec, n_arms=n_arms)
+
+    def python_period() -> None:
+        n = spec.n_joints
+        for _ in range(substeps):
+            state = per_arm.joint_states_rows()
+            per_arm.step_rows(actuation.applied_torque(tau_policy_nm, state[:, :n], state[:, n:])[0])
+
+    sims = {
+        threads: MujocoSim(
+            spec, steps_per_call=substeps, n_arms=n_arms, background=actuation.background(), threads=threads
+        )
+        for threads in (0, 2)
+    }
+    runs = {"per-arm Python": (python_period, calls)}
+    runs.update(
+        {
+            f"rollout, {t} threads": (lambda sim=sim: sim.step_background_rows(tau_policy_nm), calls)
+            for t, sim in sims.items()
+        }
+    )
+    rates = median_rates(runs, repeats)
+    per_arm.close()
+    for sim in sims.values():
+        sim.close()
+    return rates
+
+
+def rollout_markdown(rates: dict[str, float]) -> list[str]:
+    base = rates["per-arm Python"]
+    lines = ["", "MuJoCo, one control period of 16 arms with the background torques (periods/s, medians)", ""]
+    lines += ["| stepping | periods/s | against per-arm Python |", "|---|---|---|"]
+    lines += [f"| {name} | {rate:,.0f} | {rate / base:.2f} |" for name, rate in rates.items()]
+    return lines
 
 
 def engine_markdown(figures: dict[str, dict[str, float]]) -> list[str]:
@@ -968,9 +1029,11 @@ def main(argv: list[str] | None = None) -> int:
     if args.engines_only:
         try:
             figures = engine_rates(calls, repeats)
+            periods = rollout_rates(max(calls // 10, 200), repeats)
         except ImportError as error:
             fail("benchmark.py", str(error))
-        print("\n".join(engine_markdown(figures)))
+        print("\n".join(engine_markdown(figures) + rollout_markdown(periods)))
+        figures["rollout"] = periods
         if args.json:
             Path(args.json).write_text(json.dumps(figures, indent=1))
         return 0

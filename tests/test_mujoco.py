@@ -61,7 +61,8 @@ def test_one_mujoco_step_is_semi_implicit_euler_on_pinocchio_aba(name):
 
 
 def test_the_payload_is_a_point_mass_at_the_end_effector_bodys_centre_of_mass():
-    """14 kg on MuJoCo's flange body against Pinocchio with the same point mass at the same point."""
+    """14 kg in MuJoCo's payload body against Pinocchio with the same point mass at the flange body's centre
+    of mass."""
     spec = ROBOTS["iiwa14"]
     sim = MujocoSim(spec)
     sim.set_payload_mass(14.0)
@@ -78,6 +79,7 @@ def test_the_payload_is_a_point_mass_at_the_end_effector_bodys_centre_of_mass():
         mujoco.mj_inverse(model, data)
         np.testing.assert_allclose(data.qfrc_inverse, pin.rnea(pin_model, pin_data, q, dq, ddq), atol=1e-9)
     sim.set_payload_mass(0.0)
+    assert model.body_mass[sim.payload_body] == 0.0
     assert model.body_mass[sim.ee_body] == pytest.approx(robot.model.inertias[frame.parentJoint].mass, abs=1e-12)
     sim.close()
 
@@ -160,3 +162,84 @@ def test_a_pickled_mujoco_env_continues_the_episode_bit_for_bit():
         np.testing.assert_array_equal(clone.step(action)[0], env.step(action)[0])
     env.close()
     clone.close()
+
+
+def _reference_control_period(sim, actuation, tau_policy_nm, substeps):
+    """One control period the way the env adds the background on PyBullet: Pinocchio's g(q) and -D dq at each
+    physics step through `Actuation.applied_torque`, the sum clipped, one `mj_step` per arm."""
+    clipped = np.zeros(tau_policy_nm.shape, dtype=bool)
+    n = tau_policy_nm.shape[1]
+    for _ in range(substeps):
+        state = sim.joint_states_rows()
+        tau_nm, clipped_now = actuation.applied_torque(tau_policy_nm, state[:, :n], state[:, n:])
+        clipped |= clipped_now
+        sim.step_rows(tau_nm)
+    return tau_nm, clipped
+
+
+@pytest.mark.parametrize("name", list(ROBOTS))
+def test_mujocos_actuators_apply_the_background_torques_as_actuation_does(name):
+    """g(q) by MuJoCo's gravity compensation, -D dq by velocity actuators, the clip by the joints' actuator
+    force range, against Pinocchio's g(q) in `Actuation`: the states after a control period, the last torques
+    and the clip flags, with a 5 kg payload that neither gravity compensation may know."""
+    env = gym.make(
+        "ArmReach-v0", robot=name, backend="mujoco", control_freq=100, gravity_compensation=True, background_damping=0.1
+    )
+    actuation, spec = env.unwrapped.actuation, env.unwrapped.spec_robot
+    native = MujocoSim(spec, steps_per_call=10, n_arms=4, background=actuation.background())
+    reference = MujocoSim(spec, n_arms=4)
+    rng, worst, clipped_joints = np.random.default_rng(5), 0.0, 0
+    for _ in range(10):
+        states = list(_states(spec, rng, 4))
+        for arm, (q, dq, _) in enumerate(states):
+            for sim in (native, reference):
+                sim.reset_state(q, dq, arm=arm)
+                sim.set_payload_mass(5.0, arm=arm)
+        tau_policy_nm = rng.uniform(-1.3, 1.3, (4, spec.n_joints)) * actuation.tau_max_nm
+        tau_native, clipped_native = native.step_background_rows(tau_policy_nm)
+        tau_reference, clipped_reference = _reference_control_period(reference, actuation, tau_policy_nm, 10)
+        np.testing.assert_array_equal(clipped_native, clipped_reference)
+        clipped_joints += int(clipped_native.sum())
+        worst = max(worst, float(np.abs(native.joint_states_rows() - reference.joint_states_rows()).max()))
+        worst = max(worst, float(np.abs(tau_native - tau_reference).max()))
+    env.close(), native.close(), reference.close()
+    assert worst <= 1e-9, worst
+    assert clipped_joints > 0  # the clip was exercised
+
+
+def test_the_rollouts_threads_change_no_bit_of_the_vector_env():
+    rows = {}
+    for threads in (0, 2):
+        vector = gym.make_vec(
+            "IiwaReachRL-v0",
+            num_envs=4,
+            vectorization_mode="vector_entry_point",
+            backend="mujoco",
+            goal_sampling="random",
+            physics_threads=threads,
+        )
+        observations, _ = vector.reset(seed=[1, 2, 3, 4])
+        rng, trace = np.random.default_rng(0), [observations]
+        for _ in range(30):
+            trace.append(vector.step(rng.uniform(-1, 1, (4, 7)).astype(np.float32))[0])
+        vector.close()
+        rows[threads] = np.array(trace)
+    np.testing.assert_array_equal(rows[2], rows[0])
+
+
+def test_physics_threads_and_stepping_a_background_sim_by_torque_are_clear_errors():
+    with pytest.raises(ValueError, match="physics_threads needs backend='mujoco'"):
+        gym.make("IiwaReachRL-v0", physics_threads=2)
+    for bad in (-1, 1.5, "2", True):
+        with pytest.raises(ValueError, match="physics_threads must be an integer >= 0"):
+            gym.make("IiwaReachRL-v0", backend="mujoco", physics_threads=bad)
+    env = gym.make("IiwaReachRL-v0", backend="mujoco")
+    sim = env.unwrapped.sim
+    assert sim.applies_background
+    with pytest.raises(RuntimeError, match="step it with step_background_rows"):
+        sim.step(np.zeros(7))
+    env.close()
+    plain = MujocoSim(ROBOTS["iiwa14"])
+    with pytest.raises(RuntimeError, match="step it with step_rows"):
+        plain.step_background_rows(np.zeros((1, 7)))
+    plain.close()
