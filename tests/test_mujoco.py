@@ -243,3 +243,16 @@ def test_physics_threads_and_stepping_a_background_sim_by_torque_are_clear_error
     with pytest.raises(RuntimeError, match="step it with step_rows"):
         plain.step_background_rows(np.zeros((1, 7)))
     plain.close()
+
+
+def test_with_rotor_inertia_every_law_designs_its_gains_and_resolved_rate_reaches_seed_1008():
+    """The report tuned its gains on the arm without rotor inertia; with it, resolved_rate on those gains ends
+    goal 2 of random-goal seed 1008 30.8 mm away (velocity loops of 0.2-3 rad/s). Designed from the mass
+    matrix, which holds the armature, every gain is per unit inertia and the goal is reached."""
+    env = gym.make("IiwaReach-v0", backend="mujoco", rotor_inertia=True, goal_sampling="random")
+    for name in ("joint_pd_ik", "resolved_rate", "impedance"):
+        assert make_policy(name, env).controller.gains.inertia_weighted, name
+    result = run_episode(env, make_policy("resolved_rate", env), seed=1008)
+    env.close()
+    assert result.success and max(result.deadline_errors_m) < 1e-4, result.deadline_errors_m
+    assert result.clipped_fraction == 0.0 and max(result.peak_speed_fraction) < 1.0

@@ -236,9 +236,12 @@ class Controller:
 
     def gains_for_timing(self) -> Gains:
         """On the arm the report tuned its gains for (`RobotSpec.report_tuned`), those gains if they are
-        stable at this timing; otherwise, on every other arm, and for a Cartesian law's pose goals, the gains
-        designed for the timing."""
-        if self.spec_robot.report_tuned and not (self.pose and self.gains_cls is not JointPDGains):
+        stable at this timing; otherwise, on every other arm, for a Cartesian law's pose goals and on the arm
+        with its rotor inertia, the gains designed for the timing. The report tuned its gains on the arm
+        without rotor inertia: with it, the same N m/rad move its joint loops 1.4-34x slower (the iiwa's
+        joint 7: 1.6 instead of 55 rad/s) and leave them underdamped (damping ratio down to 0.07)."""
+        tuned_plant = self.spec_robot.report_tuned and not self.spec_robot.with_rotor_inertia
+        if tuned_plant and not (self.pose and self.gains_cls is not JointPDGains):
             report = self.gains_cls()
             if is_stable(report, self.model, self.timing):
                 return report

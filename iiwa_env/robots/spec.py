@@ -61,8 +61,9 @@ class RobotSpec:
         max_reach_m: the largest distance of the end effector from the reach centre over the joint
             ranges [m] (`iiwa_env.robots.model.ReachSphere`), where the chain-length bound is loose (arms with
             offsets between their joints); None: that bound, which is tight on the iiwa.
-        report_tuned: whether the report's hand-tuned gains were made for this arm (the iiwa 14);
-            every other arm gets the gains designed from its own mass matrix.
+        report_tuned: whether the report's hand-tuned gains were made for this arm (the iiwa 14, without
+            its rotor inertia); every other arm, and this one `with_rotor_inertia`, gets the gains designed
+            from its own mass matrix.
         rotor_inertia_kgm2: each joint's reflected motor rotor inertia (rotor inertia x gear ratio^2)
             [kg m^2], shape (n,); None: not known for this arm.
         with_rotor_inertia: whether the models include `rotor_inertia_kgm2` (Pinocchio's
