@@ -1,5 +1,6 @@
 """The three laws on pose goals: the 6-D error and reference against Pinocchio and finite differences,
-and closed-loop episodes on the iiwa (nominal and robust at its rated payload) and on a 6-joint arm."""
+closed-loop episodes on the iiwa's default goals and on a 6-joint arm, and the pose IK branch (the plans of
+particular random goals: tests/test_pose_plans.py)."""
 
 from __future__ import annotations
 
@@ -9,16 +10,13 @@ import pinocchio as pin
 import pytest
 
 import iiwa_env  # noqa: F401
-from baselines import make_controller, make_policy
+from baselines import make_controller
 from baselines.control import laws, pose_branch
 from baselines.control.cartesian_plan import CartesianPlan
-from baselines.control.controllers import JOINT_PATH_SPEED_FRACTION, goal_posture
+from baselines.control.controllers import goal_posture
 from baselines.control.ik import solve_ik
-from baselines.control.trajectory import QUINTIC_PEAK_RATE
-from baselines.evaluation.episode import run_episode
 from iiwa_env.robots import ROBOTS, RobotModel
-
-DEADLINES_S = (3.0, 6.0)
+from tests.pose_episodes import assert_clean, episode, episode_and_policy
 
 
 def test_task_error_is_pinocchio_log6_in_world_axes(model):
@@ -85,53 +83,31 @@ def test_pose_plan_reaches_the_goals_and_its_angular_velocity_is_the_derivative_
     env.close()
 
 
-def _episode(name: str, *, robot: str = "iiwa14", robust: bool = False, seed: int | None = None, **env_kwargs):
-    return _episode_and_policy(name, robot=robot, robust=robust, seed=seed, **env_kwargs)[0]
-
-
-def _episode_and_policy(name: str, *, robot: str, robust: bool = False, seed: int | None = None, **env_kwargs):
-    env_kwargs.setdefault("deadlines", DEADLINES_S)
-    env = gym.make(
-        "ArmReach-v0", robot=robot, goal_type="pose", goal_sampling="fixed" if seed is None else "random", **env_kwargs
-    )
-    policy = make_policy(name, env, robust=robust)
-    result = run_episode(env, policy, seed=seed)
-    env.close()
-    return result, policy
-
-
-def _assert_clean(result, *, max_error_m: float = 1e-3, max_angle_rad: float = 0.01) -> None:
-    assert result.success
-    assert max(result.deadline_errors_m) < max_error_m, result.deadline_errors_m
-    assert max(result.deadline_rotation_errors_rad) < max_angle_rad, result.deadline_rotation_errors_rad
-    assert result.clipped_fraction == 0.0 and max(result.peak_speed_fraction) < 1.0 and result.at_limit_fraction == 0.0
-
-
 @pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])
 def test_each_law_reaches_the_default_pose_goals_on_the_iiwa(name):
-    _assert_clean(_episode(name))
+    assert_clean(episode(name))
 
 
 @pytest.mark.parametrize("name", ["resolved_rate", "impedance"])
 def test_cartesian_laws_reach_pose_goals_on_a_six_joint_arm_without_a_null_space(name):
     controller = make_controller(name, robot="ur5", goal_type="pose")
     assert not controller.has_null_space and controller.gains.tracks_posture is False
-    _assert_clean(_episode(name, robot="ur5", seed=2))
+    assert_clean(episode(name, robot="ur5", seed=2))
 
 
 def test_six_joint_pose_plans_go_to_the_nearest_turn_of_each_joint():
     """Random pose goal 1035 on the UR5 (default deadlines): its first IK solution has joint 1 at 5.81 rad,
     a detour of 2 pi from -0.47 rad that ran joint 4 to 1.15x its speed limit."""
-    result, policy = _episode_and_policy("joint_pd_ik", robot="ur5", seed=1035, deadlines=(5.0, 10.0))
-    _assert_clean(result)
+    result, policy = episode_and_policy("joint_pd_ik", robot="ur5", seed=1035, deadlines=(5.0, 10.0))
+    assert_clean(result)
     assert np.all(np.abs(np.diff(policy.controller.joint_plan.points, axis=0)) < np.pi + 1e-9)
 
 
 def test_six_joint_pose_line_needing_joint_speed_takes_the_joint_path():
     """Random pose goal 1024 on the UR5: a straight segment passes near the wrist singularity (joints 4
     and 6 aligned), where the impedance, with no null space to leave it by, ran joint 4 to 1.38x its limit."""
-    result, policy = _episode_and_policy("impedance", robot="ur5", seed=1024, deadlines=(5.0, 10.0))
-    _assert_clean(result)
+    result, policy = episode_and_policy("impedance", robot="ur5", seed=1024, deadlines=(5.0, 10.0))
+    assert_clean(result)
     assert "too fast" in policy.controller.ee_plan.line_verdicts
 
 
@@ -156,82 +132,6 @@ def test_nearest_turn_keeps_the_pose_and_stays_inside_the_limits():
             inside = (other >= lower + margin) & (other <= upper - margin)
             assert np.all(~inside | (np.abs(other - q_ref) >= np.abs(turned - q_ref) - 1e-12))
     assert shifted_joints > 100
-
-
-def test_robust_impedance_holds_the_rated_payload_on_pose_goals():
-    _assert_clean(_episode("impedance", robust=True, seed=1, payload_mass=14.0))
-
-
-def test_robust_impedance_with_the_rated_payload_is_not_braked_below_the_plans_speed():
-    """Random pose goal 1104 with 14 kg: with the brake at half the speed limits, below the joint path's
-    own speeds, the arm lagged the plan toward a singularity and ran joint 5 to 31x its limit."""
-    result, policy = _episode_and_policy(
-        "impedance", robot="iiwa14", robust=True, seed=1104, deadlines=(5.0, 10.0), payload_mass=14.0
-    )
-    _assert_clean(result)
-    assert "straight" not in policy.controller.ee_plan.line_verdicts  # the joint paths were followed
-
-
-def test_pose_plan_goes_to_a_nearer_goal_posture_when_the_joint_path_would_be_too_fast():
-    """Random pose goal 1032: goal 2's first IK solution is 0.89 of a speed limit away along the joint path
-    (resolved_rate clipped a torque there); the restarts find one within JOINT_PATH_SPEED_FRACTION."""
-    result, policy = _episode_and_policy("resolved_rate", robot="iiwa14", seed=1032, deadlines=(5.0, 10.0))
-    _assert_clean(result)
-    controller = policy.controller
-    waypoints, goals = controller.ee_plan.joint_waypoints, result_goals(seed=1032)
-    margin = np.deg2rad(5.0)
-    first = pose_branch.pose_goal_posture(
-        controller.model,
-        goal=goals[1],
-        q_from=waypoints[1],
-        q_null=controller.q_null,
-        margin_rad=margin,
-        conditioned=True,
-    )
-    peak_fraction = QUINTIC_PEAK_RATE / 5.0  # per second of travel, over the 5 s segment
-    assert pose_branch.travel_s(controller.model, waypoints[1], first) * peak_fraction > 0.85
-    for k, verdict in enumerate(controller.ee_plan.line_verdicts):
-        if verdict != "straight":
-            travel = pose_branch.travel_s(controller.model, waypoints[k], waypoints[k + 1])
-            assert travel * peak_fraction <= JOINT_PATH_SPEED_FRACTION + 1e-12
-
-
-def test_pose_branch_restarts_until_a_solution_clears_the_limits():
-    """Random pose goal 1364: none of the first 24 restarts found a solution of goal 2 both inside the
-    margin and reached without crossing a singularity, and the plan put joint 6 on its limit for 3.3 % of
-    the episode; about one restart in nine finds one (the first at restart 34)."""
-    result, policy = _episode_and_policy("impedance", robot="iiwa14", seed=1364, deadlines=(5.0, 10.0))
-    _assert_clean(result)
-    controller = policy.controller
-    clearance = controller.spec_robot.limit_clearance_rad(controller.ee_plan.joint_waypoints[-1])
-    assert np.min(clearance) >= np.deg2rad(5.0) - 1e-9
-
-
-@pytest.mark.parametrize("robust", [False, True])
-def test_a_fast_joint_path_cruises_within_the_speed_fraction(robust):
-    """Random pose goal 1075: every IK solution of goal 2 reached without crossing a singularity needs joint 3
-    at 0.95 of its limit as a quintic, past the laws' 0.8; resolved_rate clipped a torque there, and with 14 kg
-    its robust variant ran joint 5 to 5x its limit. The segment cruises at JOINT_PATH_SPEED_FRACTION."""
-    env_kwargs = {"payload_mass": 14.0} if robust else {}
-    result, policy = _episode_and_policy(
-        "resolved_rate", robot="iiwa14", robust=robust, seed=1075, deadlines=(5.0, 10.0), **env_kwargs
-    )
-    _assert_clean(result)
-    controller = policy.controller
-    plan = controller.ee_plan.joint_plan
-    assert plan.ramps_s[1] > 0.0
-    speeds = [np.abs(plan.sample(t)[1]) / controller.dq_max for t in np.linspace(5.0, 10.0, 501)]
-    assert np.max(speeds) <= JOINT_PATH_SPEED_FRACTION + 1e-9
-    step = np.abs(np.diff(controller.ee_plan.joint_waypoints[1:], axis=0)[0]) / controller.dq_max
-    assert QUINTIC_PEAK_RATE * np.max(step) / 5.0 > 0.9  # the quintic would have been this fast
-
-
-def result_goals(*, seed: int) -> np.ndarray:
-    """The random pose goals of an IiwaPoseReach-v0 episode."""
-    env = gym.make("IiwaPoseReach-v0", goal_sampling="random")
-    _, info = env.reset(seed=seed)
-    env.close()
-    return info["goals"]
 
 
 def test_pose_controller_rejects_position_goals_by_name():
