@@ -116,6 +116,9 @@ def training_envs(args: argparse.Namespace, env_kwargs: dict, out: Path) -> tupl
 
     from baselines.learning.sb3_vector_env import SB3VectorEnv
 
+    # SB3's make_vec_env asks for render_mode="rgb_array" unless told otherwise; training renders nothing, and
+    # the MuJoCo backend does not render at all.
+    sb3_env_kwargs = {"render_mode": None, **env_kwargs}
     if args.vec_env == "batched":
         (out / "monitor").mkdir(exist_ok=True)  # one monitor file for all arms
         env = VecMonitor(
@@ -133,12 +136,12 @@ def training_envs(args: argparse.Namespace, env_kwargs: dict, out: Path) -> tupl
             worker_env_id,
             n_envs=args.n_envs,
             seed=args.seed,
-            env_kwargs=env_kwargs,
+            env_kwargs=sb3_env_kwargs,
             vec_env_cls=vec_cls,
             monitor_dir=str(out / "monitor"),
             monitor_kwargs={"info_keywords": ("is_success",)},
         )
-    eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=env_kwargs)
+    eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=sb3_env_kwargs)
     if args.vec_env == "batched":
         eval_env = VecMonitor(eval_env)  # SB3 syncs VecNormalize statistics through equal wrapper chains
     return env, eval_env

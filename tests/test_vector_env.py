@@ -349,10 +349,17 @@ def test_sb3_adapter_refuses_other_autoreset_modes():
 
 
 @pytest.mark.parametrize(
-    ("algo", "hyperparams", "extra"), [("ppo", "ppo", ()), ("sac", "sac", ()), ("sac", "sac", ("--her",))]
+    ("algo", "hyperparams", "extra", "backend"),
+    [
+        ("ppo", "ppo", (), "pybullet"),
+        ("sac", "sac", (), "pybullet"),
+        ("sac", "sac", ("--her",), "pybullet"),
+        ("ppo", "ppo", (), "mujoco"),
+    ],
 )
-def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams, extra):
-    """scripts/train.py --vec-env batched --n-envs 16 trains end to end (a few thousand steps)."""
+def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams, extra, backend):
+    """scripts/train.py --vec-env batched --n-envs 16 trains end to end (a few thousand steps), on either
+    engine (its evaluation env comes from SB3's make_vec_env, which asks for rgb_array unless told not to)."""
     pytest.importorskip("stable_baselines3")
     import subprocess
     import sys
@@ -374,7 +381,7 @@ def test_train_py_runs_on_the_batched_vector_env(tmp_path, algo, hyperparams, ex
             *("--algo", algo, "--hyperparams", str(conf), "--out", str(out), "--n-envs", "16"),
             *("--vec-env", "batched", "--timesteps", timesteps, "--eval-freq", "1024", "--eval-episodes", "1"),
             "--no-progress",
-            *("--env-kwargs", json.dumps({"goal_sampling": "random", "deadlines": [0.2, 0.4]})),
+            *("--env-kwargs", json.dumps({"goal_sampling": "random", "deadlines": [0.2, 0.4], "backend": backend})),
             *extra,
         ],
         capture_output=True,
