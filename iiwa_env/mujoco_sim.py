@@ -150,9 +150,10 @@ class MujocoSim:
         return self.datas[0].qpos.copy(), self.datas[0].qvel.copy()
 
     def joint_state_lists(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """`joint_state` as tuples of Python floats."""
-        q, dq = self.joint_state()
-        return tuple(q.tolist()), tuple(dq.tolist())
+        """`joint_state` as tuples of Python floats (read without an intermediate copy)."""
+        self._check_open()
+        data = self.datas[0]
+        return tuple(data.qpos.tolist()), tuple(data.qvel.tolist())
 
     def joint_states_rows(self) -> np.ndarray:
         """Every arm's joint state as rows (n_arms, 2 n): q [rad] then dq [rad/s]."""
