@@ -186,7 +186,7 @@ class _BackgroundRollout:
         from mujoco import rollout
 
         mujoco = sim._mujoco
-        self._sim = sim
+        self._mujoco, self._sim = mujoco, sim
         self._state_spec = int(mujoco.mjtState.mjSTATE_FULLPHYSICS)
         model = sim.models[0]
         n_state, n_steps = mujoco.mj_stateSize(model, self._state_spec), sim.steps_per_call
@@ -199,10 +199,10 @@ class _BackgroundRollout:
         self._pool = rollout.Rollout(nthread=threads)
 
     def step(self, tau_policy_nm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        mujoco, sim, spec = self._sim._mujoco, self._sim, self._state_spec
+        mujoco, sim, state_spec = self._mujoco, self._sim, self._state_spec
         n = sim.spec.n_joints
         for row, model, data in zip(self._initial, sim.models, sim.datas, strict=True):
-            mujoco.mj_getState(model, data, row, spec)
+            mujoco.mj_getState(model, data, row, state_spec)
         self._control[:, 0, :n] = tau_policy_nm
         self._pool.rollout(
             sim.models,
@@ -214,7 +214,7 @@ class _BackgroundRollout:
             sensordata=self._tau_nm,
         )
         for row, model, data in zip(self._states[:, -1], sim.models, sim.datas, strict=True):
-            mujoco.mj_setState(model, data, row, spec)
+            mujoco.mj_setState(model, data, row, state_spec)
         clipped = (np.abs(self._tau_nm) >= self._tau_max_nm).any(axis=1)
         return self._tau_nm[:, -1].copy(), clipped
 
