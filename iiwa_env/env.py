@@ -200,7 +200,7 @@ class IiwaReachEnv(gym.Env):
             background=parts.native_background,
             threads=parts.physics_threads,
         )
-        self._dt = self.dt
+        self._dt, self._n_joints = self.dt, self.spec_robot.n_joints  # read at every step
         self._dynamics = self.perturbations.sample(self.np_random)
         self._delay = DelayLine(self.spec_robot.n_joints)
         self._obs_noise_std = 0.0
@@ -423,7 +423,7 @@ class IiwaReachEnv(gym.Env):
         Takes the joint state as Python sequences and builds the float32 observation in one array
         call: on 7-vectors, numpy's per-call overhead is most of the cost of a step.
         """
-        n = self.spec_robot.n_joints
+        n = self._n_joints
         self._state = np.array(q + dq)  # (q, dq) in one array call; _q and _dq are views of it
         self._q, self._dq, self._step_count = self._state[:n], self._state[n:], step
         if self.task.is_pose:

@@ -52,6 +52,9 @@ class MujocoSim:
         self.ee_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, spec.ee_frame)
         self.payload_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, PAYLOAD_BODY)
         self._rollout = _BackgroundRollout(self, threads) if background is not None else None
+        # Arm 0's buffers, read once: each attribute read of an MjData array builds a new numpy view.
+        data = self.datas[0]
+        self._qfrc_applied, self._qpos, self._qvel = data.qfrc_applied, data.qpos, data.qvel
         self._open = True
 
     @property
@@ -116,9 +119,8 @@ class MujocoSim:
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques tau [N m] to arm 0 for `steps_per_call` physics steps."""
         self._check_torque_stepping()
-        data = self.datas[0]
-        data.qfrc_applied[:] = tau
-        self._mujoco.mj_step(self.models[0], data, self.steps_per_call)
+        self._qfrc_applied[:] = tau
+        self._mujoco.mj_step(self.models[0], self.datas[0], self.steps_per_call)
 
     def step_rows(self, tau_nm: np.ndarray) -> None:
         """Apply joint torques tau_nm (n_arms, n) [N m], row i to arm i, and advance every arm by
@@ -152,8 +154,7 @@ class MujocoSim:
     def joint_state_lists(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """`joint_state` as tuples of Python floats (read without an intermediate copy)."""
         self._check_open()
-        data = self.datas[0]
-        return tuple(data.qpos.tolist()), tuple(data.qvel.tolist())
+        return tuple(self._qpos.tolist()), tuple(self._qvel.tolist())
 
     def joint_states_rows(self) -> np.ndarray:
         """Every arm's joint state as rows (n_arms, 2 n): q [rad] then dq [rad/s]."""
@@ -174,6 +175,7 @@ class MujocoSim:
             self._rollout = None
         self._open = False
         self.models, self.datas = [], []
+        self._qfrc_applied = self._qpos = self._qvel = None
 
 
 class _BackgroundRollout:

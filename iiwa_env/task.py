@@ -263,7 +263,7 @@ class ReachTask:
     @property
     def horizon_steps(self) -> int:
         """Episode length in control steps: the step of the last deadline."""
-        return int(self.deadline_steps[-1])
+        return self.deadline_steps_list[-1]
 
     def reset(self, rng: np.random.Generator, p_world_start: np.ndarray) -> np.ndarray:
         """Choose this episode's goals (drawn from `rng` when sampling is "random"); returns them."""
