@@ -7,6 +7,8 @@ closest configuration it found; it never raises for an unreachable target.
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pinocchio as pin
 
@@ -87,6 +89,39 @@ def solve_ik(
             limit_margin_rad=limit_margin_rad,
         )
     max_restarts = POSITION_MAX_RESTARTS if max_restarts is None else max_restarts
+    p_target, q, q_null, (lower, upper) = _position_ik_inputs(model, p_target, q_init, q_null, limit_margin_rad)
+    best_q, best_error, iterations, restarts = _reach_with_restarts(
+        model,
+        p_target,
+        q,
+        tol=tol,
+        max_iters=max_iters,
+        max_step_rad=max_step_rad,
+        bounds=(lower, upper),
+        max_restarts=max_restarts,
+        seed=seed,
+    )
+    if q_null is not None and best_error <= tol:
+        best_q, (best_error,), used = improve_posture(
+            _position_residual(model, p_target),
+            best_q,
+            q_null,
+            tol=tol,
+            max_iters=posture_iters,
+            null_gain=null_gain,
+            max_step_rad=max_step_rad,
+            bounds=(lower, upper),
+            projector_damping_sq=0.0,
+        )
+        iterations += used
+    return IKResult(best_q, float(best_error), bool(best_error <= tol), iterations, restarts)
+
+
+def _position_ik_inputs(
+    model: RobotModel, p_target: Any, q_init: Any, q_null: Any, limit_margin_rad: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, tuple[np.ndarray, np.ndarray]]:
+    """`solve_ik`'s checked position inputs: the target [m], the start clipped into the limits less the
+    margin, the posture (or None) [rad] and those limits; ValueError naming a bad argument."""
     p_target = np.asarray(p_target, dtype=np.float64)
     if p_target.shape != (3,) or not np.all(np.isfinite(p_target)):
         raise ValueError(f"p_target must be a finite (3,) position in metres, got {p_target!r}")
@@ -102,38 +137,40 @@ def solve_ik(
         q_null = np.asarray(q_null, dtype=np.float64)
         if q_null.shape != (n,):
             raise ValueError(f"q_null must have shape ({n},), got {q_null.shape}")
+    return p_target, q, q_null, (lower, upper)
+
+
+def _reach_with_restarts(
+    model: RobotModel,
+    p_target: np.ndarray,
+    q: np.ndarray,
+    *,
+    tol: float,
+    max_iters: int,
+    max_step_rad: float,
+    bounds: tuple[np.ndarray, np.ndarray],
+    max_restarts: int,
+    seed: int,
+) -> tuple[np.ndarray, float, int, int]:
+    """Attempts from q, then from random in-bounds configurations drawn from `seed`, until one is good
+    enough or `max_restarts` are spent: (best q [rad], its error [m], iterations, restarts)."""
     # No configuration comes closer than the target's distance beyond the reach sphere: once an attempt
     # is within OUT_OF_REACH_SLACK_M of that floor, restarts cannot improve it much.
     floor_m = model.reach_sphere.beyond_m(p_target)
     good_enough_m = tol if floor_m == 0.0 else floor_m + OUT_OF_REACH_SLACK_M
     rng = np.random.default_rng(seed)
-
+    lower, upper = bounds
     best_q, best_error = q.copy(), np.inf
-    iterations = 0
-    restarts = 0
+    iterations = restarts = 0
     while True:
         q, error, used = _reach(model, p_target, q, tol, max_iters, max_step_rad, lower, upper)
         iterations += used
         if error < best_error:
             best_q, best_error = q, error
         if best_error <= good_enough_m or restarts >= max_restarts:
-            break
+            return best_q, best_error, iterations, restarts
         restarts += 1
         q = rng.uniform(lower, upper)
-    if q_null is not None and best_error <= tol:
-        best_q, (best_error,), used = improve_posture(
-            _position_residual(model, p_target),
-            best_q,
-            q_null,
-            tol=tol,
-            max_iters=posture_iters,
-            null_gain=null_gain,
-            max_step_rad=max_step_rad,
-            bounds=(lower, upper),
-            projector_damping_sq=0.0,
-        )
-        iterations += used
-    return IKResult(best_q, float(best_error), bool(best_error <= tol), iterations, restarts)
 
 
 def moved_inside_limits(
