@@ -202,11 +202,10 @@ class IiwaReachEnv(gym.Env):
         )
         self._dt, self._n_joints = self.dt, self.spec_robot.n_joints  # read at every step
         self._dynamics = self.perturbations.sample(self.np_random)
-        self._delay = DelayLine(self.spec_robot.n_joints)
+        self._delay = DelayLine(self._n_joints)
         self._obs_noise_std = 0.0
         self._goal_switch_step = 0
-        n = self.spec_robot.n_joints
-        self._set_state([0.0] * n, [0.0] * n, step=0)
+        self._set_state([0.0] * self._n_joints, [0.0] * self._n_joints, step=0)
         self._step_count: int | None = None  # None until the first reset
         self._deadline_errors = np.zeros(0)
         self._deadline_rotation_errors = np.zeros(0)

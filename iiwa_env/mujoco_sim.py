@@ -149,7 +149,7 @@ class MujocoSim:
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions q [rad] and velocities dq [rad/s] of arm 0, shape (n,) each."""
         self._check_open()
-        return self.datas[0].qpos.copy(), self.datas[0].qvel.copy()
+        return self._qpos.copy(), self._qvel.copy()
 
     def joint_state_lists(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """`joint_state` as tuples of Python floats (read without an intermediate copy)."""

@@ -159,18 +159,19 @@ def _reach_with_restarts(
     floor_m = model.reach_sphere.beyond_m(p_target)
     good_enough_m = tol if floor_m == 0.0 else floor_m + OUT_OF_REACH_SLACK_M
     rng = np.random.default_rng(seed)
-    lower, upper = bounds
     best_q, best_error = q.copy(), np.inf
     iterations = restarts = 0
     while True:
-        q, error, used = _reach(model, p_target, q, tol, max_iters, max_step_rad, lower, upper)
+        q, error, used = _reach(
+            model, p_target, q, tol=tol, max_iters=max_iters, max_step_rad=max_step_rad, bounds=bounds
+        )
         iterations += used
         if error < best_error:
             best_q, best_error = q, error
         if best_error <= good_enough_m or restarts >= max_restarts:
             return best_q, best_error, iterations, restarts
         restarts += 1
-        q = rng.uniform(lower, upper)
+        q = rng.uniform(*bounds)
 
 
 def moved_inside_limits(
@@ -188,13 +189,15 @@ def _reach(
     model: RobotModel,
     p_target: np.ndarray,
     q: np.ndarray,
+    *,
     tol: float,
     max_iters: int,
     max_step_rad: float,
-    lower: np.ndarray,
-    upper: np.ndarray,
+    bounds: tuple[np.ndarray, np.ndarray],
 ) -> tuple[np.ndarray, float, int]:
-    """Damped Newton iterations from q until within tol or stalled; returns (q, error [m], iterations)."""
+    """Damped Newton iterations from q until within tol or stalled, inside bounds = (lower, upper) [rad];
+    returns (q, error [m], iterations)."""
+    lower, upper = bounds
     errors: list[float] = []
     for iteration in range(1, max_iters + 1):
         p, jac = model.fk_and_jacobian(q)
