@@ -104,6 +104,7 @@ class Actuation:
         for name, value in values.items():
             object.__setattr__(self, name, value)
         object.__setattr__(self, "_has_damping", bool(np.any(damping > 0)))
+        object.__setattr__(self, "_action_shape", (n,))
         object.__setattr__(self, "_tau_min_nm", -tau_max)
         normalised = bool(np.all(scale == 1.0)) and not values["has_background_torques"]
         object.__setattr__(self, "_action_is_normalised_torque", normalised)
@@ -120,11 +121,9 @@ class Actuation:
         """An action (n,) (or with `n_arms`, actions (n_arms, n)) as float64 clipped to [-1, 1], and
         which joints were clipped. ValueError on a wrong shape, non-numbers, NaN or inf, before any
         state changes."""
-        name, shape = (
-            ("action", (self.model.n_joints,)) if n_arms is None else ("actions", (n_arms, self.model.n_joints))
-        )
+        name, shape = ("action", self._action_shape) if n_arms is None else ("actions", (n_arms, *self._action_shape))
         try:
-            raw = np.asarray(action)
+            raw = action if type(action) is np.ndarray else np.asarray(action)
         except (TypeError, ValueError) as error:
             raise ValueError(f"{name} must be an array of shape {shape} of real numbers: {error}") from None
         if raw.dtype.kind not in "fiu":  # strings, booleans, complex numbers, objects
@@ -132,12 +131,12 @@ class Actuation:
         a = raw.astype(np.float64)
         if a.shape != shape:
             raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
-        # One cheap probe for both NaN/inf and the need to clip (a comparison with NaN is False).
-        if n_arms is None:
-            norm2 = a.dot(a)
-            if norm2 <= 1.0:  # every |a_i| <= 1, none NaN
+        if n_arms is None:  # on Python floats: for 7 numbers, cheaper than numpy's calls
+            values = a.tolist()
+            total = sum(values)  # not finite if any entry is NaN or inf (or, rarely, on overflow)
+            if math.isfinite(total) and -1.0 <= min(values) and max(values) <= 1.0:
                 return a, np.zeros(shape, dtype=bool)  # new arrays: infos share no objects
-            finite = math.isfinite(norm2) or bool(np.all(np.isfinite(a)))
+            finite = math.isfinite(total) or bool(np.all(np.isfinite(a)))
         else:
             if np.abs(a).max() <= 1.0:
                 return a, np.zeros(shape, dtype=bool)

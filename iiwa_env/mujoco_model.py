@@ -4,7 +4,8 @@ What would make MuJoCo disagree with a rigid-body model of that URDF is removed 
 Pinocchio in tests/test_mujoco.py):
 
 - visual and collision elements dropped before compiling: the arm moves in free space with no contacts
-  (as on PyBullet), and MuJoCo needs none of the meshes; rendering stays with the PyBullet backend;
+  (as on PyBullet), and MuJoCo needs none of the meshes; rendering stays with the PyBullet backend; with
+  no geoms left, the collision stage is switched off (`mjDSBL_CONTACT`), which saves its pass per step;
 - `fusestatic="false"`: links on fixed joints stay bodies (a fused end-effector frame would vanish);
 - `balanceinertia="false"`: the URDF's inertia as written;
 - the URDF's joint damping and friction, which MuJoCo's URDF import reads, set to 0 (PyBullet's are switched
@@ -85,6 +86,7 @@ def compile_arm(spec: RobotSpec, time_step_s: float, background: BackgroundTorqu
     model.opt.gravity[:] = (0.0, 0.0, GRAVITY_MPS2)
     model.opt.timestep = float(time_step_s)
     model.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
+    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)  # no geoms: skip collision detection
     return model
 
 

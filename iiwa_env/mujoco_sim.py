@@ -52,8 +52,10 @@ class MujocoSim:
         self.ee_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, spec.ee_frame)
         self.payload_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, PAYLOAD_BODY)
         self._rollout = _BackgroundRollout(self, threads) if background is not None else None
-        # Arm 0's buffers, read once: each attribute read of an MjData array builds a new numpy view.
-        data = self.datas[0]
+        # Arm 0's model, data and buffers, read once: each attribute read of an MjData array builds a new
+        # numpy view, and the env's 1 kHz step reads them every step.
+        self._model0, data = self.models[0], self.datas[0]
+        self._data0, self._mj_step = data, self._mujoco.mj_step
         self._qfrc_applied, self._qpos, self._qvel = data.qfrc_applied, data.qpos, data.qvel
         self._open = True
 
@@ -118,9 +120,10 @@ class MujocoSim:
 
     def step(self, tau: np.ndarray) -> None:
         """Apply joint torques tau [N m] to arm 0 for `steps_per_call` physics steps."""
-        self._check_torque_stepping()
+        if self._rollout is not None or not self._open:  # one test on the hot path; the check raises
+            self._check_torque_stepping()
         self._qfrc_applied[:] = tau
-        self._mujoco.mj_step(self.models[0], self.datas[0], self.steps_per_call)
+        self._mj_step(self._model0, self._data0, self.steps_per_call)
 
     def step_rows(self, tau_nm: np.ndarray) -> None:
         """Apply joint torques tau_nm (n_arms, n) [N m], row i to arm i, and advance every arm by
@@ -151,10 +154,11 @@ class MujocoSim:
         self._check_open()
         return self._qpos.copy(), self._qvel.copy()
 
-    def joint_state_lists(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """`joint_state` as tuples of Python floats (read without an intermediate copy)."""
-        self._check_open()
-        return tuple(self._qpos.tolist()), tuple(self._qvel.tolist())
+    def joint_state_lists(self) -> tuple[list[float], list[float]]:
+        """`joint_state` as lists of Python floats (read without an intermediate copy)."""
+        if not self._open:
+            self._check_open()
+        return self._qpos.tolist(), self._qvel.tolist()
 
     def joint_states_rows(self) -> np.ndarray:
         """Every arm's joint state as rows (n_arms, 2 n): q [rad] then dq [rad/s]."""
@@ -175,7 +179,7 @@ class MujocoSim:
             self._rollout = None
         self._open = False
         self.models, self.datas = [], []
-        self._qfrc_applied = self._qpos = self._qvel = None
+        self._qfrc_applied = self._qpos = self._qvel = self._model0 = self._data0 = None
 
 
 class _BackgroundRollout:

@@ -234,6 +234,8 @@ class ReachTask:
         self.control_dt_s = float(control_dt_s)
         self.deadline_steps = np.ceil(self.deadlines / self.control_dt_s - 1e-9).astype(np.int64)
         self.deadline_steps_list = self.deadline_steps.tolist()
+        self.horizon_steps: int = self.deadline_steps_list[-1]
+        """Episode length in control steps: the step of the last deadline."""
         if np.any(np.diff(self.deadline_steps) <= 0):
             raise ValueError(
                 f"deadlines {self.deadlines.tolist()} fall in the same control step of {self.control_dt_s} s"
@@ -259,11 +261,6 @@ class ReachTask:
     def n_goals(self) -> int:
         """Number of goals (and deadlines) per episode."""
         return int(self.deadlines.shape[0])
-
-    @property
-    def horizon_steps(self) -> int:
-        """Episode length in control steps: the step of the last deadline."""
-        return self.deadline_steps_list[-1]
 
     def reset(self, rng: np.random.Generator, p_world_start: np.ndarray) -> np.ndarray:
         """Choose this episode's goals (drawn from `rng` when sampling is "random"); returns them."""
