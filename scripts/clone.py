@@ -39,6 +39,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--updates-per-round", type=int, default=2000, help="gradient steps after each round")
     parser.add_argument("--beta-decay", type=float, default=0.5, help="expert share: beta_decay ** round")
     parser.add_argument("--net-arch", default="256,256", help="hidden layer sizes of actor and critic")
+    parser.add_argument(
+        "--final-updates",
+        type=int,
+        default=0,
+        help="annealed gradient steps on all the data after the last round (their time counts on top of the rounds')",
+    )
     parser.add_argument("--eval-episodes", type=int, default=20, help="learner-only episodes after each round")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
@@ -90,6 +96,7 @@ def main(argv: list[str] | None = None) -> int:
             net_arch=net_arch,
             eval_episodes=args.eval_episodes,
             seed=args.seed,
+            final_updates=args.final_updates,
         )
         probe = gym.make(args.env_id, **env_kwargs)
         try:

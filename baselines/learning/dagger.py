@@ -48,7 +48,9 @@ in-training evaluations at twice it: far from the scoring seeds of scripts/evalu
 @dataclass(frozen=True)
 class DaggerConfig:
     """One DAgger run. `rounds` x `episodes_per_round` episodes of the env; after each round the actor
-    is refitted on everything gathered so far for `epochs` passes."""
+    is refitted on everything gathered so far for `updates_per_round` Adam steps. After the last round,
+    `final_updates` more steps on all the data with the learning rate annealed from `learning_rate` to 0
+    along a half cosine: a constant rate leaves the fit at the noise floor of its minibatches."""
 
     expert: str = "joint_pd_ik"
     expert_gains: dict | None = None
@@ -62,6 +64,7 @@ class DaggerConfig:
     log_std_init: float = -2.0
     eval_episodes: int = 20
     seed: int = 0
+    final_updates: int = 0
 
     def __post_init__(self) -> None:
         for name in ("rounds", "episodes_per_round", "updates_per_round", "batch_size"):
@@ -71,8 +74,8 @@ class DaggerConfig:
             raise ValueError(f"beta_decay must be in [0, 1], got {self.beta_decay}")
         if not self.learning_rate > 0:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
-        if self.eval_episodes < 0 or self.seed < 0:
-            raise ValueError("eval_episodes and seed must be >= 0")
+        if self.eval_episodes < 0 or self.seed < 0 or self.final_updates < 0:
+            raise ValueError("eval_episodes, seed and final_updates must be >= 0")
 
 
 class Learner:
@@ -113,21 +116,37 @@ def rollout(
     return np.asarray(observations, dtype=np.float32), np.asarray(labels, dtype=np.float32), info
 
 
-def fit_actor(learner: Learner, obs: np.ndarray, actions: np.ndarray, config: DaggerConfig, rng) -> float:
-    """`config.updates_per_round` Adam steps of weighted least squares of the actor's mean on the
-    expert's actions, on minibatches drawn from all data (each joint weighted by 1 / its action variance,
-    so the wrist counts as much as the shoulder). Returns the mean loss of the last 100 steps."""
+def fit_actor(
+    learner: Learner,
+    obs: np.ndarray,
+    actions: np.ndarray,
+    config: DaggerConfig,
+    rng,
+    *,
+    updates: int | None = None,
+    anneal: bool = False,
+) -> float:
+    """`updates` (default `config.updates_per_round`) Adam steps of weighted least squares of the actor's
+    mean on the expert's actions, on minibatches drawn from all data (each joint weighted by 1 / its action
+    variance, so the wrist counts as much as the shoulder). `anneal`: the rate of step k of n is
+    lr (1 + cos(pi k / n)) / 2 instead of lr. Returns the mean loss of the last 100 steps."""
     obs_norm = torch.as_tensor(learner.normalizer.normalize_obs(obs), dtype=torch.float32)
     target = torch.as_tensor(actions, dtype=torch.float32)
     weight = 1.0 / (target.var(dim=0) + 1e-4)
     optimizer = torch.optim.Adam(learner.model.policy.parameters(), lr=config.learning_rate)
+    n_updates = config.updates_per_round if updates is None else updates
+    schedule = None
+    if anneal:
+        schedule = torch.optim.lr_scheduler.LambdaLR(optimizer, lambda k: 0.5 * (1.0 + np.cos(np.pi * k / n_updates)))
     losses = []
-    for _ in range(config.updates_per_round):
+    for _ in range(n_updates):
         batch = torch.as_tensor(rng.integers(0, len(obs_norm), size=config.batch_size))
         loss = ((learner.mean_action(obs_norm[batch]) - target[batch]) ** 2 * weight).mean()
         optimizer.zero_grad()
         loss.backward()
         optimizer.step()
+        if schedule is not None:
+            schedule.step()
         losses.append(loss.item())
     return float(np.mean(losses[-100:]))
 
@@ -243,9 +262,40 @@ def train_dagger(
             if max_wall_s is not None and progress.wall_s > max_wall_s:
                 log(f"stopped after round {round_index}: wall time limit")
                 break
+        if config.final_updates:
+            final_fit(
+                learner,
+                run,
+                progress,
+                config=config,
+                log=log,
+                save={"env_id": env_id, "env_kwargs": env_kwargs, "interface": interface},
+            )
     finally:
         env.close()
     return learner
+
+
+def final_fit(
+    learner: Learner,
+    run: RunFolder,
+    progress: DaggerProgress,
+    *,
+    config: DaggerConfig,
+    log: Callable[[str], None],
+    save: dict[str, Any],
+) -> None:
+    """`config.final_updates` annealed steps on all the data (`fit_actor`), written to the run's model
+    files only: its saved round state keeps the actor before them, so a resumed run with more rounds goes
+    on as an uninterrupted one would, and refits at its end (`save`: `save_run`'s env_id, env_kwargs and
+    interface). The minibatches come from a generator of their own, seeded by the run's seed and round
+    count, so refitting the same state gives the same actor."""
+    start = time.perf_counter()
+    rng = np.random.default_rng([config.seed, progress.next_round])
+    loss = fit_actor(learner, progress.obs, progress.act, config, rng, updates=config.final_updates, anneal=True)
+    progress.wall_s += time.perf_counter() - start
+    save_run(learner, run, config=config, progress=progress, **save)
+    log(f"final fit: {config.final_updates} annealed updates, loss {loss:.4f}, {progress.wall_s / 60.0:.1f} min")
 
 
 def dagger_round(
@@ -322,7 +372,9 @@ def load_progress(run: RunFolder, learner: Learner, config: DaggerConfig, rng: n
     with np.load(run.dagger_state_path) as saved:
         meta = json.loads(str(saved["meta"]))
         wanted = json.loads(json.dumps(asdict(config)))
-        changed = sorted(k for k in wanted if k != "rounds" and meta["config"].get(k) != wanted[k])
+        defaults = json.loads(json.dumps(asdict(DaggerConfig())))
+        after_rounds = ("rounds", "final_updates")  # settings that change nothing a finished round did
+        changed = sorted(k for k in wanted if k not in after_rounds and meta["config"].get(k, defaults[k]) != wanted[k])
         if changed:
             raise ValueError(f"cannot resume {run.path}: it was trained with other settings ({', '.join(changed)})")
         state = {k.removeprefix("param/"): torch.as_tensor(saved[k]) for k in saved.files if k.startswith("param/")}
