@@ -7,9 +7,13 @@ import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
 from gymnasium.utils.passive_env_checker import env_render_passive_checker
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
 
 import iiwa_env
-from iiwa_env.robots import REPORT_GOALS_M
+from iiwa_env.actuation import Actuation
+from iiwa_env.robots import IIWA14, REPORT_GOALS_M, RobotModel
 
 OBS_MODES = ("flat", "goal_dict")
 
@@ -225,6 +229,33 @@ def test_in_range_actions_are_applied_unclipped_and_not_flagged(make_env, action
     *_, info = env.step(action.astype(np.float32))
     assert not info["torque_clipped"].any()
     np.testing.assert_allclose(info["tau"], action * iiwa_env.IIWA14.torque_limits)
+
+
+def test_the_action_check_is_numpys_clip_or_a_value_error_on_any_floats():
+    """`checked_action` against np.clip on drawn float64 actions: in range, beyond it, huge (whose sum
+    overflows), NaN and inf. The clipped values and flags equal the reference's, non-finite actions are a
+    ValueError, and each kind of input is drawn often (a run of one kind would prove little)."""
+    actuation = Actuation(RobotModel(IIWA14))
+    seen = {"in range": 0, "clipped": 0, "overflowing sum": 0, "not finite": 0}
+    values = st.floats(-1.0, 1.0) | st.floats(-3.0, 3.0) | st.sampled_from([1e308, -1e308, np.nan, np.inf, -1.0, 1.0])
+
+    @settings(max_examples=300, deadline=None)
+    @given(action=arrays(np.float64, 7, elements=values))
+    def check(action):
+        if not np.all(np.isfinite(action)):
+            seen["not finite"] += 1
+            with pytest.raises(ValueError, match="NaN or inf"):
+                actuation.checked_action(action)
+            return
+        clipped, flags = actuation.checked_action(action)
+        reference = np.clip(action, -1.0, 1.0)
+        assert clipped.dtype == np.float64 and np.array_equal(clipped, reference)
+        assert np.array_equal(flags, reference != action)
+        seen["clipped" if flags.any() else "in range"] += 1
+        seen["overflowing sum"] += bool(not np.isfinite(sum(action.tolist())))
+
+    check()
+    assert min(seen.values()) >= 10, seen
 
 
 def test_action_scale_scales_the_commanded_torque(make_env):
