@@ -134,7 +134,7 @@ class Actuation:
         if n_arms is None:  # on Python floats: for 7 numbers, cheaper than numpy's calls
             values = a.tolist()
             total = sum(values)  # not finite if any entry is NaN or inf (or, rarely, on overflow)
-            if math.isfinite(total) and -1.0 <= min(values) and max(values) <= 1.0:
+            if math.isfinite(total) and min(values) >= -1.0 and max(values) <= 1.0:
                 return a, np.zeros(shape, dtype=bool)  # new arrays: infos share no objects
             finite = math.isfinite(total) or bool(np.all(np.isfinite(a)))
         else:

@@ -56,8 +56,10 @@ class StateLimits:
 
     def flags(self, deviation: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(joints at a position limit, joints over their speed limit) from one comparison."""
-        beyond = deviation > self.half_width
-        return beyond[..., : self.n_joints], beyond[..., self.n_joints :]
+        beyond, n = deviation > self.half_width, self.n_joints
+        if beyond.ndim == 1:  # one arm, on the 1 kHz path: a plain slice costs less than one with `...`
+            return beyond[:n], beyond[n:]
+        return beyond[..., :n], beyond[..., n:]
 
     def speed_fraction(self, deviation: np.ndarray) -> np.ndarray:
         """|dq| / dq_max per joint."""
