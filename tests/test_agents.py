@@ -276,6 +276,7 @@ def test_rl_zoo3_trains_from_the_projects_hyperparameter_file(tmp_path):
 
 SHIPPED = ROOT / "models" / "iiwa14-reach-random"
 PURE_RL = ROOT / "models" / "iiwa14-reach-random-ppo"
+PRECISE = ROOT / "models" / "iiwa14-reach-precise"
 
 
 @pytest.mark.parametrize(
@@ -285,6 +286,8 @@ PURE_RL = ROOT / "models" / "iiwa14-reach-random-ppo"
         (SHIPPED, "dagger", (1000, 1001, 1002)),
         # PPO from reward alone: 66 of 1000-1099; these three within the speed limits.
         (PURE_RL, None, (1003, 1005, 1007)),
+        # DAgger on the stiffer expert: 500 of seeds 1000-1499, all within the speed limits.
+        (PRECISE, "dagger", (1000, 1001, 1002)),
     ],
 )
 def test_the_shipped_agents_load_and_reach_random_goals_on_the_report_env(folder, method, seeds):
@@ -301,3 +304,18 @@ def test_the_shipped_agents_load_and_reach_random_goals_on_the_report_env(folder
         assert result.success, (seed, result.deadline_errors_m)
         assert max(result.peak_speed_fraction) < 1.0 and result.clipped_fraction == 0.0
     env.close()
+
+
+def test_the_precise_agent_ends_within_half_a_millimetre_where_the_first_agent_does_not():
+    """On seeds 1000-1002 the stiffer expert's agent ends within 0.5 mm at both deadlines (measured 0.08-0.33
+    mm), and the first agent's median of 0.89 mm puts it outside that on at least one of them: the test tells
+    the two models apart, so it fails if the precise model's files were the other's."""
+    env = gym.make("IiwaReach-v0", goal_sampling="random")
+    worst_mm = {}
+    for folder in (PRECISE, SHIPPED):
+        policy = load_agent(folder).bind(env)
+        worst_mm[folder.name] = [
+            1e3 * max(run_episode(env, policy, seed=s).deadline_errors_m) for s in (1000, 1001, 1002)
+        ]
+    env.close()
+    assert max(worst_mm[PRECISE.name]) < 0.5 < max(worst_mm[SHIPPED.name]), worst_mm
