@@ -224,7 +224,12 @@ class IiwaReachEnv(gym.Env):
     @property
     def qvel(self) -> np.ndarray:
         """Joint velocities after the last reset or step [rad/s], float64."""
-        return self._state[self._n_joints :].copy()
+        return self._dq.copy()
+
+    @property
+    def _dq(self) -> np.ndarray:
+        """dq [rad/s] as a view of the stored state, made where it is read (the 1 kHz step does not need it)."""
+        return self._state[self._n_joints :]
 
     @property
     def max_episode_steps(self) -> int:
@@ -326,7 +331,7 @@ class IiwaReachEnv(gym.Env):
         if self.sim.applies_background:
             tau_rows, clipped_rows = self.sim.step_background_rows(tau_policy_nm[None])
             return tau_rows[0], torque_clipped | clipped_rows[0]
-        q, dq = self._q, self._state[self._n_joints :]
+        q, dq = self._q, self._dq
         tau_nm = tau_policy_nm
         for substep in range(self.substeps):
             if substep > 0:
@@ -372,7 +377,7 @@ class IiwaReachEnv(gym.Env):
             "open": self.sim.is_open,
             "started": started,
             "q": self._q.copy(),
-            "dq": self._state[self._n_joints :].copy(),
+            "dq": self._dq.copy(),
             "step": self._step_count if started else 0,
             "goals": self.task.goals.copy(),
             "deadline_errors": self._deadline_errors.copy(),
@@ -423,7 +428,7 @@ class IiwaReachEnv(gym.Env):
         call: on 7-vectors, numpy's per-call overhead is most of the cost of a step.
         """
         n = self._n_joints
-        self._state = np.array(q + dq)  # (q, dq) in one array call; _q is a view of it (dq: _state[n:])
+        self._state = np.array(q + dq)  # (q, dq) in one array call; _q and _dq are views of it
         self._q, self._step_count = self._state[:n], step
         if self.task.is_pose:
             p_world_ee, rotation_world_ee = self.model.fk_pose(self._q)
