@@ -104,8 +104,8 @@ def _actor_parameters(run: Path) -> dict[str, np.ndarray]:
 
 def test_the_final_fit_lowers_the_loss_and_a_resumed_run_refits_to_the_same_actor(tmp_path):
     """`final_updates` annealed steps after the last round: the loss falls, the delivered actor differs from
-    the round state's, a rerun of the finished run (more final steps may be asked) refits from that state to
-    the same bits, and the round state stays what the rounds left."""
+    the round state's, a resumed run of the finished rounds refits from that state to the same bits, and the
+    round state stays what the rounds left."""
     tiny = {"episodes_per_round": 3, "updates_per_round": 30, "net_arch": (32, 32), "eval_episodes": 0}
     plain, fitted = tmp_path / "plain", tmp_path / "fitted"
     train_dagger("IiwaReachRL-v0", SHORT, DaggerConfig(rounds=2, **tiny), plain, log=lambda line: None)
@@ -117,12 +117,13 @@ def test_the_final_fit_lowers_the_loss_and_a_resumed_run_refits_to_the_same_acto
     assert lines[2].startswith("final fit: 300 annealed updates") and final_loss < 0.8 * round_loss, lines
     with np.load(plain / "dagger_state.npz") as a, np.load(fitted / "dagger_state.npz") as b:
         assert all(np.array_equal(a[k], b[k]) for k in a.files if k.startswith("param/"))
-    delivered = _actor_parameters(fitted)
-    assert any(not np.array_equal(v, _actor_parameters(plain)[k]) for k, v in delivered.items())
+    delivered, unfitted = _actor_parameters(fitted), _actor_parameters(plain)
+    assert any(not np.array_equal(v, unfitted[k]) for k, v in delivered.items())
     lines.clear()
     train_dagger("IiwaReachRL-v0", SHORT, config, fitted, resume=True, log=lines.append)
     assert lines[0] == "resumed after round 1 (360 env steps)" and lines[1].startswith("final fit")
-    assert all(np.array_equal(v, _actor_parameters(fitted)[k]) for k, v in delivered.items())
+    refitted = _actor_parameters(fitted)
+    assert all(np.array_equal(v, refitted[k]) for k, v in delivered.items())
     with pytest.raises(ValueError, match="final_updates must be >= 0"):
         DaggerConfig(final_updates=-1)
 
