@@ -45,6 +45,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         default=0,
         help="annealed gradient steps on all the data after the last round (their time counts on top of the rounds')",
     )
+    parser.add_argument(
+        "--obs-feature",
+        default=None,
+        help="a feature appended to what the learner sees: goal_posture (q*(goal) - q, baselines.policies.features)",
+    )
     parser.add_argument("--eval-episodes", type=int, default=20, help="learner-only episodes after each round")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
@@ -97,6 +102,7 @@ def main(argv: list[str] | None = None) -> int:
             eval_episodes=args.eval_episodes,
             seed=args.seed,
             final_updates=args.final_updates,
+            obs_feature=args.obs_feature,
         )
         probe = gym.make(args.env_id, **env_kwargs)
         try:

@@ -8,7 +8,7 @@ the torque the training env's `Actuation` would have applied at the current stat
 scoring env's `Actuation` for the action that applies it. The dynamics the agent sees are then the
 ones it was trained on, step for step. Error features the agent was trained with
 (`obs_error_scale_m`) are appended through the scoring env's `ObsLayout` when that env does not
-make them.
+make them, and so is a feature of `baselines.policies.features` the agent's config names (`obs_feature`).
 
 stable-baselines3 (and torch) are imported only when an agent is loaded.
 """
@@ -22,6 +22,7 @@ import numpy as np
 
 from baselines.learning.run_folder import BEST_MODEL_NAME, CHECKPOINT_PREFIX, RunFolder, resolve_run, stats_path_for
 from baselines.policies.env_protocol import unwrapped
+from baselines.policies.features import make_feature
 from iiwa_env.actuation import Actuation
 from iiwa_env.env import PHYSICS_HZ
 from iiwa_env.observation import ObsLayout
@@ -116,10 +117,15 @@ class BoundAgent:
                 f"{agent.name}: trained with obs_mode={trained_layout.mode!r} on {trained_layout.n_joints} joints, "
                 f"env has {layout.mode!r} on {layout.n_joints}"
             )
+        if layout.goal_type != trained_layout.goal_type:
+            raise ValueError(
+                f"{agent.name}: trained on goal_type={trained_layout.goal_type!r} goals, env has {layout.goal_type!r}"
+            )
         scale_m = trained_layout.error_scale_m
         if layout.error_scale_m is not None and layout.error_scale_m != scale_m:
             raise ValueError(f"{agent.name}: trained with obs_error_scale_m={scale_m}, env has {layout.error_scale_m}")
         self._feature_scale_m = scale_m if layout.error_scale_m is None else None  # features to add, if any
+        self._feature = make_feature(agent.interface.get("obs_feature"), env)
         self.trained_actuation = Actuation.from_dict(agent.interface["actuation"], base.model)
         self.actuation = base.actuation
         self._same_actuation = self.trained_actuation == self.actuation
@@ -141,6 +147,8 @@ class BoundAgent:
                 if self._feature_scale_m is None
                 else self.obs_layout.with_error_features(obs, self._feature_scale_m)
             )
+            if self._feature is not None:  # computed from the scoring env's own observation
+                seen = np.concatenate([np.asarray(seen, dtype=np.float32), self._feature.extra(obs)])
             normed = self.agent.vec_normalize.normalize_obs(seen) if self.agent.vec_normalize is not None else seen
             action, _ = self.agent.model.predict(normed, deterministic=True)
             self._action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
@@ -203,6 +211,7 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
         probe = gym.make(config.get("env_id", "IiwaReachRL-v0"), **config.get("env_kwargs", {}))
         interface = training_interface(probe)
         probe.close()
+    interface["obs_feature"] = config.get("obs_feature")
     if model_path.name.startswith(CHECKPOINT_PREFIX):  # checkpoints/rl_model_<n>_steps.zip
         name = f"{algo}:{folder.parent.name}@{model_path.stem.split('_')[2]}"
     elif model_path.name == BEST_MODEL_NAME:  # best/best_model.zip, SB3's EvalCallback naming

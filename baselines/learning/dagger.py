@@ -38,6 +38,7 @@ from baselines.evaluation.episode import run_episode
 from baselines.learning.agents import training_interface
 from baselines.learning.run_folder import RunFolder
 from baselines.policies.experts import EXPERTS
+from baselines.policies.features import FEATURES, make_feature
 from baselines.policies.scripted import make_policy
 
 TRAIN_SEED_BASE = 10_000_000
@@ -65,6 +66,8 @@ class DaggerConfig:
     eval_episodes: int = 20
     seed: int = 0
     final_updates: int = 0
+    obs_feature: str | None = None
+    """A feature of `baselines.policies.features.FEATURES` appended to what the learner sees, or None."""
 
     def __post_init__(self) -> None:
         for name in ("rounds", "episodes_per_round", "updates_per_round", "batch_size"):
@@ -76,14 +79,24 @@ class DaggerConfig:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
         if self.eval_episodes < 0 or self.seed < 0 or self.final_updates < 0:
             raise ValueError("eval_episodes, seed and final_updates must be >= 0")
+        if self.obs_feature is not None and self.obs_feature not in FEATURES:
+            raise ValueError(f"obs_feature must be None or one of {sorted(FEATURES)}, got {self.obs_feature!r}")
 
 
 class Learner:
-    """The PPO actor being fitted and the normaliser in front of it, as a policy for `rollout`."""
+    """The PPO actor being fitted and the normaliser in front of it, as a policy for `rollout`; `feature`
+    (or None) extends each env observation into what the actor sees (`seen`)."""
 
-    def __init__(self, model: PPO, normalizer: VecNormalize) -> None:
+    def __init__(
+        self, model: PPO, normalizer: VecNormalize, feature: Callable[[Any], np.ndarray] | None = None
+    ) -> None:
         self.model = model
         self.normalizer = normalizer
+        self.feature = feature
+
+    def seen(self, obs: Any) -> np.ndarray:
+        """The actor's input before normalisation: the observation, extended by the feature if there is one."""
+        return obs if self.feature is None else self.feature(obs)
 
     def mean_action(self, obs_norm: torch.Tensor) -> torch.Tensor:
         """The actor's mean action for normalised observations (what `predict(deterministic=True)` gives
@@ -93,22 +106,30 @@ class Learner:
         return policy.action_net(latent)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        action, _ = self.model.predict(self.normalizer.normalize_obs(obs), deterministic=True)
+        action, _ = self.model.predict(self.normalizer.normalize_obs(self.seen(obs)), deterministic=True)
         return np.clip(action, -1.0, 1.0)
 
 
 def rollout(
-    env: Any, expert: Any, learner: Callable[[np.ndarray], np.ndarray] | None, beta: float, rng, seed: int
+    env: Any,
+    expert: Any,
+    learner: Callable[[np.ndarray], np.ndarray] | None,
+    beta: float,
+    rng,
+    seed: int,
+    *,
+    seen: Callable[[Any], np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """One episode: each step takes the expert's action with probability `beta` (always without a
-    learner), else the learner's. Returns the observations, the expert's action at each, and the last info."""
+    learner), else the learner's. Returns what the learner sees at each step (the observation, or
+    `seen(obs)`), the expert's action there, and the last info."""
     obs, info = env.reset(seed=seed)
     expert.reset(obs, info)
     observations, labels = [], []
     done = False
     while not done:
         label = expert(obs)
-        observations.append(obs)
+        observations.append(obs if seen is None else seen(obs))
         labels.append(label)
         act = label if learner is None or rng.random() < beta else learner(obs)
         obs, _, terminated, truncated, info = env.step(act)
@@ -171,9 +192,28 @@ def make_expert(name: str, env: Any, gains: dict | None = None) -> Any:
     return make_policy(name, env, **(gains or {}))
 
 
+class FeatureObservation(gym.ObservationWrapper):
+    """An env whose observations carry a feature (`baselines.policies.features`): what the learner's
+    PPO model and normaliser are built on, so that their input sizes are the extended ones."""
+
+    def __init__(self, env: gym.Env, feature: Any) -> None:
+        super().__init__(env)
+        low, high = feature.bounds(env.observation_space.low, env.observation_space.high)
+        self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
+        self.feature = feature
+
+    def observation(self, observation: np.ndarray) -> np.ndarray:
+        return self.feature(observation)
+
+
 def make_learner(env_id: str, env_kwargs: dict, config: DaggerConfig) -> Learner:
-    """A fresh PPO model (its actor is what DAgger fits) and an unfitted observation normaliser."""
-    vec = VecNormalize(DummyVecEnv([lambda: gym.make(env_id, **env_kwargs)]), norm_reward=False, training=False)
+    """A fresh PPO model (its actor is what DAgger fits) and an unfitted observation normaliser, both on
+    the observation extended by `config.obs_feature` when there is one."""
+    env = gym.make(env_id, **env_kwargs)
+    feature = make_feature(config.obs_feature, env)
+    if feature is not None:
+        env = FeatureObservation(env, feature)
+    vec = VecNormalize(DummyVecEnv([lambda: env]), norm_reward=False, training=False)
     arch = list(config.net_arch)
     model = PPO(
         "MlpPolicy",
@@ -182,7 +222,7 @@ def make_learner(env_id: str, env_kwargs: dict, config: DaggerConfig) -> Learner
         device="cpu",
         policy_kwargs={"net_arch": {"pi": arch, "vf": arch}, "log_std_init": config.log_std_init},
     )
-    return Learner(model, vec)
+    return Learner(model, vec, feature)
 
 
 @dataclass
@@ -230,7 +270,7 @@ def train_dagger(
     else:
         run.deadline_log_path.unlink(missing_ok=True)
     eval_seeds = [2 * TRAIN_SEED_BASE + config.seed * 1_000_000 + i for i in range(config.eval_episodes)]
-    interface = training_interface(env)
+    interface = {**training_interface(env), "obs_feature": config.obs_feature}
     try:
         for round_index in range(progress.next_round, config.rounds):
             line = dagger_round(env, expert, learner, progress, round_index, config=config, rng=rng)
@@ -315,7 +355,7 @@ def dagger_round(
     driver = None if round_index == 0 else learner
     new_obs, new_act, driver_success = [], [], []
     for _ in range(config.episodes_per_round):
-        obs, act, info = rollout(env, expert, driver, beta, rng, progress.train_seed)
+        obs, act, info = rollout(env, expert, driver, beta, rng, progress.train_seed, seen=learner.seen)
         progress.train_seed += 1
         progress.env_steps += len(obs)
         new_obs.append(obs)

@@ -26,9 +26,9 @@ from typing import Any
 
 import numpy as np
 
-from baselines.control.controllers import goal_posture
 from baselines.control.linalg import damped_least_squares
 from baselines.policies.env_protocol import unwrapped
+from baselines.policies.features import GoalPostures, observed_goal
 from iiwa_env import validation
 
 
@@ -82,22 +82,11 @@ class GoalPostureRate:
         self.gains = GoalPostureRateGains() if gains is None else gains
         self.background_damping_nms = damping
         self.max_speed_radps = self.gains.speed_fraction * self.spec_robot.velocity_limits
-        self._postures: dict[bytes, np.ndarray] = {}
+        self.goal_posture_rad = GoalPostures(self.model, self.spec_robot, law=self.name)
+        """q*(goal) [rad]: the IK solution the plans take from the start posture (memoised per goal)."""
 
     def reset(self, obs: Any, info: dict) -> None:
         """Nothing to plan: the law reads everything from each observation."""
-
-    def goal_posture_rad(self, goal: np.ndarray) -> np.ndarray:
-        """q*(goal) [rad]: the IK solution the plans take from the start posture (memoised per goal)."""
-        key = goal.tobytes()
-        if key not in self._postures:
-            if len(self._postures) >= 256:
-                self._postures.clear()
-            spec = self.spec_robot
-            self._postures[key] = goal_posture(
-                self.model, law=self.name, q_from=spec.q_start, goal=goal, index=0, q_null=spec.q_null
-            )
-        return self._postures[key]
 
     def speed_command(self, q: np.ndarray, *, q_goal: np.ndarray, task_error: np.ndarray) -> np.ndarray:
         """dq_cmd [rad/s] at q toward q_goal [rad], with the task error [e; r] (m, rad) or e (m)."""
@@ -123,11 +112,10 @@ class GoalPostureRate:
     def __call__(self, obs: Any) -> np.ndarray:
         parts = self.obs_layout.unpack(obs)
         if parts.quat_world_goal is None:
-            goal, task_error = parts.p_world_goal, parts.e_world_goal
+            task_error = parts.e_world_goal
         else:
-            goal = np.concatenate([parts.p_world_goal, parts.quat_world_goal])
             task_error = np.concatenate([parts.e_world_goal, parts.r_world_goal])
-        q_goal = self.goal_posture_rad(np.asarray(goal, dtype=np.float64))
+        q_goal = self.goal_posture_rad(observed_goal(parts))
         dq_cmd = self.speed_command(parts.q, q_goal=q_goal, task_error=np.asarray(task_error, dtype=np.float64))
         # On top of the env's own g(q) - D dq, a policy torque D dq_cmd settles each joint at dq_cmd.
         return self.actuation.policy_action(self.background_damping_nms * dq_cmd)

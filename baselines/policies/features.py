@@ -1,0 +1,101 @@
+"""Observation features a learner may be given beside the env's observation: fixed functions of it, not learned.
+
+`GoalPostureOffset` appends q*(goal) - q [rad], n numbers: how far each joint is from the IK solution that
+`controllers.goal_posture` plans to for the observed goal (from the arm's start posture, so a function of
+the goal alone). `goal_posture_rate` moves along exactly that offset far from a pose goal; without it in
+its input, a network has to learn the pose IK of the whole workspace, branch changes included
+(docs/agents.md). The IK is solved once per goal and memoised (`GoalPostures`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from baselines.control.controllers import goal_posture
+from baselines.policies.env_protocol import unwrapped
+from iiwa_env.robots import RobotModel, RobotSpec
+
+MEMO_SIZE = 256
+"""Goals whose IK solution `GoalPostures` keeps (an episode has two; the memo is emptied when full)."""
+OFFSET_BOUND_RAD = 4.0 * np.pi
+"""Bound of each appended offset in the observation space [rad] (two joint ranges of +-2 pi)."""
+
+
+class GoalPostures:
+    """q*(goal) [rad] of an arm, memoised per goal (3 position or 7 pose values, `controllers.goal_posture`).
+
+    Args:
+        model: the arm's Pinocchio model.
+        spec: its `RobotSpec` (start and null postures).
+        law: the name in the error of an unreachable goal.
+    """
+
+    def __init__(self, model: RobotModel, spec: RobotSpec, law: str) -> None:
+        self.model, self.spec, self.law = model, spec, law
+        self._postures: dict[bytes, np.ndarray] = {}
+
+    def __call__(self, goal: np.ndarray) -> np.ndarray:
+        key = goal.tobytes()
+        if key not in self._postures:
+            if len(self._postures) >= MEMO_SIZE:
+                self._postures.clear()
+            spec = self.spec
+            self._postures[key] = goal_posture(
+                self.model, law=self.law, q_from=spec.q_start, goal=goal, index=0, q_null=spec.q_null
+            )
+        return self._postures[key]
+
+
+def observed_goal(parts: Any) -> np.ndarray:
+    """The active goal of an unpacked observation as float64: p_world_goal (3), or with its quaternion (7)."""
+    if parts.quat_world_goal is None:
+        return np.asarray(parts.p_world_goal, dtype=np.float64)
+    return np.concatenate([parts.p_world_goal, parts.quat_world_goal]).astype(np.float64)
+
+
+class GoalPostureOffset:
+    """The flat observation with q*(goal) - q [rad] appended (n more float32 numbers).
+
+    Args:
+        env: the env (wrapped or not) whose flat observations it extends.
+
+    Raises `ValueError` naming `env` when its observations are goal dicts.
+    """
+
+    name = "goal_posture"
+
+    def __init__(self, env: Any) -> None:
+        base = unwrapped(env)
+        if base.obs_layout.mode != "flat":
+            raise ValueError(f"env must have obs_mode='flat' for the {self.name} feature, got {base.obs_layout.mode!r}")
+        self.obs_layout = base.obs_layout
+        self.postures = GoalPostures(base.model, base.spec_robot, law=self.name)
+        self.size = self.obs_layout.size + base.model.n_joints
+
+    def bounds(self, space_low: np.ndarray, space_high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The bounds of the extended observation from those of the env's."""
+        extra = np.full(self.size - self.obs_layout.size, OFFSET_BOUND_RAD)
+        return np.concatenate([space_low, -extra]), np.concatenate([space_high, extra])
+
+    def extra(self, obs: np.ndarray) -> np.ndarray:
+        """What the feature appends to `obs`: q*(goal) - q [rad] as float32."""
+        parts = self.obs_layout.unpack(obs)
+        return (self.postures(observed_goal(parts)) - parts.q).astype(np.float32)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return np.concatenate([np.asarray(obs, dtype=np.float32), self.extra(obs)])
+
+
+FEATURES: dict[str, type] = {GoalPostureOffset.name: GoalPostureOffset}
+"""Features by name, for `DaggerConfig.obs_feature` and an agent's config.json."""
+
+
+def make_feature(name: str | None, env: Any) -> GoalPostureOffset | None:
+    """The feature `name` on `env`, or None for None; ValueError naming `obs_feature` for an unknown name."""
+    if name is None:
+        return None
+    if name not in FEATURES:
+        raise ValueError(f"obs_feature must be None or one of {sorted(FEATURES)}, got {name!r}")
+    return FEATURES[name](env)
