@@ -2,12 +2,14 @@
 
     python scripts/robustness.py --episodes 20 --combined-episodes 60 --workers 2 --out docs/robustness
     python scripts/robustness.py --quick --out /tmp/robustness
+    python scripts/robustness.py --policies --model iiwa14-reach-random --combined-episodes 40 --out /tmp/agents
 
 Each sweep varies one thing the controllers' Pinocchio model does not know (payload, friction, sensor
 noise, loop delay) or the control rate, over --episodes seeded random-goal episodes of IiwaReach-v0
 (seeds --seed...), for every law with and without its robust compensation; the combined sweep draws
 every mismatch at each reset from a range. The delay sweeps tell the laws the delay they face
-(`make_policy(..., loop_delay_s=...)`), as a user who measured the loop would.
+(`make_policy(..., loop_delay_s=...)`), as a user who measured the loop would. Each --model agent is
+scored at every point on the same env and seeds (bound to it as scripts/evaluate.py binds it).
 """
 
 from __future__ import annotations
@@ -77,12 +79,31 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def load_agents(paths: list[str], prog: str) -> dict:
+    """name -> `bind` of each trained agent (flat observations: the study's env is made without options)."""
+    agents = {}
+    for path in paths:
+        try:
+            from baselines.learning.agents import load_agent
+
+            agent = load_agent(path)
+        except ImportError:
+            fail(prog, '--model needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
+        except (FileNotFoundError, ValueError) as error:
+            fail(prog, str(error))
+        if agent.obs_mode != "flat":
+            fail(prog, f"{agent.name}: trained with obs_mode={agent.obs_mode!r}; the study's env has flat observations")
+        agents[agent.name] = agent.bind
+    return agents
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--episodes", type=int, default=3, help="seeded random-goal episodes per point")
     parser.add_argument("--combined-episodes", type=int, default=0, help="episodes of the combined sweep (0: none)")
     parser.add_argument("--seed", type=int, default=1000, help="first seed of every point")
-    parser.add_argument("--policies", nargs="+", default=list(POLICIES))
+    parser.add_argument("--policies", nargs="*", default=list(POLICIES), help="laws to score (none: only --model)")
+    parser.add_argument("--model", action="append", default=[], help="a trained agent (folder, .zip or shipped name)")
     parser.add_argument("--robust", choices=tuple(VARIANTS), default="both", help="which variants of each law")
     parser.add_argument("--quick", action="store_true", help="three points per sweep, one episode")
     parser.add_argument("--out", default="results/robustness")
@@ -94,6 +115,9 @@ def main(argv: list[str] | None = None) -> int:
     unknown = [p for p in args.policies if p not in POLICIES]
     if unknown:
         fail(prog, f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
+    if not args.policies and not args.model:
+        fail(prog, "nothing to score: give --policies or --model")
+    agents = load_agents(args.model, prog)
     if args.episodes < 1:
         fail(prog, "--episodes must be >= 1")
     if args.combined_episodes < 0 or args.seed < 0:
@@ -121,6 +145,7 @@ def main(argv: list[str] | None = None) -> int:
             combined_episodes=args.combined_episodes,
             done=journal.done,
             on_result=journal.record,
+            agents=agents,
         )
     except KeyboardInterrupt:
         interrupted(prog, f"{journal.count_saved()} sweep points", journal.path)

@@ -319,3 +319,36 @@ def test_the_precise_agent_ends_within_half_a_millimetre_where_the_first_agent_d
         ]
     env.close()
     assert max(worst_mm[PRECISE.name]) < 0.5 < max(worst_mm[SHIPPED.name]), worst_mm
+
+
+def test_the_robustness_study_scores_an_agent_after_the_laws_on_the_same_episodes():
+    """An agent row of `run_sweeps` is the bound agent's own episodes on the point's env: its errors equal
+    `run_episode` on an env made with the point's keywords, and it follows the laws' rows at each point."""
+    from baselines.evaluation.robustness import run_sweeps
+
+    agent = load_agent(SHIPPED)
+    sweeps = {"payload_mass": ("payload", [0.0, 5.0])}
+    rows = run_sweeps(sweeps, 1, ["joint_pd_ik"], first_seed=1000, agents={agent.name: agent.bind})
+    assert [(r["value"], r["policy"]) for r in rows] == [
+        (0.0, "joint_pd_ik"),
+        (0.0, agent.name),
+        (5.0, "joint_pd_ik"),
+        (5.0, agent.name),
+    ]
+    for row in rows[1::2]:
+        env = gym.make("IiwaReach-v0", goal_sampling="random", payload_mass=row["value"])
+        result = run_episode(env, agent.bind(env), seed=1000)
+        env.close()
+        assert row["max_error_mm"] == pytest.approx(1e3 * max(result.deadline_errors_m), rel=1e-12)
+    assert rows[1]["success_rate"] == 1.0 and rows[3]["max_error_mm"] > 10.0  # 5 kg, unknown to it, pulls it off
+
+
+def test_the_robustness_script_takes_agents_without_laws(tmp_path):
+    done = subprocess.run(
+        [sys.executable, str(ROOT / "scripts" / "robustness.py"), "--policies", "--out", str(tmp_path)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert done.returncode == 2 and "nothing to score: give --policies or --model" in done.stderr
+    assert "Traceback" not in done.stderr

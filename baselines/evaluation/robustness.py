@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import sys
 from collections.abc import Callable, Mapping
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -54,12 +55,24 @@ def point_settings(option: str, value: float) -> tuple[dict, float]:
     return {option: value}, 0.0
 
 
-def sweep_point(option: str, value: float, name: str, robust: bool, episodes: int, first_seed: int) -> dict:
-    """`episodes` seeded random-goal episodes of policy `name` (robust or not) at one sweep point."""
+def sweep_point(
+    option: str,
+    value: float,
+    name: str,
+    robust: bool,
+    episodes: int,
+    first_seed: int,
+    agent: Callable[[Any], Any] | None = None,
+) -> dict:
+    """`episodes` seeded random-goal episodes of policy `name` (robust or not) at one sweep point; `agent`
+    (a trained agent's `bind`, named `name`) is scored in its place on the same env and seeds."""
     env_kwargs, loop_delay_s = point_settings(option, value)
     env = gym.make("IiwaReach-v0", goal_sampling="random", **env_kwargs)
-    policy = make_policy(name, env, robust=robust, loop_delay_s=loop_delay_s)
-    label = f"{name}+robust" if robust else name
+    if agent is not None:
+        policy, label = agent(env), name
+    else:
+        policy = make_policy(name, env, robust=robust, loop_delay_s=loop_delay_s)
+        label = f"{name}+robust" if robust else name
     results = [run_episode(env, policy, seed=seed, name=label) for seed in range(first_seed, first_seed + episodes)]
     env.close()
     errors_mm = np.array([r.deadline_errors_m for r in results]) * 1e3
@@ -103,22 +116,20 @@ def run_sweeps(
     combined_episodes: int = 0,
     done: Mapping[str, dict] | None = None,
     on_result: Callable[[str, dict], None] | None = None,
+    agents: Mapping[str, Callable[[Any], Any]] | None = None,
 ) -> list[dict]:
     """Every sweep point (and the combined one with `combined_episodes` > 0), one job each (Ray tasks
     with `workers` > 1 or a `ray_address`), in order. `done` holds rows of an earlier run by `point_key`,
-    which are not run again; `on_result(key, row)` is called as each new point finishes (to save it)."""
+    which are not run again; `on_result(key, row)` is called as each new point finishes (to save it).
+    `agents`: name -> a trained agent's `bind` (picklable), scored at every point after the laws."""
     done = done or {}
-    jobs = [
-        (option, value, name, robust, episodes, first_seed)
-        for option, (_, values) in sweeps.items()
-        for value in values
-        for name in policies
-        for robust in variants
-    ]
+    points = [(option, value, episodes) for option, (_, values) in sweeps.items() for value in values]
     if combined_episodes:
-        jobs += [
-            (COMBINED, 0.0, name, robust, combined_episodes, first_seed) for name in policies for robust in variants
-        ]
+        points.append((COMBINED, 0.0, combined_episodes))
+    jobs = []
+    for option, value, n in points:
+        jobs += [(option, value, name, robust, n, first_seed) for name in policies for robust in variants]
+        jobs += [(option, value, name, False, n, first_seed, bind) for name, bind in (agents or {}).items()]
     todo = [job for job in jobs if point_key(*job[:4]) not in done]
     progress = lambda finished: tqdm(finished, total=len(todo), desc="robustness", file=sys.stderr)  # noqa: E731
     report = None if on_result is None else lambda index, row: on_result(point_key(*todo[index][:4]), row)

@@ -1,0 +1,91 @@
+"""Observation features (baselines.policies.features): the goal-posture offset against PyBullet's forward
+kinematics, its bounds, its errors, and that a DAgger learner sees it in training and again when scored."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import iiwa_env  # noqa: F401
+from baselines.policies.features import GoalPostureOffset, make_feature
+from iiwa_env import rotations
+from tests.bullet_probe import ee_pose
+
+POSE_RL = {"goal_sampling": "random", "goal_type": "pose"}
+
+
+def test_the_offset_leads_to_a_posture_where_pybullet_puts_the_end_effector_on_the_observed_goal():
+    env = gym.make("IiwaReachRL-v0", **POSE_RL)
+    feature = GoalPostureOffset(env)
+    base = env.unwrapped
+    checked = 0
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        seen = feature(obs)
+        assert seen.shape == (feature.size,) == (base.obs_layout.size + 7,) and seen.dtype == np.float32
+        np.testing.assert_array_equal(seen[: base.obs_layout.size], obs)
+        parts = base.obs_layout.unpack(obs)
+        q_goal = parts.q + seen[base.obs_layout.size :].astype(np.float64)
+        base.sim.reset_state(q_goal, np.zeros(7))
+        pose = ee_pose(base.sim)
+        assert np.linalg.norm(pose[:3] - parts.p_world_goal) < 1e-4
+        assert rotations.angle_rad(pose[3:], parts.quat_world_goal) < 1e-3
+        assert np.abs(seen[base.obs_layout.size :]).max() > 0.1  # the start is far from the goal's posture
+        checked += 1
+    assert checked == 3
+    env.close()
+
+
+def test_the_extended_space_holds_the_extended_observation():
+    from baselines.learning.dagger import FeatureObservation
+
+    env = FeatureObservation(
+        gym.make("IiwaReachRL-v0", **POSE_RL), GoalPostureOffset(gym.make("IiwaReachRL-v0", **POSE_RL))
+    )
+    obs, _ = env.reset(seed=4)
+    assert env.observation_space.shape == obs.shape == (env.feature.size,)
+    assert env.observation_space.contains(obs)
+    env.close()
+
+
+def test_bad_feature_arguments_are_clear_value_errors():
+    env = gym.make("IiwaReachRL-v0", goal_sampling="random", obs_mode="goal_dict", obs_error_scale_m=None)
+    with pytest.raises(ValueError, match="env must have obs_mode='flat'"):
+        GoalPostureOffset(env)
+    with pytest.raises(ValueError, match=r"obs_feature must be None or one of \['goal_posture'\], got 'ik'"):
+        make_feature("ik", env)
+    assert make_feature(None, env) is None
+    env.close()
+
+
+def test_a_learner_with_the_feature_acts_on_the_same_input_when_scored(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    from baselines.learning.agents import load_agent
+    from baselines.learning.dagger import DaggerConfig, train_dagger
+
+    short = {**POSE_RL, "deadlines": [0.3, 0.6]}
+    config = DaggerConfig(
+        expert="goal_posture_rate",
+        rounds=1,
+        episodes_per_round=2,
+        updates_per_round=20,
+        net_arch=(32, 32),
+        eval_episodes=0,
+        obs_feature="goal_posture",
+    )
+    learner = train_dagger("IiwaReachRL-v0", short, config, tmp_path, log=lambda line: None)
+    agent = load_agent(tmp_path)
+    assert agent.interface["obs_feature"] == "goal_posture"
+    env = gym.make("IiwaReachRL-v0", **short)
+    bound = agent.bind(env)
+    obs, info = env.reset(seed=7)
+    bound.reset(obs, info)
+    for _ in range(5):
+        np.testing.assert_allclose(bound(obs), learner(obs), atol=1e-6)
+        obs, *_ = env.step(learner(obs))
+    with pytest.raises(ValueError, match="broadcast"):  # the saved normaliser is the extended observation's
+        agent.vec_normalize.normalize_obs(obs)
+    env.close()
+    with pytest.raises(ValueError, match="trained on goal_type='pose' goals, env has 'position'"):
+        agent.bind(gym.make("IiwaReach-v0"))
