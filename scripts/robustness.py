@@ -2,7 +2,7 @@
 
     python scripts/robustness.py --episodes 20 --combined-episodes 60 --workers 2 --out docs/robustness
     python scripts/robustness.py --quick --out /tmp/robustness
-    python scripts/robustness.py --policies --model iiwa14-reach-random --combined-episodes 40 --out /tmp/agents
+    python scripts/robustness.py --policies --model iiwa14-reach-random --sweeps --combined-episodes 40 --out /tmp/a
 
 Each sweep varies one thing the controllers' Pinocchio model does not know (payload, friction, sensor
 noise, loop delay) or the control rate, over --episodes seeded random-goal episodes of IiwaReach-v0
@@ -106,6 +106,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--model", action="append", default=[], help="a trained agent (folder, .zip or shipped name)")
     parser.add_argument("--robust", choices=tuple(VARIANTS), default="both", help="which variants of each law")
     parser.add_argument("--quick", action="store_true", help="three points per sweep, one episode")
+    parser.add_argument(
+        "--sweeps",
+        nargs="*",
+        default=None,
+        help=f"which of {', '.join(SWEEPS)} to run (default: all; none: only the combined sweep)",
+    )
     parser.add_argument("--out", default="results/robustness")
     add_resume_argument(parser)
     add_scale_arguments(parser)
@@ -123,6 +129,13 @@ def main(argv: list[str] | None = None) -> int:
     if args.combined_episodes < 0 or args.seed < 0:
         fail(prog, "--combined-episodes and --seed must be >= 0")
     sweeps = QUICK_SWEEPS if args.quick else SWEEPS
+    if args.sweeps is not None:
+        unknown_sweeps = [name for name in args.sweeps if name not in SWEEPS]
+        if unknown_sweeps:
+            fail(prog, f"unknown sweep {unknown_sweeps[0]!r}; known sweeps: {', '.join(SWEEPS)}")
+        if not args.sweeps and not args.combined_episodes:
+            fail(prog, "nothing to run: give --sweeps names or --combined-episodes")
+        sweeps = {name: sweeps[name] for name in args.sweeps}
     episodes = 1 if args.quick else args.episodes
     out = make_out_dir(args.out, prog)
     # A point's row depends on its key, its episode count and the first seed: the journal's header.

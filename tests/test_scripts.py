@@ -113,6 +113,8 @@ def test_robustness_script_writes_table_and_figures(tmp_path):
     ("script", "args", "message"),
     [
         ("robustness.py", ["--policies", "lqr"], "unknown policy 'lqr'"),
+        ("robustness.py", ["--sweeps", "wind"], "unknown sweep 'wind'"),
+        ("robustness.py", ["--sweeps"], "nothing to run: give --sweeps names or --combined-episodes"),
         ("soak.py", ["--steps", "0"], "must be >= 1"),
         ("benchmark.py", ["--repeats", "0"], "must be >= 1"),
         ("learning_curve.py", ["/no/such/run"], "no /no/such/run"),
