@@ -97,7 +97,7 @@ def load_agents(paths: list[str], prog: str) -> dict:
     return agents
 
 
-def main(argv: list[str] | None = None) -> int:
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     parser.add_argument("--episodes", type=int, default=3, help="seeded random-goal episodes per point")
     parser.add_argument("--combined-episodes", type=int, default=0, help="episodes of the combined sweep (0: none)")
@@ -115,7 +115,11 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", default="results/robustness")
     add_resume_argument(parser)
     add_scale_arguments(parser)
-    args = parser.parse_args(argv)
+    return parser.parse_args(argv)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
     prog = "robustness.py"
     check_scale_arguments(args, prog)
     unknown = [p for p in args.policies if p not in POLICIES]

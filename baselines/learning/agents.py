@@ -211,7 +211,8 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
         probe = gym.make(config.get("env_id", "IiwaReachRL-v0"), **config.get("env_kwargs", {}))
         interface = training_interface(probe)
         probe.close()
-    interface["obs_feature"] = config.get("obs_feature")
+    if config.get("obs_feature") is not None:
+        interface["obs_feature"] = config["obs_feature"]
     if model_path.name.startswith(CHECKPOINT_PREFIX):  # checkpoints/rl_model_<n>_steps.zip
         name = f"{algo}:{folder.parent.name}@{model_path.stem.split('_')[2]}"
     elif model_path.name == BEST_MODEL_NAME:  # best/best_model.zip, SB3's EvalCallback naming
