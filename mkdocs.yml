@@ -7,6 +7,8 @@ exclude_docs: |
   commands.txt
   robustness/results.json
   robustness/table.md
+  robustness/agents/results.json
+  robustness/agents/table.md
 theme:
   name: readthedocs
 hooks:

@@ -352,3 +352,24 @@ def test_the_robustness_script_takes_agents_without_laws(tmp_path):
     )
     assert done.returncode == 2 and "nothing to score: give --policies or --model" in done.stderr
     assert "Traceback" not in done.stderr
+
+
+POSE = ROOT / "models" / "iiwa14-pose-reach-random"
+POSE_SEEDS = (1000, 1001, 1002)
+"""Seeds it reached when scored on 500 (seeds 1000-1499: 483 reached, all within the speed limits)."""
+
+
+def test_the_pose_agent_reaches_random_pose_goals_on_the_report_env():
+    """The shipped pose agent (DAgger on goal_posture_rate, seeing the goal-posture offset), loaded with no
+    training and bound to IiwaPoseReach-v0 at 1 kHz: seeded random pose goals it reached when it was
+    evaluated, within 1 cm and 0.05 rad, within the speed limits and with no torque clipped."""
+    assert sum(f.stat().st_size for f in POSE.iterdir()) < 10e6
+    agent = load_agent(POSE)
+    assert agent.interface["obs_feature"] == "goal_posture" and agent.obs_layout.goal_type == "pose"
+    env = gym.make("IiwaPoseReach-v0", goal_sampling="random")
+    policy = agent.bind(env)
+    for seed in POSE_SEEDS:
+        result = run_episode(env, policy, seed=seed)
+        assert result.success, (seed, result.deadline_errors_m, result.deadline_rotation_errors_rad)
+        assert max(result.peak_speed_fraction) < 1.0 and result.clipped_fraction == 0.0
+    env.close()

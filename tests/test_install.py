@@ -63,7 +63,12 @@ def test_the_wheel_works_without_the_checkout(tmp_path):
     assert outside == []  # every module came from the installed wheel, none from the checkout
     assert len(found["files"]) > 40
     assert found["urdfs_exist"] and set(found["urdfs"]) >= {"iiwa14", "iiwa14_cad", "panda"}
-    assert set(found["agents"]) == {"iiwa14-reach-random", "iiwa14-reach-random-ppo", "iiwa14-reach-precise"}
+    assert set(found["agents"]) == {
+        "iiwa14-reach-random",
+        "iiwa14-reach-random-ppo",
+        "iiwa14-reach-precise",
+        "iiwa14-pose-reach-random",
+    }
     assert all(d.startswith(site_dir) for d in found["agent_dirs"])
 
 
