@@ -38,7 +38,7 @@ from baselines.evaluation.episode import run_episode
 from baselines.learning.agents import training_interface
 from baselines.learning.run_folder import RunFolder
 from baselines.policies.experts import EXPERTS
-from baselines.policies.features import FEATURES, make_feature
+from baselines.policies.features import check_feature_name, make_feature
 from baselines.policies.scripted import make_policy
 
 TRAIN_SEED_BASE = 10_000_000
@@ -79,8 +79,7 @@ class DaggerConfig:
             raise ValueError(f"learning_rate must be > 0, got {self.learning_rate}")
         if self.eval_episodes < 0 or self.seed < 0 or self.final_updates < 0:
             raise ValueError("eval_episodes, seed and final_updates must be >= 0")
-        if self.obs_feature is not None and self.obs_feature not in FEATURES:
-            raise ValueError(f"obs_feature must be None or one of {sorted(FEATURES)}, got {self.obs_feature!r}")
+        check_feature_name(self.obs_feature)
 
 
 class Learner:

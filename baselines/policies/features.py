@@ -92,10 +92,13 @@ FEATURES: dict[str, type] = {GoalPostureOffset.name: GoalPostureOffset}
 """Features by name, for `DaggerConfig.obs_feature` and an agent's config.json."""
 
 
-def make_feature(name: str | None, env: Any) -> GoalPostureOffset | None:
-    """The feature `name` on `env`, or None for None; ValueError naming `obs_feature` for an unknown name."""
-    if name is None:
-        return None
-    if name not in FEATURES:
+def check_feature_name(name: str | None) -> None:
+    """ValueError naming `obs_feature` unless `name` is None or a key of `FEATURES`."""
+    if name is not None and name not in FEATURES:
         raise ValueError(f"obs_feature must be None or one of {sorted(FEATURES)}, got {name!r}")
-    return FEATURES[name](env)
+
+
+def make_feature(name: str | None, env: Any) -> GoalPostureOffset | None:
+    """The feature `name` on `env`, or None for None (`check_feature_name` for anything else)."""
+    check_feature_name(name)
+    return None if name is None else FEATURES[name](env)
