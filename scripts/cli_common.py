@@ -7,13 +7,26 @@ import argparse
 import json
 import sys
 from pathlib import Path
-from typing import NoReturn
+from typing import Any, NoReturn
 
 
 def fail(prog: str, message: str) -> NoReturn:
     """One clear line on stderr and exit status 2, instead of a traceback."""
     print(f"{prog}: error: {message}", file=sys.stderr)
     sys.exit(2)
+
+
+def load_agent_or_fail(path: str, prog: str, algo: str | None = None) -> Any:
+    """`baselines.learning.agents.load_agent(path, algo)`, or one line naming the missing `rl` extra or what
+    is wrong with the run, and exit 2."""
+    try:
+        from baselines.learning.agents import load_agent
+
+        return load_agent(path, algo)
+    except ImportError:
+        fail(prog, '--model needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
+    except (FileNotFoundError, ValueError) as error:
+        fail(prog, str(error))
 
 
 def interrupted(prog: str, saved: str, path: Path) -> NoReturn:

@@ -25,6 +25,7 @@ from cli_common import (
     check_scale_arguments,
     fail,
     interrupted,
+    load_agent_or_fail,
     make_out_dir,
     parse_env_kwargs,
 )
@@ -222,14 +223,7 @@ def policy_factories(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, 
             probe.close()
     overrides: dict[str, dict] = {}
     for i, model_path in enumerate(args.model):
-        try:
-            from baselines.learning.agents import load_agent
-
-            agent = load_agent(model_path, args.algo[i] if i < len(args.algo) else None)
-        except ImportError:
-            fail(PROG, '--model needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
-        except (FileNotFoundError, ValueError) as error:
-            fail(PROG, str(error))
+        agent = load_agent_or_fail(model_path, PROG, args.algo[i] if i < len(args.algo) else None)
         factories[agent.name] = agent.bind
         overrides[agent.name] = {"obs_mode": agent.obs_mode}
     return factories, overrides

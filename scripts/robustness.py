@@ -27,6 +27,7 @@ from cli_common import (
     check_scale_arguments,
     fail,
     interrupted,
+    load_agent_or_fail,
     make_out_dir,
 )
 
@@ -83,14 +84,7 @@ def load_agents(paths: list[str], prog: str) -> dict:
     """name -> `bind` of each trained agent (flat observations: the study's env is made without options)."""
     agents = {}
     for path in paths:
-        try:
-            from baselines.learning.agents import load_agent
-
-            agent = load_agent(path)
-        except ImportError:
-            fail(prog, '--model needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
-        except (FileNotFoundError, ValueError) as error:
-            fail(prog, str(error))
+        agent = load_agent_or_fail(path, prog)
         if agent.obs_mode != "flat":
             fail(prog, f"{agent.name}: trained with obs_mode={agent.obs_mode!r}; the study's env has flat observations")
         agents[agent.name] = agent.bind
