@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 
 import iiwa_env  # noqa: F401
-from baselines.policies.features import GoalPostureOffset, make_feature
+from baselines.policies.features import JACOBIAN_ERROR_SCALE_M, GoalPostureOffset, JacobianError, make_feature
 from iiwa_env import rotations
-from tests.bullet_probe import ee_pose
+from tests.bullet_probe import ee_pose, ee_position
 
 POSE_RL = {"goal_sampling": "random", "goal_type": "pose"}
 
@@ -37,6 +37,46 @@ def test_the_offset_leads_to_a_posture_where_pybullet_puts_the_end_effector_on_t
     env.close()
 
 
+def pybullet_jacobian_fd(base, q: np.ndarray, step_rad: float = 3e-3) -> np.ndarray:
+    """The linear end-effector Jacobian [m/rad] by central differences of PyBullet's forward kinematics (its link
+    positions carry float32 rounding, about 6e-8 m, so the step is 3 mrad: error about 1e-5 m/rad)."""
+    columns = []
+    for j in range(len(q)):
+        shift = np.zeros(len(q))
+        shift[j] = step_rad
+        base.sim.reset_state(q + shift, np.zeros(len(q)))
+        ahead = ee_position(base.sim)
+        base.sim.reset_state(q - shift, np.zeros(len(q)))
+        columns.append((ahead - ee_position(base.sim)) / (2 * step_rad))
+    return np.stack(columns, axis=1)
+
+
+def test_the_jacobian_terms_equal_pybullets_finite_differences_at_moving_states():
+    env = gym.make("IiwaReachRL-v0", goal_sampling="random")
+    feature, base = JacobianError(env), env.unwrapped
+    rng = np.random.default_rng(0)
+    n, checked = base.model.n_joints, 0
+    for seed in range(3):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(20):
+            obs, *_ = env.step(rng.uniform(-1.0, 1.0, size=n).astype(np.float32))
+        seen = feature(obs)
+        assert seen.shape == (base.obs_layout.size + 2 * n,) and seen.dtype == np.float32
+        np.testing.assert_array_equal(seen[: base.obs_layout.size], obs)
+        parts = base.obs_layout.unpack(obs)
+        q, dq = parts.q.astype(np.float64), parts.dq.astype(np.float64)
+        assert np.abs(dq).max() > 0.05  # a moving state: the velocity term is not zero by construction
+        jac = pybullet_jacobian_fd(base, q)
+        e_m = parts.e_world_goal.astype(np.float64)
+        e_hat = e_m / (np.linalg.norm(e_m) + JACOBIAN_ERROR_SCALE_M)
+        np.testing.assert_allclose(seen[base.obs_layout.size : base.obs_layout.size + n], jac.T @ e_hat, atol=2e-4)
+        np.testing.assert_allclose(seen[base.obs_layout.size + n :], jac.T @ jac @ dq, atol=2e-4, rtol=1e-3)
+        assert env.observation_space.contains(obs)
+        checked += 1
+    assert checked == 3
+    env.close()
+
+
 def test_the_extended_space_holds_the_extended_observation():
     from baselines.learning.dagger import FeatureObservation
 
@@ -53,7 +93,9 @@ def test_bad_feature_arguments_are_clear_value_errors():
     env = gym.make("IiwaReachRL-v0", goal_sampling="random", obs_mode="goal_dict", obs_error_scale_m=None)
     with pytest.raises(ValueError, match="env must have obs_mode='flat'"):
         GoalPostureOffset(env)
-    with pytest.raises(ValueError, match=r"obs_feature must be None or one of \['goal_posture'\], got 'ik'"):
+    with pytest.raises(ValueError, match="env must have obs_mode='flat' for the jacobian_error"):
+        JacobianError(env)
+    with pytest.raises(ValueError, match=r"obs_feature must be None or one of \['goal_posture', 'jacobian_error'\]"):
         make_feature("ik", env)
     assert make_feature(None, env) is None
     env.close()

@@ -5,6 +5,10 @@
 the goal alone). `goal_posture_rate` moves along exactly that offset far from a pose goal; without it in
 its input, a network has to learn the pose IK of the whole workspace, branch changes included
 (docs/agents.md). The IK is solved once per goal and memoised (`GoalPostures`).
+
+`JacobianError` appends J(q)^T e_hat and J(q)^T J(q) dq, 2n numbers: the joint-space images of the
+saturated goal error and of the end-effector velocity, the two terms a Cartesian spring-damper such as
+`goal_impedance` is made of.
 """
 
 from __future__ import annotations
@@ -21,6 +25,10 @@ MEMO_SIZE = 256
 """Goals whose IK solution `GoalPostures` keeps (an episode has two; the memo is emptied when full)."""
 OFFSET_BOUND_RAD = 4.0 * np.pi
 """Bound of each appended offset in the observation space [rad] (two joint ranges of +-2 pi)."""
+JACOBIAN_ERROR_SCALE_M = 0.002
+"""s [m] of `JacobianError`'s saturated goal error e / (|e| + s)."""
+JACOBIAN_TERM_BOUND = 100.0
+"""Bound of each `JacobianError` term in the observation space (|J^T J dq| at 10x the iiwa's speed limits)."""
 
 
 class GoalPostures:
@@ -55,8 +63,8 @@ def observed_goal(parts: Any) -> np.ndarray:
     return np.concatenate([parts.p_world_goal, parts.quat_world_goal]).astype(np.float64)
 
 
-class GoalPostureOffset:
-    """The flat observation with q*(goal) - q [rad] appended (n more float32 numbers).
+class Feature:
+    """A flat observation with `extra(obs)` appended (float32): the base of the features below.
 
     Args:
         env: the env (wrapped or not) whose flat observations it extends.
@@ -64,31 +72,76 @@ class GoalPostureOffset:
     Raises `ValueError` naming `env` when its observations are goal dicts.
     """
 
-    name = "goal_posture"
+    name = ""
+    bound = 0.0
+    """Bound of each appended number in the extended observation space (its units)."""
 
-    def __init__(self, env: Any) -> None:
+    def __init__(self, env: Any, n_extra: int) -> None:
         base = unwrapped(env)
         if base.obs_layout.mode != "flat":
             raise ValueError(f"env must have obs_mode='flat' for the {self.name} feature, got {base.obs_layout.mode!r}")
         self.obs_layout = base.obs_layout
-        self.postures = GoalPostures(base.model, base.spec_robot, law=self.name)
-        self.size = self.obs_layout.size + base.model.n_joints
+        self.size = self.obs_layout.size + n_extra
 
     def bounds(self, space_low: np.ndarray, space_high: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """The bounds of the extended observation from those of the env's."""
-        extra = np.full(self.size - self.obs_layout.size, OFFSET_BOUND_RAD)
+        extra = np.full(self.size - self.obs_layout.size, self.bound)
         return np.concatenate([space_low, -extra]), np.concatenate([space_high, extra])
 
     def extra(self, obs: np.ndarray) -> np.ndarray:
-        """What the feature appends to `obs`: q*(goal) - q [rad] as float32."""
-        parts = self.obs_layout.unpack(obs)
-        return (self.postures(observed_goal(parts)) - parts.q).astype(np.float32)
+        """What the feature appends to `obs`, as float32."""
+        raise NotImplementedError
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return np.concatenate([np.asarray(obs, dtype=np.float32), self.extra(obs)])
 
 
-FEATURES: dict[str, type] = {GoalPostureOffset.name: GoalPostureOffset}
+class GoalPostureOffset(Feature):
+    """The flat observation with q*(goal) - q [rad] appended (n more numbers)."""
+
+    name = "goal_posture"
+    bound = OFFSET_BOUND_RAD
+
+    def __init__(self, env: Any) -> None:
+        base = unwrapped(env)
+        super().__init__(env, base.model.n_joints)
+        self.postures = GoalPostures(base.model, base.spec_robot, law=self.name)
+
+    def extra(self, obs: np.ndarray) -> np.ndarray:
+        """q*(goal) - q [rad]."""
+        parts = self.obs_layout.unpack(obs)
+        return (self.postures(observed_goal(parts)) - parts.q).astype(np.float32)
+
+
+class JacobianError(Feature):
+    """The flat observation with J(q)^T e_hat [m] and J(q)^T J(q) dq [m^2/s] appended (2n more numbers).
+
+    e_hat = e / (|e| + s), s = `JACOBIAN_ERROR_SCALE_M`, is the goal error saturated to a unit vector far
+    from the goal and linear (e / s) within a few s of it; J is the linear end-effector Jacobian. A
+    Cartesian spring-damper's joint torque is J^T (K sat(e) - D J dq): with these two terms in its input, a
+    network fits that law near the goal as a near-linear map instead of a product of q and e, which is
+    where its fit error lies (docs/agents.md).
+    """
+
+    name = "jacobian_error"
+    bound = JACOBIAN_TERM_BOUND
+
+    def __init__(self, env: Any) -> None:
+        base = unwrapped(env)
+        super().__init__(env, 2 * base.model.n_joints)
+        self.model = base.model
+
+    def extra(self, obs: np.ndarray) -> np.ndarray:
+        """[J^T e_hat, J^T J dq], one Jacobian per observation."""
+        parts = self.obs_layout.unpack(obs)
+        q, dq = np.asarray(parts.q, dtype=np.float64), np.asarray(parts.dq, dtype=np.float64)
+        e_m = np.asarray(parts.e_world_goal, dtype=np.float64)
+        jac = self.model.jacobian(q)
+        e_hat = e_m / (float(np.linalg.norm(e_m)) + JACOBIAN_ERROR_SCALE_M)
+        return np.concatenate([jac.T @ e_hat, jac.T @ (jac @ dq)]).astype(np.float32)
+
+
+FEATURES: dict[str, type] = {GoalPostureOffset.name: GoalPostureOffset, JacobianError.name: JacobianError}
 """Features by name, for `DaggerConfig.obs_feature` and an agent's config.json."""
 
 
@@ -98,7 +151,7 @@ def check_feature_name(name: str | None) -> None:
         raise ValueError(f"obs_feature must be None or one of {sorted(FEATURES)}, got {name!r}")
 
 
-def make_feature(name: str | None, env: Any) -> GoalPostureOffset | None:
+def make_feature(name: str | None, env: Any) -> Feature | None:
     """The feature `name` on `env`, or None for None (`check_feature_name` for anything else)."""
     check_feature_name(name)
     return None if name is None else FEATURES[name](env)
