@@ -286,7 +286,7 @@ PRECISE = ROOT / "models" / "iiwa14-reach-precise"
         (SHIPPED, "dagger", (1000, 1001, 1002)),
         # PPO from reward alone: 66 of 1000-1099; these three within the speed limits.
         (PURE_RL, None, (1003, 1005, 1007)),
-        # DAgger on the stiffer expert: 500 of seeds 1000-1499, all within the speed limits.
+        # DAgger on the stiffer expert with the Jacobian terms: 500 of seeds 1000-1499, all within the speed limits.
         (PRECISE, "dagger", (1000, 1001, 1002)),
     ],
 )
@@ -307,7 +307,7 @@ def test_the_shipped_agents_load_and_reach_random_goals_on_the_report_env(folder
 
 
 def test_the_precise_agent_ends_within_half_a_millimetre_where_the_first_agent_does_not():
-    """On seeds 1000-1002 the stiffer expert's agent ends within 0.5 mm at both deadlines (measured 0.08-0.33
+    """On seeds 1000-1002 the stiffer expert's agent ends within 0.5 mm at both deadlines (measured 0.06-0.17
     mm), and the first agent's median of 0.89 mm puts it outside that on at least one of them: the test tells
     the two models apart, so it fails if the precise model's files were the other's."""
     env = gym.make("IiwaReach-v0", goal_sampling="random")
