@@ -16,6 +16,7 @@ import argparse
 import sys
 import time
 from pathlib import Path
+from typing import Any
 
 from cli_common import fail, make_out_dir, parse_env_kwargs
 
@@ -42,6 +43,11 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument("--env-id", default="IiwaReachRL-v0")
     parser.add_argument("--env-kwargs", default="{}", help="JSON dict added to the registered kwargs")
     parser.add_argument("--her", action="store_true", help="goal-dict observations and HerReplayBuffer")
+    parser.add_argument(
+        "--obs-feature",
+        default=None,
+        help="a feature of baselines.policies.features appended to each observation (goal_posture, jacobian_error)",
+    )
     parser.add_argument("--hyperparams", default=None, help="YAML file (default hyperparams/<algo>.yml)")
     parser.add_argument("--out", default=None, help="output folder (default runs/<algo>)")
     parser.add_argument("--resume", default=None, help="checkpoint .zip to continue from")
@@ -89,15 +95,25 @@ def check_args(args: argparse.Namespace) -> None:
         fail(PROG, 'stable-baselines3 is not installed: pip install torch==2.13.0 && pip install -e ".[rl]"')
     if args.resume and not Path(args.resume).is_file():
         fail(PROG, f"no checkpoint at {args.resume}")
+    from baselines.policies.features import check_feature_name
+
+    try:
+        check_feature_name(args.obs_feature)
+    except ValueError as error:
+        fail(PROG, f"--obs-feature: {error}")
+    if args.obs_feature is not None and args.her:
+        fail(PROG, "--obs-feature extends flat observations; --her trains on goal dicts")
 
 
-def probe_env(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, dict, int]:
+def probe_env(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, dict, int, Any]:
     """(the registered keywords with `env_kwargs` over them, the env's training interface, its goals per
-    episode), from one env made and closed; one line and exit 2 when the env cannot be made."""
+    episode, the `--obs-feature` on it or None), from one env made and closed; one line and exit 2 when the
+    env cannot be made."""
     import gymnasium as gym
 
     import iiwa_env  # noqa: F401  (registers the env ids)
     from baselines.learning.agents import training_interface
+    from baselines.policies.features import make_feature
 
     try:
         probe = gym.make(args.env_id, **env_kwargs)
@@ -105,12 +121,19 @@ def probe_env(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, dict, i
         fail(PROG, f"cannot make {args.env_id} with {env_kwargs}: {error}")
     resolved = {**gym.spec(args.env_id).kwargs, **env_kwargs}
     interface, n_goals = training_interface(probe), probe.unwrapped.task.n_goals
+    try:
+        feature = make_feature(args.obs_feature, probe)  # it keeps the model and layout, not the env
+    except ValueError as error:
+        fail(PROG, f"--obs-feature {args.obs_feature} on {args.env_id} with {env_kwargs}: {error}")
     probe.close()
-    return resolved, interface, n_goals
+    if feature is not None:
+        interface["obs_feature"] = feature.name
+    return resolved, interface, n_goals, feature
 
 
-def training_envs(args: argparse.Namespace, env_kwargs: dict, out: Path) -> tuple:
-    """(the training VecEnv, the evaluation VecEnv), seeded: arm or worker i gets seed + i."""
+def training_envs(args: argparse.Namespace, env_kwargs: dict, out: Path, feature: Any = None) -> tuple:
+    """(the training VecEnv, the evaluation VecEnv), seeded: arm or worker i gets seed + i; both with
+    `feature` appended to their observations when it is not None."""
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv, VecMonitor
 
@@ -144,6 +167,10 @@ def training_envs(args: argparse.Namespace, env_kwargs: dict, out: Path) -> tupl
     eval_env = make_vec_env(args.env_id, n_envs=1, seed=args.seed + 10_000, env_kwargs=sb3_env_kwargs)
     if args.vec_env == "batched":
         eval_env = VecMonitor(eval_env)  # SB3 syncs VecNormalize statistics through equal wrapper chains
+    if feature is not None:
+        from baselines.learning.feature_envs import FeatureVecEnv
+
+        env, eval_env = FeatureVecEnv(env, feature), FeatureVecEnv(eval_env, feature)
     return env, eval_env
 
 
@@ -226,12 +253,12 @@ def main(argv: list[str] | None = None) -> int:
             fail(PROG, "--her needs an off-policy algorithm (sac, td3, tqc)")
         env_kwargs["obs_mode"] = "goal_dict"
         env_kwargs.setdefault("obs_error_scale_m", None)  # goal-dependent features would go stale
-    resolved, interface, n_goals = probe_env(args, env_kwargs)
+    resolved, interface, n_goals, feature = probe_env(args, env_kwargs)
     params, policy, timesteps, normalize = hyperparams(args)
     noise_type, noise_std = params.pop("noise_type", None), params.pop("noise_std", 0.1)
     torch.set_num_threads(args.threads)
     out = make_out_dir(str(args.out or ROOT / "runs" / args.algo), PROG)
-    env, eval_env = training_envs(args, env_kwargs, out)
+    env, eval_env = training_envs(args, env_kwargs, out, feature)
     if normalize:
         env, eval_env = normalised(args, env, eval_env, params.get("gamma", 0.99))
     if noise_type == "normal":

@@ -117,6 +117,32 @@ def test_train_with_two_subprocess_workers(tmp_path):
     assert len(list((tmp_path / "run" / "monitor").glob("*.monitor.csv"))) == 2
 
 
+def test_train_with_a_feature_on_the_batched_vector_env_scores_with_it(tmp_path):
+    """`--obs-feature` extends what the model sees in training (batched arms and the evaluation env alike),
+    config.json names it, and the bound agent appends it again: its action on the scoring env is the
+    model's own on the extended, normalised observation."""
+    from baselines.policies.features import JacobianError
+
+    extra = ("--obs-feature", "jacobian_error", "--vec-env", "batched", "--n-envs", "2")
+    done = train(tmp_path, "ppo", SMALL_PPO, *extra)
+    assert done.returncode == 0, done.stderr
+    config = json.loads((tmp_path / "run" / "config.json").read_text())
+    assert config["obs_feature"] == "jacobian_error"
+    agent = load_agent(tmp_path / "run")
+    env = gym.make("IiwaReachRL-v0", **SHORT_TASK)
+    feature = JacobianError(env)
+    assert agent.model.observation_space.shape == (feature.size,) == (env.observation_space.shape[0] + 14,)
+    policy = agent.bind(env)
+    obs, info = env.reset(seed=3)
+    policy.reset(obs, info)
+    for _ in range(3):
+        expected, _ = agent.model.predict(agent.vec_normalize.normalize_obs(feature(obs)), deterministic=True)
+        action = policy(obs)
+        np.testing.assert_allclose(action, np.clip(expected, -1.0, 1.0), atol=1e-6)
+        obs, *_ = env.step(action)
+    env.close()
+
+
 def test_wall_time_budget_stops_training_and_checkpoints_load(tmp_path):
     done = train(tmp_path, "sac", SMALL_HYPERPARAMS, "--timesteps", "100000", "--max-wall-minutes", "0.25")
     assert done.returncode == 0, done.stderr
@@ -219,6 +245,8 @@ def test_a_run_saved_without_its_interface_is_scored_through_its_rebuilt_env(tmp
         (["--env-kwargs", "{oops"], "not valid JSON"),
         (["--resume", "/no/such/checkpoint.zip"], "no checkpoint"),
         (["--algo", "ppo", "--her"], "off-policy"),
+        (["--obs-feature", "ik"], "--obs-feature: obs_feature must be None or one of"),
+        (["--algo", "sac", "--her", "--obs-feature", "jacobian_error"], "--her trains on goal dicts"),
     ],
 )
 def test_train_bad_arguments_are_one_clear_line(args, message):

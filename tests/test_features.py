@@ -78,7 +78,7 @@ def test_the_jacobian_terms_equal_pybullets_finite_differences_at_moving_states(
 
 
 def test_the_extended_space_holds_the_extended_observation():
-    from baselines.learning.dagger import FeatureObservation
+    from baselines.learning.feature_envs import FeatureObservation
 
     env = FeatureObservation(
         gym.make("IiwaReachRL-v0", **POSE_RL), GoalPostureOffset(gym.make("IiwaReachRL-v0", **POSE_RL))

@@ -36,6 +36,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines.evaluation.episode import run_episode
 from baselines.learning.agents import training_interface
+from baselines.learning.feature_envs import FeatureObservation
 from baselines.learning.run_folder import RunFolder
 from baselines.policies.experts import EXPERTS
 from baselines.policies.features import check_feature_name, make_feature
@@ -189,20 +190,6 @@ def make_expert(name: str, env: Any, gains: dict | None = None) -> Any:
             raise ValueError(f"{name}: unknown gains {sorted(unknown)}; known gains: {sorted(known)}")
         return expert_cls(env, gains=gains_cls(**(gains or {})))
     return make_policy(name, env, **(gains or {}))
-
-
-class FeatureObservation(gym.ObservationWrapper):
-    """An env whose observations carry a feature (`baselines.policies.features`): what the learner's
-    PPO model and normaliser are built on, so that their input sizes are the extended ones."""
-
-    def __init__(self, env: gym.Env, feature: Any) -> None:
-        super().__init__(env)
-        low, high = feature.bounds(env.observation_space.low, env.observation_space.high)
-        self.observation_space = gym.spaces.Box(low.astype(np.float32), high.astype(np.float32), dtype=np.float32)
-        self.feature = feature
-
-    def observation(self, observation: np.ndarray) -> np.ndarray:
-        return self.feature(observation)
 
 
 def make_learner(env_id: str, env_kwargs: dict, config: DaggerConfig) -> Learner:
