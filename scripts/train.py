@@ -93,8 +93,8 @@ def check_args(args: argparse.Namespace) -> None:
         import stable_baselines3  # noqa: F401
     except ImportError:
         fail(PROG, 'stable-baselines3 is not installed: pip install torch==2.13.0 && pip install -e ".[rl]"')
-    if args.resume and not Path(args.resume).is_file():
-        fail(PROG, f"no checkpoint at {args.resume}")
+    if args.resume:
+        check_resume(args)
     from baselines.policies.features import check_feature_name
 
     try:
@@ -103,6 +103,24 @@ def check_args(args: argparse.Namespace) -> None:
         fail(PROG, f"--obs-feature: {error}")
     if args.obs_feature is not None and args.her:
         fail(PROG, "--obs-feature extends flat observations; --her trains on goal dicts")
+
+
+def check_resume(args: argparse.Namespace) -> None:
+    """One line and exit 2 when --resume names no file, or a checkpoint whose run (its config.json) was
+    trained with another algorithm, env, --her or --obs-feature: its network takes only that run's
+    observations and actions."""
+    from baselines.learning.run_folder import RunFolder
+
+    if not Path(args.resume).is_file():
+        fail(PROG, f"no checkpoint at {args.resume}")
+    saved = RunFolder.of_model(args.resume).read_config()
+    if saved:
+        saved.setdefault("obs_feature", None)  # a run without a feature saves none
+    given = {"algo": args.algo, "env_id": args.env_id, "her": args.her, "obs_feature": args.obs_feature}
+    for key, value in given.items():
+        if key in saved and saved[key] != value:
+            option = "--" + key.replace("_", "-")
+            fail(PROG, f"--resume {args.resume} was trained with {option} {saved.get(key)}, not {value}")
 
 
 def probe_env(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, dict, int, Any]:

@@ -163,6 +163,9 @@ def test_wall_time_budget_stops_training_and_checkpoints_load(tmp_path):
 def test_resume_from_a_checkpoint_continues_the_step_count(tmp_path):
     assert train(tmp_path, "sac", SMALL_HYPERPARAMS).returncode == 0
     checkpoint = sorted((tmp_path / "run" / "checkpoints").glob("rl_model_*_steps.zip"))[-1]
+    other = train(tmp_path, "sac", SMALL_HYPERPARAMS, "--resume", str(checkpoint), "--obs-feature", "jacobian_error")
+    assert other.returncode == 2 and "Traceback" not in other.stderr
+    assert "was trained with --obs-feature None, not jacobian_error" in other.stderr
     done = train(tmp_path, "sac", SMALL_HYPERPARAMS, "--resume", str(checkpoint), "--timesteps", "200")
     assert done.returncode == 0, done.stderr
     config = json.loads((tmp_path / "run" / "config.json").read_text())
