@@ -48,7 +48,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--obs-feature",
         default=None,
-        help="a feature appended to what the learner sees: goal_posture (q*(goal) - q, baselines.policies.features)",
+        help="a feature of baselines.policies.features appended to what the learner sees "
+        "(goal_posture, jacobian_error, impedance_terms)",
     )
     parser.add_argument("--eval-episodes", type=int, default=20, help="learner-only episodes after each round")
     parser.add_argument("--seed", type=int, default=0)

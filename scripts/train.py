@@ -46,7 +46,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--obs-feature",
         default=None,
-        help="a feature of baselines.policies.features appended to each observation (goal_posture, jacobian_error)",
+        help="a feature of baselines.policies.features appended to each observation "
+        "(goal_posture, jacobian_error, impedance_terms)",
     )
     parser.add_argument("--hyperparams", default=None, help="YAML file (default hyperparams/<algo>.yml)")
     parser.add_argument("--out", default=None, help="output folder (default runs/<algo>)")

@@ -140,7 +140,10 @@ def test_the_final_fit_lowers_the_loss_and_a_resumed_run_refits_to_the_same_acto
             "stiffness_npm must be a number > 0",
         ),
         (["--expert", "goal_impedance", "--expert-gains", '{"kp": 1}'], "goal_impedance: unknown gains ['kp']"),
-        (["--obs-feature", "ik"], "obs_feature must be None or one of ['goal_posture', 'jacobian_error'], got 'ik'"),
+        (
+            ["--obs-feature", "ik"],
+            "obs_feature must be None or one of ['goal_posture', 'impedance_terms', 'jacobian_error'], got 'ik'",
+        ),
     ],
 )
 def test_clone_script_bad_arguments_are_one_clear_line(args, message):

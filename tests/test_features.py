@@ -8,7 +8,13 @@ import numpy as np
 import pytest
 
 import iiwa_env  # noqa: F401
-from baselines.policies.features import JACOBIAN_ERROR_SCALE_M, GoalPostureOffset, JacobianError, make_feature
+from baselines.policies.features import (
+    JACOBIAN_ERROR_SCALE_M,
+    GoalPostureOffset,
+    ImpedanceTerms,
+    JacobianError,
+    make_feature,
+)
 from iiwa_env import rotations
 from tests.bullet_probe import ee_pose, ee_position
 
@@ -77,6 +83,48 @@ def test_the_jacobian_terms_equal_pybullets_finite_differences_at_moving_states(
     env.close()
 
 
+def pybullet_limits(base) -> tuple[np.ndarray, np.ndarray]:
+    """The arm's position limits [rad] as PyBullet read them from the URDF."""
+    import pybullet
+
+    body = base.sim.arms[0]
+    info = [pybullet.getJointInfo(body.robot_id, j, physicsClientId=base.sim.client_id) for j in body.joint_indices]
+    return np.array([row[8] for row in info]), np.array([row[9] for row in info])
+
+
+def test_the_null_space_terms_equal_those_of_pybullets_jacobian_and_limits():
+    """P x from a finite-difference Jacobian of PyBullet (P = I - pinv(J) J, J P = 0), at moving states and
+    at states inside the zone next to a limit of PyBullet's URDF, where push(q) is not zero."""
+    env = gym.make("IiwaReachRL-v0", goal_sampling="random")
+    feature, base = ImpedanceTerms(env), env.unwrapped
+    n, size, rng = base.model.n_joints, base.obs_layout.size, np.random.default_rng(1)
+    lower, upper = pybullet_limits(base)
+    zone = feature.expert.gains.limit_zone_rad
+    pushed = 0
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        parts = base.obs_layout.unpack(obs)
+        q = rng.uniform(lower + 0.3, upper - 0.3)
+        q[seed] = lower[seed] + 0.3 * zone if seed % 2 else upper[seed] - 0.3 * zone  # inside a limit's zone
+        dq = rng.uniform(-0.5, 0.5, size=n)
+        base.sim.reset_state(q, dq)
+        obs = base.obs_layout.pack(
+            q.tolist(), dq.tolist(), ee_position(base.sim).tolist(), parts.p_world_goal.tolist(), 1.0, 0
+        )
+        seen = feature(obs)[size:].astype(np.float64).reshape(5, n)
+        q32, dq32 = base.obs_layout.unpack(obs).q.astype(np.float64), base.obs_layout.unpack(obs).dq.astype(np.float64)
+        jac = pybullet_jacobian_fd(base, q32)
+        projector = np.eye(n) - np.linalg.pinv(jac) @ jac
+        push = np.maximum(zone - (q32 - lower), 0.0) - np.maximum(zone - (upper - q32), 0.0)
+        expected = [projector @ (feature.expert.posture_rad - q32), projector @ dq32, projector @ push]
+        np.testing.assert_allclose(seen[2:], np.stack(expected), atol=2e-3)
+        np.testing.assert_allclose(jac @ seen[2:].T, 0.0, atol=2e-3)  # each lies in J's null space
+        assert np.abs(seen[4]).max() > 0.01  # the limit term is exercised, not zero by construction
+        pushed += 1
+    assert pushed == 4
+    env.close()
+
+
 def test_the_extended_space_holds_the_extended_observation():
     from baselines.learning.feature_envs import FeatureObservation
 
@@ -95,7 +143,9 @@ def test_bad_feature_arguments_are_clear_value_errors():
         GoalPostureOffset(env)
     with pytest.raises(ValueError, match="env must have obs_mode='flat' for the jacobian_error"):
         JacobianError(env)
-    with pytest.raises(ValueError, match=r"obs_feature must be None or one of \['goal_posture', 'jacobian_error'\]"):
+    with pytest.raises(
+        ValueError, match=r"obs_feature must be None or one of \['goal_posture', 'impedance_terms', 'jacobian_error'\]"
+    ):
         make_feature("ik", env)
     assert make_feature(None, env) is None
     env.close()

@@ -9,6 +9,10 @@ its input, a network has to learn the pose IK of the whole workspace, branch cha
 `JacobianError` appends J(q)^T e_hat and J(q)^T J(q) dq, 2n numbers: the joint-space images of the
 saturated goal error and of the end-effector velocity, the two terms a Cartesian spring-damper such as
 `goal_impedance` is made of.
+
+`ImpedanceTerms` appends those two and the null-space images P (q_post - q), P dq and P push(q), 5n numbers:
+every factor of `goal_impedance`'s torque, its posture and limit terms included (P = I - J^# J, q_post and
+push as in `baselines.policies.experts`).
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ from typing import Any
 import numpy as np
 
 from baselines.control.controllers import goal_posture
+from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
 from iiwa_env.robots import RobotModel, RobotSpec
 
@@ -113,6 +118,12 @@ class GoalPostureOffset(Feature):
         return (self.postures(observed_goal(parts)) - parts.q).astype(np.float32)
 
 
+def jacobian_terms(dq: np.ndarray, e_m: np.ndarray, jac: np.ndarray) -> list[np.ndarray]:
+    """[J^T e_hat, J^T J dq] for dq [rad/s], the goal at e [m] from the end effector and the linear Jacobian J."""
+    e_hat = e_m / (float(np.linalg.norm(e_m)) + JACOBIAN_ERROR_SCALE_M)
+    return [jac.T @ e_hat, jac.T @ (jac @ dq)]
+
+
 class JacobianError(Feature):
     """The flat observation with J(q)^T e_hat [m] and J(q)^T J(q) dq [m^2/s] appended (2n more numbers).
 
@@ -125,23 +136,54 @@ class JacobianError(Feature):
 
     name = "jacobian_error"
     bound = JACOBIAN_TERM_BOUND
+    n_terms = 2
 
     def __init__(self, env: Any) -> None:
         base = unwrapped(env)
-        super().__init__(env, 2 * base.model.n_joints)
+        super().__init__(env, self.n_terms * base.model.n_joints)
         self.model = base.model
 
+    def terms(self, q: np.ndarray, dq: np.ndarray, e_m: np.ndarray, jac: np.ndarray) -> list[np.ndarray]:
+        """`jacobian_terms` at (q [rad], dq [rad/s]) with the goal at e [m] and J = J(q)."""
+        return jacobian_terms(dq, e_m, jac)
+
     def extra(self, obs: np.ndarray) -> np.ndarray:
-        """[J^T e_hat, J^T J dq], one Jacobian per observation."""
+        """The terms, concatenated, from one Jacobian per observation."""
         parts = self.obs_layout.unpack(obs)
         q, dq = np.asarray(parts.q, dtype=np.float64), np.asarray(parts.dq, dtype=np.float64)
         e_m = np.asarray(parts.e_world_goal, dtype=np.float64)
-        jac = self.model.jacobian(q)
-        e_hat = e_m / (float(np.linalg.norm(e_m)) + JACOBIAN_ERROR_SCALE_M)
-        return np.concatenate([jac.T @ e_hat, jac.T @ (jac @ dq)]).astype(np.float32)
+        return np.concatenate(self.terms(q, dq, e_m, self.model.jacobian(q))).astype(np.float32)
 
 
-FEATURES: dict[str, type] = {GoalPostureOffset.name: GoalPostureOffset, JacobianError.name: JacobianError}
+class ImpedanceTerms(JacobianError):  # noqa: N818  (a feature, not an exception: it extends JacobianError's terms)
+    """`JacobianError`'s two terms and P (q_post - q) [rad], P dq [rad/s] and P push(q) [rad] appended (5n
+    more numbers): P = I - J^# J the null-space projector of the linear Jacobian, q_post and push(q) those
+    of `GoalImpedance` on the same env (its posture, and how far each joint is inside the zone next to a
+    position limit). With every factor of that law's torque in its input, a network's fit of the null-space
+    torque is linear too; near the goal that torque is all that moves the arm.
+    """
+
+    name = "impedance_terms"
+    n_terms = 5
+
+    def __init__(self, env: Any) -> None:
+        from baselines.policies.experts import GoalImpedance  # here: the experts import this module
+
+        super().__init__(env)
+        self.expert = GoalImpedance(env)
+
+    def terms(self, q: np.ndarray, dq: np.ndarray, e_m: np.ndarray, jac: np.ndarray) -> list[np.ndarray]:
+        """`jacobian_terms`, then [P (q_post - q), P dq, P push(q)]."""
+        projector = null_space_projector(jac)
+        null = [self.expert.posture_rad - q, dq, self.expert.limit_push_rad(q)]
+        return jacobian_terms(dq, e_m, jac) + [projector @ term for term in null]
+
+
+FEATURES: dict[str, type] = {
+    GoalPostureOffset.name: GoalPostureOffset,
+    JacobianError.name: JacobianError,
+    ImpedanceTerms.name: ImpedanceTerms,
+}
 """Features by name, for `DaggerConfig.obs_feature` and an agent's config.json."""
 
 
