@@ -315,8 +315,8 @@ PRECISE = ROOT / "models" / "iiwa14-reach-precise"
     [
         # DAgger on the Markov expert (the shipped agent): 100 of seeds 1000-1099, all within the speed limits.
         (SHIPPED, "dagger", (1000, 1001, 1002)),
-        # PPO from reward alone: 66 of 1000-1099; these three within the speed limits.
-        (PURE_RL, None, (1003, 1005, 1007)),
+        # PPO from reward alone with the Jacobian terms: 478 of 1000-1499, these three within the speed limits.
+        (PURE_RL, None, (1000, 1001, 1002)),
         # DAgger on the stiffer expert with the Jacobian terms: 500 of seeds 1000-1499, all within the speed limits.
         (PRECISE, "dagger", (1000, 1001, 1002)),
     ],

@@ -4,7 +4,7 @@
 `controllers.goal_posture` plans to for the observed goal (from the arm's start posture, so a function of
 the goal alone). `goal_posture_rate` moves along exactly that offset far from a pose goal; without it in
 its input, a network has to learn the pose IK of the whole workspace, branch changes included
-(docs/agents.md). The IK is solved once per goal and memoised (`GoalPostures`).
+(docs/agents.md). The IK is solved once per goal and memoised (`goal_postures.GoalPostures`).
 
 `JacobianError` appends J(q)^T e_hat and J(q)^T J(q) dq, 2n numbers: the joint-space images of the
 saturated goal error and of the end-effector velocity, the two terms a Cartesian spring-damper such as
@@ -21,51 +21,17 @@ from typing import Any
 
 import numpy as np
 
-from baselines.control.controllers import goal_posture
 from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
-from iiwa_env.robots import RobotModel, RobotSpec
+from baselines.policies.experts import GoalImpedance
+from baselines.policies.goal_postures import GoalPostures, observed_goal
 
-MEMO_SIZE = 256
-"""Goals whose IK solution `GoalPostures` keeps (an episode has two; the memo is emptied when full)."""
 OFFSET_BOUND_RAD = 4.0 * np.pi
 """Bound of each appended offset in the observation space [rad] (two joint ranges of +-2 pi)."""
 JACOBIAN_ERROR_SCALE_M = 0.002
 """s [m] of `JacobianError`'s saturated goal error e / (|e| + s)."""
 JACOBIAN_TERM_BOUND = 100.0
 """Bound of each `JacobianError` term in the observation space (above |J^T J dq| at 10x the iiwa's speed limits)."""
-
-
-class GoalPostures:
-    """q*(goal) [rad] of an arm, memoised per goal (3 position or 7 pose values, `controllers.goal_posture`).
-
-    Args:
-        model: the arm's Pinocchio model.
-        spec: its `RobotSpec` (start and null postures).
-        law: the name in the error of an unreachable goal.
-    """
-
-    def __init__(self, model: RobotModel, spec: RobotSpec, law: str) -> None:
-        self.model, self.spec, self.law = model, spec, law
-        self._postures: dict[bytes, np.ndarray] = {}
-
-    def __call__(self, goal: np.ndarray) -> np.ndarray:
-        key = goal.tobytes()
-        if key not in self._postures:
-            if len(self._postures) >= MEMO_SIZE:
-                self._postures.clear()
-            spec = self.spec
-            self._postures[key] = goal_posture(
-                self.model, law=self.law, q_from=spec.q_start, goal=goal, index=0, q_null=spec.q_null
-            )
-        return self._postures[key]
-
-
-def observed_goal(parts: Any) -> np.ndarray:
-    """The active goal of an unpacked observation as float64: p_world_goal (3), or with its quaternion (7)."""
-    if parts.quat_world_goal is None:
-        return np.asarray(parts.p_world_goal, dtype=np.float64)
-    return np.concatenate([parts.p_world_goal, parts.quat_world_goal]).astype(np.float64)
 
 
 class Feature:
@@ -167,8 +133,6 @@ class ImpedanceTerms(JacobianError):  # noqa: N818  (a feature, not an exception
     n_terms = 5
 
     def __init__(self, env: Any) -> None:
-        from baselines.policies.experts import GoalImpedance  # here: the experts import this module
-
         super().__init__(env)
         self.expert = GoalImpedance(env)
 

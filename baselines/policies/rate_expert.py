@@ -28,7 +28,7 @@ import numpy as np
 
 from baselines.control.linalg import damped_least_squares
 from baselines.policies.env_protocol import unwrapped
-from baselines.policies.features import GoalPostures, observed_goal
+from baselines.policies.goal_postures import GoalPostures, observed_goal
 from iiwa_env import validation
 
 
