@@ -31,7 +31,8 @@ OFFSET_BOUND_RAD = 4.0 * np.pi
 JACOBIAN_ERROR_SCALE_M = 0.002
 """s [m] of `JacobianError`'s saturated goal error e / (|e| + s)."""
 JACOBIAN_TERM_BOUND = 100.0
-"""Bound of each `JacobianError` term in the observation space (above |J^T J dq| at 10x the iiwa's speed limits)."""
+"""Bound of each `JacobianError` and `ImpedanceTerms` number in the observation space (above |J^T J dq| and
+|P dq| <= |dq| at 10x the iiwa's speed limits, and |P (q_post - q)| <= |q_post - q| over its ranges)."""
 
 
 class Feature:
