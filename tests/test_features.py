@@ -112,7 +112,8 @@ def test_the_null_space_terms_equal_those_of_pybullets_jacobian_and_limits():
             q.tolist(), dq.tolist(), ee_position(base.sim).tolist(), parts.p_world_goal.tolist(), 1.0, 0
         )
         seen = feature(obs)[size:].astype(np.float64).reshape(5, n)
-        q32, dq32 = base.obs_layout.unpack(obs).q.astype(np.float64), base.obs_layout.unpack(obs).dq.astype(np.float64)
+        seen_parts = base.obs_layout.unpack(obs)
+        q32, dq32 = seen_parts.q.astype(np.float64), seen_parts.dq.astype(np.float64)
         jac = pybullet_jacobian_fd(base, q32)
         projector = np.eye(n) - np.linalg.pinv(jac) @ jac
         push = np.maximum(zone - (q32 - lower), 0.0) - np.maximum(zone - (upper - q32), 0.0)

@@ -25,6 +25,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines.control.laws import limit_avoidance_velocity
 from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.rate_expert import GoalPostureRate
@@ -92,8 +93,8 @@ class GoalImpedance:
 
     def limit_push_rad(self, q: np.ndarray) -> np.ndarray:
         """How far each joint is inside the zone next to its lower (positive) or upper (negative) limit [rad]."""
-        zone = self.gains.limit_zone_rad
-        return np.maximum(zone - (q - self.q_lower_rad), 0.0) - np.maximum(zone - (self.q_upper_rad - q), 0.0)
+        limits = (self.q_lower_rad, self.q_upper_rad)
+        return limit_avoidance_velocity(q, position_limits=limits, zone_rad=self.gains.limit_zone_rad, gain_per_s=1.0)
 
     def task_force_n(self, e_world_goal_m: np.ndarray, v_world_ee_mps: np.ndarray) -> np.ndarray:
         """K sat(e) - D v [N]: the saturated spring toward the goal and the damper on the end effector."""
