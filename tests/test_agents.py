@@ -317,7 +317,7 @@ PRECISE = ROOT / "models" / "iiwa14-reach-precise"
         (SHIPPED, "dagger", (1000, 1001, 1002)),
         # PPO from reward alone with the Jacobian terms: 478 of 1000-1499, these three within the speed limits.
         (PURE_RL, None, (1000, 1001, 1002)),
-        # DAgger on the stiffer expert with the Jacobian terms: 500 of seeds 1000-1499, all within the speed limits.
+        # DAgger on the stiffer expert with its torque's factors: 500 of seeds 1000-1499, all within the speed limits.
         (PRECISE, "dagger", (1000, 1001, 1002)),
     ],
 )
@@ -338,7 +338,7 @@ def test_the_shipped_agents_load_and_reach_random_goals_on_the_report_env(folder
 
 
 def test_the_precise_agent_ends_within_half_a_millimetre_where_the_first_agent_does_not():
-    """On seeds 1000-1002 the stiffer expert's agent ends within 0.5 mm at both deadlines (measured 0.06-0.17
+    """On seeds 1000-1002 the stiffer expert's agent ends within 0.5 mm at both deadlines (measured 0.06-0.12
     mm), and the first agent's median of 0.89 mm puts it outside that on at least one of them: the test tells
     the two models apart, so it fails if the precise model's files were the other's."""
     env = gym.make("IiwaReach-v0", goal_sampling="random")
