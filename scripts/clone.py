@@ -77,6 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     from baselines.learning.dagger import DaggerConfig, make_expert, train_dagger
     from baselines.learning.run_folder import RunFolder
     from baselines.policies.experts import EXPERTS
+    from baselines.policies.features import make_feature
     from baselines.policies.scripted import POLICIES
 
     known = [*EXPERTS, *POLICIES]
@@ -107,7 +108,7 @@ def main(argv: list[str] | None = None) -> int:
         )
         probe = gym.make(args.env_id, **env_kwargs)
         try:
-            make_expert(args.expert, probe, config.expert_gains)
+            make_expert(args.expert, probe, config.expert_gains, feature=make_feature(config.obs_feature, probe))
         finally:
             probe.close()
     except (ValueError, TypeError, RuntimeError, gym.error.Error) as error:

@@ -126,6 +126,11 @@ class BoundAgent:
             raise ValueError(f"{agent.name}: trained with obs_error_scale_m={scale_m}, env has {layout.error_scale_m}")
         self._feature_scale_m = scale_m if layout.error_scale_m is None else None  # features to add, if any
         self._feature = make_feature(agent.interface.get("obs_feature"), env)
+        if self._feature is not None and self._feature.stateful and score_hz != trained_hz:
+            raise ValueError(
+                f"{agent.name}: its {self._feature.name} feature tracks every step, so it must be scored at the "
+                f"{trained_hz} Hz it was trained at, env runs at {score_hz} Hz"
+            )
         self.trained_actuation = Actuation.from_dict(agent.interface["actuation"], base.model)
         self.actuation = base.actuation
         self._same_actuation = self.trained_actuation == self.actuation
@@ -137,8 +142,10 @@ class BoundAgent:
         self._action = np.zeros(layout.n_joints)
 
     def reset(self, obs: Any, info: dict) -> None:
-        """Start of an episode: the next call queries the agent."""
+        """Start of an episode: the next call queries the agent (and a stateful feature starts again)."""
         self._calls = 0
+        if self._feature is not None:
+            self._feature.reset()
 
     def __call__(self, obs: Any) -> np.ndarray:
         if self._calls % self.hold == 0:
@@ -154,9 +161,13 @@ class BoundAgent:
             self._action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         self._calls += 1
         if self._same_actuation:
-            return self._action.astype(np.float32)
-        q, dq = self.obs_layout.joint_state(obs)
-        return self.actuation.action(self.trained_actuation.torque(self._action, q, dq), q, dq)
+            action = self._action.astype(np.float32)
+        else:
+            q, dq = self.obs_layout.joint_state(obs)
+            action = self.actuation.action(self.trained_actuation.torque(self._action, q, dq), q, dq)
+        if self._feature is not None:
+            self._feature.applied(action)  # in the scoring env's actions, as the feature was made on it
+        return action
 
 
 def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:

@@ -38,8 +38,8 @@ from baselines.evaluation.episode import run_episode
 from baselines.learning.agents import training_interface
 from baselines.learning.feature_envs import FeatureObservation
 from baselines.learning.run_folder import RunFolder
-from baselines.policies.experts import EXPERTS
-from baselines.policies.features import check_feature_name, make_feature
+from baselines.policies.experts import EXPERTS, RobustGoalImpedance
+from baselines.policies.features import RobustTerms, check_feature_name, make_feature
 from baselines.policies.scripted import make_policy
 
 TRAIN_SEED_BASE = 10_000_000
@@ -95,8 +95,14 @@ class Learner:
         self.feature = feature
 
     def seen(self, obs: Any) -> np.ndarray:
-        """The actor's input before normalisation: the observation, extended by the feature if there is one."""
+        """The actor's input before normalisation: the observation, extended by the feature if there is one
+        (a stateful feature takes each step's observation once)."""
         return obs if self.feature is None else self.feature(obs)
+
+    def act(self, seen: np.ndarray) -> np.ndarray:
+        """The action, in [-1, 1], for what the actor sees (`seen(obs)`)."""
+        action, _ = self.model.predict(self.normalizer.normalize_obs(seen), deterministic=True)
+        return np.clip(action, -1.0, 1.0)
 
     def mean_action(self, obs_norm: torch.Tensor) -> torch.Tensor:
         """The actor's mean action for normalised observations (what `predict(deterministic=True)` gives
@@ -105,9 +111,16 @@ class Learner:
         latent = policy.mlp_extractor.forward_actor(policy.extract_features(obs_norm))
         return policy.action_net(latent)
 
+    def reset(self, obs: Any, info: dict) -> None:
+        """A new episode for a stateful feature."""
+        if self.feature is not None:
+            self.feature.reset()
+
     def __call__(self, obs: np.ndarray) -> np.ndarray:
-        action, _ = self.model.predict(self.normalizer.normalize_obs(self.seen(obs)), deterministic=True)
-        return np.clip(action, -1.0, 1.0)
+        action = self.act(self.seen(obs))
+        if self.feature is not None:
+            self.feature.applied(action)
+        return action
 
 
 def rollout(
@@ -119,19 +132,27 @@ def rollout(
     seed: int,
     *,
     seen: Callable[[Any], np.ndarray] | None = None,
+    feature: Any = None,
 ) -> tuple[np.ndarray, np.ndarray, dict]:
     """One episode: each step takes the expert's action with probability `beta` (always without a
-    learner), else the learner's. Returns what the learner sees at each step (the observation, or
-    `seen(obs)`), the expert's action there, and the last info."""
+    learner), else the learner's, given what the learner sees (the observation, or `seen(obs)`). Returns
+    what the learner saw at each step, the expert's action there, and the last info. `feature`: the
+    learner's `Feature`, told of each episode's start and of every action taken (a stateful one, such as
+    `robust_terms`, tracks them; its estimate may be the expert's too)."""
     obs, info = env.reset(seed=seed)
+    if feature is not None:
+        feature.reset()
     expert.reset(obs, info)
     observations, labels = [], []
     done = False
     while not done:
+        visible = obs if seen is None else seen(obs)  # first: a stateful feature updates the expert's estimate
         label = expert(obs)
-        observations.append(obs if seen is None else seen(obs))
+        observations.append(visible)
         labels.append(label)
-        act = label if learner is None or rng.random() < beta else learner(obs)
+        act = label if learner is None or rng.random() < beta else learner(visible)
+        if feature is not None:
+            feature.applied(act)
         obs, _, terminated, truncated, info = env.step(act)
         done = terminated or truncated
     return np.asarray(observations, dtype=np.float32), np.asarray(labels, dtype=np.float32), info
@@ -178,18 +199,27 @@ def score(env: Any, learner: Learner, seeds: list[int]) -> tuple[float, np.ndarr
     return float(np.mean([r.success for r in results])), np.mean([r.deadline_errors_m for r in results], axis=0)
 
 
-def make_expert(name: str, env: Any, gains: dict | None = None) -> Any:
+def make_expert(name: str, env: Any, gains: dict | None = None, feature: Any = None) -> Any:
     """The expert by name on `env`: a Markov expert of `baselines.policies.experts.EXPERTS` (`gains`: fields of its
-    gains class) or a scripted baseline (`gains`: `make_policy` keywords)."""
-    if name in EXPERTS:
-        expert_cls = EXPERTS[name]
-        gains_cls = expert_cls.gains_cls
-        known = {f.name for f in fields(gains_cls)}
-        unknown = set(gains or {}) - known
-        if unknown:
-            raise ValueError(f"{name}: unknown gains {sorted(unknown)}; known gains: {sorted(known)}")
+    gains class) or a scripted baseline (`gains`: `make_policy` keywords). `robust_goal_impedance` reads the
+    learner's `robust_terms` feature's estimate (`feature`), which `rollout` updates with the actions taken;
+    ValueError naming `obs_feature` for any other feature."""
+    if name not in EXPERTS:
+        return make_policy(name, env, **(gains or {}))
+    expert_cls = EXPERTS[name]
+    gains_cls = expert_cls.gains_cls
+    known = {f.name for f in fields(gains_cls)}
+    unknown = set(gains or {}) - known
+    if unknown:
+        raise ValueError(f"{name}: unknown gains {sorted(unknown)}; known gains: {sorted(known)}")
+    if expert_cls is not RobustGoalImpedance:
         return expert_cls(env, gains=gains_cls(**(gains or {})))
-    return make_policy(name, env, **(gains or {}))
+    if not isinstance(feature, RobustTerms):
+        raise ValueError(
+            f"obs_feature must be {RobustTerms.name!r} for the {name} expert: its action depends on the payload "
+            "estimate, which the learner must see"
+        )
+    return expert_cls(env, gains=gains_cls(**(gains or {})), estimate=feature.estimate)
 
 
 def make_learner(env_id: str, env_kwargs: dict, config: DaggerConfig) -> Learner:
@@ -240,8 +270,8 @@ def train_dagger(
     `out` finished (`load_progress`); the rounds that follow are those of an uninterrupted run, to the bit."""
     start = time.perf_counter()
     env = gym.make(env_id, **env_kwargs)
-    expert = make_expert(config.expert, env, config.expert_gains)
     learner = make_learner(env_id, env_kwargs, config)
+    expert = make_expert(config.expert, env, config.expert_gains, feature=learner.feature)
     run = RunFolder(out)
     rng = np.random.default_rng(config.seed)
     progress = DaggerProgress(train_seed=TRAIN_SEED_BASE + config.seed * 1_000_000)
@@ -338,10 +368,12 @@ def dagger_round(
     their states labelled by the expert and added to `progress`, then the actor refitted on all of it.
     Returns the round's log line."""
     beta = config.beta_decay**round_index
-    driver = None if round_index == 0 else learner
+    driver = None if round_index == 0 else learner.act
     new_obs, new_act, driver_success = [], [], []
     for _ in range(config.episodes_per_round):
-        obs, act, info = rollout(env, expert, driver, beta, rng, progress.train_seed, seen=learner.seen)
+        obs, act, info = rollout(
+            env, expert, driver, beta, rng, progress.train_seed, seen=learner.seen, feature=learner.feature
+        )
         progress.train_seed += 1
         progress.env_steps += len(obs)
         new_obs.append(obs)

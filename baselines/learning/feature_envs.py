@@ -29,6 +29,14 @@ class FeatureObservation(gym.ObservationWrapper):
         self.observation_space = extended_space(env.observation_space, feature)
         self.feature = feature
 
+    def reset(self, **kwargs: Any) -> tuple[np.ndarray, dict]:
+        self.feature.reset()
+        return super().reset(**kwargs)
+
+    def step(self, action: Any) -> tuple:
+        self.feature.applied(action)  # a stateful feature tracks the actions taken
+        return super().step(action)
+
     def observation(self, observation: np.ndarray) -> np.ndarray:
         return self.feature(observation)
 
@@ -38,6 +46,11 @@ class FeatureVecEnv(VecEnvWrapper):
     `info["terminal_observation"]` included (PPO and SAC bootstrap from them at a truncation)."""
 
     def __init__(self, venv: VecEnv, feature: Any) -> None:
+        if feature.stateful:
+            raise ValueError(
+                f"obs_feature {feature.name!r} tracks each episode's actions, which a VecEnv of many arms does not "
+                "give it one arm at a time; train with it on one env (scripts/clone.py)"
+            )
         super().__init__(venv, observation_space=extended_space(venv.observation_space, feature))
         self.feature = feature
 

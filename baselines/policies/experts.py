@@ -28,6 +28,7 @@ import numpy as np
 from baselines.control.laws import limit_avoidance_velocity
 from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
+from baselines.policies.estimates import CompensationEstimate
 from baselines.policies.rate_expert import GoalPostureRate
 from iiwa_env import validation
 
@@ -103,8 +104,8 @@ class GoalImpedance:
         reach = 1.0 if distance_m <= g.error_saturation_m else g.error_saturation_m / distance_m
         return g.stiffness_npm * reach * e_world_goal_m - g.damping_nspm * v_world_ee_mps
 
-    def torques(self, q: np.ndarray, dq: np.ndarray, e_world_goal_m: np.ndarray) -> np.ndarray:
-        """The applied torque the law wants at (q [rad], dq [rad/s]) with the goal at e [m] from the end effector."""
+    def motion_torques(self, q: np.ndarray, dq: np.ndarray, e_world_goal_m: np.ndarray) -> np.ndarray:
+        """The law's torque without g(q) [N m]: the task spring-damper and the null-space terms."""
         g = self.gains
         jac = self.model.jacobian(q)
         null_torque = (
@@ -113,12 +114,96 @@ class GoalImpedance:
             + g.limit_stiffness_nmprad * self.limit_push_rad(q)
         )
         task = jac.T @ self.task_force_n(e_world_goal_m, jac @ dq)
-        return self.model.gravity(q) + task + null_space_projector(jac).T @ null_torque
+        return task + null_space_projector(jac).T @ null_torque
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, e_world_goal_m: np.ndarray) -> np.ndarray:
+        """The applied torque the law wants at (q [rad], dq [rad/s]) with the goal at e [m] from the end effector."""
+        return self.model.gravity(q) + self.motion_torques(q, dq, e_world_goal_m)
 
     def __call__(self, obs: Any) -> np.ndarray:
         parts = self.obs_layout.unpack(obs)
         return self.actuation.action(self.torques(parts.q, parts.dq, parts.e_world_goal), parts.q, parts.dq)
 
 
-EXPERTS: dict[str, type] = {GoalImpedance.name: GoalImpedance, GoalPostureRate.name: GoalPostureRate}
+@dataclass(frozen=True)
+class RobustGoalImpedanceGains(GoalImpedanceGains):
+    """Gains of `RobustGoalImpedance`, set for IiwaReachRL-v0 at 1 kHz with full-range torque actions and no
+    background torques (`control_freq=1000, action_scale=1.0, gravity_compensation=False,
+    background_damping=0`). The joint damping stands in for the RL env's background damping,
+    which that env leaves out; the null-space damping is off, since on the light wrist (joint 7) any
+    d_post above about 2 M_77 / dt is unstable at 1 kHz."""
+
+    stiffness_npm: float = 3000.0
+    error_saturation_m: float = 0.02
+    damping_nspm: float = 100.0
+    posture_damping_nmsprad: float = 0.0
+    joint_damping_nmsprad: tuple[float, ...] = (6.0, 10.0, 2.0, 6.0, 1.0, 0.7, 0.1)
+    """D_j [N m s/rad] per joint on dq: what keeps the wrist within its speed limits."""
+    loop_delay_s: float = 0.003
+    """The loop delay the compensation estimate designs for [s]: the largest the env may have."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        validation.real("loop_delay_s", self.loop_delay_s, "a delay in seconds in [0, 1]", lambda x: 0 <= x <= 1)
+
+
+class RobustGoalImpedance(GoalImpedance):
+    """`GoalImpedance` that holds an unknown payload and friction: its gravity term is the compensation
+    estimate's (`baselines.policies.estimates`), and it damps every joint,
+
+        tau = (g_hat(q) - r) + J^T (K sat(e) - D J dq) + P (k_post (q_post - q) + k_limit push(q)) - D_j dq.
+
+    Its action is a function of the observation and of the estimate, which is state of the episode: a learner
+    that imitates it is given the estimate (the `robust_terms` feature, which then shares its estimate with
+    the expert, `estimate=`).
+
+    Args:
+        env: the env (wrapped or not); its actuation must add no background torques.
+        gains: `RobustGoalImpedanceGains` (default: its defaults).
+        posture_rad: as for `GoalImpedance`.
+        estimate: a `CompensationEstimate` someone else updates (`update`, `applied`) at every step; by
+            default the expert keeps its own, updated from its observations and its own actions.
+    """
+
+    name = "robust_goal_impedance"
+    gains_cls = RobustGoalImpedanceGains
+
+    def __init__(
+        self,
+        env: Any,
+        gains: RobustGoalImpedanceGains | None = None,
+        posture_rad: Any = None,
+        estimate: CompensationEstimate | None = None,
+    ) -> None:
+        super().__init__(env, RobustGoalImpedanceGains() if gains is None else gains, posture_rad)
+        n = self.model.n_joints
+        self.joint_damping_nmsprad = validation.per_joint(
+            "joint_damping_nmsprad", self.gains.joint_damping_nmsprad, n, ">= 0 N m s/rad", lambda x: x >= 0
+        )
+        self.owns_estimate = estimate is None
+        self.estimate = CompensationEstimate(env, self.gains.loop_delay_s) if estimate is None else estimate
+
+    def reset(self, obs: Any, info: dict) -> None:
+        """A new episode: its own estimate starts again (a shared one is reset by its owner)."""
+        if self.owns_estimate:
+            self.estimate.reset()
+
+    def torques(self, q: np.ndarray, dq: np.ndarray, e_world_goal_m: np.ndarray) -> np.ndarray:
+        """The applied torque the law wants [N m], with the estimate's compensation at its last update."""
+        return self.estimate.torque_nm + self.motion_torques(q, dq, e_world_goal_m) - self.joint_damping_nmsprad * dq
+
+    def __call__(self, obs: Any) -> np.ndarray:
+        if self.owns_estimate:
+            self.estimate.update(obs)
+        action = super().__call__(obs)
+        if self.owns_estimate:
+            self.estimate.applied(action)
+        return action
+
+
+EXPERTS: dict[str, type] = {
+    GoalImpedance.name: GoalImpedance,
+    RobustGoalImpedance.name: RobustGoalImpedance,
+    GoalPostureRate.name: GoalPostureRate,
+}
 """Experts for `baselines.learning.dagger` beside the scripted baselines of `baselines.policies.scripted.POLICIES`."""

@@ -1,4 +1,5 @@
-"""Observation features a learner may be given beside the env's observation: fixed functions of it, not learned.
+"""Observation features a learner may be given beside the env's observation: fixed functions of it (and, for
+one, of the episode so far), not learned.
 
 `GoalPostureOffset` appends q*(goal) - q [rad], n numbers: how far each joint is from the IK solution that
 `controllers.goal_posture` plans to for the observed goal (from the arm's start posture, so a function of
@@ -13,6 +14,10 @@ saturated goal error and of the end-effector velocity, the two terms a Cartesian
 `ImpedanceTerms` appends those two and the null-space images P (q_post - q), P dq and P push(q), 5n numbers:
 every factor of `goal_impedance`'s torque, its posture and limit terms included (P = I - J^# J, q_post and
 push as in `baselines.policies.experts`).
+
+`RobustTerms` appends every factor of `robust_goal_impedance`'s torque, 7n numbers, the last of them the
+compensation estimate of the torques the nominal model lacks (payload, friction): state that the episode's
+observations and actions build up, so the feature is stateful (`Feature.stateful`).
 """
 
 from __future__ import annotations
@@ -23,7 +28,7 @@ import numpy as np
 
 from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
-from baselines.policies.experts import GoalImpedance
+from baselines.policies.experts import GoalImpedance, RobustGoalImpedance
 from baselines.policies.goal_postures import GoalPostures, observed_goal
 
 OFFSET_BOUND_RAD = 4.0 * np.pi
@@ -47,6 +52,9 @@ class Feature:
     name = ""
     bound = 0.0
     """Bound of each appended number in the extended observation space (its units)."""
+    stateful = False
+    """Whether `extra` depends on the episode so far: then `reset()` starts each episode, `extra(obs)` is
+    called exactly once per step and `applied(action)` after it with the action given to the env."""
 
     def __init__(self, env: Any, n_extra: int) -> None:
         base = unwrapped(env)
@@ -63,6 +71,12 @@ class Feature:
     def extra(self, obs: np.ndarray) -> np.ndarray:
         """What the feature appends to `obs`, as float32."""
         raise NotImplementedError
+
+    def reset(self) -> None:
+        """A new episode (nothing to forget for a function of the observation)."""
+
+    def applied(self, action: Any) -> None:
+        """The action given to the env at the last `extra`'s observation (unused by a function of it)."""
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return np.concatenate([np.asarray(obs, dtype=np.float32), self.extra(obs)])
@@ -144,10 +158,51 @@ class ImpedanceTerms(JacobianError):  # noqa: N818  (a feature, not an exception
         return jacobian_terms(dq, e_m, jac) + [projector @ term for term in null]
 
 
+class RobustTerms(Feature):
+    """The factors of `RobustGoalImpedance`'s torque, 7n more numbers: J^T e_hat [m] and J^T sat(e) [m] (sat with
+    the expert's e_sat), J^T J dq [m^2/s], P (q_post - q) [rad], P push(q) [rad], dq [rad/s] and the
+    compensation estimate over the torque limits, (g_hat(q) - r) / tau_max. The action of the expert is linear
+    in them; the last is state of the episode (`baselines.policies.estimates`), so this feature is stateful:
+    `reset()` at each episode's start, `extra(obs)` once per step, `applied(action)` with the action given."""
+
+    name = "robust_terms"
+    bound = JACOBIAN_TERM_BOUND
+    stateful = True
+
+    def __init__(self, env: Any) -> None:
+        base = unwrapped(env)
+        super().__init__(env, 7 * base.model.n_joints)
+        self.model = base.model
+        self.expert = RobustGoalImpedance(env)
+        self.estimate = self.expert.estimate
+        self.tau_max_nm = np.asarray(base.spec_robot.torque_limits, dtype=np.float64)
+
+    def reset(self) -> None:
+        self.estimate.reset()
+
+    def applied(self, action: Any) -> None:
+        self.estimate.applied(action)
+
+    def extra(self, obs: np.ndarray) -> np.ndarray:
+        """The terms, from one Jacobian per observation; updates the estimate."""
+        compensation_nm = self.estimate.update(obs)
+        parts = self.obs_layout.unpack(obs)
+        q, dq = np.asarray(parts.q, dtype=np.float64), np.asarray(parts.dq, dtype=np.float64)
+        e_m = np.asarray(parts.e_world_goal, dtype=np.float64)
+        jac = self.model.jacobian(q)
+        e_hat, velocity = jacobian_terms(dq, e_m, jac)
+        spring = jac.T @ (self.expert.task_force_n(e_m, np.zeros(3)) / self.expert.gains.stiffness_npm)
+        projector = null_space_projector(jac)
+        null = [projector @ (self.expert.posture_rad - q), projector @ self.expert.limit_push_rad(q)]
+        terms = [e_hat, spring, velocity, *null, dq, compensation_nm / self.tau_max_nm]
+        return np.concatenate(terms).astype(np.float32)
+
+
 FEATURES: dict[str, type] = {
     GoalPostureOffset.name: GoalPostureOffset,
     JacobianError.name: JacobianError,
     ImpedanceTerms.name: ImpedanceTerms,
+    RobustTerms.name: RobustTerms,
 }
 """Features by name, for `DaggerConfig.obs_feature` and an agent's config.json."""
 
