@@ -563,6 +563,26 @@ def policy_figures(repeats: int) -> dict[str, dict[str, float]]:
     return out
 
 
+def agent_action_figures(calls: int, name: str = "iiwa14-reach-precise") -> dict[str, float]:
+    """Median cost of one deterministic action of a shipped PPO agent [us]: SB3's `predict` and the actor's layers
+    alone (`agents.deterministic_action`), timed in turn on each of `calls` normalised observations (the cost
+    does not depend on their values), with the ratio."""
+    from baselines.learning.agents import deterministic_action, load_agent
+
+    model = load_agent(name).model
+    observations = np.random.default_rng(0).normal(size=(calls, model.observation_space.shape[0]))
+    predict_s, layers_s = [], []
+    for obs in observations.astype(np.float32):
+        t0 = time.perf_counter()
+        model.predict(obs, deterministic=True)
+        t1 = time.perf_counter()
+        deterministic_action(model, obs)
+        layers_s.append(time.perf_counter() - t1)
+        predict_s.append(t1 - t0)
+    predict_us, layers_us = 1e6 * float(np.median(predict_s)), 1e6 * float(np.median(layers_s))
+    return {"agent": name, "predict_us": predict_us, "layers_us": layers_us, "ratio": predict_us / layers_us}
+
+
 POLICY_STEP_PROBE = """
 import json, sys, time
 import gymnasium as gym, numpy as np
@@ -990,6 +1010,9 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--policies-only", action="store_true", help="only each law's cost per step against env.step's")
     parser.add_argument(
+        "--agent-only", action="store_true", help="only an agent's action: SB3's predict against its actor's layers"
+    )
+    parser.add_argument(
         "--engines-only", action="store_true", help="only PyBullet against MuJoCo (the mujoco extra), alternating"
     )
     parser.add_argument(
@@ -1025,6 +1048,17 @@ def main(argv: list[str] | None = None) -> int:
 
     if args.policies_only:
         return policies_only(args, repeats)
+
+    if args.agent_only:
+        try:
+            fig = agent_action_figures(500 if args.quick else 5000)
+        except ImportError as error:
+            fail("benchmark.py", f"{error}: the agent needs the rl extra")
+        print(
+            f"{fig['agent']}: predict {fig['predict_us']:.0f} us, actor layers {fig['layers_us']:.0f} us, "
+            f"ratio {fig['ratio']:.1f}"
+        )
+        return 0
 
     if args.engines_only:
         try:

@@ -337,6 +337,28 @@ def test_the_shipped_agents_load_and_reach_random_goals_on_the_report_env(folder
     env.close()
 
 
+def test_the_actor_layers_give_predicts_actions_to_the_bit():
+    """`deterministic_action` is `predict(deterministic=True)` for PPO agents, to the bit, inside the action range
+    and where the mean is clipped to it, and `predict` itself for a SAC agent."""
+    from baselines.learning.agents import deterministic_action
+
+    rng = np.random.default_rng(0)
+    clipped = 0
+    for folder in (PRECISE, ROOT / "models" / "iiwa14-pose-reach-random"):
+        model = load_agent(folder).model
+        for scale in (1.0, 30.0):
+            for obs in rng.normal(0.0, scale, size=(100, model.observation_space.shape[0])).astype(np.float32):
+                action = deterministic_action(model, obs)
+                np.testing.assert_array_equal(action, model.predict(obs, deterministic=True)[0])
+                clipped += int(np.sum(np.abs(action) == 1.0))
+    assert clipped > 100  # the clipped branch was compared too
+    from stable_baselines3 import SAC
+
+    sac = SAC("MlpPolicy", gym.make("IiwaReachRL-v0"), seed=0, device="cpu")
+    obs = np.zeros(sac.observation_space.shape, dtype=np.float32)
+    np.testing.assert_array_equal(deterministic_action(sac, obs), sac.predict(obs, deterministic=True)[0])
+
+
 def test_the_precise_agent_ends_within_half_a_millimetre_where_the_first_agent_does_not():
     """On seeds 1000-1002 the stiffer expert's agent ends within 0.5 mm at both deadlines (measured 0.06-0.12
     mm), and the first agent's median of 0.89 mm puts it outside that on at least one of them: the test tells

@@ -145,7 +145,9 @@ def test_bad_feature_arguments_are_clear_value_errors():
     with pytest.raises(ValueError, match="env must have obs_mode='flat' for the jacobian_error"):
         JacobianError(env)
     with pytest.raises(
-        ValueError, match=r"obs_feature must be None or one of \['goal_posture', 'impedance_terms', 'jacobian_error'\]"
+        ValueError,
+        match=r"obs_feature must be None or one of "
+        r"\['goal_posture', 'impedance_terms', 'jacobian_error', 'robust_terms'\]",
     ):
         make_feature("ik", env)
     assert make_feature(None, env) is None

@@ -42,6 +42,26 @@ def algorithm_classes() -> dict[str, type]:
     return algos
 
 
+def deterministic_action(model: Any, obs_norm: np.ndarray) -> np.ndarray:
+    """`model.predict(obs_norm, deterministic=True)[0]` for one normalised flat observation. For an actor-critic
+    policy with a Gaussian head and no squashing (PPO, A2C: the action is the actor's mean, clipped to the
+    action space), the actor's layers alone: the same float32 operations without predict's per-call mode
+    switch and distribution objects, which cost most of a step at 1 kHz (`scripts/benchmark.py --agent-only`). Any other
+    policy goes through `predict`."""
+    import torch
+    from stable_baselines3.common.distributions import DiagGaussianDistribution
+
+    policy = model.policy
+    gaussian = isinstance(getattr(policy, "action_dist", None), DiagGaussianDistribution)
+    if not gaussian or policy.squash_output or not hasattr(policy, "mlp_extractor"):
+        return model.predict(obs_norm, deterministic=True)[0]
+    with torch.no_grad():
+        obs = torch.as_tensor(np.asarray(obs_norm).reshape(1, -1)).float()
+        latent = policy.mlp_extractor.forward_actor(policy.extract_features(obs, policy.pi_features_extractor))
+        mean = policy.action_net(latent).numpy().reshape(policy.action_space.shape)
+    return np.clip(mean, policy.action_space.low, policy.action_space.high)
+
+
 def training_interface(env: Any) -> dict[str, Any]:
     """What scoring an agent needs of its training env, JSON-ready: control rate, actuation, layout
     (scripts/train.py writes it into config.json)."""
@@ -157,7 +177,7 @@ class BoundAgent:
             if self._feature is not None:  # computed from the scoring env's own observation
                 seen = np.concatenate([np.asarray(seen, dtype=np.float32), self._feature.extra(obs)])
             normed = self.agent.vec_normalize.normalize_obs(seen) if self.agent.vec_normalize is not None else seen
-            action, _ = self.agent.model.predict(normed, deterministic=True)
+            action = deterministic_action(self.agent.model, normed)
             self._action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         self._calls += 1
         if self._same_actuation:

@@ -35,7 +35,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines.evaluation.episode import run_episode
-from baselines.learning.agents import training_interface
+from baselines.learning.agents import deterministic_action, training_interface
 from baselines.learning.feature_envs import FeatureObservation
 from baselines.learning.run_folder import RunFolder
 from baselines.policies.experts import EXPERTS, RobustGoalImpedance
@@ -101,8 +101,7 @@ class Learner:
 
     def act(self, seen: np.ndarray) -> np.ndarray:
         """The action, in [-1, 1], for what the actor sees (`seen(obs)`)."""
-        action, _ = self.model.predict(self.normalizer.normalize_obs(seen), deterministic=True)
-        return np.clip(action, -1.0, 1.0)
+        return np.clip(deterministic_action(self.model, self.normalizer.normalize_obs(seen)), -1.0, 1.0)
 
     def mean_action(self, obs_norm: torch.Tensor) -> torch.Tensor:
         """The actor's mean action for normalised observations (what `predict(deterministic=True)` gives
