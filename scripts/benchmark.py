@@ -1050,15 +1050,7 @@ def main(argv: list[str] | None = None) -> int:
         return policies_only(args, repeats)
 
     if args.agent_only:
-        try:
-            fig = agent_action_figures(500 if args.quick else 5000)
-        except ImportError as error:
-            fail("benchmark.py", f"{error}: the agent needs the rl extra")
-        print(
-            f"{fig['agent']}: predict {fig['predict_us']:.0f} us, actor layers {fig['layers_us']:.0f} us, "
-            f"ratio {fig['ratio']:.1f}"
-        )
-        return 0
+        return agent_only(args)
 
     if args.engines_only:
         try:
@@ -1115,6 +1107,21 @@ def pose_ik_only(args: argparse.Namespace) -> int:
     print("\n".join(pose_ik_markdown(per_arm)))
     if args.json:
         Path(args.json).write_text(json.dumps(per_arm, indent=1))
+    return 0
+
+
+def agent_only(args: argparse.Namespace) -> int:
+    """`--agent-only`: a shipped agent's action through SB3's predict and through its actor's layers."""
+    try:
+        fig = agent_action_figures(500 if args.quick else 5000)
+    except ImportError as error:
+        fail("benchmark.py", f"{error}: the agent needs the rl extra")
+    print(
+        f"{fig['agent']}: predict {fig['predict_us']:.0f} us, actor layers {fig['layers_us']:.0f} us, "
+        f"ratio {fig['ratio']:.1f}"
+    )
+    if args.json:
+        Path(args.json).write_text(json.dumps(fig, indent=1))
     return 0
 
 

@@ -407,6 +407,32 @@ def test_the_robustness_script_takes_agents_without_laws(tmp_path):
     assert "Traceback" not in done.stderr
 
 
+ROBUST = ROOT / "models" / "iiwa14-reach-robust"
+ROBUST_SEEDS = (1000, 1001, 1002)
+"""Seeds of the robustness study's combined draw it reached when scored on 500 (seeds 1000-1499)."""
+
+
+def test_the_robust_agent_holds_the_drawn_payload_where_the_nominal_agents_fall():
+    """The shipped robust agent (DAgger on robust_goal_impedance, seeing its compensation estimate), bound to
+    IiwaReach-v0 under the robustness study's combined draw (payload 0-14 kg, friction 0-1 N m, noise, delay
+    0-3 ms): seeded episodes it reached when evaluated, within the speed limits; the precise agent, trained on
+    the nominal arm, misses the first of them."""
+    from baselines.evaluation.robustness import COMBINED_KWARGS
+
+    assert sum(f.stat().st_size for f in ROBUST.iterdir()) < 10e6
+    agent = load_agent(ROBUST)
+    assert agent.interface["obs_feature"] == "robust_terms" and agent.interface["control_freq"] == 1000
+    env = gym.make("IiwaReach-v0", goal_sampling="random", **COMBINED_KWARGS)
+    policy = agent.bind(env)
+    for seed in ROBUST_SEEDS:
+        result = run_episode(env, policy, seed=seed)
+        assert result.success, (seed, result.deadline_errors_m)
+        assert max(result.peak_speed_fraction) < 1.0 and result.clipped_fraction == 0.0
+    fallen = run_episode(env, load_agent(PRECISE).bind(env), seed=ROBUST_SEEDS[0])
+    assert not fallen.success
+    env.close()
+
+
 POSE = ROOT / "models" / "iiwa14-pose-reach-random"
 POSE_SEEDS = (1000, 1001, 1002)
 """Seeds it reached when scored on 500 (seeds 1000-1499: 483 reached, all within the speed limits)."""

@@ -273,19 +273,15 @@ def train_dagger(
     expert = make_expert(config.expert, env, config.expert_gains, feature=learner.feature)
     run = RunFolder(out)
     rng = np.random.default_rng(config.seed)
-    progress = DaggerProgress(train_seed=TRAIN_SEED_BASE + config.seed * 1_000_000)
     if resume and run.dagger_state_path.is_file():
-        saved = run.read_config()
-        if (saved.get("env_id"), saved.get("env_kwargs")) != (env_id, json.loads(json.dumps(env_kwargs))):
-            raise ValueError(
-                f"cannot resume {run.path}: it was trained on {saved.get('env_id')} {saved.get('env_kwargs')}"
-            )
-        progress = load_progress(run, learner, config, rng)
+        progress = resumed_progress(run, learner, config, rng, env=(env_id, env_kwargs))
         log(f"resumed after round {progress.next_round - 1} ({progress.env_steps} env steps)")
     else:
+        progress = DaggerProgress(train_seed=TRAIN_SEED_BASE + config.seed * 1_000_000)
         run.deadline_log_path.unlink(missing_ok=True)
     eval_seeds = [2 * TRAIN_SEED_BASE + config.seed * 1_000_000 + i for i in range(config.eval_episodes)]
     interface = {**training_interface(env), "obs_feature": config.obs_feature}
+    save = {"env_id": env_id, "env_kwargs": env_kwargs, "interface": interface}  # what save_run writes
     try:
         for round_index in range(progress.next_round, config.rounds):
             line = dagger_round(env, expert, learner, progress, round_index, config=config, rng=rng)
@@ -300,15 +296,7 @@ def train_dagger(
                 success_rate=success,
                 deadline_errors_m=errors,
             )
-            save_run(
-                learner,
-                run,
-                env_id=env_id,
-                env_kwargs=env_kwargs,
-                interface=interface,
-                config=config,
-                progress=progress,
-            )
+            save_run(learner, run, config=config, progress=progress, **save)
             save_progress(run, learner, config, progress, rng)
             log(
                 f"{line}, learner {success:.0%} of {len(eval_seeds)}, errors {np.round(1e3 * errors, 1)} mm, "
@@ -324,11 +312,23 @@ def train_dagger(
                 progress,
                 config=config,
                 log=log,
-                save={"env_id": env_id, "env_kwargs": env_kwargs, "interface": interface},
+                save=save,
             )
     finally:
         env.close()
     return learner
+
+
+def resumed_progress(
+    run: RunFolder, learner: Learner, config: DaggerConfig, rng: np.random.Generator, *, env: tuple[str, dict]
+) -> DaggerProgress:
+    """`load_progress` of a run trained on `env` (its id and keyword arguments); ValueError naming the env the
+    run was trained on when it is another."""
+    saved = run.read_config()
+    env_id, env_kwargs = env
+    if (saved.get("env_id"), saved.get("env_kwargs")) != (env_id, json.loads(json.dumps(env_kwargs))):
+        raise ValueError(f"cannot resume {run.path}: it was trained on {saved.get('env_id')} {saved.get('env_kwargs')}")
+    return load_progress(run, learner, config, rng)
 
 
 def final_fit(
