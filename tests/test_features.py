@@ -157,19 +157,10 @@ def test_bad_feature_arguments_are_clear_value_errors():
 def test_a_learner_with_the_feature_acts_on_the_same_input_when_scored(tmp_path):
     pytest.importorskip("stable_baselines3")
     from baselines.learning.agents import load_agent
-    from baselines.learning.dagger import DaggerConfig, train_dagger
+    from tests.dagger_runs import tiny_dagger
 
     short = {**POSE_RL, "deadlines": [0.3, 0.6]}
-    config = DaggerConfig(
-        expert="goal_posture_rate",
-        rounds=1,
-        episodes_per_round=2,
-        updates_per_round=20,
-        net_arch=(32, 32),
-        eval_episodes=0,
-        obs_feature="goal_posture",
-    )
-    learner = train_dagger("IiwaReachRL-v0", short, config, tmp_path, log=lambda line: None)
+    _, learner = tiny_dagger("goal_posture_rate", "goal_posture", short, tmp_path)
     agent = load_agent(tmp_path)
     assert agent.interface["obs_feature"] == "goal_posture"
     env = gym.make("IiwaReachRL-v0", **short)

@@ -84,20 +84,12 @@ def test_the_experts_action_is_linear_in_the_feature_joint_by_joint():
 def test_one_estimate_serves_the_feature_in_an_env_wrapper_and_in_a_bound_agent(tmp_path):
     pytest.importorskip("stable_baselines3")
     from baselines.learning.agents import load_agent
-    from baselines.learning.dagger import DaggerConfig, train_dagger
+    from baselines.learning.dagger import train_dagger
     from baselines.learning.feature_envs import FeatureObservation
+    from tests.dagger_runs import tiny_dagger
 
     short = {**ROBUST_RL, "deadlines": [0.2, 0.4], "payload_mass": 5.0, "action_delay": 2}
-    config = DaggerConfig(
-        expert="robust_goal_impedance",
-        rounds=1,
-        episodes_per_round=2,
-        updates_per_round=20,
-        net_arch=(32, 32),
-        eval_episodes=0,
-        obs_feature="robust_terms",
-    )
-    learner = train_dagger("IiwaReachRL-v0", short, config, tmp_path, log=lambda line: None)
+    config, learner = tiny_dagger("robust_goal_impedance", "robust_terms", short, tmp_path)
     scoring = gym.make("IiwaReachRL-v0", **short)
     bound = load_agent(tmp_path).bind(scoring)
     wrapped = FeatureObservation(gym.make("IiwaReachRL-v0", **short), RobustTerms(gym.make("IiwaReachRL-v0", **short)))
