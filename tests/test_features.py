@@ -13,6 +13,7 @@ from baselines.policies.features import (
     GoalPostureOffset,
     ImpedanceTerms,
     JacobianError,
+    JacobianLimits,
     make_feature,
 )
 from iiwa_env import rotations
@@ -126,6 +127,36 @@ def test_the_null_space_terms_equal_those_of_pybullets_jacobian_and_limits():
     env.close()
 
 
+def test_the_limit_depths_follow_pybullets_limits_and_price_the_reward_limit_term():
+    """Near a stop, each depth is 1 - clearance / margin toward PyBullet's URDF limit (+ at the lower, - at the
+    upper), and the reward's limit term is -limit_weight times the sum of their sizes."""
+    env = gym.make("IiwaReachRL-v0", goal_sampling="random", limit_weight=2.0, limit_margin_rad=0.2)
+    feature, base = JacobianLimits(env), env.unwrapped
+    lower, upper = pybullet_limits(base)
+    rng = np.random.default_rng(3)
+    n, inside = base.model.n_joints, 0
+    for seed in range(4):
+        env.reset(seed=seed)
+        q = rng.uniform(lower + 0.3, upper - 0.3)
+        near = rng.random(n) < 0.5
+        at_lower = rng.random(n) < 0.5
+        gap = rng.uniform(0.01, 0.15, n)
+        q = np.where(near & at_lower, lower + gap, np.where(near, upper - gap, q))
+        base.sim.reset_state(q, np.zeros(n))
+        base._set_state(q.tolist(), [0.0] * n, step=1)
+        obs, _, _, _, info = env.step(np.zeros(n, dtype=np.float32))
+        depth = feature(obs)[base.obs_layout.size + 2 * n :].astype(np.float64)
+        q_after = base.obs_layout.unpack(obs).q.astype(np.float64)
+        expected = np.maximum(0.0, 1.0 - (q_after - lower) / 0.2) - np.maximum(0.0, 1.0 - (upper - q_after) / 0.2)
+        np.testing.assert_allclose(depth, expected, atol=1e-5)
+        assert np.all(depth[near & at_lower] > 0) and np.all(depth[near & ~at_lower] < 0)
+        assert np.all(depth[~near] == 0.0)
+        np.testing.assert_allclose(info["reward_limit"], -2.0 * np.abs(depth).sum(), atol=1e-4)
+        inside += int(near.sum())
+    assert inside >= 8  # enough joints were put inside a zone to test the sign and the price
+    env.close()
+
+
 def test_the_extended_space_holds_the_extended_observation():
     from baselines.learning.feature_envs import FeatureObservation
 
@@ -147,7 +178,7 @@ def test_bad_feature_arguments_are_clear_value_errors():
     with pytest.raises(
         ValueError,
         match=r"obs_feature must be None or one of "
-        r"\['goal_posture', 'impedance_terms', 'jacobian_error', 'robust_terms'\]",
+        r"\['goal_posture', 'impedance_terms', 'jacobian_error', 'jacobian_limits', 'robust_terms'\]",
     ):
         make_feature("ik", env)
     assert make_feature(None, env) is None

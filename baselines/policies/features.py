@@ -26,6 +26,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines.control.laws import limit_avoidance_velocity
 from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.experts import GoalImpedance, RobustGoalImpedance
@@ -136,6 +137,30 @@ class JacobianError(Feature):
         return np.concatenate(self.terms(q, dq, e_m, self.model.jacobian(q))).astype(np.float32)
 
 
+class JacobianLimits(JacobianError):  # noqa: N818  (a feature, not an exception: it extends JacobianError's terms)
+    """`JacobianError`'s two terms and each joint's signed depth inside the zone next to a position limit
+    appended (3n more numbers): (max(0, 1 - (q - q_lower) / m) - max(0, 1 - (q_upper - q) / m)), m the
+    env's `limit_margin_rad`; zero farther than m from both limits, +1 at the lower and -1 at the upper one.
+    It is the dense reward's limit term per joint with the direction away from the limit as its sign, so a
+    learner penalised near a stop sees how deep it is and which way out is.
+    """
+
+    name = "jacobian_limits"
+    n_terms = 3
+
+    def __init__(self, env: Any) -> None:
+        super().__init__(env)
+        base = unwrapped(env)
+        self.q_lower_rad, self.q_upper_rad = (np.asarray(x, dtype=np.float64) for x in base.spec_robot.position_limits)
+        self.margin_rad = float(base.task.reward.limit_margin_rad)
+
+    def terms(self, q: np.ndarray, dq: np.ndarray, e_m: np.ndarray, jac: np.ndarray) -> list[np.ndarray]:
+        """`jacobian_terms`, then the signed limit depth [1]."""
+        limits = (self.q_lower_rad, self.q_upper_rad)
+        depth = limit_avoidance_velocity(q, position_limits=limits, zone_rad=self.margin_rad, gain_per_s=1.0)
+        return [*jacobian_terms(dq, e_m, jac), depth / self.margin_rad]
+
+
 class ImpedanceTerms(JacobianError):  # noqa: N818  (a feature, not an exception: it extends JacobianError's terms)
     """`JacobianError`'s two terms and P (q_post - q) [rad], P dq [rad/s] and P push(q) [rad] appended (5n
     more numbers): P = I - J^# J the null-space projector of the linear Jacobian, q_post and push(q) those
@@ -201,6 +226,7 @@ class RobustTerms(Feature):
 FEATURES: dict[str, type] = {
     GoalPostureOffset.name: GoalPostureOffset,
     JacobianError.name: JacobianError,
+    JacobianLimits.name: JacobianLimits,
     ImpedanceTerms.name: ImpedanceTerms,
     RobustTerms.name: RobustTerms,
 }
