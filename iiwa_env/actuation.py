@@ -19,11 +19,11 @@ import numpy as np
 
 from iiwa_env import validation
 from iiwa_env.robots import RobotModel, workspace_configurations
+from iiwa_env.world import PHYSICS_DT_S
 
 DAMPING_STABILITY_BOUND = 2.0
 """The explicit damping term -D dq, applied once per physics step of dt, is stable only while
 dt * max eig(M(q)^-1 D) < 2 (the explicit-Euler bound); past it, more damping makes the arm faster."""
-PHYSICS_DT_S = 1e-3
 
 
 def damping_stability_margin(model: RobotModel, damping_nms: np.ndarray, dt_s: float = PHYSICS_DT_S) -> float:

@@ -10,9 +10,10 @@ import numpy as np
 
 from iiwa_env import rotations, validation
 from iiwa_env.engines import make_sim
-from iiwa_env.parts import PHYSICS_HZ, REPORT_DEADLINES_S, EnvParts, make_parts
+from iiwa_env.parts import REPORT_DEADLINES_S, EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.task import goal_distance_scalar
+from iiwa_env.world import PHYSICS_DT_S, PHYSICS_HZ
 
 __all__ = ["PHYSICS_HZ", "REPORT_DEADLINES_S", "IiwaReachEnv"]
 
@@ -142,8 +143,8 @@ class IiwaReachEnv(gym.Env):
     `rotation_error` [rad], `ee_quat` and `deadline_rotation_errors` [rad]; success needs every deadline
     angle within `rotation_tolerance` too. q and -q are the same goal everywhere (docs/environment.md).
 
-    (***) `backend="mujoco"` compiles the same URDF in MuJoCo (`iiwa_env.mujoco_model`): the same spaces,
-    rewards, infos and actuation (its actuators apply the background torques, `iiwa_env.mujoco_sim`); the
+    (***) `backend="mujoco"` compiles the same URDF in MuJoCo (`iiwa_env.engines.mujoco_model`): the same spaces,
+    rewards, infos and actuation (its actuators apply the background torques, `iiwa_env.engines.mujoco_sim`); the
     engines differ in their constraint solvers (joint limits, friction).
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
@@ -194,7 +195,7 @@ class IiwaReachEnv(gym.Env):
         self.sim = make_sim(
             parts.backend,
             self.spec_robot,
-            time_step_s=1.0 / PHYSICS_HZ,
+            time_step_s=PHYSICS_DT_S,
             gui=render_mode == "human",
             steps_per_call=parts.physics_steps_per_call,
             background=parts.native_background,
@@ -240,7 +241,7 @@ class IiwaReachEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None) -> tuple[Any, dict]:
         """Start an episode: the arm's q_start (+ noise), dq = 0, goals fixed or drawn from the env's generator."""
         super().reset(seed=seed)
-        self.sim.client_id  # noqa: B018 - raises a clear error when the env is closed
+        self.sim.check_open()  # a clear error when the env is closed
         q0 = self.spec_robot.start_configuration(self.np_random, self.init_qpos_noise)
         self.sim.reset_state(q0, np.zeros(self.spec_robot.n_joints))
         goals = self.task.reset(self.np_random, self.model.fk(q0))

@@ -23,10 +23,9 @@ from iiwa_env.limits import StateLimits
 from iiwa_env.observation import OBS_MODES, ObsLayout
 from iiwa_env.perturbations import Perturbations
 from iiwa_env.robots import GOAL_TYPES, IIWA14, RobotModel, RobotSpec, resolve_robot
-from iiwa_env.sim import MAX_JOINT_SPEED_RADPS
 from iiwa_env.task import ReachTask, RewardConfig
+from iiwa_env.world import MAX_JOINT_SPEED_RADPS, PHYSICS_HZ
 
-PHYSICS_HZ = 1000
 REPORT_DEADLINES_S = (5.0, 10.0)
 
 

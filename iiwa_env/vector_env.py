@@ -18,9 +18,10 @@ from gymnasium.vector.utils import batch_space
 
 from iiwa_env import rotations
 from iiwa_env.engines import make_sim
-from iiwa_env.parts import PHYSICS_HZ, EnvParts, make_parts
+from iiwa_env.parts import EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.task import ReachTask, goal_distance
+from iiwa_env.world import PHYSICS_DT_S
 
 AUTORESET_MODES = tuple(AutoresetMode)
 
@@ -89,7 +90,7 @@ class IiwaReachVectorEnv(VectorEnv):
         self.sim = make_sim(
             parts.backend,
             self.spec_robot,
-            time_step_s=1.0 / PHYSICS_HZ,
+            time_step_s=PHYSICS_DT_S,
             steps_per_call=parts.physics_steps_per_call,
             background=parts.native_background,
             threads=parts.physics_threads,
@@ -142,7 +143,7 @@ class IiwaReachVectorEnv(VectorEnv):
     # ------------------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None) -> tuple[Any, dict]:
         """Start a new episode on every arm (or on `options["reset_mask"]`'s arms)."""
-        self.sim.client_id  # noqa: B018 - raises a clear error when the env is closed
+        self.sim.check_open()  # a clear error when the env is closed
         mask = self._reset_mask(options)
         seeds = self._arm_seeds(seed)
         arms = np.flatnonzero(mask).tolist()

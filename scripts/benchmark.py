@@ -35,8 +35,8 @@ from baselines import POLICIES, make_policy
 from baselines.control.ik import solve_ik
 from baselines.evaluation.episode import run_episode
 from iiwa_env import RL_KWARGS
+from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14, ROBOTS, RobotModel, RobotSpec
-from iiwa_env.sim import BulletSim
 
 ROOT = Path(__file__).resolve().parents[1]
 REPORT_UNREACHABLE = [0.38339707, -0.95646426, 1.01716708]
@@ -190,7 +190,7 @@ def engine_rates(calls: int, repeats: int) -> dict[str, dict[str, float]]:
     """PyBullet against MuJoCo, each pair measured in alternation in the same rounds: the bare torque loops,
     the env at 1 kHz (IiwaReach-v0) and at 100 Hz with the RL env's background (IiwaReachRL-v0), and the
     vector env of 16 arms (`vector_engine_rates`)."""
-    from iiwa_env.mujoco_sim import MujocoSim
+    from iiwa_env.engines.mujoco_sim import MujocoSim
 
     out = {}
     bullet, muj = BulletSim(IIWA14), MujocoSim(IIWA14)
@@ -242,7 +242,7 @@ def rollout_rates(calls: int, repeats: int, n_arms: int = 16) -> dict[str, float
     (control periods/s): one MjData per arm stepped from Python with `Actuation` adding g(q) and -D dq at each
     of the 10 physics steps (the env's path on PyBullet), against the model's own actuators in one `rollout`
     call on the calling thread and on 2 threads; alternating in the same rounds."""
-    from iiwa_env.mujoco_sim import MujocoSim
+    from iiwa_env.engines.mujoco_sim import MujocoSim
 
     env = gym.make("IiwaReachRL-v0", backend="mujoco")
     actuation, spec, substeps = env.unwrapped.actuation, env.unwrapped.spec_robot, env.unwrapped.substeps

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pybullet
 
-from iiwa_env.sim import BulletSim
+from iiwa_env.engines.bullet import BulletSim
 
 
 def inverse_dynamics(sim: BulletSim, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:

@@ -19,9 +19,9 @@ from baselines import make_policy
 from baselines.control.ik import solve_ik
 from baselines.control.linalg import damped_least_squares
 from baselines.evaluation.episode import run_episode
+from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import ROBOTS, RobotModel, arms
 from iiwa_env.robots.urdf import UrdfEdits, resolved_urdf
-from iiwa_env.sim import BulletSim
 from iiwa_env.task import GoalRegion
 
 NAMES = list(ROBOTS)

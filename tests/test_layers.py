@@ -164,3 +164,25 @@ def test_no_function_is_longer_than_70_lines_of_code(folder):
                 if count > MAX_FUNCTION_LINES:
                     long.append(f"{path.relative_to(ROOT)}:{node.lineno} {node.name} ({count} lines)")
     assert long == []
+
+
+ENGINES = {"bullet": ("iiwa_env.engines.bullet", "pybullet"), "mujoco": ("iiwa_env.engines.mujoco_", "mujoco")}
+"""Each engine's modules (by prefix) and the library it wraps."""
+
+
+def test_an_engine_imports_no_other_engine():
+    engine_modules = [m for m in IMPORTS if m.startswith("iiwa_env.engines.")]
+    bad, seen = [], set()
+    for engine, (prefix, _) in ENGINES.items():
+        for module in (m for m in engine_modules if m.startswith(prefix)):
+            seen.add(engine)
+            for other, (other_prefix, library) in ENGINES.items():
+                if other != engine:
+                    bad += [f"{module} imports {t}" for t in IMPORTS[module] if t.startswith(other_prefix)]
+                    bad += [f"{module} imports {t}" for t in IMPORTS[module] if _within(t, library)]
+    assert seen == set(ENGINES) and bad == []
+
+
+def test_policies_import_neither_evaluation_nor_learning():
+    forbidden = ("baselines.evaluation", "baselines.learning", "stable_baselines3", "torch")
+    assert _violations("baselines.policies", lambda t: not _within(t, *forbidden)) == []

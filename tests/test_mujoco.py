@@ -13,7 +13,8 @@ import pytest
 import iiwa_env  # noqa: F401
 from baselines import make_policy
 from baselines.evaluation.episode import run_episode
-from iiwa_env.mujoco_sim import MujocoSim, compile_arm, import_mujoco
+from iiwa_env.engines.mujoco_model import compile_arm, import_mujoco
+from iiwa_env.engines.mujoco_sim import MujocoSim
 from iiwa_env.robots import ROBOTS, RobotModel
 
 mujoco = import_mujoco()
@@ -256,3 +257,26 @@ def test_with_rotor_inertia_every_law_designs_its_gains_and_resolved_rate_reache
     env.close()
     assert result.success and max(result.deadline_errors_m) < 1e-4, result.deadline_errors_m
     assert result.clipped_fraction == 0.0 and max(result.peak_speed_fraction) < 1.0
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "mujoco"])
+def test_both_engines_are_simulators_that_refuse_calls_once_closed(backend):
+    from iiwa_env.engines import Simulator, make_sim
+
+    sim = make_sim(backend, ROBOTS["iiwa14"], time_step_s=1e-3, n_arms=2)
+    assert isinstance(sim, Simulator) and sim.n_arms == 2 and sim.is_open and not sim.applies_background
+    sim.check_open()
+    sim.step_rows(np.zeros((2, 7)))
+    assert sim.joint_states_rows().shape == (2, 14)
+    with pytest.raises(RuntimeError, match="no background torques"):
+        sim.step_background_rows(np.zeros((2, 7)))
+    sim.close()
+    assert not sim.is_open
+    for call in (
+        sim.check_open,
+        lambda: sim.step_rows(np.zeros((2, 7))),
+        lambda: sim.reset_state(np.zeros(7), np.zeros(7)),
+    ):
+        with pytest.raises(RuntimeError, match="closed"):
+            call()
+    sim.close()  # idempotent

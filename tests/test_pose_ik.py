@@ -13,8 +13,8 @@ from hypothesis import strategies as st
 
 from baselines.control.ik import solve_ik
 from baselines.control.pose_ik import as_se3, pose_error
+from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14, RobotModel
-from iiwa_env.sim import BulletSim
 
 MODEL = RobotModel(IIWA14)
 LOWER, UPPER = IIWA14.position_limits

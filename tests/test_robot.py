@@ -10,9 +10,9 @@ import numpy as np
 import pybullet_data
 import pytest
 
+from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14, ROBOTS, ROBOTS_DIR, RobotModel, RobotSpec
 from iiwa_env.robots.urdf import CACHE_ENV, resolved_urdf
-from iiwa_env.sim import BulletSim
 
 
 def random_states(n: int, seed: int = 0, spec=IIWA14):

@@ -12,8 +12,8 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 import iiwa_env
+from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14
-from iiwa_env.sim import BulletSim
 
 Q_BENT = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
 

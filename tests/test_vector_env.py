@@ -18,8 +18,8 @@ import pytest
 from gymnasium.vector import AutoresetMode
 
 import iiwa_env  # noqa: F401
+from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14
-from iiwa_env.sim import BulletSim
 from iiwa_env.vector_env import IiwaReachVectorEnv
 
 ROOT = Path(__file__).resolve().parents[1]

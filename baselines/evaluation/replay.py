@@ -22,7 +22,7 @@ import numpy as np
 
 from baselines.evaluation.episode import EpisodeTrace
 from iiwa_env.robots import RobotSpec
-from iiwa_env.sim import GOAL_COLOURS_RGBA
+from iiwa_env.world import GOAL_COLOURS_RGBA
 
 EE_PATH_COLOUR = 0x1F77B4  # blue: where the end effector went
 REFERENCE_PATH_COLOUR = 0x2CA02C  # green: where the policy wanted it

@@ -24,8 +24,8 @@ from baselines.learning.run_folder import BEST_MODEL_NAME, CHECKPOINT_PREFIX, Ru
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.features import make_feature
 from iiwa_env.actuation import Actuation
-from iiwa_env.env import PHYSICS_HZ
 from iiwa_env.observation import ObsLayout
+from iiwa_env.world import PHYSICS_HZ
 
 
 def algorithm_classes() -> dict[str, type]:

@@ -1,7 +1,7 @@
 """What an arm is: its URDF, end-effector frame, datasheet limits, start posture and goals.
 
 `RobotSpec` is data only; `iiwa_env.robots.model.RobotModel` is Pinocchio on its URDF, and PyBullet
-loads the same file in `iiwa_env.sim`.
+loads the same file in `iiwa_env.engines`.
 """
 
 from __future__ import annotations

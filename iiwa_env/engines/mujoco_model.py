@@ -34,7 +34,7 @@ from typing import Any
 
 from iiwa_env.actuation import BackgroundTorques
 from iiwa_env.robots import RobotSpec
-from iiwa_env.sim import GRAVITY_MPS2
+from iiwa_env.world import GRAVITY_MPS2
 
 INSTALL_HINT = 'the MuJoCo backend needs the mujoco extra: pip install -e ".[mujoco]"'
 PAYLOAD_BODY = "payload"

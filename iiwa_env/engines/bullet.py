@@ -18,7 +18,6 @@ The setup removes the defaults that make PyBullet disagree with a rigid-body mod
 from __future__ import annotations
 
 import contextlib
-import math
 import os
 import sys
 from dataclasses import dataclass
@@ -28,21 +27,13 @@ import pybullet
 
 from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
-
-GRAVITY_MPS2 = -9.81
-MAX_JOINT_SPEED_RADPS = 100.0
-"""PyBullet clamps every joint's speed to this (its own default, set explicitly here) [rad/s]."""
-
-GOAL_COLOURS_RGBA = (
-    (1.0, 0.41, 0.71, 0.8),  # goal 1: pink, as in the report
-    (1.0, 0.85, 0.0, 0.8),  # goal 2: yellow
-    (0.2, 0.8, 0.9, 0.8),
-    (0.5, 0.9, 0.3, 0.8),
+from iiwa_env.world import (
+    GOAL_COLOURS_RGBA,
+    GRAVITY_MPS2,
+    MAX_JOINT_SPEED_RADPS,
+    arm_base_positions,
+    check_world,
 )
-
-
-ARM_SPACING_M = 3.0
-"""Distance between neighbouring arms' bases in a world of several [m] (the iiwa reaches 1.3 m)."""
 
 
 @dataclass(frozen=True)
@@ -97,20 +88,6 @@ def _load_arm(cid: int, spec: RobotSpec, base_position_m: tuple[float, float, fl
     )
     ee_dynamics = pybullet.getDynamicsInfo(robot_id, ee_link_index, physicsClientId=cid)
     return ArmBody(robot_id, joint_indices, ee_link_index, base_position_m, ee_dynamics[0], list(ee_dynamics[2]))
-
-
-def check_world(*, steps_per_call: int, n_arms: int) -> None:
-    """The checks both simulators make of their world's arguments (`ValueError` naming the argument)."""
-    if steps_per_call < 1:
-        raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
-    if not isinstance(n_arms, int) or n_arms < 1:
-        raise ValueError(f"n_arms must be a whole number >= 1, got {n_arms!r}")
-
-
-def arm_base_positions(n_arms: int, spacing_m: float = ARM_SPACING_M) -> list[tuple[float, float, float]]:
-    """Base positions [m] of `n_arms` arms on a square grid in the z = 0 plane, arm 0 at the origin."""
-    columns = max(1, math.ceil(math.sqrt(n_arms)))
-    return [(spacing_m * (i % columns), spacing_m * (i // columns), 0.0) for i in range(n_arms)]
 
 
 class BulletSim:
@@ -218,10 +195,14 @@ class BulletSim:
 
     @property
     def client_id(self) -> int:
-        """The PyBullet physics client id; raises once the simulation is closed."""
+        """The PyBullet physics client id (for PyBullet's own calls); raises once the simulation is closed."""
+        self.check_open()
+        return self._cid
+
+    def check_open(self) -> None:
+        """RuntimeError once `close` has run."""
         if not self._open:
             raise RuntimeError("the simulation is closed")
-        return self._cid
 
     @property
     def applies_background(self) -> bool:
@@ -249,6 +230,10 @@ class BulletSim:
                 body.robot_id, body.joint_indices, torque_control, forces=tau_row, physicsClientId=cid
             )
         pybullet.stepSimulation(physicsClientId=cid)
+
+    def step_background_rows(self, tau_policy_nm: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Not offered: on PyBullet the env's `Actuation` adds the background torques at each physics step."""
+        raise RuntimeError("this simulation has no background torques: step it with step_rows")
 
     def joint_states_rows(self) -> np.ndarray:
         """Every arm's joint state as rows (n_arms, 2 n): q [rad] then dq [rad/s]."""

@@ -1,4 +1,4 @@
-"""MuJoCo simulation of fixed-base arms with `BulletSim`'s interface: the second physics engine (extra `mujoco`).
+"""MuJoCo simulation of fixed-base arms with the `Simulator` interface: the second physics engine (extra `mujoco`).
 
 Each arm has its own `MjModel` and `MjData` (an episode's payload or damping changes one arm's model),
 compiled by `mujoco_model.compile_arm` from the URDF PyBullet loads. Torques go into `qfrc_applied`
@@ -13,10 +13,10 @@ from __future__ import annotations
 import numpy as np
 
 from iiwa_env.actuation import BackgroundTorques
-from iiwa_env.mujoco_model import PAYLOAD_BODY, compile_arm, import_mujoco
+from iiwa_env.engines.mujoco_model import PAYLOAD_BODY, compile_arm, import_mujoco
 from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
-from iiwa_env.sim import check_world
+from iiwa_env.world import check_world
 
 
 class MujocoSim:
@@ -74,13 +74,8 @@ class MujocoSim:
         """False once `close` has run."""
         return self._open
 
-    @property
-    def client_id(self) -> int:
-        """0 while open (the PyBullet backend's handle); raises once the simulation is closed."""
-        self._check_open()
-        return 0
-
-    def _check_open(self) -> None:
+    def check_open(self) -> None:
+        """RuntimeError once `close` has run."""
         if not self._open:
             raise RuntimeError("the simulation is closed")
 
@@ -93,7 +88,7 @@ class MujocoSim:
     def set_payload_mass(self, payload_kg: float, arm: int = 0) -> None:
         """A point mass [kg] at the end-effector body's centre of mass: the payload body's mass (the
         end-effector's inertia about that point unchanged, as on PyBullet; 0 restores the URDF)."""
-        self._check_open()
+        self.check_open()
         model = self.models[arm]
         model.body_mass[self.payload_body] = float(payload_kg)
         self._mujoco.mj_setConst(model, self.datas[arm])
@@ -101,18 +96,18 @@ class MujocoSim:
     def set_joint_damping(self, damping: np.ndarray, arm: int = 0) -> None:
         """Viscous damping per joint [N m s/rad] of `arm` (0 in the nominal setup; MuJoCo's Euler integrator
         treats it implicitly)."""
-        self._check_open()
+        self.check_open()
         self.models[arm].dof_damping[:] = np.asarray(damping, dtype=np.float64)
 
     def set_joint_friction(self, friction_nm: np.ndarray, arm: int = 0) -> None:
         """Coulomb friction per joint [N m] of `arm`, as MuJoCo models it: a friction-loss constraint of that
         maximum torque in its soft solver (approximate; 0 switches it off)."""
-        self._check_open()
+        self.check_open()
         self.models[arm].dof_frictionloss[:] = np.asarray(friction_nm, dtype=np.float64)
 
     def reset_state(self, q: np.ndarray, dq: np.ndarray, arm: int = 0) -> None:
         """Set `arm`'s joint positions [rad] and velocities [rad/s] directly (no dynamics)."""
-        self._check_open()
+        self.check_open()
         data = self.datas[arm]
         self._mujoco.mj_resetData(self.models[arm], data)
         data.qpos[:] = q
@@ -135,7 +130,7 @@ class MujocoSim:
             step(model, data, self.steps_per_call)
 
     def _check_torque_stepping(self) -> None:
-        self._check_open()
+        self.check_open()
         if self._rollout is not None:
             raise RuntimeError("this simulation applies background torques: step it with step_background_rows")
 
@@ -144,25 +139,25 @@ class MujocoSim:
         (n_arms, n) [N m] held and the background torques added at each step (simulations built with
         `background`). Returns the torques applied at the last step (n_arms, n) [N m] and whether each
         joint's sum was clipped at any step (n_arms, n)."""
-        self._check_open()
+        self.check_open()
         if self._rollout is None:
             raise RuntimeError("this simulation has no background torques: step it with step_rows")
         return self._rollout.step(np.asarray(tau_policy_nm, dtype=np.float64))
 
     def joint_state(self) -> tuple[np.ndarray, np.ndarray]:
         """Joint positions q [rad] and velocities dq [rad/s] of arm 0, shape (n,) each."""
-        self._check_open()
+        self.check_open()
         return self._qpos.copy(), self._qvel.copy()
 
     def joint_state_lists(self) -> tuple[list[float], list[float]]:
         """`joint_state` as lists of Python floats (read without an intermediate copy)."""
         if not self._open:
-            self._check_open()
+            self.check_open()
         return self._qpos.tolist(), self._qvel.tolist()
 
     def joint_states_rows(self) -> np.ndarray:
         """Every arm's joint state as rows (n_arms, 2 n): q [rad] then dq [rad/s]."""
-        self._check_open()
+        self.check_open()
         return np.array([np.concatenate([data.qpos, data.qvel]) for data in self.datas])
 
     def show_goals(self, goals: np.ndarray, radius_m: float = 0.03) -> None:

@@ -1,0 +1,40 @@
+"""The world every engine simulates: its rate, gravity, speed clamp and the layout of several arms.
+
+One place for these constants, so the engines, the env's parts and the evaluation read the same numbers.
+"""
+
+from __future__ import annotations
+
+import math
+
+PHYSICS_HZ = 1000
+"""Physics steps per second [Hz]: every env steps its engine at this rate, whatever its control rate."""
+PHYSICS_DT_S = 1.0 / PHYSICS_HZ
+"""One physics step [s]."""
+GRAVITY_MPS2 = -9.81
+"""Gravity along the world's z axis [m/s^2]."""
+MAX_JOINT_SPEED_RADPS = 100.0
+"""The engines clamp every joint's speed to this (PyBullet's own default, set explicitly) [rad/s]."""
+ARM_SPACING_M = 3.0
+"""Distance between neighbouring arms' bases in a world of several [m] (the iiwa reaches 1.3 m)."""
+GOAL_COLOURS_RGBA = (
+    (1.0, 0.41, 0.71, 0.8),  # goal 1: pink, as in the report
+    (1.0, 0.85, 0.0, 0.8),  # goal 2: yellow
+    (0.2, 0.8, 0.9, 0.8),
+    (0.5, 0.9, 0.3, 0.8),
+)
+"""Marker colours of goals 1, 2, ... (cycled) in the engine's window and the replay pages."""
+
+
+def check_world(*, steps_per_call: int, n_arms: int) -> None:
+    """The checks every simulator makes of its world's arguments (`ValueError` naming the argument)."""
+    if steps_per_call < 1:
+        raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
+    if not isinstance(n_arms, int) or n_arms < 1:
+        raise ValueError(f"n_arms must be a whole number >= 1, got {n_arms!r}")
+
+
+def arm_base_positions(n_arms: int, spacing_m: float = ARM_SPACING_M) -> list[tuple[float, float, float]]:
+    """Base positions [m] of `n_arms` arms on a square grid in the z = 0 plane, arm 0 at the origin."""
+    columns = max(1, math.ceil(math.sqrt(n_arms)))
+    return [(spacing_m * (i % columns), spacing_m * (i // columns), 0.0) for i in range(n_arms)]
