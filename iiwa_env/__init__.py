@@ -18,8 +18,9 @@ from iiwa_env.env import IiwaReachEnv
 from iiwa_env.limits import StateLimits
 from iiwa_env.observation import ObsLayout, ObsParts
 from iiwa_env.parts import EnvParts, make_parts
+from iiwa_env.reward import RewardConfig
 from iiwa_env.robots import IIWA14, ROBOTS, RobotModel, RobotSpec
-from iiwa_env.task import ReachTask, RewardConfig
+from iiwa_env.task import ReachTask
 
 __all__ = [
     "ENV_IDS",

@@ -13,13 +13,16 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from iiwa_env import validation
 from iiwa_env.robots import RobotModel, workspace_configurations
 from iiwa_env.world import PHYSICS_DT_S
+
+if TYPE_CHECKING:
+    from iiwa_env.engines.simulator import Simulator
 
 DAMPING_STABILITY_BOUND = 2.0
 """The explicit damping term -D dq, applied once per physics step of dt, is stable only while
@@ -184,6 +187,32 @@ class Actuation:
         tau_nm = np.minimum(np.maximum(tau_total, self._tau_min_nm), self.tau_max_nm)
         return tau_nm, tau_nm != tau_total
 
+    def hold(
+        self, sim: Simulator, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray, *, state: np.ndarray, substeps: int
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Step `sim` through one control period of `substeps` physics steps with the policy's torque held:
+        in one simulator call when there are no background torques or the engine adds them itself, else
+        with `applied_torque` at the state of each physics step (`state` (2 n,) the first one's). Takes one
+        arm's (n,) torque (arm 0) or every arm's (N, n) rows; returns the torques applied at the last step
+        and the clip flags of all of them (`torque_clipped` or-ed in place)."""
+        single = tau_policy_nm.ndim == 1
+        if not self.has_background_torques:
+            sim.step(tau_policy_nm) if single else sim.step_rows(tau_policy_nm)
+            return tau_policy_nm, torque_clipped
+        if sim.applies_background:
+            tau_rows, clipped_rows = sim.step_background_rows(tau_policy_nm[None] if single else tau_policy_nm)
+            return (
+                (tau_rows[0], torque_clipped | clipped_rows[0]) if single else (tau_rows, torque_clipped | clipped_rows)
+            )
+        n, tau_nm = self.model.n_joints, tau_policy_nm
+        for substep in range(substeps):
+            if substep > 0:
+                state = _joint_state(sim) if single else sim.joint_states_rows()
+            tau_nm, clipped = self.applied_torque(tau_policy_nm, state[..., :n], state[..., n:])
+            torque_clipped |= clipped
+            sim.step(tau_nm) if single else sim.step_rows(tau_nm)
+        return tau_nm, torque_clipped
+
     def torque(self, action: np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """The torque [N m] applied at state (q, dq) for an action (clipped to [-1, 1] first)."""
         a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)
@@ -222,3 +251,9 @@ class Actuation:
                 f"the model's are {actuation.tau_max_nm.tolist()}"
             )
         return actuation
+
+
+def _joint_state(sim: Simulator) -> np.ndarray:
+    """Arm 0's (q [rad], dq [rad/s]) as one (2 n,) array."""
+    q, dq = sim.joint_state_lists()
+    return np.array([*q, *dq])

@@ -12,7 +12,7 @@ from iiwa_env import rotations, validation
 from iiwa_env.engines import make_sim
 from iiwa_env.parts import REPORT_DEADLINES_S, EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
-from iiwa_env.task import goal_distance_scalar
+from iiwa_env.reward import goal_distance_scalar
 from iiwa_env.world import PHYSICS_DT_S, PHYSICS_HZ
 
 __all__ = ["PHYSICS_HZ", "REPORT_DEADLINES_S", "IiwaReachEnv"]
@@ -71,7 +71,7 @@ class IiwaReachEnv(gym.Env):
 
     ## Rewards
 
-    `iiwa_env.task.RewardConfig` defines every term (dense: distance, effort, precision, speed;
+    `iiwa_env.reward.RewardConfig` defines every term (dense: distance, effort, precision, speed;
     sparse: -1 outside the success tolerance); its fields are keyword arguments of the env.
     `info["reward_*"]` holds the terms, which sum to the reward.
 
@@ -187,7 +187,7 @@ class IiwaReachEnv(gym.Env):
         self.observation_space = parts.observation_space
         if self.obs_layout.mode == "goal_dict":
             # Only goal-dict envs have compute_reward: SB3 takes its presence to mean a goal env.
-            self.compute_reward = self.task.compute_reward
+            self.compute_reward = self.task.reward_function.compute_reward
         if render_mode is not None and parts.backend != "pybullet":
             raise ValueError(
                 f"render_mode={render_mode!r} needs backend='pybullet': the {parts.backend} backend does not render"
@@ -269,14 +269,17 @@ class IiwaReachEnv(gym.Env):
         a_clipped, torque_clipped = self.actuation.checked_action(action)
         a_clipped = self._delay.push(a_clipped)
         goal_index = self._goal_index
-        tau_nm, torque_clipped = self._actuate(self.actuation.policy_torque(a_clipped), torque_clipped)
+        tau_policy_nm = self.actuation.policy_torque(a_clipped)
+        tau_nm, torque_clipped = self.actuation.hold(
+            self.sim, tau_policy_nm, torque_clipped, state=self._state, substeps=self.substeps
+        )
         self._set_state(*self.sim.joint_state_lists(), step=self._step_count + 1)
         # Distance between the float32 positions the observation shows, so that compute_reward on
         # observations reproduces the reward exactly (rounding: < 1e-7 m).
         distance_m = goal_distance_scalar(self._p_world_ee_f32.tolist(), self.task.p_goals_f32_list[goal_index])
         rotation_rad = self._rotation_error_rad(goal_index) if self.task.is_pose else None
         deviation = self.limits.deviation(self._state)
-        terms = self.task.step_reward_terms(
+        terms = self.task.reward_function.step_terms(
             distance_m,
             tau_normalised=self.actuation.normalised_torque(a_clipped, tau_nm),
             limits=self.limits,
@@ -321,27 +324,6 @@ class IiwaReachEnv(gym.Env):
         info["rotation_error"] = rotation_rad
         info["ee_quat"] = self._quat_world_ee
         info["deadline_rotation_errors"] = self._deadline_rotation_errors
-
-    def _actuate(self, tau_policy_nm: np.ndarray, torque_clipped: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """The physics steps of one control period: the policy's torque held as it is (in one simulator
-        call), or with the actuation's background torques (g(q), -D dq) at the state of each physics step;
-        returns the last applied torques and the clip flags of all of them."""
-        if not self.actuation.has_background_torques:
-            self.sim.step(tau_policy_nm)
-            return tau_policy_nm, torque_clipped
-        if self.sim.applies_background:
-            tau_rows, clipped_rows = self.sim.step_background_rows(tau_policy_nm[None])
-            return tau_rows[0], torque_clipped | clipped_rows[0]
-        q, dq = self._q, self._dq
-        tau_nm = tau_policy_nm
-        for substep in range(self.substeps):
-            if substep > 0:
-                q_list, dq_list = self.sim.joint_state_lists()
-                q, dq = np.array(q_list), np.array(dq_list)
-            tau_nm, clipped = self.actuation.applied_torque(tau_policy_nm, q, dq)
-            torque_clipped |= clipped
-            self.sim.step(tau_nm)
-        return tau_nm, torque_clipped
 
     def render(self) -> np.ndarray | None:
         """An RGB frame (height, width, 3) uint8 for "rgb_array"; the GUI draws itself for "human"."""

@@ -22,8 +22,9 @@ from iiwa_env.engines import BACKENDS
 from iiwa_env.limits import StateLimits
 from iiwa_env.observation import OBS_MODES, ObsLayout
 from iiwa_env.perturbations import Perturbations
+from iiwa_env.reward import RewardConfig
 from iiwa_env.robots import GOAL_TYPES, IIWA14, RobotModel, RobotSpec, resolve_robot
-from iiwa_env.task import ReachTask, RewardConfig
+from iiwa_env.task import ReachTask
 from iiwa_env.world import MAX_JOINT_SPEED_RADPS, PHYSICS_HZ
 
 REPORT_DEADLINES_S = (5.0, 10.0)

@@ -20,7 +20,8 @@ from iiwa_env import rotations
 from iiwa_env.engines import make_sim
 from iiwa_env.parts import EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
-from iiwa_env.task import ReachTask, goal_distance
+from iiwa_env.reward import goal_distance
+from iiwa_env.task import ReachTask
 from iiwa_env.world import PHYSICS_DT_S
 
 AUTORESET_MODES = tuple(AutoresetMode)
@@ -86,7 +87,7 @@ class IiwaReachVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, n_arms)
         self.observation_space = batch_space(self.single_observation_space, n_arms)
         if self.obs_layout.mode == "goal_dict":
-            self.compute_reward = parts.task.compute_reward
+            self.compute_reward = parts.task.reward_function.compute_reward
         self.sim = make_sim(
             parts.backend,
             self.spec_robot,
@@ -183,7 +184,10 @@ class IiwaReachVectorEnv(VectorEnv):
                 a_clipped[arm] = self._delays[arm].push(a_clipped[arm])
         goal_index, active_goal_f32 = self._goal_index, self._active_goal_f32  # the goals of this step
         active_quat_f32 = self._active_quat_f32 if self.task.is_pose else None
-        tau_nm, torque_clipped = self._actuate(self.actuation.policy_torque(a_clipped), torque_clipped)
+        tau_policy_nm = self.actuation.policy_torque(a_clipped)
+        tau_nm, torque_clipped = self.actuation.hold(
+            self.sim, tau_policy_nm, torque_clipped, state=self._state, substeps=self.substeps
+        )
         self._steps += stepping if any_resetting else 1
         self._state = self.sim.joint_states_rows()
         self._refresh_observation(stepping if any_resetting else None)
@@ -194,7 +198,7 @@ class IiwaReachVectorEnv(VectorEnv):
             quat_ee_f32 = self._obs_flat[:, self.obs_layout.quat_world_ee].astype(np.float64)
             rotation_rad = rotations.angle_rad(quat_ee_f32, active_quat_f32)
         deviation = self.limits.deviation(self._state)
-        terms = self.task.step_reward_terms_rows(
+        terms = self.task.reward_function.step_terms(
             distance_m,
             tau_normalised=self.actuation.normalised_torque(a_clipped, tau_nm),
             limits=self.limits,
@@ -235,24 +239,6 @@ class IiwaReachVectorEnv(VectorEnv):
         info["rotation_error"] = rotation_rad
         info["ee_quat"] = self._quat_world_ee
         info["deadline_rotation_errors"] = self._deadline_rotation_errors.copy()
-
-    def _actuate(self, tau_nm: np.ndarray, torque_clipped: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`IiwaReachEnv._actuate` for every arm: the last applied torques (N, n) and the clip flags."""
-        if not self.actuation.has_background_torques:
-            self.sim.step_rows(tau_nm)
-            return tau_nm, torque_clipped
-        if self.sim.applies_background:
-            tau_applied, clipped = self.sim.step_background_rows(tau_nm)
-            return tau_applied, torque_clipped | clipped
-        n = self.spec_robot.n_joints
-        state = self._state
-        for substep in range(self.substeps):
-            if substep > 0:
-                state = self.sim.joint_states_rows()
-            tau_applied, clipped = self.actuation.applied_torque(tau_nm, state[:, :n], state[:, n:])
-            torque_clipped |= clipped
-            self.sim.step_rows(tau_applied)
-        return tau_applied, torque_clipped
 
     def _end_step(
         self,

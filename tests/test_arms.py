@@ -20,9 +20,9 @@ from baselines.control.ik import solve_ik
 from baselines.control.linalg import damped_least_squares
 from baselines.evaluation.episode import run_episode
 from iiwa_env.engines.bullet import BulletSim
+from iiwa_env.goals import GoalRegion
 from iiwa_env.robots import ROBOTS, RobotModel, arms
 from iiwa_env.robots.urdf import UrdfEdits, resolved_urdf
-from iiwa_env.task import GoalRegion
 
 NAMES = list(ROBOTS)
 OTHER_ARMS = [name for name in NAMES if not ROBOTS[name].report_tuned]

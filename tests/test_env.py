@@ -518,7 +518,7 @@ def test_sixteen_envs_in_one_process_do_not_disturb_each_other(make_env):
 
 
 def test_reward_settings_come_as_one_config_or_as_keywords():
-    from iiwa_env.task import RewardConfig
+    from iiwa_env.reward import RewardConfig
 
     by_keywords = iiwa_env.IiwaReachEnv(effort_weight=0.5, precision_weight=2.0)
     by_config = iiwa_env.IiwaReachEnv(reward=RewardConfig(effort_weight=0.5, precision_weight=2.0))

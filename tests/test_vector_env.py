@@ -431,7 +431,7 @@ def test_sb3_adapter_gives_her_the_reward_terms_dummy_vec_env_gives():
 def test_batched_goal_distance_has_the_scalar_forms_bits():
     """The vector env's rewards rest on this: goal_distance over rows equals goal_distance_scalar of each
     row (float32 positions as the observation holds them, as Python floats), to the bit."""
-    from iiwa_env.task import goal_distance, goal_distance_scalar
+    from iiwa_env.reward import goal_distance, goal_distance_scalar
 
     rng = np.random.default_rng(8)
     achieved = rng.uniform(-1.5, 1.5, (20_000, 3)).astype(np.float32).astype(np.float64)
