@@ -18,31 +18,11 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from iiwa_env import validation
-from iiwa_env.robots import RobotModel, workspace_configurations
-from iiwa_env.world import PHYSICS_DT_S
+from iiwa_env.robots import RobotModel
+from iiwa_env.world import DAMPING_STABILITY_BOUND, damping_stability_margin
 
 if TYPE_CHECKING:
     from iiwa_env.engines.simulator import Simulator
-
-DAMPING_STABILITY_BOUND = 2.0
-"""The explicit damping term -D dq, applied once per physics step of dt, is stable only while
-dt * max eig(M(q)^-1 D) < 2 (the explicit-Euler bound); past it, more damping makes the arm faster."""
-
-
-def damping_stability_margin(model: RobotModel, damping_nms: np.ndarray, dt_s: float = PHYSICS_DT_S) -> float:
-    """max over q of dt * max eig(M(q)^-1 D), over q = 0 (where the iiwa's coaxial joints are
-    lightest) and 32 fixed in-limit configurations; the damping is stable below 2."""
-    configurations = workspace_configurations(model)
-    sqrt_d = np.sqrt(damping_nms)
-    with np.errstate(over="ignore"):
-        if not np.all(np.isfinite(sqrt_d * sqrt_d * 1e3)):  # too large to form M^-1 D: far past any bound
-            return float("inf")
-    worst = 0.0
-    for q in configurations:
-        # eig(M^-1 D) = eig(D^1/2 M^-1 D^1/2), symmetric: real and non-negative.
-        m_inv = np.linalg.inv(model.mass_matrix(q))
-        worst = max(worst, float(np.linalg.eigvalsh(sqrt_d[:, None] * m_inv * sqrt_d[None, :])[-1]))
-    return dt_s * worst
 
 
 @dataclass(frozen=True)

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 
 from iiwa_env import validation
-from iiwa_env.actuation import DAMPING_STABILITY_BOUND, damping_stability_margin
 from iiwa_env.robots import RobotModel
+from iiwa_env.world import DAMPING_STABILITY_BOUND, damping_stability_margin
 
 
 def _spec(name: str, value: Any, n_joints: int | None) -> tuple[np.ndarray, np.ndarray]:

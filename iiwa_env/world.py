@@ -1,4 +1,5 @@
-"""The world every engine simulates: its rate, gravity, speed clamp and the layout of several arms.
+"""The world every engine simulates: its rate, gravity, speed clamp, the bound of damping applied once per
+physics step, and the layout of several arms.
 
 One place for these constants, so the engines, the env's parts and the evaluation read the same numbers.
 """
@@ -6,6 +7,10 @@ One place for these constants, so the engines, the env's parts and the evaluatio
 from __future__ import annotations
 
 import math
+
+import numpy as np
+
+from iiwa_env.robots import RobotModel, worst_loop_gain
 
 PHYSICS_HZ = 1000
 """Physics steps per second [Hz]: every env steps its engine at this rate, whatever its control rate."""
@@ -24,6 +29,17 @@ GOAL_COLOURS_RGBA = (
     (0.5, 0.9, 0.3, 0.8),
 )
 """Marker colours of goals 1, 2, ... (cycled) in the engine's window and the replay pages."""
+
+DAMPING_STABILITY_BOUND = 2.0
+"""The explicit damping term -D dq, applied once per physics step of dt, is stable only while
+dt * max eig(M(q)^-1 D) < 2 (the explicit-Euler bound); past it, more damping makes the arm faster."""
+
+
+def damping_stability_margin(model: RobotModel, damping_nms: np.ndarray, dt_s: float = PHYSICS_DT_S) -> float:
+    """dt * max eig(M(q)^-1 D) for a diagonal damping D [N m s/rad] applied explicitly once per physics step
+    (`worst_loop_gain` over the workspace sample); stable below `DAMPING_STABILITY_BOUND`."""
+    d = np.diag(np.asarray(damping_nms, dtype=np.float64))
+    return worst_loop_gain(model, lambda q: d, dt_s=dt_s)
 
 
 def check_world(*, steps_per_call: int, n_arms: int) -> None:

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from iiwa_env import validation
-from iiwa_env.robots import RobotModel, workspace_configurations
+from iiwa_env.robots import RobotModel, worst_loop_gain
 
 LOOP_GAIN_FRACTION = 0.3
 """Designed loop gain w dt as a fraction of `delay_stability_bound`: 0.6 per period at 1 kHz without
@@ -98,12 +98,7 @@ class LoopTiming:
     def loop_gain(self, model: RobotModel, damping: Callable[[np.ndarray], np.ndarray]) -> float:
         """Worst dt * max eig(M(q)^-1 D(q)) over `workspace_configurations`, where `damping(q)` is the
         law's velocity-feedback matrix [N m s/rad] (symmetric positive semi-definite)."""
-        worst = 0.0
-        for q in workspace_configurations(model):
-            m_inv = np.linalg.inv(model.mass_matrix(q))
-            eigenvalues = np.linalg.eigvals(m_inv @ damping(q))
-            worst = max(worst, float(np.max(eigenvalues.real)))
-        return self.control_dt_s * worst
+        return worst_loop_gain(model, damping, dt_s=self.control_dt_s)
 
     def accepts(self, model: RobotModel, damping: Callable[[np.ndarray], np.ndarray]) -> bool:
         """Whether the velocity feedback `damping(q)` keeps MARGIN_FRACTION of the bound everywhere."""

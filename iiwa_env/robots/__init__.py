@@ -7,7 +7,13 @@ kinematics and dynamics; `ROBOTS` (`catalogue`) names the arms; `arms` adapts ex
 """
 
 from iiwa_env.robots.catalogue import ROBOTS, ROBOTS_DIR, RobotCatalogue, iiwa14_cad, resolve_robot
-from iiwa_env.robots.model import KinematicState, ReachSphere, RobotModel, workspace_configurations
+from iiwa_env.robots.model import (
+    KinematicState,
+    ReachSphere,
+    RobotModel,
+    workspace_configurations,
+    worst_loop_gain,
+)
 from iiwa_env.robots.spec import GOAL_TYPES, IIWA14, REPORT_GOALS_M, REPORT_NULL_POSTURE, RobotSpec
 
 __all__ = [
@@ -25,4 +31,5 @@ __all__ = [
     "iiwa14_cad",
     "resolve_robot",
     "workspace_configurations",
+    "worst_loop_gain",
 ]

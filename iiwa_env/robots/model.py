@@ -6,6 +6,7 @@ from __future__ import annotations
 import functools
 import itertools
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -193,6 +194,20 @@ def workspace_configurations(model: RobotModel, count: int = 32) -> list[np.ndar
     lower, upper = model.spec.position_limits
     rng = np.random.default_rng(0)
     return [np.array(model.spec.q_start), *(rng.uniform(lower, upper) for _ in range(count))]
+
+
+def worst_loop_gain(model: RobotModel, damping_nms: Callable[[np.ndarray], np.ndarray], *, dt_s: float) -> float:
+    """max over `workspace_configurations` of dt * max Re eig(M(q)^-1 D(q)): the loop gain per period of a
+    velocity feedback -D(q) dq [N m s/rad, symmetric positive semi-definite] applied once every dt [s]. The
+    explicit-Euler bound is 2 (the env's damping checks); a law's design keeps a margin below its own bound
+    (`baselines.control.loop_design`). inf when D is too large to form M^-1 D in floating point."""
+    worst = 0.0
+    for q in workspace_configurations(model):
+        m_inv_d = np.linalg.inv(model.mass_matrix(q)) @ damping_nms(q)
+        if not np.all(np.isfinite(m_inv_d)):
+            return float("inf")
+        worst = max(worst, float(np.max(np.linalg.eigvals(m_inv_d).real)))
+    return dt_s * worst
 
 
 @dataclass(frozen=True)
