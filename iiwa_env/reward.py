@@ -17,12 +17,14 @@ from typing import Any
 import numpy as np
 
 from iiwa_env import rotations, validation
-from iiwa_env.limits import StateLimits
+from iiwa_env.limits import POSITION_LIMIT_MARGIN_RAD, StateLimits
 
 REWARD_TYPES = ("dense", "sparse")
 DEFAULT_ROTATION_WEIGHT = 0.2
 """`rotation_weight` of pose goals when not given [m/rad]: the success tolerances' ratio (1 cm per 0.05 rad),
 so a goal's position and orientation weigh alike at the edge of success."""
+LIMIT_SHAPES = ("linear", "reciprocal")
+"""Shapes of the limit term (`RewardConfig`): linear in the depth inside the margin, or a reciprocal barrier."""
 STATE_TERMS = ("reward_effort", "reward_speed", "reward_limit")
 """The dense terms that do not depend on the goal: `compute_reward` reads them from the step's info."""
 
@@ -40,7 +42,12 @@ class RewardConfig:
       `speed_threshold` of every joint's speed limit dq_max, growing linearly above it;
     - `reward_limit` = -limit_weight * sum_j max(0, 1 - c_j / limit_margin_rad), c_j the joint's distance
       to its nearer position limit [rad] after the step: zero farther than `limit_margin_rad` from
-      both limits, -limit_weight per joint at a limit.
+      both limits, -limit_weight per joint at a limit. With `limit_shape="reciprocal"` the term is a
+      barrier, -limit_weight * sum_j max(0, limit_margin_rad / max(c_j, c_0) - 1), c_0 =
+      `POSITION_LIMIT_MARGIN_RAD` (a joint that close counts as at its stop; one past it on an engine's
+      soft limit is priced the same): zero beyond the margin, -limit_weight at half of it and about
+      -173 limit_weight per joint at a stop, where the linear shape's -limit_weight costs less than
+      missing the goal does.
 
     - `reward_rotation` (pose goals only) = -rotation_weight * angle, the geodesic angle [rad] between
       the end-effector frame after the step and the active goal's orientation; rotation_weight [m/rad]
@@ -60,6 +67,7 @@ class RewardConfig:
     speed_threshold: float = 0.8
     limit_weight: float = 0.0
     limit_margin_rad: float = 0.1745
+    limit_shape: str = "linear"
     rotation_weight: float | None = None
 
     def __post_init__(self) -> None:
@@ -80,6 +88,7 @@ class RewardConfig:
             "limit_margin_rad": validation.real(
                 "limit_margin_rad", self.limit_margin_rad, "an angle > 0 rad", _positive
             ),
+            "limit_shape": validation.choice("limit_shape", self.limit_shape, LIMIT_SHAPES),
         }
         if self.rotation_weight is not None:
             checked["rotation_weight"] = validation.real(
@@ -159,7 +168,11 @@ class Reward:
             speed = -r.speed_weight * excess.sum(axis=-1)
             terms["reward_speed"] = float(speed) if single else speed
         if r.limit_weight:
-            depth = np.maximum(1.0 - limits.clearance_rad(deviation) / r.limit_margin_rad, 0.0)
+            clearance = limits.clearance_rad(deviation)
+            if r.limit_shape == "linear":
+                depth = np.maximum(1.0 - clearance / r.limit_margin_rad, 0.0)
+            else:
+                depth = np.maximum(r.limit_margin_rad / np.maximum(clearance, POSITION_LIMIT_MARGIN_RAD) - 1.0, 0.0)
             limit = -r.limit_weight * depth.sum(axis=-1)
             terms["reward_limit"] = float(limit) if single else limit
         return terms

@@ -18,7 +18,7 @@ import time
 from pathlib import Path
 
 import gymnasium as gym
-from cli_common import check_env_kwargs, fail, make_out_dir, parse_env_kwargs
+from cli_common import check_env_kwargs, fail, load_agent_or_fail, make_out_dir, parse_env_kwargs
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
@@ -77,14 +77,7 @@ def main(argv: list[str] | None = None) -> int:
 
     env = gym.make(args.env_id, **env_kwargs)
     if args.model:
-        try:
-            from baselines.learning.agents import load_agent
-
-            agent = load_agent(args.model)
-        except ImportError:
-            fail(PROG, '--model needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
-        except (FileNotFoundError, ValueError) as error:
-            fail(PROG, str(error))
+        agent = load_agent_or_fail(args.model, PROG)
         try:
             policy = agent.bind(env)
         except ValueError as error:

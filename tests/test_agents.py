@@ -452,3 +452,23 @@ def test_the_pose_agent_reaches_random_pose_goals_on_the_report_env():
         assert result.success, (seed, result.deadline_errors_m, result.deadline_rotation_errors_rad)
         assert max(result.peak_speed_fraction) < 1.0 and result.clipped_fraction == 0.0
     env.close()
+
+
+def test_a_run_whose_config_lacks_the_training_interface_is_a_clear_value_error(tmp_path):
+    """load_agent rebuilds the scoring env's actions and observations from config.json alone: a run without
+    them is refused, naming what is missing, rather than guessed from today's registered env."""
+    import json
+    import shutil
+
+    from baselines.learning.agents import load_agent
+    from baselines.learning.run_folder import resolve_run
+
+    source = resolve_run("iiwa14-reach-random")
+    run = tmp_path / "run"
+    shutil.copytree(source, run)
+    config = json.loads((run / "config.json").read_text())
+    del config["obs_layout"], config["control_freq"]
+    (run / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match=r"no control_freq, obs_layout in its config\.json"):
+        load_agent(run)
+    assert load_agent(source).interface["control_freq"] == 100  # the shipped run has it

@@ -143,7 +143,7 @@ def test_the_final_fit_lowers_the_loss_and_a_resumed_run_refits_to_the_same_acto
         (
             ["--obs-feature", "ik"],
             "obs_feature must be None or one of ['goal_posture', 'impedance_terms', 'jacobian_error', "
-            "'robust_terms'], got 'ik'",
+            "'jacobian_limits', 'robust_terms'], got 'ik'",
         ),
     ],
 )

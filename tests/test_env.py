@@ -174,6 +174,28 @@ def test_limit_term_penalises_each_joint_within_its_margin_of_a_position_limit(m
     assert "reward_limit" not in default.step(np.zeros(7, dtype=np.float32))[4]
 
 
+def test_the_reciprocal_limit_term_is_a_barrier_that_prices_a_stop_far_above_a_missed_goal(make_env):
+    """limit_shape="reciprocal": -w * sum(max(0, margin / max(c, 1e-3) - 1)), recomputed from the joint
+    positions and datasheet ranges as joint 4 is driven into its stop; at the stop it costs about 173 w per
+    step where the linear term costs w."""
+    env = make_env(gravity_compensation=True, limit_weight=0.2, limit_margin_rad=0.1745, limit_shape="reciprocal")
+    env.reset(seed=0)
+    lower, upper = iiwa_env.IIWA14.position_limits
+    action = np.array([0.0, 0.0, 0.0, 0.3, 0.0, 0.0, 0.0], dtype=np.float32)
+    seen = []
+    for _ in range(3000):
+        *_, info = env.step(action)
+        clearance = np.maximum(np.minimum(env.qpos - lower, upper - env.qpos), 1e-3)
+        expected = -0.2 * np.sum(np.maximum(0.1745 / clearance - 1.0, 0.0))
+        assert info["reward_limit"] == pytest.approx(expected, rel=1e-12, abs=1e-15)
+        seen.append(info["reward_limit"])
+    assert seen[0] == 0.0 and info["joints_at_position_limit"][3]
+    assert min(seen) < -0.2 * 150  # at the stop: margin / 1e-3 - 1 = 173.5 per joint
+    assert any(-0.2 < s < 0.0 for s in seen)  # and gently at the edge of the margin
+    with pytest.raises(ValueError, match="limit_shape"):
+        make_env(limit_weight=1.0, limit_shape="quadratic")
+
+
 def test_sparse_reward_is_minus_one_outside_tolerance(make_env):
     env = make_env(reward_type="sparse")
     env.reset(seed=0)

@@ -12,7 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from baselines.control.ik import solve_ik
-from baselines.control.pose_ik import as_se3, pose_error
+from baselines.control.ik_targets import as_se3, pose_error
 from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14, RobotModel
 

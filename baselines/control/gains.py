@@ -28,19 +28,18 @@ coaxial and light), so that the spectral radius of dt M^-1 kd stays below 0.6 ev
 
 POSE_PINV_DAMPING = 0.03
 """`resolved_rate`'s Tikhonov damping for pose goals [m, rad]: some random pose goals lie at the 6-D
-Jacobian's singularity (the iiwa's elbow straight in every IK solution); with 0.01 the arm left one of
-them on the other elbow branch and stopped 51 mm short of the next goal (docs/baselines.md)."""
+Jacobian's singularity (the iiwa's elbow straight in every IK solution), where less damping lets the arm
+change elbow branch (docs/baselines.md, "Pose goals")."""
 
 POSE_PROJECTOR_DAMPING = 0.05
 """`impedance`'s null-space projector damping for pose goals [m, rad]: where a singular value of the 6-D
-Jacobian is below it the posture (whose image is the reference) takes that direction over; with 0.01 the
-arm leaving such a goal ran joint 4 to 1.31x its speed limit (docs/baselines.md)."""
+Jacobian is below it the posture (whose image is the reference) takes that direction over, so the arm
+leaves such a goal within its speed limits (docs/baselines.md, "Pose goals")."""
 
 POSE_BRAKE_FRACTION = 0.8
 """`impedance`'s speed brake threshold for pose goals, as a fraction of each joint's speed limit: a pose
-plan's joint-path segments need up to about 0.7 of a limit, and a brake below that fights the task force,
-the arm lags the plan and the lag carries it toward a singularity (at 0.5 with a 14 kg payload, joints ran
-to 12-31x their limits; docs/baselines.md)."""
+plan's joint-path segments need up to about 0.7 of a limit, and a brake below that fights the task force
+(docs/baselines.md, "Pose goals")."""
 
 
 def iiwa_velocity_gains() -> np.ndarray:

@@ -1,5 +1,5 @@
-"""What the position and the pose IK share: the result, and the damped least-squares step that respects
-the joint limits."""
+"""The IK's result and its steps: the damped least-squares step that respects the joint limits, the limited
+step, and the null-space posture phase."""
 
 from __future__ import annotations
 

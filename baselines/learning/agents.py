@@ -27,6 +27,9 @@ from iiwa_env.actuation import Actuation
 from iiwa_env.observation import ObsLayout
 from iiwa_env.world import PHYSICS_HZ
 
+INTERFACE_KEYS = ("control_freq", "actuation", "obs_layout")
+"""What a run's config.json records of the env an agent was trained on, which `bind` rebuilds on the scoring env."""
+
 
 def algorithm_classes() -> dict[str, type]:
     """SB3 algorithms by name: sac, td3, ppo, and tqc when sb3-contrib is installed."""
@@ -215,8 +218,6 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
         import gymnasium as gym
         from stable_baselines3.common.vec_env import DummyVecEnv
 
-        import iiwa_env
-
         env = DummyVecEnv([lambda: gym.make(config["env_id"], **config.get("env_kwargs", {}))])
     model = algos[algo].load(str(model_path), env=env, device="cpu")
     vec_normalize = None
@@ -233,15 +234,13 @@ def load_agent(path: str | Path, algo: str | None = None) -> AgentPolicy:
             vec_normalize = pickle.load(handle)  # our own training output, not untrusted input
         vec_normalize.training = False
         vec_normalize.norm_reward = False
-    interface = {key: config[key] for key in ("control_freq", "actuation", "obs_layout") if key in config}
-    if len(interface) < 3:  # a run from before config.json held the interface: rebuild its env
-        import gymnasium as gym
-
-        import iiwa_env  # noqa: F401  (registers the ids)
-
-        probe = gym.make(config.get("env_id", "IiwaReachRL-v0"), **config.get("env_kwargs", {}))
-        interface = training_interface(probe)
-        probe.close()
+    missing = [key for key in INTERFACE_KEYS if key not in config]
+    if missing:
+        raise ValueError(
+            f"{model_path}'s run has no {', '.join(missing)} in its config.json: it was not written by "
+            "scripts/train.py or scripts/clone.py, which record the interface the agent was trained on"
+        )
+    interface = {key: config[key] for key in INTERFACE_KEYS}
     if config.get("obs_feature") is not None:
         interface["obs_feature"] = config["obs_feature"]
     if model_path.name.startswith(CHECKPOINT_PREFIX):  # checkpoints/rl_model_<n>_steps.zip

@@ -54,7 +54,7 @@ class DaggerConfig:
     `final_updates` more steps on all the data with the learning rate annealed from `learning_rate` to 0
     along a half cosine: a constant rate leaves the fit at the noise floor of its minibatches."""
 
-    expert: str = "joint_pd_ik"
+    expert: str = "goal_impedance"
     expert_gains: dict | None = None
     rounds: int = 8
     episodes_per_round: int = 60

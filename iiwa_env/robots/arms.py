@@ -19,17 +19,13 @@ from pathlib import Path
 
 import numpy as np
 
-from iiwa_env.robots.spec import RobotSpec
+from iiwa_env.robots.spec import RobotSpec, radians
 from iiwa_env.robots.urdf import UrdfEdits, resolved_urdf
 
 EXTRA_HINT = 'pip install -e ".[arms]"'
 """How to install example-robot-data (about 130 MB) with this project."""
 
 PI = math.pi
-
-
-def _deg(values: list[float]) -> np.ndarray:
-    return np.deg2rad(np.asarray(values, dtype=np.float64))
 
 
 def example_robot_data_share() -> Path:
@@ -66,7 +62,7 @@ class _Arm:
     edits: UrdfEdits = field(default_factory=UrdfEdits)
 
 
-_UR_RANGE = _deg([360.0, 360.0, 180.0, 360.0, 360.0, 360.0])
+_UR_RANGE = radians([360.0, 360.0, 180.0, 360.0, 360.0, 360.0])
 # UR CB3 technical specifications: every joint +-360 deg; the elbow is kept at ur_description's +-180 deg,
 # the range in which the forearm cannot pass through the upper arm.
 _UR_HOME = [0.0, -PI / 2, PI / 2, -PI / 2, -PI / 2, 0.0]  # elbow at 90 deg, tool pointing down
@@ -99,7 +95,7 @@ ARMS: dict[str, _Arm] = {
         ee_frame="tool0",
         # UR support article "Max. joint torques" (CB3): base, shoulder, elbow 150 N m, wrists 28 N m.
         torque_limits=[150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
-        velocity_limits=_deg([180.0] * 6),  # UR5 technical specifications: all joints 180 deg/s
+        velocity_limits=radians([180.0] * 6),  # UR5 technical specifications: all joints 180 deg/s
         position_limits=np.stack([-_UR_RANGE, _UR_RANGE]),
         q_start=_UR_HOME,
         default_goals_m=((0.45, 0.25, 0.35), (0.2, 0.5, 0.55)),
@@ -114,7 +110,7 @@ ARMS: dict[str, _Arm] = {
         # UR support article "Max. joint torques" (CB3): base, shoulder 330 N m, elbow 150, wrists 54.
         torque_limits=[330.0, 330.0, 150.0, 54.0, 54.0, 54.0],
         # UR10 technical specifications: base and shoulder 120 deg/s, the other joints 180 deg/s.
-        velocity_limits=_deg([120.0, 120.0, 180.0, 180.0, 180.0, 180.0]),
+        velocity_limits=radians([120.0, 120.0, 180.0, 180.0, 180.0, 180.0]),
         position_limits=np.stack([-_UR_RANGE, _UR_RANGE]),
         q_start=_UR_HOME,
         default_goals_m=((0.75, 0.3, 0.5), (0.35, 0.8, 0.8)),
@@ -128,13 +124,13 @@ ARMS: dict[str, _Arm] = {
         ee_frame="link_eef",
         # UFACTORY publishes no joint torques; these are its own xarm_ros description's (as in this URDF).
         torque_limits=[50.0, 50.0, 30.0, 30.0, 30.0, 20.0, 20.0],
-        velocity_limits=_deg([180.0] * 7),  # xArm 7 user manual: max joint speed 180 deg/s
+        velocity_limits=radians([180.0] * 7),  # xArm 7 user manual: max joint speed 180 deg/s
         # xArm 7 user manual, joint ranges: J1, J3, J5, J7 +-360; J2 -118..120; J4 -11..225; J6 -97..180 deg,
         # as the URDF (and PyBullet) holds them, rounded to 0.5 mrad inside the manual's -118, -11, -97 deg.
         position_limits=np.stack(
             [
                 [-2 * PI, -2.059, -2 * PI, -0.19198, -2 * PI, -1.69297, -2 * PI],
-                [2 * PI, _deg([120.0])[0], 2 * PI, _deg([225.0])[0], 2 * PI, PI, 2 * PI],
+                [2 * PI, radians([120.0])[0], 2 * PI, radians([225.0])[0], 2 * PI, PI, 2 * PI],
             ]
         ),
         q_start=[0.0, -0.3, 0.0, 1.2, 0.0, 1.5, 0.0],  # elbow bent, flange pointing down and forward

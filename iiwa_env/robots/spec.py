@@ -166,8 +166,9 @@ class RobotSpec:
         return np.clip(self.q_start + noise, self.position_limits[0], self.position_limits[1])
 
 
-def _deg(values: list[float]) -> np.ndarray:
-    return np.deg2rad(np.asarray(values, dtype=np.float64))
+def radians(values_deg: list[float]) -> np.ndarray:
+    """Datasheet angles [deg] as a float64 array [rad]."""
+    return np.deg2rad(np.asarray(values_deg, dtype=np.float64))
 
 
 IIWA14_GOAL_QUATS = ((0.4504, 0.7502, 0.3181, 0.3648), (0.0955, 0.8288, 0.5484, 0.0562))
@@ -186,8 +187,8 @@ IIWA14 = RobotSpec(
     ee_frame="lbr_iiwa_link_7",
     # KUKA LBR iiwa 14 R820 datasheet; the URDF's 300 N m and 10 rad/s are placeholders.
     torque_limits=[320.0, 320.0, 176.0, 176.0, 110.0, 40.0, 40.0],
-    velocity_limits=_deg([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0]),
-    position_limits=np.stack([-_deg(_IIWA14_RANGE_DEG), _deg(_IIWA14_RANGE_DEG)]),
+    velocity_limits=radians([85.0, 85.0, 100.0, 75.0, 130.0, 135.0, 135.0]),
+    position_limits=np.stack([-radians(_IIWA14_RANGE_DEG), radians(_IIWA14_RANGE_DEG)]),
     q_null=REPORT_NULL_POSTURE,
     default_goal_quats=IIWA14_GOAL_QUATS,
     rated_payload_kg=14.0,  # datasheet: rated payload 14 kg
