@@ -37,6 +37,7 @@ import matplotlib.pyplot as plt
 from baselines import POLICIES
 from baselines.evaluation.journal import Journal, JournalMismatchError
 from baselines.evaluation.robustness import COMBINED, QUICK_SWEEPS, SWEEPS, VARIANTS, run_sweeps
+from baselines.evaluation.tables import markdown_table
 
 
 def plot(rows: list[dict], sweeps: dict, out: Path) -> list[Path]:
@@ -62,22 +63,38 @@ def plot(rows: list[dict], sweeps: dict, out: Path) -> list[Path]:
     return paths
 
 
+ROBUSTNESS_HEADERS = (
+    "sweep",
+    "value",
+    "policy",
+    "success",
+    "clean success",
+    "median / worst error mm (seed)",
+    "∫τ² dt N²m²s",
+    "clipped steps",
+    "episodes clipping > 1 % / over speed",
+    "peak speed / limit",
+)
+
+
 def markdown(rows: list[dict]) -> str:
-    lines = [
-        "| sweep | value | policy | success | clean success | median / worst error mm (seed) | ∫τ² dt N²m²s | "
-        "clipped steps | episodes clipping > 1 % / over speed | peak speed / limit |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+    """The study's rows as one Markdown table."""
+    cells = [
+        [
+            r["option"],
+            "ranges" if r["option"] == COMBINED else f"{r['value']:g}",
+            r["policy"],
+            f"{100 * r['success_rate']:.0f} % ({r['episodes']})",
+            f"{100 * r['clean_success_rate']:.0f} %",
+            f"{r['median_error_mm']:.2f} / {r['max_error_mm']:.2f} ({r['worst_seed']})",
+            f"{r['torque_sq_integral']:.0f}",
+            f"{100 * r['clipped_fraction']:.2f} %",
+            f"{r['episodes_clipping']} / {r['episodes_over_speed']}",
+            f"{r['peak_speed_fraction']:.2f}",
+        ]
+        for r in rows
     ]
-    for r in rows:
-        value = "ranges" if r["option"] == COMBINED else f"{r['value']:g}"
-        lines.append(
-            f"| {r['option']} | {value} | {r['policy']} | {100 * r['success_rate']:.0f} % "
-            f"({r['episodes']}) | {100 * r['clean_success_rate']:.0f} % | {r['median_error_mm']:.2f} / "
-            f"{r['max_error_mm']:.2f} ({r['worst_seed']}) | {r['torque_sq_integral']:.0f} | "
-            f"{100 * r['clipped_fraction']:.2f} % | {r['episodes_clipping']} / {r['episodes_over_speed']} | "
-            f"{r['peak_speed_fraction']:.2f} |"
-        )
-    return "\n".join(lines)
+    return "\n".join(markdown_table(ROBUSTNESS_HEADERS, cells))
 
 
 def load_agents(paths: list[str], prog: str) -> dict:

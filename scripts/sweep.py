@@ -31,6 +31,8 @@ from cli_common import (
     parse_env_kwargs,
 )
 
+from baselines.evaluation.tables import markdown_table
+
 ROOT = Path(__file__).resolve().parents[1]
 PROG = "sweep.py"
 
@@ -164,11 +166,11 @@ def finished_trials(out: Path, settings: dict[str, Any], configs: list[dict], re
 
 def markdown(rows: list[dict[str, Any]]) -> str:
     columns = [c for c in dict.fromkeys(k for r in rows for k in r) if c != "error"]
-    lines = ["| " + " | ".join(columns) + " |", "|" + "---|" * len(columns)]
-    for r in rows:
-        cells = [f"{r[c]:.3g}" if isinstance(r.get(c), float) else str(r.get(c, r.get("error", ""))) for c in columns]
-        lines.append("| " + " | ".join(cells) + " |")
-    return "\n".join(lines)
+    cells = [
+        [f"{r[c]:.3g}" if isinstance(r.get(c), float) else str(r.get(c, r.get("error", ""))) for c in columns]
+        for r in rows
+    ]
+    return "\n".join(markdown_table(columns, cells))
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -186,3 +186,16 @@ def test_an_engine_imports_no_other_engine():
 def test_policies_import_neither_evaluation_nor_learning():
     forbidden = ("baselines.evaluation", "baselines.learning", "stable_baselines3", "torch")
     assert _violations("baselines.policies", lambda t: not _within(t, *forbidden)) == []
+
+
+def test_nothing_imports_the_benchmarks_but_the_benchmark_command():
+    outside = [m for m in IMPORTS if not _within(m, "baselines.benchmarks")]
+    bad = [f"{m} imports {t}" for m in outside for t in sorted(IMPORTS[m]) if _within(t, "baselines.benchmarks")]
+    bad += [
+        f"{path.name} imports {target}"
+        for path in _sources("scripts")
+        if path.name != "benchmark.py"
+        for target in sorted(_imports(path))
+        if _within(target, "baselines.benchmarks")
+    ]
+    assert any(m.startswith("baselines.benchmarks.") for m in IMPORTS) and bad == []

@@ -14,6 +14,8 @@ from typing import Any
 
 import numpy as np
 
+from baselines.evaluation import tables
+
 CLIPPING_WARNING_FRACTION = 0.01
 """An episode that clips a torque in more than this fraction of its steps is flagged in the tables."""
 
@@ -385,32 +387,7 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
         "warnings",
     ]
     lines = [f"**{title}**", ""] if title else []
-    lines += ["| " + " | ".join(headers) + " |", "|" + "---|" * len(headers)]
-    nan = float("nan")
-    for r in rows:
-        goal_cells = [
-            f"{r.get(f'goal{i}_error_mm_mean', nan):.3f} / {r.get(f'goal{i}_error_mm_max', nan):.3f}"
-            for i in range(1, n_goals + 1)
-        ]
-        if pose:
-            goal_cells += _rotation_cells(r, n_goals)
-        cells = [
-            r["policy"],
-            str(r["episodes"]),
-            _percent(r["success_rate"]),
-            *goal_cells,
-            f"{r['rms_tracking_mm']:.2f}",
-            f"{r['torque_sq_integral']:.0f}",
-            f"{100 * r['clipped_fraction']:.2f} %",
-            f"{r['peak_tau_fraction']:.2f}",
-            f"{r['peak_speed_fraction']:.2f}",
-            f"{r.get('limit_clearance_deg', nan):.1f}",
-            str(r.get("worst_seed")),
-            f"{r['compute_us']:.0f}",
-            f"{r['real_time_factor']:.1f}",
-            _warnings(r),
-        ]
-        lines.append("| " + " | ".join(cells) + " |")
+    lines += tables.markdown_table(headers, [_summary_cells(r, n_goals, pose) for r in rows])
     if any(_warnings(r) for r in rows):
         lines += [
             "",
@@ -418,6 +395,33 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
             "steps, ran a joint past its speed limit (a safety stop on the real arm) or into its position limit",
         ]
     return "\n".join(lines)
+
+
+def _summary_cells(r: dict[str, Any], n_goals: int, pose: bool) -> list[str]:
+    """One summary row's cells, in the summary table's column order."""
+    nan = float("nan")
+    goal_cells = [
+        f"{r.get(f'goal{i}_error_mm_mean', nan):.3f} / {r.get(f'goal{i}_error_mm_max', nan):.3f}"
+        for i in range(1, n_goals + 1)
+    ]
+    if pose:
+        goal_cells += _rotation_cells(r, n_goals)
+    return [
+        r["policy"],
+        str(r["episodes"]),
+        _percent(r["success_rate"]),
+        *goal_cells,
+        f"{r['rms_tracking_mm']:.2f}",
+        f"{r['torque_sq_integral']:.0f}",
+        f"{100 * r['clipped_fraction']:.2f} %",
+        f"{r['peak_tau_fraction']:.2f}",
+        f"{r['peak_speed_fraction']:.2f}",
+        f"{r.get('limit_clearance_deg', nan):.1f}",
+        str(r.get("worst_seed")),
+        f"{r['compute_us']:.0f}",
+        f"{r['real_time_factor']:.1f}",
+        _warnings(r),
+    ]
 
 
 def _rotation_cells(row: dict[str, Any], n_goals: int) -> list[str]:

@@ -1,0 +1,64 @@
+"""Timing helpers of the benchmarks: medians of rates measured in alternation, and the machine and versions."""
+
+from __future__ import annotations
+
+import contextlib
+import importlib.metadata
+import os
+import platform
+import statistics
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import iiwa_env  # noqa: F401  (registers the env ids)
+
+
+def median_rates(runs: dict[str, tuple[Callable[[], None], int]], repeats: int) -> dict[str, float]:
+    """Median calls per wall second of each (fn, calls) over `repeats` rounds. Each round runs every
+    fn in turn, so the slow drifts of a shared machine's speed hit all of them alike."""
+    rates: dict[str, list[float]] = {name: [] for name in runs}
+    for _ in range(repeats):
+        for name, (fn, calls) in runs.items():
+            start = time.perf_counter()
+            for _ in range(calls):
+                fn()
+            rates[name].append(calls / (time.perf_counter() - start))
+    return {name: statistics.median(values) for name, values in rates.items()}
+
+
+def median_rate(fn: Callable[[], None], calls: int, repeats: int) -> float:
+    """Median of calls / wall seconds over `repeats` runs of `calls` calls of fn."""
+    return median_rates({"fn": (fn, calls)}, repeats)["fn"]
+
+
+def cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo (Linux), else what `platform` knows: rates differ
+    between machines, and so do ratios (Python overhead and the C++ simulator scale differently)."""
+    with contextlib.suppress(OSError):
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    return platform.processor() or "unknown"
+
+
+def versions() -> dict[str, str]:
+    out = {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpu": cpu_model(),
+        "cpus": str(len(os.sched_getaffinity(0))),
+    }
+    for dist in (
+        "pybullet",
+        "pin",
+        "gymnasium",
+        "numpy",
+        "stable-baselines3",
+        "panda-gym",
+        "gymnasium-robotics",
+        "mujoco",
+    ):
+        with contextlib.suppress(importlib.metadata.PackageNotFoundError):
+            out[dist] = importlib.metadata.version(dist)
+    return out
