@@ -7,6 +7,8 @@ q and -q are the same rotation: `canonical` picks the one with qw >= 0 (what obs
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pinocchio as pin
 
@@ -30,6 +32,8 @@ def check_unit(name: str, quats: np.ndarray) -> None:
 def canonical(quats: np.ndarray) -> np.ndarray:
     """The same rotations with qw >= 0 (a new float64 array; the last axis holds (qx, qy, qz, qw))."""
     quats = np.array(quats, dtype=np.float64)
+    if quats.ndim == 1:  # one quaternion: a test instead of np.where's three arrays (the same values)
+        return -quats if quats[3] < 0.0 else quats
     return np.where(quats[..., 3:4] < 0.0, -quats, quats)
 
 
@@ -59,11 +63,30 @@ def angle_rad(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
     """
     a = np.asarray(quat_a, dtype=np.float64)
     b = np.asarray(quat_b, dtype=np.float64)
-    a_xyz, b_xyz = a[..., :3], b[..., :3]
-    a_w, b_w = a[..., 3:4], b[..., 3:4]
-    r_xyz = a_w * b_xyz - b_w * a_xyz - np.cross(a_xyz, b_xyz)
+    if a.ndim == 1 and b.ndim == 1:
+        return _angle_of_one_pair(a.tolist(), b.tolist())
+    ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    # r_xyz = a_w b_xyz - b_w a_xyz - a_xyz x b_xyz, the cross product written out (np.cross's own operations,
+    # at a third of its cost on one pair)
+    rx = aw * bx - bw * ax - (ay * bz - az * by)
+    ry = aw * by - bw * ay - (az * bx - ax * bz)
+    rz = aw * bz - bw * az - (ax * by - ay * bx)
     r_w = (a * b).sum(axis=-1)
-    return 2.0 * np.arctan2(np.sqrt((r_xyz * r_xyz).sum(axis=-1)), np.abs(r_w))
+    return 2.0 * np.arctan2(np.sqrt(rx * rx + ry * ry + rz * rz), np.abs(r_w))
+
+
+def _angle_of_one_pair(a: list[float], b: list[float]) -> float:
+    """`angle_rad` of one pair through Python floats: the same operations in the same order (atan2 still
+    numpy's, whose results differ from math.atan2's in the last bit), at a fifth of the cost of numpy's calls
+    on 0-d views; the single env's pose step makes one per step."""
+    ax, ay, az, aw = a
+    bx, by, bz, bw = b
+    rx = aw * bx - bw * ax - (ay * bz - az * by)
+    ry = aw * by - bw * ay - (az * bx - ax * bz)
+    rz = aw * bz - bw * az - (ax * by - ay * bx)
+    r_w = ax * bx + ay * by + az * bz + aw * bw
+    return 2.0 * float(np.arctan2(math.sqrt(rx * rx + ry * ry + rz * rz), abs(r_w)))
 
 
 def rotation_vector_world(rotation_world_ee: np.ndarray, rotation_world_goal: np.ndarray) -> np.ndarray:
