@@ -13,6 +13,7 @@ from iiwa_env.engines import make_sim
 from iiwa_env.parts import REPORT_DEADLINES_S, EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.reward import goal_distance_scalar
+from iiwa_env.step_info import step_info
 from iiwa_env.world import PHYSICS_DT_S, PHYSICS_HZ
 
 __all__ = ["PHYSICS_HZ", "REPORT_DEADLINES_S", "IiwaReachEnv"]
@@ -290,20 +291,19 @@ class IiwaReachEnv(gym.Env):
             self._deadline_errors, step=self._step_count, goal_index=goal_index, distance_m=distance_m
         )
         truncated = self._step_count >= self.task.horizon_steps
-        at_limit, over_speed = self.limits.flags(deviation)
-        terminated = self.terminate_on_violation and bool(over_speed.any())
-        info: dict[str, Any] = {
-            "distance": distance_m,
-            "goal_index": goal_index,
-            "ee_pos": self._p_world_ee,  # fresh arrays every step: no copies needed
-            "tau": tau_nm,
-            "torque_clipped": torque_clipped,
-            "deadline_errors": self._deadline_errors,
-            "time_s": self._step_count * self._dt,
-            "joints_over_speed_limit": over_speed,
-            "joints_at_position_limit": at_limit,
-            **terms,
-        }
+        info = step_info(
+            distance_m=distance_m,
+            goal_index=goal_index,
+            p_world_ee=self._p_world_ee,  # fresh arrays every step: no copies needed
+            tau_nm=tau_nm,
+            torque_clipped=torque_clipped,
+            deadline_errors=self._deadline_errors,
+            time_s=self._step_count * self._dt,
+            limits=self.limits,
+            deviation=deviation,
+            terms=terms,
+        )
+        terminated = self.terminate_on_violation and bool(info["joints_over_speed_limit"].any())
         if rotation_rad is not None:
             self._add_rotation_info(info, rotation_rad, goal_index)
         if truncated or terminated:

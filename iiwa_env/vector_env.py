@@ -21,6 +21,7 @@ from iiwa_env.engines import make_sim
 from iiwa_env.parts import EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.reward import goal_distance
+from iiwa_env.step_info import step_info
 from iiwa_env.task import ReachTask
 from iiwa_env.world import PHYSICS_DT_S
 
@@ -208,21 +209,21 @@ class IiwaReachVectorEnv(VectorEnv):
         self.task.record_deadline_rows(
             self._deadline_errors, steps=self._steps, goal_index=goal_index, distance_m=distance_m, rows=stepping
         )
-        at_limit, over_speed = self.limits.flags(deviation)
-        info: dict[str, Any] = {
-            "distance": distance_m,
-            "goal_index": goal_index,
-            "ee_pos": self._p_world_ee,
-            "tau": tau_nm,
-            "torque_clipped": torque_clipped,
-            "deadline_errors": self._deadline_errors.copy(),
-            "time_s": self._steps * self._dt,
-            "joints_over_speed_limit": over_speed,
-            "joints_at_position_limit": at_limit,
-            **terms,
-        }
+        info = step_info(
+            distance_m=distance_m,
+            goal_index=goal_index,
+            p_world_ee=self._p_world_ee,
+            tau_nm=tau_nm,
+            torque_clipped=torque_clipped,
+            deadline_errors=self._deadline_errors.copy(),
+            time_s=self._steps * self._dt,
+            limits=self.limits,
+            deviation=deviation,
+            terms=terms,
+        )
         if rotation_rad is not None:
             self._add_rotation_info(info, rotation_rad, goal_index=goal_index, stepping=stepping)
+        over_speed = info["joints_over_speed_limit"]
         return self._end_step(info, sum(terms.values()), stepping=stepping, resetting=resetting, over_speed=over_speed)
 
     def _add_rotation_info(
