@@ -128,6 +128,8 @@ class IiwaReachEnv(gym.Env):
     | `joint_friction` | 0.0 | Coulomb joint friction [N m], scalar or per joint (*) |
     | `obs_noise_std` | 0.0 | Gaussian noise on the observed q [rad] and dq [rad/s] (*) |
     | `action_delay` | 0 | control steps between an action and its application (*) |
+    | `link_mass_scale` | 1.0 | each joint's child link's mass and inertia times this, scalar or per joint (*) |
+    | `plant` | None | the arm the simulator loads, with `robot`'s joints and kinematics; `robot`'s model stays (*) |
     | `robot` | `IIWA14` | the `RobotSpec` of the arm, or a name of `iiwa_env.robots.ROBOTS` |
     | `reward` | None | a `RewardConfig`, or its fields as keywords (`reward_type`, `effort_weight`, ...) |
     | `backend` | "pybullet" | the physics engine: "pybullet" or "mujoco" (extra `mujoco`; no rendering) (***) |
@@ -195,7 +197,7 @@ class IiwaReachEnv(gym.Env):
             )
         self.sim = make_sim(
             parts.backend,
-            self.spec_robot,
+            parts.plant,
             time_step_s=PHYSICS_DT_S,
             gui=render_mode == "human",
             steps_per_call=parts.physics_steps_per_call,

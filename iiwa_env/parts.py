@@ -23,7 +23,7 @@ from iiwa_env.limits import StateLimits
 from iiwa_env.observation import OBS_MODES, ObsLayout
 from iiwa_env.perturbations import Perturbations
 from iiwa_env.reward import RewardConfig
-from iiwa_env.robots import GOAL_TYPES, IIWA14, RobotModel, RobotSpec, resolve_robot
+from iiwa_env.robots import GOAL_TYPES, IIWA14, RobotModel, RobotSpec, resolve_robot, workspace_configurations
 from iiwa_env.task import ReachTask
 from iiwa_env.world import MAX_JOINT_SPEED_RADPS, PHYSICS_HZ
 
@@ -48,6 +48,13 @@ class EnvParts:
     keywords: MappingProxyType
     backend: str = "pybullet"
     physics_threads: int = 0
+    plant_spec: RobotSpec | None = None
+    """The arm the simulator loads when it is not `spec_robot` (a plant the model and the laws were not made on)."""
+
+    @property
+    def plant(self) -> RobotSpec:
+        """The arm the simulator loads: `plant_spec`, or the model's own `spec_robot`."""
+        return self.spec_robot if self.plant_spec is None else self.plant_spec
 
     @property
     def dt(self) -> float:
@@ -67,8 +74,15 @@ class EnvParts:
     @property
     def native_background(self) -> BackgroundTorques | None:
         """The background torques the engine applies itself: MuJoCo's actuators do (`mujoco_model`); on
-        PyBullet (None) the env adds them at each physics step."""
-        return self.actuation.background() if self.backend == "mujoco" else None
+        PyBullet (None) the env adds them at each physics step. Also None where the simulated links are not the
+        model's (another plant, scaled link masses) and g(q) is compensated: MuJoCo's gravity compensation
+        would compensate the plant's own links, which the model does not know."""
+        if self.backend != "mujoco":
+            return None
+        mismatched = self.plant_spec is not None or self.perturbations.scales_links
+        if mismatched and self.actuation.gravity_compensation:
+            return None
+        return self.actuation.background()
 
     @property
     def physics_steps_per_call(self) -> int:
@@ -104,6 +118,8 @@ def make_parts(
     backend: str = "pybullet",
     rotor_inertia: bool = False,
     physics_threads: int = 0,
+    plant: RobotSpec | str | None = None,
+    link_mass_scale: Any = 1.0,
     **reward_settings: Any,
 ) -> EnvParts:
     """The parts of an env from its keywords (`IiwaReachEnv`'s table; each checked with a `ValueError`
@@ -119,6 +135,7 @@ def make_parts(
         "init_qpos_noise", init_qpos_noise, "a half-width in [0, 2 pi] rad", lambda x: 0 <= x <= 2 * math.pi
     )
     model = RobotModel(robot)
+    plant_spec = _checked_plant(plant, robot, model, rotor_inertia, backend)
     substeps = PHYSICS_HZ // control_freq
     task = ReachTask(
         model,
@@ -145,7 +162,9 @@ def make_parts(
         actuation=Actuation(model, action_scale, gravity_compensation, background_damping),
         task=task,
         obs_layout=layout,
-        perturbations=Perturbations(model, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay),
+        perturbations=Perturbations(
+            model, payload_mass, joint_damping, joint_friction, obs_noise_std, action_delay, link_mass_scale
+        ),
         limits=StateLimits.of(robot),
         substeps=substeps,
         init_qpos_noise=abs(noise_rad),  # abs: -0.0 is accepted as 0
@@ -153,7 +172,38 @@ def make_parts(
         keywords=MappingProxyType(keywords),
         backend=backend,
         physics_threads=_physics_threads(physics_threads, backend),
+        plant_spec=plant_spec,
     )
+
+
+PLANT_KINEMATICS_TOL_M = 1e-6
+"""A plant must put the end effector where the model does, within this [m], at every workspace posture: it may
+differ from the model in its dynamics only (the observation's positions come from the model)."""
+
+
+def _checked_plant(
+    plant: RobotSpec | str | None, robot: RobotSpec, model: RobotModel, rotor_inertia: bool, backend: str
+) -> RobotSpec | None:
+    """The plant's spec (None: the model's own arm), with the model's rotor inertia setting; ValueError naming
+    `plant` for an unknown arm or one whose joints, limits or kinematics are not the model's."""
+    if plant is None:
+        return None
+    try:
+        spec = _with_rotor_inertia(resolve_robot(plant), rotor_inertia, backend)
+    except ValueError as error:
+        raise ValueError(f"plant: {error}") from None
+    if spec.urdf_path == robot.urdf_path:
+        return None
+    if spec.n_joints != robot.n_joints or not np.array_equal(spec.position_limits, robot.position_limits):
+        raise ValueError(f"plant {spec.name!r} must have the joints and position limits of robot {robot.name!r}")
+    plant_model = RobotModel(spec)
+    worst_m = max(float(np.linalg.norm(plant_model.fk(q) - model.fk(q))) for q in workspace_configurations(model))
+    if worst_m > PLANT_KINEMATICS_TOL_M:
+        raise ValueError(
+            f"plant {spec.name!r} puts the end effector {worst_m:.3g} m from where robot {robot.name!r} does: "
+            "a plant may differ from the model in its dynamics only"
+        )
+    return spec
 
 
 def _physics_threads(threads: Any, backend: str) -> int:

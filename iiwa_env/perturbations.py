@@ -10,6 +10,7 @@ generator. Defaults keep the nominal, model-consistent task.
 | `joint_friction` | N m | Coulomb joint friction (PyBullet velocity motor with that force), scalar or per joint |
 | `obs_noise_std` | rad, rad/s | standard deviation of Gaussian noise on the observed q and dq |
 | `action_delay` | control steps | the action applied is the one given this many steps earlier (zeros at first) |
+| `link_mass_scale` | 1 | each joint's child link's mass and inertia times this, scalar or per joint (1: the URDF's) |
 """
 
 from __future__ import annotations
@@ -48,6 +49,8 @@ MAX_PAYLOAD_KG = 1000.0
 """Largest payload accepted [kg] (the iiwa 14 is rated for 14 kg)."""
 MAX_FRICTION_NM = 1e4
 """Largest Coulomb friction accepted [N m] (beyond any joint's torque limit here)."""
+LINK_MASS_SCALE_RANGE = (0.1, 10.0)
+"""Factors of the links' masses and inertias accepted: a tenth to ten times the URDF's."""
 
 
 @dataclass(frozen=True)
@@ -59,14 +62,18 @@ class Dynamics:
     joint_friction: np.ndarray
     obs_noise_std: float
     action_delay: int
+    link_mass_scale: np.ndarray | None = None
+    """Each joint's child link's mass and inertia factor, (n,); None: the URDF's (all 1)."""
 
     def to_info(self) -> dict[str, Any]:
+        n = self.joint_damping.shape[0]
         return {
             "payload_mass": self.payload_mass,
             "joint_damping": self.joint_damping.copy(),
             "joint_friction": self.joint_friction.copy(),
             "obs_noise_std": self.obs_noise_std,
             "action_delay": self.action_delay,
+            "link_mass_scale": np.ones(n) if self.link_mass_scale is None else self.link_mass_scale.copy(),
         }
 
 
@@ -81,8 +88,16 @@ class Perturbations:
         joint_friction: Any = 0.0,
         obs_noise_std: Any = 0.0,
         action_delay: Any = 0,
+        link_mass_scale: Any = 1.0,
     ) -> None:
         self.n_joints = n_joints = model.n_joints
+        self._scale = _spec("link_mass_scale", link_mass_scale, n_joints)
+        low_scale, high_scale = LINK_MASS_SCALE_RANGE
+        if np.any(self._scale[0] < low_scale) or np.any(self._scale[1] > high_scale):
+            raise ValueError(
+                f"link_mass_scale must lie in [{low_scale:g}, {high_scale:g}] (a factor of the URDF's masses and "
+                f"inertias, scalar, per joint's child link or a (low, high) range), got {link_mass_scale!r}"
+            )
         self._payload = _spec("payload_mass", payload_mass, None)
         self._damping = _spec("joint_damping", joint_damping, n_joints)
         self._friction = _spec("joint_friction", joint_friction, n_joints)
@@ -119,7 +134,13 @@ class Perturbations:
     def nominal(self) -> bool:
         """True when every option is zero: the simulated arm is the model."""
         specs = (self._payload, self._damping, self._friction, self._noise)
-        return all(not np.any(high) for _, high in specs) and self._delay[1] == 0
+        unscaled = bool(np.all(self._scale[0] == 1.0) and np.all(self._scale[1] == 1.0))
+        return all(not np.any(high) for _, high in specs) and self._delay[1] == 0 and unscaled
+
+    @property
+    def scales_links(self) -> bool:
+        """True when a link's mass or inertia can differ from the URDF's."""
+        return not bool(np.all(self._scale[0] == 1.0) and np.all(self._scale[1] == 1.0))
 
     def sample(self, rng: np.random.Generator) -> Dynamics:
         """Draw one episode's values (constants are returned as they are, without using rng)."""
@@ -135,6 +156,7 @@ class Perturbations:
             joint_friction=draw(self._friction),
             obs_noise_std=float(draw(self._noise)),
             action_delay=low_delay if low_delay == high_delay else int(rng.integers(low_delay, high_delay + 1)),
+            link_mass_scale=draw(self._scale) if self.scales_links else None,
         )
 
 

@@ -91,7 +91,7 @@ class IiwaReachVectorEnv(VectorEnv):
             self.compute_reward = parts.task.reward_function.compute_reward
         self.sim = make_sim(
             parts.backend,
-            self.spec_robot,
+            parts.plant,
             time_step_s=PHYSICS_DT_S,
             steps_per_call=parts.physics_steps_per_call,
             background=parts.native_background,
@@ -435,6 +435,7 @@ class IiwaReachVectorEnv(VectorEnv):
             "joint_friction": np.array([d.joint_friction for d in dynamics]).reshape(n_arms, n),
             "obs_noise_std": np.array([d.obs_noise_std for d in dynamics]),
             "action_delay": np.array([d.action_delay for d in dynamics], dtype=np.int64),
+            "link_mass_scale": np.array([d.to_info()["link_mass_scale"] for d in dynamics]).reshape(n_arms, n),
         }
         info["dynamics"].update({"_" + key: mask.copy() for key in list(info["dynamics"])})
         for key in ("goals", "deadlines", "time_s", "dynamics"):

@@ -82,7 +82,7 @@ def markdown(rows: list[dict]) -> str:
     cells = [
         [
             r["option"],
-            "ranges" if r["option"] == COMBINED else f"{r['value']:g}",
+            "ranges" if r["option"] == COMBINED else _value(r["value"]),
             r["policy"],
             f"{100 * r['success_rate']:.0f} % ({r['episodes']})",
             f"{100 * r['clean_success_rate']:.0f} %",
@@ -95,6 +95,11 @@ def markdown(rows: list[dict]) -> str:
         for r in rows
     ]
     return "\n".join(markdown_table(ROBUSTNESS_HEADERS, cells))
+
+
+def _value(value: float | str) -> str:
+    """A sweep point's value as the table shows it: a number in its shortest form, a name as it is."""
+    return value if isinstance(value, str) else f"{value:g}"
 
 
 def load_agents(paths: list[str], prog: str) -> dict:

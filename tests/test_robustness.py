@@ -37,6 +37,113 @@ def test_payload_matches_pinocchio_with_the_same_mass_added(model):
     sim.close()
 
 
+def _scaled_pinocchio(urdf_path: str, scale: np.ndarray, payload_kg: float = 0.0) -> tuple:
+    """Pinocchio on `urdf_path` with link j's mass and inertia times scale[j] and a point payload at link 7's
+    centre of mass: an independent edit of the model, for the simulators' link scaling."""
+    edited = pin.buildModelFromUrdf(urdf_path)
+    for joint, factor in enumerate(scale, start=1):
+        inertia = edited.inertias[joint]
+        mass = inertia.mass * factor + (payload_kg if joint == 7 else 0.0)
+        edited.inertias[joint] = pin.Inertia(mass, inertia.lever, inertia.inertia * factor)
+    return edited, edited.createData()
+
+
+def _simulated_acceleration(sim, q: np.ndarray, dq: np.ndarray, tau_nm: np.ndarray) -> np.ndarray:
+    """ddq [rad/s^2] of one 1 ms physics step from (q, dq) under tau: both engines integrate semi-implicitly,
+    dq+ = dq + dt ddq (read through the simulation itself, not an engine's inverse-dynamics routine, which
+    PyBullet caches at its first call)."""
+    sim.reset_state(q, dq)
+    sim.step(tau_nm)
+    return (sim.joint_state()[1] - dq) / 1e-3
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "mujoco"])
+def test_link_mass_scale_matches_pinocchio_with_the_same_links_scaled(model, backend):
+    """Each joint's child link scaled by its drawn factor (and a payload on top): one simulated step's
+    acceleration at moving states equals Pinocchio's forward dynamics on an independently edited model, and
+    differs from the nominal model's; a new draw replaces the last one."""
+    env = gym.make("IiwaReach-v0", backend=backend, link_mass_scale=(0.5, 1.5), payload_mass=3.0).unwrapped
+    rng = np.random.default_rng(1)
+    checked = 0
+    for seed in (4, 5):
+        _, info = env.reset(seed=seed)
+        scale = info["dynamics"]["link_mass_scale"]
+        assert scale.shape == (7,) and np.ptp(scale) > 0.2  # drawn per link
+        edited, data = _scaled_pinocchio(IIWA14.urdf_path, scale, payload_kg=3.0)
+        for _ in range(4):
+            q, dq, tau = rng.uniform(*IIWA14.position_limits), rng.normal(size=7), rng.normal(size=7) * 5
+            expected = pin.aba(edited, data, q, dq, tau)
+            np.testing.assert_allclose(_simulated_acceleration(env.sim, q, dq, tau), expected, rtol=1e-6, atol=1e-5)
+            nominal = pin.aba(model.model, model.data, q, dq, tau)
+            assert np.max(np.abs(expected - nominal)) > 0.1  # it matters
+            checked += 1
+    assert checked == 8
+    env.close()
+
+
+def _mujoco_inverse_dynamics(sim, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
+    """MuJoCo's own inverse dynamics (mj_inverse) of arm 0 at (q, dq, ddq) [N m]."""
+    import mujoco
+
+    model, data = sim.models[0], sim.datas[0]
+    data.qpos[:], data.qvel[:], data.qacc[:] = q, dq, ddq
+    mujoco.mj_inverse(model, data)
+    return data.qfrc_inverse.copy()
+
+
+@pytest.mark.parametrize("backend", ["pybullet", "mujoco"])
+def test_a_plant_the_model_was_not_made_on_is_what_the_simulator_loads(model, backend):
+    """plant="iiwa14_cad": the simulator's gravity torques are Pinocchio's on the CAD URDF, while the env's model,
+    its limits and the background g(q) of the learning env stay the model's (MuJoCo then adds them per step)."""
+    from iiwa_env.robots import ROBOTS, RobotModel
+
+    cad = RobotModel(ROBOTS["iiwa14_cad"])
+    env = gym.make("IiwaReachRL-v0", backend=backend, plant="iiwa14_cad").unwrapped
+    env.reset(seed=0)
+    assert env.model.spec.urdf_path == IIWA14.urdf_path and env.parts.plant.urdf_path == cad.spec.urdf_path
+    assert env.parts.native_background is None and not env.sim.applies_background
+    zero = np.zeros(7)
+    env.sim.reset_state(Q_BENT, zero)
+    if backend == "pybullet":
+        measured = bullet_probe.inverse_dynamics(env.sim, Q_BENT, zero, zero)
+    else:
+        measured = _mujoco_inverse_dynamics(env.sim, Q_BENT, zero, zero)
+    np.testing.assert_allclose(measured, cad.gravity(Q_BENT), atol=1e-8)
+    assert np.max(np.abs(cad.gravity(Q_BENT) - model.gravity(Q_BENT))) > 1.0  # the two iiwa models differ
+    env.sim.reset_state(Q_BENT, zero)
+    env._set_state(Q_BENT.tolist(), zero.tolist(), step=0)
+    info = env.step(np.zeros(7, dtype=np.float32))[4]
+    q_after, dq_after = env.qpos, env.qvel  # the last physics step's torque is the model's g(q) - D dq there
+    background = env.actuation.background_torque(q_after, dq_after)
+    np.testing.assert_allclose(info["tau"], background, atol=0.5)  # one physics step of motion apart
+    env.close()
+
+
+def test_a_plant_with_other_kinematics_or_an_unknown_one_is_a_value_error():
+    with pytest.raises(ValueError, match=r"plant .* end effector"):
+        iiwa_env.IiwaReachEnv(plant=_shifted_iiwa())
+    with pytest.raises(ValueError, match="plant"):
+        iiwa_env.IiwaReachEnv(plant="no_such_arm")
+    with pytest.raises(ValueError, match="link_mass_scale must lie in"):
+        iiwa_env.IiwaReachEnv(link_mass_scale=0.0)
+
+
+def _shifted_iiwa():
+    """The iiwa with its flange frame 1 cm further out: another arm's kinematics on the same joints."""
+    import dataclasses
+    import tempfile
+    from pathlib import Path
+
+    text = Path(IIWA14.urdf_path).read_text()
+    folder = Path(tempfile.mkdtemp())
+    marker = '<joint name="lbr_iiwa_joint_7" type="revolute">'
+    head, tail = text.split(marker)
+    tail = tail.replace('xyz="0 0.081 0"/>', 'xyz="0 0.091 0"/>', 1)
+    assert tail.count('xyz="0 0.091 0"/>') == 1
+    (folder / "model.urdf").write_text(head + marker + tail)
+    return dataclasses.replace(IIWA14, name="shifted iiwa", urdf_path=str(folder / "model.urdf"))
+
+
 def test_joint_damping_option_is_viscous_torque(model):
     env = gym.make("IiwaReach-v0", joint_damping=[0.0, 1.0, 0.0, 2.0, 0.0, 0.0, 0.5]).unwrapped
     env.reset(seed=0)

@@ -1,7 +1,8 @@
 """The robustness study: every law, as the report wrote it and robust, on a model that is wrong.
 
 Each sweep varies one thing the controllers' Pinocchio model does not know (payload, friction, sensor
-noise, loop delay) or the control rate over seeded random-goal episodes of IiwaReach-v0; the combined
+noise, loop delay, the links' masses, the simulated arm itself: `plant`) or the control rate over seeded
+random-goal episodes of IiwaReach-v0; the combined
 point draws every mismatch at each reset from a range. The delay sweeps tell the laws the delay they
 face (`make_policy(..., loop_delay_s=...)`), as a user who measured the loop would.
 """
@@ -27,6 +28,8 @@ SWEEPS = {
     "obs_noise_std": ("noise on observed q [rad] and dq [rad/s]", [0.0, 1e-4, 1e-3, 3e-3, 1e-2]),
     "loop_delay_ms": ("loop delay at 1 kHz [ms], known to the laws", [0, 1, 2, 3, 5, 8]),
     "control_freq": ("control rate [Hz]", [100, 200, 500, 1000]),
+    "link_mass_scale": ("every link's mass and inertia times", [0.7, 0.8, 0.9, 1.1, 1.2, 1.3]),
+    "plant": ("the simulated arm (the laws keep iiwa14's model)", ["iiwa14", "iiwa14_cad"]),
 }
 QUICK_SWEEPS = {name: (label, values[:: max(len(values) // 3, 1)]) for name, (label, values) in SWEEPS.items()}
 
@@ -101,7 +104,8 @@ def sweep_point(
 
 def point_key(option: str, value: float, name: str, robust: bool) -> str:
     """The name of one sweep point's job, e.g. "payload_mass/14.0/impedance+robust" (a journal key)."""
-    return f"{option}/{float(value)!r}/{name}{'+robust' if robust else ''}"
+    shown = repr(value) if isinstance(value, str) else repr(float(value))
+    return f"{option}/{shown}/{name}{'+robust' if robust else ''}"
 
 
 def run_sweeps(

@@ -39,7 +39,8 @@ from iiwa_env.world import (
 @dataclass(frozen=True)
 class ArmBody:
     """One arm loaded in a PyBullet world: its body id, revolute joint indices, end-effector link
-    and that link's URDF mass and inertia (which a payload is added to)."""
+    and that link's URDF mass and inertia (which a payload is added to), and the URDF masses and principal
+    inertias of each joint's child link (which `link_mass_scale` scales)."""
 
     robot_id: int
     joint_indices: list[int]
@@ -47,6 +48,8 @@ class ArmBody:
     base_position_m: tuple[float, float, float]
     ee_link_mass_kg: float
     ee_link_inertia: list[float]
+    link_masses_kg: tuple[float, ...] = ()
+    link_inertias: tuple[tuple[float, float, float], ...] = ()
 
 
 def _load_arm(cid: int, spec: RobotSpec, base_position_m: tuple[float, float, float]) -> ArmBody:
@@ -87,7 +90,17 @@ def _load_arm(cid: int, spec: RobotSpec, base_position_m: tuple[float, float, fl
         physicsClientId=cid,
     )
     ee_dynamics = pybullet.getDynamicsInfo(robot_id, ee_link_index, physicsClientId=cid)
-    return ArmBody(robot_id, joint_indices, ee_link_index, base_position_m, ee_dynamics[0], list(ee_dynamics[2]))
+    links = [pybullet.getDynamicsInfo(robot_id, j, physicsClientId=cid) for j in joint_indices]
+    return ArmBody(
+        robot_id,
+        joint_indices,
+        ee_link_index,
+        base_position_m,
+        ee_dynamics[0],
+        list(ee_dynamics[2]),
+        link_masses_kg=tuple(info[0] for info in links),
+        link_inertias=tuple(tuple(info[2]) for info in links),
+    )
 
 
 class BulletSim:
@@ -149,6 +162,7 @@ class BulletSim:
         arm = self.arms[0]
         self.robot_id, self.joint_indices, self.ee_link_index = arm.robot_id, arm.joint_indices, arm.ee_link_index
         self._marker_ids: list[int] = []
+        self._link_scales: list[np.ndarray | None] = [None] * self.n_arms  # None: the URDF's masses
 
     @property
     def n_arms(self) -> int:
@@ -156,10 +170,25 @@ class BulletSim:
         return len(self.arms)
 
     def apply_dynamics(self, dynamics: Dynamics, arm: int = 0) -> None:
-        """Give an episode's drawn payload, joint damping and joint friction to arm `arm`."""
+        """Give an episode's drawn link masses, payload, joint damping and joint friction to arm `arm`."""
+        if dynamics.link_mass_scale is not None or self._link_scales[arm] is not None:
+            self.set_link_mass_scale(dynamics.link_mass_scale, arm=arm)
         self.set_payload_mass(dynamics.payload_mass, arm=arm)
         self.set_joint_damping(dynamics.joint_damping, arm=arm)
         self.set_joint_friction(dynamics.joint_friction, arm=arm)
+
+    def set_link_mass_scale(self, scale: np.ndarray | None, arm: int = 0) -> None:
+        """Each joint's child link's URDF mass and principal inertias times scale[j] (None restores the URDF's);
+        the payload, if any, is set again on top (`set_payload_mass`)."""
+        cid, body = self.client_id, self.arms[arm]
+        factors = np.ones(self._n) if scale is None else np.asarray(scale, dtype=np.float64)
+        for j, factor, mass_kg, inertia in zip(
+            body.joint_indices, factors.tolist(), body.link_masses_kg, body.link_inertias, strict=True
+        ):
+            pybullet.changeDynamics(body.robot_id, j, mass=mass_kg * factor, physicsClientId=cid)
+            scaled = [i * factor for i in inertia]
+            pybullet.changeDynamics(body.robot_id, j, localInertiaDiagonal=scaled, physicsClientId=cid)
+        self._link_scales[arm] = None if scale is None else factors
 
     def set_payload_mass(self, payload_kg: float, arm: int = 0) -> None:
         """Add a point mass [kg] at the end-effector link's centre of mass of `arm` (0 restores the URDF).
@@ -168,11 +197,15 @@ class BulletSim:
         makes pybullet 3.2.7 recompute it from the collision mesh (tests/test_robustness.py).
         """
         cid, body = self.client_id, self.arms[arm]
-        mass_kg = body.ee_link_mass_kg + float(payload_kg)
-        pybullet.changeDynamics(body.robot_id, body.ee_link_index, mass=mass_kg, physicsClientId=cid)
+        mass_kg, inertia = body.ee_link_mass_kg, body.ee_link_inertia
+        scales = self._link_scales[arm]
+        if scales is not None and body.ee_link_index in body.joint_indices:
+            factor = float(scales[body.joint_indices.index(body.ee_link_index)])
+            mass_kg, inertia = mass_kg * factor, [i * factor for i in inertia]
         pybullet.changeDynamics(
-            body.robot_id, body.ee_link_index, localInertiaDiagonal=body.ee_link_inertia, physicsClientId=cid
+            body.robot_id, body.ee_link_index, mass=mass_kg + float(payload_kg), physicsClientId=cid
         )
+        pybullet.changeDynamics(body.robot_id, body.ee_link_index, localInertiaDiagonal=inertia, physicsClientId=cid)
 
     def set_joint_damping(self, damping: np.ndarray, arm: int = 0) -> None:
         """Viscous damping per joint [N m s/rad] of `arm` (0 in the nominal setup)."""

@@ -51,6 +51,10 @@ class MujocoSim:
         self.datas = [self._mujoco.MjData(model) for model in self.models]
         self.ee_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, spec.ee_frame)
         self.payload_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, PAYLOAD_BODY)
+        model0 = self.models[0]
+        self._link_bodies = [int(model0.jnt_bodyid[j]) for j in range(spec.n_joints)]  # each joint's child body
+        self._link_masses_kg = model0.body_mass[self._link_bodies].copy()
+        self._link_inertias = model0.body_inertia[self._link_bodies].copy()
         self._rollout = _BackgroundRollout(self, threads) if background is not None else None
         # Arm 0's model, data and buffers, read once: each attribute read of an MjData array builds a new
         # numpy view, and the env's 1 kHz step reads them every step.
@@ -80,10 +84,21 @@ class MujocoSim:
             raise RuntimeError("the simulation is closed")
 
     def apply_dynamics(self, dynamics: Dynamics, arm: int = 0) -> None:
-        """Give an episode's drawn payload, joint damping and joint friction to arm `arm`."""
+        """Give an episode's drawn link masses, payload, joint damping and joint friction to arm `arm`."""
+        self.set_link_mass_scale(dynamics.link_mass_scale, arm=arm)
         self.set_payload_mass(dynamics.payload_mass, arm=arm)
         self.set_joint_damping(dynamics.joint_damping, arm=arm)
         self.set_joint_friction(dynamics.joint_friction, arm=arm)
+
+    def set_link_mass_scale(self, scale: np.ndarray | None, arm: int = 0) -> None:
+        """Each joint's child body's URDF mass and principal inertias times scale[j] (None restores the URDF's;
+        the payload is a body of its own, untouched)."""
+        self.check_open()
+        model = self.models[arm]
+        factors = np.ones(len(self._link_bodies)) if scale is None else np.asarray(scale, dtype=np.float64)
+        model.body_mass[self._link_bodies] = self._link_masses_kg * factors
+        model.body_inertia[self._link_bodies] = self._link_inertias * factors[:, None]
+        self._mujoco.mj_setConst(model, self.datas[arm])
 
     def set_payload_mass(self, payload_kg: float, arm: int = 0) -> None:
         """A point mass [kg] at the end-effector body's centre of mass: the payload body's mass (the
