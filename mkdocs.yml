@@ -21,6 +21,7 @@ nav:
   - Agents: agents.md
   - Arms: arms.md
   - Robustness: robustness.md
+  - Robots: robot.md
   - Scale: scale.md
   - Viewer: viewer.md
   - Benchmarks: benchmarks.md

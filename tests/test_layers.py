@@ -199,3 +199,15 @@ def test_nothing_imports_the_benchmarks_but_the_benchmark_command():
         if _within(target, "baselines.benchmarks")
     ]
     assert any(m.startswith("baselines.benchmarks.") for m in IMPORTS) and bad == []
+
+
+def test_the_robot_loop_knows_controllers_not_envs():
+    """baselines.robot: the controllers of baselines.control and the arms and engines of iiwa_env; no env, no
+    gymnasium, no policy bound to an env, no evaluation or learning."""
+
+    def allowed(target: str) -> bool:
+        if _within(target, "gymnasium", "gym", "iiwa_env.env", "iiwa_env.vector_env", "iiwa_env.parts"):
+            return False
+        return not _within(target, "baselines.policies", "baselines.evaluation", "baselines.learning")
+
+    assert any(m.startswith("baselines.robot.") for m in IMPORTS) and _violations("baselines.robot", allowed) == []
