@@ -130,7 +130,7 @@ def test_the_null_space_terms_equal_those_of_pybullets_jacobian_and_limits():
 def test_the_limit_depths_follow_pybullets_limits_and_price_the_reward_limit_term():
     """Near a stop, each depth is 1 - clearance / margin toward PyBullet's URDF limit (+ at the lower, - at the
     upper), and the reward's limit term is -limit_weight times the sum of their sizes."""
-    env = gym.make("IiwaReachRL-v0", goal_sampling="random", limit_weight=2.0, limit_margin_rad=0.2)
+    env = gym.make("IiwaReachRL-v0", goal_sampling="random", limit_weight=2.0)
     feature, base = JacobianLimits(env), env.unwrapped
     lower, upper = pybullet_limits(base)
     rng = np.random.default_rng(3)
@@ -147,7 +147,8 @@ def test_the_limit_depths_follow_pybullets_limits_and_price_the_reward_limit_ter
         obs, _, _, _, info = env.step(np.zeros(n, dtype=np.float32))
         depth = feature(obs)[base.obs_layout.size + 2 * n :].astype(np.float64)
         q_after = base.obs_layout.unpack(obs).q.astype(np.float64)
-        expected = np.maximum(0.0, 1.0 - (q_after - lower) / 0.2) - np.maximum(0.0, 1.0 - (upper - q_after) / 0.2)
+        m = 0.1745  # the reward's default zone
+        expected = np.maximum(0.0, 1.0 - (q_after - lower) / m) - np.maximum(0.0, 1.0 - (upper - q_after) / m)
         np.testing.assert_allclose(depth, expected, atol=1e-5)
         assert np.all(depth[near & at_lower] > 0) and np.all(depth[near & ~at_lower] < 0)
         assert np.all(depth[~near] == 0.0)

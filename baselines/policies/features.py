@@ -31,11 +31,14 @@ from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.experts import GoalImpedance, RobustGoalImpedance
 from baselines.policies.goal_postures import GoalPostures, observed_goal
+from iiwa_env.reward import RewardConfig
 
 OFFSET_BOUND_RAD = 4.0 * np.pi
 """Bound of each appended offset in the observation space [rad] (two joint ranges of +-2 pi)."""
 JACOBIAN_ERROR_SCALE_M = 0.002
 """s [m] of `JacobianError`'s saturated goal error e / (|e| + s)."""
+LIMIT_DEPTH_MARGIN_RAD = RewardConfig().limit_margin_rad
+"""m [rad] of `JacobianLimits`: the width of the dense reward's default limit zone (10 degrees)."""
 JACOBIAN_TERM_BOUND = 100.0
 """Bound of each `JacobianError` and `ImpedanceTerms` number in the observation space (above |J^T J dq| and
 |P dq| <= |dq| at 10x the iiwa's speed limits, and |P (q_post - q)| <= |q_post - q| over its ranges)."""
@@ -139,10 +142,11 @@ class JacobianError(Feature):
 
 class JacobianLimits(JacobianError):  # noqa: N818  (a feature, not an exception: it extends JacobianError's terms)
     """`JacobianError`'s two terms and each joint's signed depth inside the zone next to a position limit
-    appended (3n more numbers): (max(0, 1 - (q - q_lower) / m) - max(0, 1 - (q_upper - q) / m)), m the
-    env's `limit_margin_rad`; zero farther than m from both limits, +1 at the lower and -1 at the upper one.
-    It is the dense reward's limit term per joint with the direction away from the limit as its sign, so a
-    learner penalised near a stop sees how deep it is and which way out is.
+    appended (3n more numbers): (max(0, 1 - (q - q_lower) / m) - max(0, 1 - (q_upper - q) / m)), m =
+    `LIMIT_DEPTH_MARGIN_RAD`; zero farther than m from both limits, +1 at the lower and -1 at the upper one.
+    It is the dense reward's default limit zone per joint with the direction away from the limit as its sign,
+    so a learner penalised near a stop sees how deep it is and which way out is; a fixed function of the
+    observation, the same on every env it is bound to.
     """
 
     name = "jacobian_limits"
@@ -152,7 +156,7 @@ class JacobianLimits(JacobianError):  # noqa: N818  (a feature, not an exception
         super().__init__(env)
         base = unwrapped(env)
         self.q_lower_rad, self.q_upper_rad = (np.asarray(x, dtype=np.float64) for x in base.spec_robot.position_limits)
-        self.margin_rad = float(base.task.reward.limit_margin_rad)
+        self.margin_rad = LIMIT_DEPTH_MARGIN_RAD
 
     def terms(self, q: np.ndarray, dq: np.ndarray, e_m: np.ndarray, jac: np.ndarray) -> list[np.ndarray]:
         """`jacobian_terms`, then the signed limit depth [1]."""
