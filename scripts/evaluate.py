@@ -36,6 +36,7 @@ from baselines import POLICIES, make_policy
 from baselines.evaluation.episode import EpisodeResult, evaluate, markdown_table, run_episode, summarize
 from baselines.evaluation.journal import Journal, JournalMismatchError
 from baselines.evaluation.plots import plot_episode
+from baselines.evaluation.thresholds import THRESHOLDS_M, curves_by_policy, peer_success, plot_curves
 from iiwa_env.robots import ROBOTS
 
 PROG = "evaluate.py"
@@ -85,6 +86,12 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     )
     parser.add_argument("--out", default="results", help="output folder")
     parser.add_argument("--no-plots", action="store_true", help="skip the figures")
+    parser.add_argument(
+        "--thresholds",
+        action="store_true",
+        help="also success against the tolerance (0.1 mm to 5 cm) on the random goals: thresholds.png and .json in "
+        "--out, and each policy's success at the peers' 5 cm (and 0.2 rad for pose goals)",
+    )
     add_resume_argument(parser)
     add_scale_arguments(parser)
     return parser.parse_args(argv)
@@ -154,9 +161,25 @@ def score_arm(args: argparse.Namespace, env_kwargs: dict, out, label: str) -> No
         print(markdown_table(rows, title=titles[key]))
         print()
     write_results(out, args.env_id, env_kwargs, report, summaries)
+    if args.thresholds and report.get("random_goals"):
+        write_thresholds(out, report["random_goals"], title=titles["random_goals"])
     if not args.no_plots:
         plot_report_episodes(args, env_kwargs, out)
     print(f"wrote {out / 'results.json'}, {out / 'results.csv'}" + ("" if args.no_plots else f", {out / 'figures'}/"))
+
+
+def write_thresholds(out: Path, results: list[EpisodeResult], *, title: str) -> None:
+    """Each policy's success against the threshold: the figure, the curves as JSON, the peers' criterion printed."""
+    curves = curves_by_policy(results)
+    pose = results[0].deadline_rotation_errors_rad is not None
+    plot_curves(curves, out / "thresholds.png", title=title, pose=pose)
+    peers = {name: peer_success([r for r in results if r.policy == name]) for name in curves}
+    data = {"thresholds_m": THRESHOLDS_M.tolist(), "curves": {k: v.tolist() for k, v in curves.items()}, "peers": peers}
+    (out / "thresholds.json").write_text(json.dumps(data, indent=1))
+    criterion = "5 cm and 0.2 rad" if pose else "5 cm"
+    for name, rate in peers.items():
+        print(f"{name}: {100 * rate:.1f} % within {criterion} (the peers' criterion)")
+    print(f"wrote {out / 'thresholds.png'}, {out / 'thresholds.json'}")
 
 
 def plot_report_episodes(args: argparse.Namespace, env_kwargs: dict, out) -> None:
