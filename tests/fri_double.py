@@ -1,7 +1,7 @@
 """A test double of lbr-stack's pyfri: its client classes and enums with the semantics the adapter relies on, the
 robot side simulated on one of the project's engines.
 
-- `ClientApplication.step()` walks a scripted session (`Phase`s): it calls `onStateChange` at each change of
+- `ClientApplication.step()` walks a scripted run of FRI's states (`Phase`s): it calls `onStateChange` at each change of
   state, then `monitor`, `waitForCommand` or `command` once per sample as the state asks;
 - `LBRState` reports q only (measured position, measured torque, the interpolator's position, time stamps);
 - `LBRCommand`'s setters take float32 arrays of 7 only (a TypeError otherwise, as pyfri refuses other dtypes);

@@ -18,7 +18,7 @@ S = fri.ESessionState
 Q = fri.EConnectionQuality
 
 
-def session(active_samples: int, *extra: fri.Phase) -> list[fri.Phase]:
+def fri_states(active_samples: int, *extra: fri.Phase) -> list[fri.Phase]:
     """FRI's states in order up to COMMANDING_ACTIVE for `active_samples` samples, then `extra`."""
     return [
         fri.Phase(S.MONITORING_WAIT, 3),
@@ -50,7 +50,7 @@ def run(app: fri.ClientApplication) -> int:
 )
 def test_a_law_reaches_the_report_goals_through_fris_callbacks_from_q_alone(backend, law, robust):
     lbr = client(law, robust)
-    app = fri.ClientApplication(lbr, session(10_000, fri.Phase(S.COMMANDING_WAIT, 2)), backend=backend)
+    app = fri.ClientApplication(lbr, fri_states(10_000, fri.Phase(S.COMMANDING_WAIT, 2)), backend=backend)
     run(app)
     q = app.robot.sim.joint_state()[0]
     assert lbr.error is None and lbr.commands == 10_000
@@ -62,7 +62,7 @@ def test_a_law_reaches_the_report_goals_through_fris_callbacks_from_q_alone(back
 
 def test_a_connection_below_good_stops_the_loop_and_only_zeros_follow():
     lbr = client()
-    phases = session(200, fri.Phase(S.COMMANDING_ACTIVE, 50, quality=Q.FAIR), fri.Phase(S.COMMANDING_ACTIVE, 50))
+    phases = fri_states(200, fri.Phase(S.COMMANDING_ACTIVE, 50, quality=Q.FAIR), fri.Phase(S.COMMANDING_ACTIVE, 50))
     app = fri.ClientApplication(lbr, phases)
     run(app)
     sent = np.array(app.robot.torques_sent)[5:]  # after COMMANDING_WAIT
@@ -74,13 +74,15 @@ def test_a_jump_in_the_session_states_is_refused():
     lbr = client()
     phases = [fri.Phase(S.MONITORING_WAIT, 2), fri.Phase(S.COMMANDING_ACTIVE, 5)]
     app = fri.ClientApplication(lbr, phases)
-    with pytest.raises(ValueError, match="MONITORING_WAIT to COMMANDING_ACTIVE: states change one step at a time"):
+    with pytest.raises(
+        ValueError, match="went from MONITORING_WAIT to COMMANDING_ACTIVE: states change one step at a time"
+    ):
         run(app)
 
 
 def test_a_late_cycle_stops_the_loop_and_only_zeros_follow():
     lbr = client()
-    app = fri.ClientApplication(lbr, session(100, fri.Phase(S.COMMANDING_ACTIVE, 100, late_ms=5.0)))
+    app = fri.ClientApplication(lbr, fri_states(100, fri.Phase(S.COMMANDING_ACTIVE, 100, late_ms=5.0)))
     run(app)
     assert lbr.error is not None and "watchdog" in str(lbr.error)
     sent = np.array(app.robot.torques_sent)[5:]

@@ -1,12 +1,12 @@
 """KUKA FRI: a `RobotLoop` inside lbr-stack's `pyfri` client callbacks (`pyfri` is optional: it is built from source
 with KUKA's FRI client SDK, which the project does not ship; untried on hardware).
 
-FRI drives the loop: its client application calls `onStateChange` at each session state change, `monitor` while
+FRI drives the loop: its client application calls `onStateChange` at each change of FRI's state, `monitor` while
 monitoring, `waitForCommand` while the robot waits for commands and `command` at every cycle while it takes them.
 The adapter keeps FRI's rules:
 
-- the session states in FRI's order (IDLE, MONITORING_WAIT, MONITORING_READY, COMMANDING_WAIT, COMMANDING_ACTIVE
-  and back down); any other transition is refused;
+- FRI's states (`ESessionState`) in their order (IDLE, MONITORING_WAIT, MONITORING_READY, COMMANDING_WAIT,
+  COMMANDING_ACTIVE and back down); any other transition is refused;
 - commands only in COMMANDING_ACTIVE at a connection quality of at least GOOD: a drop below GOOD stops the loop
   (the robot leaves COMMANDING_ACTIVE soon after), and once stopped the torque overlay is zero;
 - every cycle echoes the interpolator's joint position (`getIpoJointPosition`), which FRI requires of a torque
@@ -27,7 +27,7 @@ import numpy as np
 from baselines.robot.loop import RobotLoop, RobotSample, SafetyLimits, SafetyStopError
 
 SESSION_ORDER = ("IDLE", "MONITORING_WAIT", "MONITORING_READY", "COMMANDING_WAIT", "COMMANDING_ACTIVE")
-"""FRI's session states in order: a session moves one step up or down at a time (or drops to IDLE)."""
+"""FRI's states (`ESessionState`) in order: the connection moves one step up or down at a time (or drops to IDLE)."""
 MIN_CONNECTION_QUALITY = "GOOD"
 QUALITY_ORDER = ("POOR", "FAIR", "GOOD", "EXCELLENT")
 
@@ -57,7 +57,7 @@ def float32_array(name: str, values: Any, n_joints: int) -> np.ndarray:
 
 class FRIRobot:
     """The `Robot` interface of one FRI client: `read` gives the sample of the current callback, `write` keeps
-    the torque that `command` then sends, `stop` zeroes the overlay for the rest of the session."""
+    the torque that `command` then sends, `stop` zeroes the overlay until the connection ends."""
 
     def __init__(self, n_joints: int) -> None:
         self.n_joints = n_joints
@@ -99,7 +99,7 @@ def lbr_client_class(fri: Any) -> type:
             old, new = _state_name(old_state), _state_name(new_state)
             step = SESSION_ORDER.index(new) - SESSION_ORDER.index(old)
             if abs(step) != 1 and new != "IDLE":
-                raise ValueError(f"FRI session went from {old} to {new}: states change one step at a time")
+                raise ValueError(f"FRI's state went from {old} to {new}: states change one step at a time")
             if new == "MONITORING_READY" and old == "MONITORING_WAIT":
                 self.loop = RobotLoop(
                     self.controller, self.robot, self.limits, period_s=float(self.robotState().getSampleTime())
@@ -115,7 +115,7 @@ def lbr_client_class(fri: Any) -> type:
         def command(self) -> None:
             self.robot.sample = self._sample()
             if self.loop is None:
-                raise RuntimeError("FRI called command() before the session was MONITORING_READY")
+                raise RuntimeError("FRI called command() before its state was MONITORING_READY")
             commanding = _state_name(self.robotState().getSessionState()) == "COMMANDING_ACTIVE"
             quality = _quality_name(self.robotState().getConnectionQuality())
             good = QUALITY_ORDER.index(quality) >= QUALITY_ORDER.index(MIN_CONNECTION_QUALITY)
@@ -160,7 +160,7 @@ def _name(value: Any) -> str:
 def _state_name(state: Any) -> str:
     name = _name(state)
     if name not in SESSION_ORDER:
-        raise ValueError(f"unknown FRI session state {state!r}; known: {', '.join(SESSION_ORDER)}")
+        raise ValueError(f"unknown FRI state {state!r}; known: {', '.join(SESSION_ORDER)}")
     return name
 
 
