@@ -226,19 +226,21 @@ def test_bound_agent_on_the_1khz_env_reproduces_its_training_env(tmp_path):
     fast_env.close()
 
 
-def test_a_run_saved_without_its_interface_is_scored_through_its_rebuilt_env(tmp_path):
-    """config.json files written before the actuation and layout were saved still load: the
-    training env is rebuilt from env_id and env_kwargs and its interface read from it."""
+def test_a_run_saved_without_its_interface_is_refused_naming_what_is_missing(tmp_path):
+    """A config.json without the actuation, layout and rate the agent was trained on is refused with a clear
+    ValueError naming the missing keys, rather than guessed from today's registered env; the same run with them
+    loads and scores."""
     assert train(tmp_path, "sac", SMALL_HYPERPARAMS).returncode == 0
     config_path = tmp_path / "run" / "config.json"
     config = json.loads(config_path.read_text())
-    saved = {key: config.pop(key) for key in ("control_freq", "actuation", "obs_layout")}
-    config_path.write_text(json.dumps(config))
-    agent = load_agent(tmp_path / "run")
-    assert json.loads(json.dumps(agent.interface)) == saved
     env = gym.make("IiwaReach-v0", **SHORT_TASK)
-    assert np.all(np.isfinite(run_episode(env, agent.bind(env), seed=0).deadline_errors_m))
+    assert np.all(np.isfinite(run_episode(env, load_agent(tmp_path / "run").bind(env), seed=0).deadline_errors_m))
     env.close()
+    for key in ("control_freq", "actuation", "obs_layout"):
+        config.pop(key)
+    config_path.write_text(json.dumps(config))
+    with pytest.raises(ValueError, match=r"has no control_freq, actuation, obs_layout in its config\.json"):
+        load_agent(tmp_path / "run")
 
 
 @pytest.mark.parametrize(
@@ -455,23 +457,3 @@ def test_the_pose_agent_reaches_random_pose_goals_on_the_report_env():
         assert result.success, (seed, result.deadline_errors_m, result.deadline_rotation_errors_rad)
         assert max(result.peak_speed_fraction) < 1.0 and result.clipped_fraction == 0.0
     env.close()
-
-
-def test_a_run_whose_config_lacks_the_training_interface_is_a_clear_value_error(tmp_path):
-    """load_agent rebuilds the scoring env's actions and observations from config.json alone: a run without
-    them is refused, naming what is missing, rather than guessed from today's registered env."""
-    import json
-    import shutil
-
-    from baselines.learning.agents import load_agent
-    from baselines.learning.run_folder import resolve_run
-
-    source = resolve_run("iiwa14-reach-random")
-    run = tmp_path / "run"
-    shutil.copytree(source, run)
-    config = json.loads((run / "config.json").read_text())
-    del config["obs_layout"], config["control_freq"]
-    (run / "config.json").write_text(json.dumps(config))
-    with pytest.raises(ValueError, match=r"no control_freq, obs_layout in its config\.json"):
-        load_agent(run)
-    assert load_agent(source).interface["control_freq"] == 100  # the shipped run has it

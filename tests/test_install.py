@@ -69,6 +69,7 @@ def test_the_wheel_works_without_the_checkout(tmp_path):
         "iiwa14-reach-precise",
         "iiwa14-pose-reach-random",
         "iiwa14-reach-robust",
+        "iiwa14-reach-rl",
     }
     assert all(d.startswith(site_dir) for d in found["agent_dirs"])
 

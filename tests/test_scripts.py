@@ -102,10 +102,13 @@ def test_robustness_script_writes_table_and_figures(tmp_path):
     assert done.returncode == 0, done.stderr
     rows = json.loads((tmp_path / "results.json").read_text())
     sweeps = {"payload_mass", "joint_friction", "obs_noise_std", "loop_delay_ms", "control_freq"}
+    sweeps |= {"link_mass_scale", "plant"}
     assert {r["option"] for r in rows} == sweeps
     assert {r["policy"] for r in rows} == {"joint_pd_ik", "joint_pd_ik+robust"}
-    nominal = [r for r in rows if r["value"] == 0 or (r["option"] == "control_freq" and r["value"] == 1000)]
-    assert len(nominal) == 2 * len(sweeps) and all(r["success_rate"] == 1.0 for r in nominal)
+    nominal_values = {"control_freq": 1000, "plant": "iiwa14"}
+    nominal = [r for r in rows if r["value"] == nominal_values.get(r["option"], 0)]
+    # every sweep has a nominal point but link_mass_scale, whose values leave out the factor 1
+    assert len(nominal) == 2 * (len(sweeps) - 1) and all(r["success_rate"] == 1.0 for r in nominal)
     assert len(list(tmp_path.glob("robustness_*.png"))) == len(sweeps)
 
 
