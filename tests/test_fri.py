@@ -36,6 +36,16 @@ def client(law: str = "impedance", robust: bool = False, deadlines=(5.0, 10.0)):
     )
 
 
+def assert_ramps_to_zero(sent: np.ndarray, step_nm: float = 5.0) -> None:
+    """From the last torque before a stop: each joint's overlay moves toward zero by at most the loop's rate
+    (5000 N m/s, 5 N m per 1 ms cycle), never away from it, reaches zero and stays there."""
+    assert np.any(sent[0] != 0.0)  # the stop came while a torque acted
+    steps = np.diff(sent, axis=0)
+    assert np.all(np.abs(steps) <= step_nm + 1e-3) and np.all(np.abs(sent[1:]) <= np.abs(sent[:-1]) + 1e-6)
+    zero = np.flatnonzero(np.all(sent == 0.0, axis=1))
+    assert zero.size and np.all(sent[zero[0] :] == 0.0) and zero[0] < 60
+
+
 def run(app: fri.ClientApplication) -> int:
     steps = 0
     assert app.connect(30200)
@@ -60,13 +70,14 @@ def test_a_law_reaches_the_report_goals_through_fris_callbacks_from_q_alone(back
     assert lbr.robotCommand().torque.dtype == np.float32 and lbr.robotCommand().joint_position.dtype == np.float32
 
 
-def test_a_connection_below_good_stops_the_loop_and_only_zeros_follow():
+def test_a_connection_below_good_stops_the_loop_and_the_overlay_ramps_to_zero():
     lbr = client()
     phases = fri_states(200, fri.Phase(S.COMMANDING_ACTIVE, 50, quality=Q.FAIR), fri.Phase(S.COMMANDING_ACTIVE, 50))
     app = fri.ClientApplication(lbr, phases)
     run(app)
     sent = np.array(app.robot.torques_sent)[5:]  # after COMMANDING_WAIT
-    assert np.any(sent[:200] != 0.0) and np.all(sent[200:] == 0.0)
+    assert np.any(sent[:200] != 0.0)
+    assert_ramps_to_zero(sent[199:])
     assert "quality fell to FAIR, below GOOD" in str(lbr.error)
 
 
@@ -80,13 +91,14 @@ def test_a_jump_in_the_session_states_is_refused():
         run(app)
 
 
-def test_a_late_cycle_stops_the_loop_and_only_zeros_follow():
+def test_a_late_cycle_stops_the_loop_and_the_overlay_ramps_to_zero():
     lbr = client()
     app = fri.ClientApplication(lbr, fri_states(100, fri.Phase(S.COMMANDING_ACTIVE, 100, late_ms=5.0)))
     run(app)
     assert lbr.error is not None and "watchdog" in str(lbr.error)
     sent = np.array(app.robot.torques_sent)[5:]
-    assert np.any(sent[:100] != 0.0) and np.all(sent[100:] == 0.0)
+    assert np.any(sent[:100] != 0.0)
+    assert_ramps_to_zero(sent[99:])
 
 
 def test_only_float32_arrays_reach_fri():

@@ -8,7 +8,8 @@ The adapter keeps FRI's rules:
 - FRI's states (`ESessionState`) in their order (IDLE, MONITORING_WAIT, MONITORING_READY, COMMANDING_WAIT,
   COMMANDING_ACTIVE and back down); any other transition is refused;
 - commands only in COMMANDING_ACTIVE at a connection quality of at least GOOD: a drop below GOOD stops the loop
-  (the robot leaves COMMANDING_ACTIVE soon after), and once stopped the torque overlay is zero;
+  (the robot leaves COMMANDING_ACTIVE soon after), and once stopped the torque overlay ramps to zero at the
+  loop's torque rate and stays there;
 - every cycle echoes the interpolator's joint position (`getIpoJointPosition`), which FRI requires of a torque
   client, and sends float32 arrays only (pyfri accepts no other dtype);
 - FRI reports q only: the loop estimates dq (`VelocityEstimate`).
@@ -57,7 +58,8 @@ def float32_array(name: str, values: Any, n_joints: int) -> np.ndarray:
 
 class FRIRobot:
     """The `Robot` interface of one FRI client: `read` gives the sample of the current callback, `write` keeps
-    the torque that `command` then sends, `stop` zeroes the overlay until the connection ends."""
+    the torque that `command` then sends (the last one kept, for the ramp down after `stop`); after `stop`
+    the overlay goes to zero at the loop's torque rate and stays there until the connection ends."""
 
     def __init__(self, n_joints: int) -> None:
         self.n_joints = n_joints
@@ -75,7 +77,6 @@ class FRIRobot:
 
     def stop(self) -> None:
         self.stopped = True
-        self.tau_nm = np.zeros(self.n_joints)
 
 
 def lbr_client_class(fri: Any) -> type:
@@ -123,7 +124,7 @@ def lbr_client_class(fri: Any) -> type:
                 self.robot.stop()
                 self.error = SafetyStopError(f"the FRI connection quality fell to {quality}, below GOOD")
             if self.robot.stopped or not commanding:
-                self._send(np.zeros(self.robot.n_joints))
+                self._send(self._ramped_down())
                 return
             try:
                 if self.commands == 0:
@@ -131,9 +132,16 @@ def lbr_client_class(fri: Any) -> type:
                 tau_nm = self.loop.cycle()
             except SafetyStopError as error:
                 self.error = error
-                tau_nm = np.zeros(self.robot.n_joints)
+                tau_nm = self._ramped_down()
             self.commands += 1
             self._send(tau_nm)
+
+        def _ramped_down(self) -> np.ndarray:
+            """The last torque one rate-limited step closer to zero (`SafetyLimits.limited_torque`): a stop
+            never steps the overlay faster than the loop allows a command to change."""
+            tau_nm = self.limits.limited_torque(np.zeros(self.robot.n_joints), self.robot.tau_nm, self.loop.period_s)
+            self.robot.write(tau_nm)
+            return tau_nm
 
         def _sample(self) -> RobotSample:
             state = self.robotState()
