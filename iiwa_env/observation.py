@@ -234,10 +234,11 @@ class ObsLayout:
         return np.concatenate([head, goal, goal - ee, clock, quat_ee, quat_goal, r_world_goal])
 
     def joint_state(self, obs: Any) -> tuple[np.ndarray, np.ndarray]:
-        """(q [rad], dq [rad/s]) of an observation as float64 arrays: the part every step needs."""
+        """(q [rad], dq [rad/s]) of an observation as float64 arrays: the part every step needs; of a batch
+        of observations (N, ...), as (N, n) rows."""
         head = obs["observation"] if self.mode == "goal_dict" else obs
-        state = np.asarray(head[: self.dq.stop], dtype=np.float64)
-        return state[self.q], state[self.dq]
+        state = np.asarray(head[..., : self.dq.stop], dtype=np.float64)
+        return state[..., self.q], state[..., self.dq]
 
     def unpack(self, obs: Any) -> ObsParts:
         """Every named part of an observation (flat or goal-dict, as this layout's mode)."""
@@ -259,12 +260,16 @@ class ObsLayout:
             else {},
         )
 
-    def clock(self, obs: Any) -> tuple[float, int]:
-        """(time left to the active deadline [s], active goal index) of an observation."""
+    def clock(self, obs: Any) -> tuple[Any, Any]:
+        """(time left to the active deadline [s], active goal index) of an observation; of a batch of
+        observations, as (N,) arrays (float64, int64)."""
         if self.mode == "flat":
-            return float(obs[self.time_left_s]), round(float(obs[self.goal_index]))
-        clock = obs["observation"][-2:]  # the goal dict's observation ends with them
-        return float(clock[0]), round(float(clock[1]))
+            time_left, index = obs[..., self.time_left_s], obs[..., self.goal_index]
+        else:  # the goal dict's observation ends with them
+            time_left, index = obs["observation"][..., -2], obs["observation"][..., -1]
+        if np.ndim(time_left) == 0:
+            return float(time_left), round(float(index))
+        return np.asarray(time_left, dtype=np.float64), np.rint(index).astype(np.int64)
 
     # ------------------------------------------------------------------------------ spaces
     def space(self, max_joint_speed_radps: float, noisy_joints: bool = False) -> spaces.Space:

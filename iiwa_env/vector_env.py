@@ -138,6 +138,16 @@ class IiwaReachVectorEnv(VectorEnv):
         return self._dt
 
     @property
+    def qpos(self) -> np.ndarray:
+        """Every arm's joint positions after the last reset or step, (N, n) [rad], float64 (a copy)."""
+        return self._state[:, : self.spec_robot.n_joints].copy()
+
+    @property
+    def qvel(self) -> np.ndarray:
+        """Every arm's joint velocities after the last reset or step, (N, n) [rad/s], float64 (a copy)."""
+        return self._state[:, self.spec_robot.n_joints :].copy()
+
+    @property
     def goals(self) -> np.ndarray:
         """Every arm's goals of its current episode, (N, n_goals, 3) [m] or (N, n_goals, 7) poses (a copy)."""
         return self._goals.copy()

@@ -4,6 +4,7 @@
     python scripts/evaluate.py --policies impedance --episodes 10 --out results/impedance
     python scripts/evaluate.py --model runs/sac --fixed-episodes 20 --env-kwargs '{"init_qpos_noise": 0.02}'
     python scripts/evaluate.py --robot all          # the same tables for every arm of iiwa_env.robots.ROBOTS
+    python scripts/evaluate.py --num-envs 16        # 16 episodes at a time on the vector env: the same tables
 
 Prints a Markdown table per goal set and writes results.json, results.csv and the report's figures
 (desired vs actual joint and end-effector positions and velocities) to --out.
@@ -92,6 +93,13 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="also success against the tolerance (0.1 mm to 5 cm) on the random goals: thresholds.png and .json in "
         "--out, and each policy's success at the peers' 5 cm (and 0.2 rad for pose goals)",
     )
+    parser.add_argument(
+        "--num-envs",
+        type=int,
+        default=1,
+        help="run this many episodes of a policy at once on the vector env of --env-id (one physics world, the "
+        "laws batched over the arms); the tables are the one-arm run's but for the compute and wall columns",
+    )
     add_resume_argument(parser)
     add_scale_arguments(parser)
     return parser.parse_args(argv)
@@ -111,6 +119,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.seed < 0:
         fail(PROG, f"--seed must be >= 0, got {args.seed}")
     check_scale_arguments(args, PROG)
+    if args.num_envs < 1:
+        fail(PROG, f"--num-envs must be >= 1, got {args.num_envs}")
+    if args.num_envs > 1 and (args.workers > 1 or args.ray_address):
+        fail(PROG, "--num-envs runs the arms in this process: give it without --workers or --ray-address")
     env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
     if args.robot is not None and args.robot != "all" and args.robot not in ROBOTS:
         fail(PROG, f"unknown robot {args.robot!r}; known: {', '.join(ROBOTS)}, or all")
@@ -220,6 +232,10 @@ def score_goal_sets(
             ray_address=args.ray_address,
             done=done,
             on_result=lambda r, key=key: journal.record(f"{key}/{r.policy}/{r.seed}", r.to_dict()),
+            num_envs=args.num_envs,
+            make_vec_env=lambda kwargs=kwargs, num_envs=1, **extra: gym.make_vec(
+                args.env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **{**kwargs, **extra}
+            ),
         )
     return report
 

@@ -76,7 +76,24 @@ def load_hyperparams(path: Path, env_id: str) -> dict:
 
         # rl-zoo3 writes policy_kwargs as a Python expression; the file is the project's own.
         params["policy_kwargs"] = eval(params["policy_kwargs"], {"dict": dict, "nn": torch.nn})
+    for key in ("learning_rate", "clip_range"):
+        if isinstance(params.get(key), str):
+            params[key] = linear_schedule(params[key], key=key, path=path)
     return params
+
+
+def linear_schedule(text: str, *, key: str, path: Path):
+    """rl-zoo3's `lin_<x>`: x falling linearly to 0 at n_timesteps (SB3's LinearSchedule, a picklable class,
+    over the progress 1 - progress_remaining)."""
+    from stable_baselines3.common.utils import LinearSchedule
+
+    try:
+        if not text.startswith("lin_"):
+            raise ValueError
+        initial = float(text[len("lin_") :])
+    except ValueError:
+        fail(PROG, f"{path}: {key} must be a number or lin_<number>, got {text!r}")
+    return LinearSchedule(start=initial, end=0.0, end_fraction=1.0)
 
 
 def check_args(args: argparse.Namespace) -> None:

@@ -179,6 +179,14 @@ class CartesianPlan:
         q_post, dq_db = _hermite(postures, self._scaled_tangents[k], blend)
         return self.points[k] + blend * step, blend_rate * step, q_post, dq_db * blend_rate
 
+    def sample_position(self, t_s: float) -> np.ndarray:
+        """p_des [m] at t_s: `sample`'s first value, without the posture (the evaluator's reference)."""
+        k = min(max(bisect.bisect_right(self._times_list, t_s) - 1, 0), len(self.times_s) - 2)
+        if self.line_postures[k] is None:
+            return self.sample(t_s)[0]
+        blend, _ = _blend(t_s - self.times_s[k], self.times_s[k + 1] - self.times_s[k])
+        return self.points[k] + blend * self._steps[k]
+
     def sample_pose(self, t_s: float) -> PoseReference:
         """The pose reference at t_s (pose goals): `sample`'s position and posture with the orientation."""
         k = min(max(bisect.bisect_right(self._times_list, t_s) - 1, 0), len(self.times_s) - 2)

@@ -137,6 +137,14 @@ def plan_joint_waypoints(
     return np.array(waypoints)
 
 
+class JointReference(NamedTuple):
+    """The joint PD law's reference at one instant: the state at q, q_des [rad], dq_des [rad/s]."""
+
+    state: KinematicState
+    q_des: np.ndarray
+    dq_des: np.ndarray
+
+
 class TaskReference(NamedTuple):
     """What a Cartesian law reads at one instant: the state at q, the task error e and reference velocity
     xdot_des (3 or 6 values, `laws.task_error`), and the plan's posture q_post [rad], dq_post [rad/s]."""
@@ -228,6 +236,7 @@ class Controller:
         self._robot_gravity = RobotModel(self.spec_robot) if self.gravity_by_robot else None
         self._q_measured: np.ndarray | None = None
         self.deadlines_s: np.ndarray | None = None
+        self.limit_margin_rad: np.ndarray | None = None  # set by a plan that keeps a margin to the limits
 
     @property
     def robust(self) -> bool:
@@ -289,14 +298,26 @@ class Controller:
 
     def command(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """The joint torques [N m] the controller wants at time t_s [s] and state (q [rad], dq [rad/s])."""
+        reference, q_law, disturbance_nm = self.reference_at(t_s, q, dq)
+        terms = self.terms(reference, q_law, dq, limit_margin_rad=self.limit_margin_rad)
+        return self.finish(self.law_function(reference.state, dq, **terms), reference.state, disturbance_nm)
+
+    def reference_at(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray | None]:
+        """What `command` computes of this arm alone at the measured (q, dq): the `reference` at the law's q
+        (the filtered q of a robust variant), that q, and the estimated unmodelled torque [N m] (None
+        without the compensation)."""
         if self.deadlines_s is None:
             raise RuntimeError(f"{self.name}: call reset(q, goals, deadlines) before the first torque")
         self._q_measured = q
         if self.compensation is None:
-            state, tau_nm = self.law(t_s, q, dq)
-        else:
-            q_law, disturbance_nm = self.compensation.update(q, dq)
-            state, tau_nm = self.law(t_s, q_law, dq)
+            return self.reference(t_s, q), q, None
+        q_law, disturbance_nm = self.compensation.update(q, dq)
+        return self.reference(t_s, q_law), q_law, disturbance_nm
+
+    def finish(self, tau_nm: np.ndarray, state: KinematicState, disturbance_nm: np.ndarray | None) -> np.ndarray:
+        """The law's torque [N m] less the estimated disturbance, and less g(q) where the robot adds its own
+        (one arm's (n,) or N arms' (N, n) rows alike)."""
+        if disturbance_nm is not None:
             tau_nm = tau_nm - disturbance_nm
         return tau_nm - state.gravity_nm if self.gravity_by_robot else tau_nm
 
@@ -318,9 +339,18 @@ class Controller:
     def plan(self, q0: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray) -> None:
         raise NotImplementedError
 
-    def law(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> tuple[KinematicState, np.ndarray]:
-        """The state the law read at q and its torque [N m], g(q) included."""
+    def reference(self, t_s: float, q: np.ndarray) -> Any:
+        """The state at q and the plan's reference at t_s (a tuple whose first field is the state): the part
+        of the law that runs per arm (Pinocchio, the plan's sample)."""
         raise NotImplementedError
+
+    def terms(self, reference: Any, q: np.ndarray, dq: np.ndarray, *, limit_margin_rad: Any) -> dict[str, Any]:
+        """The keyword arguments of `law_function` from a `reference` and (q, dq), written over rows: one arm's
+        arrays or N arms' stacked ones alike (`baselines.control.batched`), with each arm's limit margin."""
+        raise NotImplementedError
+
+    law_function = staticmethod(laws.joint_pd)
+    """The law of `baselines.control.laws` this controller evaluates."""
 
     def reference_ee(self, t_s: float) -> np.ndarray | None:
         """Reference end-effector position [m] at t_s, where the controller has one."""
@@ -351,13 +381,19 @@ class JointPDOnIK(Controller):
     def reference_ee(self, t_s: float) -> np.ndarray:
         return self.model.fk(self.joint_plan.sample(t_s)[0])
 
-    def law(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> tuple[KinematicState, np.ndarray]:
+    def reference(self, t_s: float, q: np.ndarray) -> JointReference:
         q_des, dq_des, _ = self.joint_plan.sample(t_s)
+        return JointReference(self.model.state(q, jacobian=False, mass=self.gains.inertia_weighted), q_des, dq_des)
+
+    def terms(self, reference: Any, q: np.ndarray, dq: np.ndarray, *, limit_margin_rad: Any) -> dict[str, Any]:
         g = self.gains
-        state = self.model.state(q, jacobian=False, mass=g.inertia_weighted)
-        return state, laws.joint_pd(
-            state, dq, q_des=q_des, dq_des=dq_des, kp=g.kp, kd=g.kd, inertia_weighted=g.inertia_weighted
-        )
+        return {
+            "q_des": reference.q_des,
+            "dq_des": reference.dq_des,
+            "kp": g.kp,
+            "kd": g.kd,
+            "inertia_weighted": g.inertia_weighted,
+        }
 
 
 class CartesianController(Controller):
@@ -403,7 +439,7 @@ class CartesianController(Controller):
         self.limit_margin_rad = np.minimum(LIMIT_MARGIN_RAD, 0.5 * clearance)
 
     def reference_ee(self, t_s: float) -> np.ndarray:
-        return self.ee_plan.sample(t_s)[0]
+        return self.ee_plan.sample_position(t_s)
 
     def reference_joints(self, t_s: float) -> tuple[np.ndarray, np.ndarray]:
         _, _, q_post, dq_post = self.ee_plan.sample(t_s)
@@ -414,9 +450,10 @@ class CartesianController(Controller):
         """Whether the task leaves joints free for a posture: not for a pose on a 6-joint arm."""
         return not (self.pose and self.n_joints <= 6)
 
-    def task_reference(self, t_s: float, q: np.ndarray, *, mass: bool) -> TaskReference:
-        """The state at q (with M when `mass`) and the plan's reference at t_s as a task error and velocity:
-        3-D for position goals, 6-D (position, rotation vector) for pose goals (`laws.task_error`)."""
+    def reference(self, t_s: float, q: np.ndarray) -> TaskReference:
+        """The state at q (with M for inertia-weighted gains) and the plan's reference at t_s as a task error
+        and velocity: 3-D for position goals, 6-D (position, rotation vector) for pose goals (`laws.task_error`)."""
+        mass = self.gains.inertia_weighted
         if not self.pose:
             p_des, pdot_des, q_post, dq_post = self.ee_plan.sample(t_s)
             state = self.model.state(q, mass=mass)
@@ -428,15 +465,15 @@ class CartesianController(Controller):
             state, laws.task_error(state, ref.p_des, ref.rotation_des), xdot_des, ref.q_post, ref.dq_post
         )
 
-    def velocity_band(self, q: np.ndarray, speed_fraction: float) -> laws.VelocityBand:
+    def velocity_band(self, q: np.ndarray, speed_fraction: float, limit_margin_rad: np.ndarray) -> laws.VelocityBand:
         """The joint velocities [rad/s] the law keeps to at q: speed_fraction of the limits, and slower
-        toward a near position limit (`laws.velocity_band`)."""
+        toward a near position limit, keeping `limit_margin_rad` from it (`laws.velocity_band`)."""
         return laws.velocity_band(
             q,
             position_limits=self.position_limits,
             dq_soft_limit=self._speed_fraction(speed_fraction),
             limit_gain_per_s=LIMIT_GAIN_PER_S,
-            margin_rad=self.limit_margin_rad,
+            margin_rad=limit_margin_rad,
         )
 
     def _speed_fraction(self, fraction: float) -> np.ndarray:
@@ -459,10 +496,11 @@ class ResolvedRate(CartesianController):
 
     name = "resolved_rate"
     gains_cls = ResolvedRateGains
+    law_function = staticmethod(laws.resolved_rate)
 
-    def law(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> tuple[KinematicState, np.ndarray]:
+    def terms(self, reference: Any, q: np.ndarray, dq: np.ndarray, *, limit_margin_rad: Any) -> dict[str, Any]:
         g = self.gains
-        state, task_error, xdot_des, q_post, dq_post = self.task_reference(t_s, q, mass=g.inertia_weighted)
+        _, task_error, xdot_des, q_post, dq_post = reference
         null_velocity = None
         if self.has_null_space:
             null_velocity = laws.limit_avoidance_velocity(
@@ -474,24 +512,22 @@ class ResolvedRate(CartesianController):
             if g.posture:
                 null_velocity = null_velocity + self.posture_velocity(q, q_post, dq_post)
             elif not null_velocity.any():
-                null_velocity = None  # away from every limit: the report's law
+                null_velocity = None  # every arm away from every limit: the report's law
         brake = None
         if g.speed_gain is not None:
             brake = laws.SpeedBrake(laws.VelocityBand.symmetric(self._speed_fraction(g.brake_fraction)), g.speed_gain)
-        return state, laws.resolved_rate(
-            state,
-            dq,
-            task_error=task_error,
-            xdot_des=xdot_des,
-            task_gain=g.task_gain,
-            kd=g.kd,
-            pinv_damping_m=g.pinv_damping_m,
-            dq_max=self._speed_fraction(g.speed_fraction),
-            null_velocity=null_velocity,
-            band=self.velocity_band(q, g.speed_fraction),
-            brake=brake,
-            inertia_weighted=g.inertia_weighted,
-        )
+        return {
+            "task_error": task_error,
+            "xdot_des": xdot_des,
+            "task_gain": g.task_gain,
+            "kd": g.kd,
+            "pinv_damping_m": g.pinv_damping_m,
+            "dq_max": self._speed_fraction(g.speed_fraction),
+            "null_velocity": null_velocity,
+            "band": self.velocity_band(q, g.speed_fraction, limit_margin_rad),
+            "brake": brake,
+            "inertia_weighted": g.inertia_weighted,
+        }
 
 
 class Impedance(CartesianController):
@@ -499,27 +535,26 @@ class Impedance(CartesianController):
 
     name = "impedance"
     gains_cls = ImpedanceGains
+    law_function = staticmethod(laws.cartesian_impedance)
 
-    def law(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> tuple[KinematicState, np.ndarray]:
+    def terms(self, reference: Any, q: np.ndarray, dq: np.ndarray, *, limit_margin_rad: Any) -> dict[str, Any]:
         g = self.gains
-        state, task_error, xdot_des, q_post, dq_post = self.task_reference(t_s, q, mass=g.inertia_weighted)
+        _, task_error, xdot_des, q_post, dq_post = reference
         posture = None
         if g.posture_damping is not None and self.has_null_space:
             posture = laws.PostureTerm(
                 self.posture_velocity(q, q_post, dq_post), g.posture_damping, g.projector_damping_m
             )
-        return state, laws.cartesian_impedance(
-            state,
-            dq,
-            task_error=task_error,
-            xdot_des=xdot_des,
-            stiffness=g.stiffness,
-            cartesian_damping=g.cartesian_damping,
-            joint_damping_gain=g.joint_damping_gain,
-            brake=laws.SpeedBrake(self.velocity_band(q, g.speed_fraction), g.speed_gain),
-            posture=posture,
-            inertia_weighted=g.inertia_weighted,
-        )
+        return {
+            "task_error": task_error,
+            "xdot_des": xdot_des,
+            "stiffness": g.stiffness,
+            "cartesian_damping": g.cartesian_damping,
+            "joint_damping_gain": g.joint_damping_gain,
+            "brake": laws.SpeedBrake(self.velocity_band(q, g.speed_fraction, limit_margin_rad), g.speed_gain),
+            "posture": posture,
+            "inertia_weighted": g.inertia_weighted,
+        }
 
 
 CONTROLLERS: dict[str, type[Controller]] = {cls.name: cls for cls in (JointPDOnIK, ResolvedRate, Impedance)}

@@ -6,6 +6,10 @@ exactly g(q). `velocity_band`, `speed_brake` and `limit_avoidance_velocity` are 
 built from. None keeps state between calls; gains are keyword arguments, and the laws with several
 optional parts take them as small term objects (`VelocityBand`, `SpeedBrake`, `PostureTerm`).
 
+Each law is written once for one arm and for N: a state whose arrays have a leading axis of arms
+(q (N, n), J (N, m, n), M (N, n, n)) and references of the same leading axis give torques (N, n), each
+row the arm's own law (`baselines.control.batched`); the gains broadcast over the rows.
+
 The Cartesian laws act on a task error e and reference velocity xdot_des with the state's Jacobian J
 of the same rows (`task_error`): a position task, e = p_des - p [m] with the 3-row J, or a pose task,
 e = (p_des - p [m], log3(R_des R^T) [rad]) with the 6-row J, whose reference velocity stacks the linear
@@ -23,7 +27,7 @@ from typing import NamedTuple
 import numpy as np
 import pinocchio as pin
 
-from baselines.control.linalg import damped_least_squares, null_space_projector
+from baselines.control.linalg import damped_least_squares, matvec, null_space_projector, solve, transpose
 from iiwa_env.robots import KinematicState
 
 
@@ -83,7 +87,7 @@ def joint_pd(
     q = state.q
     if not inertia_weighted:
         return state.gravity_nm + kp * (q_des - q) + kd * (dq_des - dq)
-    return state.gravity_nm + state.mass @ (kp * (q_des - q) + kd * (dq_des - dq))
+    return state.gravity_nm + matvec(state.mass, kp * (q_des - q) + kd * (dq_des - dq))
 
 
 def resolved_rate(
@@ -128,21 +132,19 @@ def resolved_rate(
     jac = state.jac
     dq_des = damped_least_squares(jac, task_gain * task_error + xdot_des, damping_sq)
     if null_velocity is not None:
-        dq_null = null_space_projector(jac, damping_sq) @ null_velocity
+        dq_null = matvec(null_space_projector(jac, damping_sq), null_velocity)
         if dq_max is not None:
             dq_null = dq_null * _room_for(dq_des, dq_null, dq_max)
         dq_des = dq_des + dq_null
-    if dq_max is not None:
-        ratio = float(np.max(np.abs(dq_des) / dq_max))
-        if ratio > 1.0:
-            dq_des = dq_des / ratio
+    if dq_max is not None:  # dividing by 1.0 where no joint is too fast leaves those rows' bits
+        dq_des = dq_des / np.maximum(np.max(np.abs(dq_des) / dq_max, axis=-1, keepdims=True), 1.0)
     if band is not None:
         dq_des = np.minimum(np.maximum(dq_des, band.low), band.high)
     feedback = kd * (dq_des - dq)
     braking = speed_brake(dq, brake)
     if braking is not None:
         feedback = feedback - braking
-    return state.gravity_nm + (state.mass @ feedback if inertia_weighted else feedback)
+    return state.gravity_nm + (matvec(state.mass, feedback) if inertia_weighted else feedback)
 
 
 def cartesian_impedance(
@@ -180,14 +182,15 @@ def cartesian_impedance(
         inertia_weighted: Lambda-weight the Cartesian force and M-weight the joint terms.
     """
     jac = state.jac
-    force = stiffness * task_error + cartesian_damping * (xdot_des - jac @ dq)
+    force = stiffness * task_error + cartesian_damping * (xdot_des - matvec(jac, dq))
     braking = speed_brake(dq, brake)
     posture_torque = None
     if posture is not None:
         projector = null_space_projector(jac, posture.projector_damping_m * posture.projector_damping_m)
-        posture_torque = projector.T @ (posture.damping * (posture.velocity_radps - dq))
+        posture_torque = matvec(transpose(projector), posture.damping * (posture.velocity_radps - dq))
+    jac_t = transpose(jac)
     if not inertia_weighted:
-        tau = jac.T @ force + state.gravity_nm - joint_damping_gain * dq
+        tau = matvec(jac_t, force) + state.gravity_nm - joint_damping_gain * dq
         if braking is not None:
             tau -= braking
         if posture_torque is not None:
@@ -195,13 +198,13 @@ def cartesian_impedance(
         return tau
     mass = state.mass
     values, vectors = end_effector_mobility(jac, mass)
-    force = vectors @ ((vectors.T @ force) / values)
+    force = matvec(vectors, matvec(transpose(vectors), force) / values)
     joint_torque = -joint_damping_gain * dq
     if braking is not None:
         joint_torque = joint_torque - braking
     if posture_torque is not None:
         joint_torque = joint_torque + posture_torque
-    return jac.T @ force + state.gravity_nm + mass @ joint_torque
+    return matvec(jac_t, force) + state.gravity_nm + matvec(mass, joint_torque)
 
 
 def task_error(state: KinematicState, p_des: np.ndarray, rotation_des: np.ndarray | None = None) -> np.ndarray:
@@ -216,8 +219,8 @@ def task_error(state: KinematicState, p_des: np.ndarray, rotation_des: np.ndarra
 def end_effector_mobility(jac: np.ndarray, mass: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Eigenvalues [1/kg] (floored at 1e-3 of the largest, so its inverse Lambda stays finite at a
     singularity) and eigenvectors of the end effector's mobility J M^-1 J^T."""
-    values, vectors = np.linalg.eigh(jac @ np.linalg.solve(mass, jac.T))
-    return np.maximum(values, 1e-3 * values[-1]), vectors
+    values, vectors = np.linalg.eigh(jac @ solve(mass, transpose(jac)))
+    return np.maximum(values, 1e-3 * values[..., -1:]), vectors
 
 
 def velocity_band(
@@ -258,12 +261,13 @@ def limit_avoidance_velocity(
     return gain_per_s * (np.maximum(zone_rad - (q - lower), 0.0) - np.maximum(zone_rad - (upper - q), 0.0))
 
 
-def _room_for(dq_task: np.ndarray, dq_null: np.ndarray, dq_max: np.ndarray) -> float:
-    """Largest s in [0, 1] with |dq_task + s dq_null| <= dq_max wherever dq_task is within it."""
-    scale = 1.0
-    for task, null, limit in zip(dq_task.tolist(), dq_null.tolist(), dq_max.tolist(), strict=True):
-        if abs(task + null) <= limit or abs(task) >= limit or null == 0.0:
-            continue
-        bound = (limit - task) / null if null > 0.0 else (-limit - task) / null
-        scale = min(scale, max(bound, 0.0))
-    return scale
+def _room_for(dq_task: np.ndarray, dq_null: np.ndarray, dq_max: np.ndarray) -> np.ndarray:
+    """Largest s in [0, 1] with |dq_task + s dq_null| <= dq_max wherever dq_task is within it, per row
+    (shape (1,) for one arm, (N, 1) for N)."""
+    total = dq_task + dq_null
+    binding = (np.abs(total) > dq_max) & (np.abs(dq_task) < dq_max) & (dq_null != 0.0)
+    if not binding.any():
+        return np.ones((*dq_task.shape[:-1], 1))
+    edge = np.where(dq_null > 0.0, dq_max - dq_task, -dq_max - dq_task)
+    bound = np.where(binding, np.maximum(edge / np.where(binding, dq_null, 1.0), 0.0), 1.0)
+    return np.minimum(bound.min(axis=-1, keepdims=True), 1.0)

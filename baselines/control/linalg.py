@@ -1,4 +1,7 @@
-"""Small linear-algebra kernels shared by IK and the controllers (3 x n Jacobians)."""
+"""Small linear-algebra kernels shared by IK and the controllers (3 x n or 6 x n Jacobians).
+
+Each takes one matrix or a stack of them (leading axes: one row per arm), so a law is written once for
+one arm and for N; on one matrix each is the plain 2-D call, with its bits."""
 
 from __future__ import annotations
 
@@ -10,12 +13,25 @@ except ImportError:  # pragma: no cover - a numpy without the private module: th
     _umath_linalg = None
 
 
+def transpose(a: np.ndarray) -> np.ndarray:
+    """a^T of a matrix, or of each matrix of a stack (the last two axes swapped)."""
+    return a.swapaxes(-1, -2)
+
+
+def matvec(a: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """a x: a matrix (m, n) times a vector (n,), or each matrix of a stack (..., m, n) times its vector (..., n)."""
+    if a.ndim == 2:
+        return a @ x
+    return (a @ x[..., None])[..., 0]
+
+
 def solve(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a^-1 b for a small non-singular float64 matrix `a` and a vector or matrix `b`: the same LAPACK call
-    and bits as `np.linalg.solve`, at a third of its overhead (which is most of its cost on 3 x 3)."""
+    """a^-1 b for a small non-singular float64 matrix `a` and a vector or matrix `b` (or stacks of them): the
+    same LAPACK call and bits as `np.linalg.solve`, at a third of its overhead (most of its cost on 3 x 3)."""
+    vector = b.ndim == a.ndim - 1
     if _umath_linalg is None:
-        return np.linalg.solve(a, b)
-    kernel = _umath_linalg.solve1 if b.ndim == 1 else _umath_linalg.solve
+        return np.linalg.solve(a, b[..., None])[..., 0] if vector and a.ndim > 2 else np.linalg.solve(a, b)
+    kernel = _umath_linalg.solve1 if vector else _umath_linalg.solve
     return kernel(a, b, signature="dd->d")
 
 
@@ -23,11 +39,14 @@ def damped_least_squares(jac: np.ndarray, v: np.ndarray, damping_sq: float) -> n
     """J^T (J J^T + damping_sq I)^-1 v: the Tikhonov-damped pseudo-inverse of J applied to v (a vector,
     or a matrix column by column).
 
-    Solves one m x m system (m = 3 rows here) instead of forming the n x m pseudo-inverse.
+    Solves one m x m system (m = 3 or 6 rows) instead of forming the n x m pseudo-inverse.
     """
-    jjt = jac @ jac.T
-    jjt.flat[:: jjt.shape[0] + 1] += damping_sq  # add to the diagonal in place
-    return jac.T @ solve(jjt, v)
+    jac_t = transpose(jac)
+    jjt = jac @ jac_t
+    diagonal = np.arange(jjt.shape[-1])
+    jjt[..., diagonal, diagonal] += damping_sq  # add to the diagonal in place
+    x = solve(jjt, v)
+    return matvec(jac_t, x) if v.ndim == jac.ndim - 1 else jac_t @ x
 
 
 def null_space_projector(jac: np.ndarray, damping_sq: float = 0.0, rank_tol: float = 1e-6) -> np.ndarray:
@@ -42,7 +61,9 @@ def null_space_projector(jac: np.ndarray, damping_sq: float = 0.0, rank_tol: flo
     if damping_sq < 0.0:
         raise ValueError(f"damping_sq must be >= 0, got {damping_sq}")
     if damping_sq > 0.0:
-        return np.eye(jac.shape[1]) - damped_least_squares(jac, jac, damping_sq)
+        return np.eye(jac.shape[-1]) - damped_least_squares(jac, jac, damping_sq)
+    if jac.ndim > 2:
+        return np.stack([null_space_projector(row, 0.0, rank_tol) for row in jac])
     jjt = jac @ jac.T
     if _det(jjt) > rank_tol * rank_tol:
         return np.eye(jac.shape[1]) - jac.T @ solve(jjt, jac)

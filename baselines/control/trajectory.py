@@ -92,8 +92,9 @@ class WaypointPlan:
 
     def sample(self, t_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Reference position, velocity and acceleration at time t_s [s]."""
-        k = min(max(bisect.bisect_right(self._times_list, t_s) - 1, 0), len(self.times_s) - 2)
-        t0, t1 = self.times_s[k], self.times_s[k + 1]
+        times = self._times_list  # Python floats: the same IEEE arithmetic at a fraction of numpy scalars' cost
+        k = min(max(bisect.bisect_right(times, t_s) - 1, 0), len(times) - 2)
+        t0, t1 = times[k], times[k + 1]
         x0, x1 = self.points[k], self.points[k + 1]
         if self.ramps_s is None or self.ramps_s[k] == 0.0:
             return quintic(t_s - t0, t1 - t0, x0, x1)

@@ -9,132 +9,29 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Mapping
-from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
 
 from baselines.evaluation import tables
+from baselines.evaluation.scoring import (  # noqa: F401  (SB3Policy and EpisodeTrace stay importable from here)
+    EpisodeRecord,
+    EpisodeResult,
+    EpisodeTrace,
+    SB3Policy,
+    as_policy,
+    score_episode,
+)
 
 CLIPPING_WARNING_FRACTION = 0.01
 """An episode that clips a torque in more than this fraction of its steps is flagged in the tables."""
 
 
-class SB3Policy:
-    """Adapter from an object with `predict(obs, deterministic=True)` (an SB3 model) to a policy."""
-
-    def __init__(self, model: Any, deterministic: bool = True, name: str | None = None) -> None:
-        self.model = model
-        self.deterministic = deterministic
-        self.name = name or type(model).__name__.lower()
-
-    def __call__(self, obs: Any) -> np.ndarray:
-        action, _ = self.model.predict(obs, deterministic=self.deterministic)
-        return action
-
-
-def as_policy(policy: Any) -> Callable[[Any], np.ndarray]:
-    """`policy` itself if callable, `SB3Policy(policy)` if it only has `predict`."""
-    if callable(policy) and not hasattr(policy, "predict"):
-        return policy
-    if hasattr(policy, "predict"):
-        return SB3Policy(policy)
-    raise TypeError(f"a policy must be callable as policy(obs) or have predict(); got {type(policy).__name__}")
-
-
-@dataclass
-class EpisodeTrace:
-    """Time series of one episode, for plots: times [s] and per-step arrays after each step."""
-
-    t_s: np.ndarray
-    q: np.ndarray
-    dq: np.ndarray
-    p_world_ee: np.ndarray
-    v_world_ee: np.ndarray
-    q_des: np.ndarray | None
-    dq_des: np.ndarray | None
-    p_des: np.ndarray | None
-    v_des: np.ndarray | None
-    deadlines_s: np.ndarray
-    goals: np.ndarray
-    rotation_error_rad: np.ndarray | None = None
-    """Pose goals: the angle to the active goal's orientation after each step [rad]."""
-
-
-@dataclass
-class EpisodeResult:
-    """Scores of one episode.
-
-    Attributes:
-        policy: policy name; seed: the reset seed.
-        deadline_errors_m: end-effector error at each deadline [m].
-        success: every deadline error <= the env's success tolerance.
-        rms_tracking_error_m: RMS distance between end effector and the policy's reference
-            (NaN for policies without one).
-        peak_tau_fraction: max |tau| / tau_max per joint.
-        torque_sq_integral: integral of |tau|^2 dt [N^2 m^2 s] (not the reward's effort term).
-        clipped_fraction: fraction of steps with a torque at or beyond its limit.
-        peak_speed_fraction: max |dq| / dq_max per joint.
-        limit_clearance_rad: the smallest distance of any joint to its position limits [rad].
-        at_limit_fraction: fraction of steps with a joint at its position limit (within 1e-3 rad).
-        wall_time_s: wall time of the episode [s]; sim_time_s: simulated time [s].
-        median_compute_us: median policy time per step [us].
-        deadline_rotation_errors_rad: pose goals: the geodesic angle to each goal's orientation at its
-            deadline [rad]; None for position goals.
-    """
-
-    policy: str
-    seed: int | None
-    deadline_errors_m: list[float]
-    success: bool
-    rms_tracking_error_m: float
-    peak_tau_fraction: list[float]
-    torque_sq_integral: float
-    clipped_fraction: float
-    peak_speed_fraction: list[float]
-    limit_clearance_rad: float
-    at_limit_fraction: float
-    wall_time_s: float
-    sim_time_s: float
-    median_compute_us: float
-    trace: EpisodeTrace | None = field(default=None, repr=False)
-    deadline_rotation_errors_rad: list[float] | None = None
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-ready scores (without the trace)."""
-        out = asdict(self)
-        out.pop("trace")
-        return out
-
-    @classmethod
-    def from_dict(cls, scores: Mapping[str, Any]) -> EpisodeResult:
-        """The result whose `to_dict` is `scores` (e.g. read back from a journal)."""
-        return cls(**scores)
-
-
-@dataclass
-class _Record:
-    """What the episode loop keeps at each step; every score is computed after the loop."""
-
-    times: list[float] = field(default_factory=list)
-    q: list[np.ndarray] = field(default_factory=list)
-    dq: list[np.ndarray] = field(default_factory=list)
-    p_world_ee: list[np.ndarray] = field(default_factory=list)
-    tau: list[np.ndarray] = field(default_factory=list)
-    clipped: list[np.ndarray] = field(default_factory=list)
-    at_limit: list[np.ndarray] = field(default_factory=list)
-    compute_s: list[float] = field(default_factory=list)
-    rotation_error_rad: list[float] = field(default_factory=list)
-    info: dict = field(default_factory=dict)
-    terminated: bool = False
-    wall_time_s: float = 0.0
-
-
-def _play(env: Any, act: Callable[[Any], Any], obs: Any) -> _Record:
+def _play(env: Any, act: Callable[[Any], Any], obs: Any) -> EpisodeRecord:
     """Step `act` from `obs` to the episode's end; the loop only records, so wall_time_s is the episode's
     own cost (policy + env), not the evaluator's."""
     base = env.unwrapped
-    record = _Record()
+    record = EpisodeRecord()
     wall_start = time.perf_counter()
     done = False
     while not done:
@@ -157,29 +54,6 @@ def _play(env: Any, act: Callable[[Any], Any], obs: Any) -> _Record:
     return record
 
 
-def _trace(base: Any, act: Any, record: _Record, p_des: np.ndarray | None) -> EpisodeTrace:
-    """The time series of a played episode, with the policy's references where it has them."""
-    q, dq = np.array(record.q), np.array(record.dq)
-    reference_joints = getattr(act, "reference_joints", None)
-    joint_refs = [reference_joints(t) for t in record.times] if reference_joints is not None else [None]
-    if joint_refs[0] is None:  # the policy has no joint-space reference
-        joint_refs = None
-    return EpisodeTrace(
-        t_s=np.array(record.times),
-        q=q,
-        dq=dq,
-        p_world_ee=np.array(record.p_world_ee),
-        v_world_ee=np.array([base.model.jacobian(qk) @ dqk for qk, dqk in zip(q, dq, strict=True)]),
-        q_des=np.array([r[0] for r in joint_refs]) if joint_refs else None,
-        dq_des=np.array([r[1] for r in joint_refs]) if joint_refs else None,
-        p_des=p_des,
-        v_des=np.gradient(p_des, base.dt, axis=0) if p_des is not None else None,
-        deadlines_s=base.task.deadlines.copy(),
-        goals=base.task.goals.copy(),
-        rotation_error_rad=np.array(record.rotation_error_rad) if record.rotation_error_rad else None,
-    )
-
-
 def run_episode(
     env: Any, policy: Any, seed: int | None = None, record: bool = False, name: str | None = None
 ) -> EpisodeResult:
@@ -193,47 +67,11 @@ def run_episode(
         name: name in the result (default: `policy.name` or the class name).
     """
     act = as_policy(policy)
-    base = env.unwrapped
-    spec = base.spec_robot
-    tau_max, dq_max = np.asarray(spec.torque_limits), np.asarray(spec.velocity_limits)
     label = name or getattr(policy, "name", type(policy).__name__)
     obs, info = env.reset(seed=seed)
     if hasattr(act, "reset"):
         act.reset(obs, info)
-    played = _play(env, act, obs)
-    info = played.info
-    last_deadline_s = float(base.task.deadlines[-1])
-    if not played.terminated and info["time_s"] < last_deadline_s - 1e-9:
-        raise ValueError(
-            f"{label}: the episode was truncated at t = {info['time_s']:.3f} s, before its last deadline "
-            f"{last_deadline_s:g} s (a TimeLimit wrapper shorter than the task?); it cannot be scored"
-        )
-    dt = base.dt
-    taus, dqs, p = np.array(played.tau), np.array(played.dq), np.array(played.p_world_ee)
-    saturated = np.any(np.array(played.clipped), axis=1) | np.any(np.abs(taus) >= tau_max * (1 - 1e-9), axis=1)
-    reference_ee = getattr(act, "reference_ee", None)
-    p_des = np.array([reference_ee(t) for t in played.times]) if reference_ee is not None else None
-    rms = float(np.sqrt(np.mean(np.sum((p - p_des) ** 2, axis=1)))) if p_des is not None else float("nan")
-    return EpisodeResult(
-        policy=label,
-        seed=seed,
-        deadline_errors_m=[float(e) for e in info["deadline_errors"]],
-        success=bool(info.get("is_success", False)),
-        rms_tracking_error_m=rms,
-        peak_tau_fraction=(np.max(np.abs(taus), axis=0) / tau_max).tolist(),
-        torque_sq_integral=float(np.sum(taus**2) * dt),
-        clipped_fraction=float(np.mean(saturated)),
-        peak_speed_fraction=(np.max(np.abs(dqs), axis=0) / dq_max).tolist(),
-        limit_clearance_rad=float(np.min(spec.limit_clearance_rad(np.array(played.q)))),
-        at_limit_fraction=float(np.mean(np.any(np.array(played.at_limit), axis=1))),
-        wall_time_s=played.wall_time_s,
-        sim_time_s=float(len(taus) * dt),
-        median_compute_us=float(np.median(played.compute_s) * 1e6),
-        trace=_trace(base, act, played, p_des) if record else None,
-        deadline_rotation_errors_rad=[float(e) for e in info["deadline_rotation_errors"]]
-        if "deadline_rotation_errors" in info
-        else None,
-    )
+    return score_episode(env.unwrapped, _play(env, act, obs), label=label, seed=seed, references=act, record=record)
 
 
 def evaluate(
@@ -246,6 +84,8 @@ def evaluate(
     ray_address: str | None = None,
     done: Mapping[tuple[str, int | None], EpisodeResult] | None = None,
     on_result: Callable[[EpisodeResult], None] | None = None,
+    num_envs: int = 1,
+    make_vec_env: Callable[..., Any] | None = None,
 ) -> list[EpisodeResult]:
     """Run every policy for every seed; `policies` maps names to `factory(env) -> policy`.
 
@@ -255,13 +95,33 @@ def evaluate(
     episodes are seeded, so the scores are the serial run's. `progress` wraps the loop (e.g. tqdm).
     `done` holds results of an earlier run by (policy, seed), which are not run again; `on_result` is
     called with each new result as it finishes (to save it). Results come in (policy, seed) order.
+
+    With `num_envs` > 1: `num_envs` seeds of a policy at a time on one vector env,
+    `make_vec_env(num_envs=k, **env_overrides.get(name, {}))`, in this process (`baselines.evaluation.vector`);
+    every score but the compute and wall times is the one-arm run's.
     """
+    if isinstance(num_envs, bool) or not isinstance(num_envs, int) or num_envs < 1:
+        raise ValueError(f"num_envs must be a whole number of arms >= 1, got {num_envs!r}")
+    if num_envs > 1 and (make_vec_env is None or workers > 1 or ray_address):
+        raise ValueError("num_envs > 1 needs make_vec_env and runs in this process (workers=1, no ray_address)")
     env_overrides = env_overrides or {}
     done = done or {}
     seeds = list(seeds)
     jobs = [(name, seed) for name in policies for seed in seeds]
     todo = [job for job in jobs if job not in done]
-    if workers > 1 or ray_address:
+    if num_envs > 1:
+        from baselines.evaluation.vector import evaluate_rows
+
+        new = evaluate_rows(
+            make_vec_env,
+            policies,
+            todo,
+            num_envs=num_envs,
+            progress=progress,
+            env_overrides=env_overrides,
+            on_result=on_result,
+        )
+    elif workers > 1 or ray_address:
         from baselines.evaluation.parallel import run_jobs
 
         tasks = [(make_env, policies[name], env_overrides.get(name, {}), name, seed) for name, seed in todo]

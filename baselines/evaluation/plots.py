@@ -10,7 +10,7 @@ from pathlib import Path
 
 from matplotlib.figure import Figure
 
-from baselines.evaluation.episode import EpisodeTrace
+from baselines.evaluation.scoring import EpisodeTrace
 
 
 def _panels(trace: EpisodeTrace, actual, desired, labels: list[str], unit: str, title: str, path: Path) -> Path:

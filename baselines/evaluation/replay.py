@@ -20,7 +20,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from baselines.evaluation.episode import EpisodeTrace
+from baselines.evaluation.scoring import EpisodeTrace
 from iiwa_env.robots import RobotSpec
 from iiwa_env.world import GOAL_COLOURS_RGBA
 

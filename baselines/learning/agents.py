@@ -23,6 +23,7 @@ import numpy as np
 from baselines.learning.run_folder import BEST_MODEL_NAME, CHECKPOINT_PREFIX, RunFolder, resolve_run, stats_path_for
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.features import make_feature
+from baselines.policies.rows import PolicyRows
 from iiwa_env.actuation import Actuation
 from iiwa_env.observation import ObsLayout
 from iiwa_env.world import PHYSICS_HZ
@@ -108,9 +109,13 @@ class AgentPolicy:
         """The observation mode the agent was trained on."""
         return self.obs_layout.mode
 
-    def bind(self, env: Any) -> BoundAgent:
-        """A policy for `env` (an IiwaReachEnv, wrapped or not)."""
-        return BoundAgent(self, env)
+    def bind(self, env: Any) -> BoundAgent | PolicyRows:
+        """A policy for `env` (an IiwaReachEnv, wrapped or not); on a vector env, one `BoundAgent` per arm
+        on its row (`PolicyRows`: each keeps its own hold and feature state)."""
+        n_arms = getattr(unwrapped(env), "num_envs", None)
+        if n_arms is None:
+            return BoundAgent(self, env)
+        return PolicyRows([BoundAgent(self, env) for _ in range(n_arms)], name=self.name)
 
     def __reduce__(self) -> tuple:
         if self.source is None:
