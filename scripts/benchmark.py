@@ -7,6 +7,7 @@
     python scripts/benchmark.py goal-types           # the env step of pose goals against position goals
     python scripts/benchmark.py batched              # the vector env: N arms in one world
     python scripts/benchmark.py policies [--against REV [--evaluate]]   # each law against env.step
+    python scripts/benchmark.py laws                 # each law per arm, one arm and batched over 16, vs env.step
     python scripts/benchmark.py agent                # an agent's action: SB3's predict against its actor's layers
     python scripts/benchmark.py ik                   # position IK on every arm of the catalogue
     python scripts/benchmark.py pose-ik [ARM ...]    # pose IK on TRAC-IK's protocol (default: iiwa14 panda)
@@ -28,7 +29,7 @@ from pathlib import Path
 from cli_common import fail
 
 PROG = "benchmark.py"
-SUITES = ("all", "engines", "goal-types", "batched", "policies", "agent", "ik", "pose-ik", "ray")
+SUITES = ("all", "engines", "goal-types", "batched", "policies", "laws", "agent", "ik", "pose-ik", "ray")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -62,6 +63,7 @@ def main(argv: list[str] | None = None) -> int:
         "goal-types": goal_types,
         "batched": batched,
         "policies": policies,
+        "laws": laws,
         "agent": agent,
         "ik": ik,
         "pose-ik": pose_ik,
@@ -135,6 +137,15 @@ def policies(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, d
     except subprocess.CalledProcessError as error:
         fail(PROG, f"measuring {args.against} failed: {' '.join(map(str, error.cmd[:3]))} exited {error.returncode}")
     return "\n".join(suite.against_markdown(figures)), figures
+
+
+def laws(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, dict]:
+    """Each law's per-arm compute against the 1 kHz env step, one arm and batched over 16 arms."""
+    from baselines.benchmarks import laws as suite
+
+    episodes, steps = (1, 300) if args.quick else (repeats, 2000)
+    figures = suite.law_figures(n_arms=16, episodes=episodes, steps=steps)
+    return "\n".join(suite.law_markdown(figures, n_arms=16)), figures
 
 
 def agent(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, dict]:
