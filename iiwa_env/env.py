@@ -10,6 +10,7 @@ import numpy as np
 
 from iiwa_env import rotations, validation
 from iiwa_env.engines import make_sim
+from iiwa_env.obstacles import Obstacles
 from iiwa_env.parts import REPORT_DEADLINES_S, EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.reward import goal_distance_scalar
@@ -135,6 +136,8 @@ class IiwaReachEnv(gym.Env):
     | `backend` | "pybullet" | the physics engine: "pybullet" or "mujoco" (extra `mujoco`; no rendering) (***) |
     | `rotor_inertia` | False | add the arm's reflected rotor inertia to the plant and the models (MuJoCo only) (***) |
     | `physics_threads` | 0 | C threads of the rollout that steps arms with background torques (MuJoCo only) (***) |
+    | `scene` | None | obstacles: a family of `iiwa_env.scenes.FAMILIES` drawn at each reset, or primitives (****) |
+    | `terminate_on_contact` | False | end the episode at the first arm-obstacle contact (****) |
     | `parts` | None | an `EnvParts` (`iiwa_env.parts.make_parts(**keywords)`) instead of the keywords above |
 
     (goals) the arm's `RobotSpec.default_goals_m`: the report's two goals on the iiwa (poses:
@@ -149,6 +152,12 @@ class IiwaReachEnv(gym.Env):
     (***) `backend="mujoco"` compiles the same URDF in MuJoCo (`iiwa_env.engines.mujoco_model`): the same spaces,
     rewards, infos and actuation (its actuators apply the background torques, `iiwa_env.engines.mujoco_sim`); the
     engines differ in their constraint solvers (joint limits, friction).
+
+    (****) With a scene (`iiwa_env.obstacles`): the reset's info has `scene` (its primitives as JSON, which
+    `scene=` takes back), random goals come from configurations clear of every obstacle, each step's info has
+    `min_clearance_m` (the arm's smallest distance to the scene [m], < 0 in penetration, from the URDF's collision
+    hulls) and `contact` (None, or the link and obstacle index touching), and success also needs an episode
+    without contact. PyBullet only for now, one arm (not the vector env).
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
     at each reset from the env's generator (`iiwa_env.perturbations`).
@@ -213,6 +222,11 @@ class IiwaReachEnv(gym.Env):
         self._step_count: int | None = None  # None until the first reset
         self._deadline_errors = np.zeros(0)
         self._deadline_rotation_errors = np.zeros(0)
+        if not parts.scene.empty and parts.plant_spec is not None:
+            raise ValueError("scene needs the model's own arm as the plant (plant=None)")
+        self.obstacles = None if parts.scene.empty else Obstacles(parts.scene, self.model, self.sim)
+        self.terminate_on_contact = parts.terminate_on_contact
+        self._touched = False
 
     # ----------------------------------------------------------------------------------- state
     @property
@@ -246,8 +260,11 @@ class IiwaReachEnv(gym.Env):
         super().reset(seed=seed)
         self.sim.check_open()  # a clear error when the env is closed
         q0 = self.spec_robot.start_configuration(self.np_random, self.init_qpos_noise)
+        scene = None if self.obstacles is None else self.obstacles.reset(self.np_random, q0)
         self.sim.reset_state(q0, np.zeros(self.spec_robot.n_joints))
-        goals = self.task.reset(self.np_random, self.model.fk(q0))
+        admits = None if self.obstacles is None else self.obstacles.admits
+        goals = self.task.reset(self.np_random, self.model.fk(q0), admits)
+        self._touched = False
         if not self.perturbations.nominal:
             self._use_dynamics(self.perturbations.sample(self.np_random))
         self._set_state(*self.sim.joint_state_lists(), step=0)
@@ -261,6 +278,8 @@ class IiwaReachEnv(gym.Env):
             "time_s": 0.0,
             "dynamics": self._dynamics.to_info(),
         }
+        if scene is not None:
+            info["scene"] = scene.to_dict()
         return self._observation(), info
 
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict]:
@@ -308,9 +327,13 @@ class IiwaReachEnv(gym.Env):
         terminated = self.terminate_on_violation and bool(info["joints_over_speed_limit"].any())
         if rotation_rad is not None:
             self._add_rotation_info(info, rotation_rad, goal_index)
+        if self.obstacles is not None:
+            info["min_clearance_m"], info["contact"] = self.obstacles.measure(self._q)
+            self._touched = self._touched or info["contact"] is not None
+            terminated = terminated or (self.terminate_on_contact and info["contact"] is not None)
         if truncated or terminated:
             reached = self.task.is_success(self._deadline_errors, self._deadline_rotation_errors)
-            info["is_success"] = not terminated and reached
+            info["is_success"] = not terminated and reached and not self._touched
         return self._observation(), sum(terms.values()), terminated, truncated and not terminated, info
 
     def _rotation_error_rad(self, goal_index: int) -> float:

@@ -4,6 +4,7 @@ goals are drawn (`GoalRegion`, `sample_goals`).
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -98,11 +99,13 @@ def sample_goals(
     p_world_start: np.ndarray,
     n_goals: int,
     goal_type: str,
+    admits: Callable[[np.ndarray], bool] | None = None,
 ) -> np.ndarray:
     """Reachable goals: end-effector positions (poses, for pose goals) of uniform random in-limit
     configurations, kept when the position falls in `region` after the previous goal (the first after
-    p_world_start [m]). Both goal types draw the same configurations, so the positions of a seed's pose
-    goals are its position goals."""
+    p_world_start [m]) and, with `admits`, when admits(q) holds for the configuration (a scene: q clear of
+    every obstacle, so the goal has a collision-free IK solution within the limits). Both goal types draw
+    the same configurations, so the positions of a seed's pose goals are its position goals."""
     is_pose = goal_type == "pose"
     lower, upper = model.spec.position_limits
     goals = np.empty((n_goals, GOAL_SIZES[goal_type]))
@@ -114,9 +117,14 @@ def sample_goals(
                 candidate, rotation = model.fk_pose(q)
             else:
                 candidate = model.fk(q)
-            if region.accepts(candidate, previous):
+            if region.accepts(candidate, previous) and (admits is None or admits(q)):
                 break
         else:
+            if admits is not None:
+                raise ValueError(
+                    f"the scene leaves no reachable goal {i + 1}: no collision-free configuration in "
+                    f"{MAX_GOAL_DRAWS} draws puts the end effector in the goal region"
+                )
             raise RuntimeError(f"goal sampling found no goal in the goal region in {MAX_GOAL_DRAWS} draws")
         goals[i, :3] = previous = candidate
         if is_pose:

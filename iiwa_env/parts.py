@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from types import MappingProxyType
 from typing import Any
 
@@ -24,6 +24,7 @@ from iiwa_env.observation import OBS_MODES, ObsLayout
 from iiwa_env.perturbations import Perturbations
 from iiwa_env.reward import RewardConfig
 from iiwa_env.robots import GOAL_TYPES, IIWA14, RobotModel, RobotSpec, resolve_robot, workspace_configurations
+from iiwa_env.scenes import SceneSpec
 from iiwa_env.task import ReachTask
 from iiwa_env.world import MAX_JOINT_SPEED_RADPS, PHYSICS_HZ
 
@@ -50,6 +51,9 @@ class EnvParts:
     physics_threads: int = 0
     plant_spec: RobotSpec | None = None
     """The arm the simulator loads when it is not `spec_robot` (a plant the model and the laws were not made on)."""
+    scene: SceneSpec = field(default_factory=lambda: SceneSpec(None))
+    """The obstacles: none, a family drawn at each reset, or a fixed scene (`iiwa_env.scenes`)."""
+    terminate_on_contact: bool = False
 
     @property
     def plant(self) -> RobotSpec:
@@ -120,6 +124,8 @@ def make_parts(
     physics_threads: int = 0,
     plant: RobotSpec | str | None = None,
     link_mass_scale: Any = 1.0,
+    scene: Any = None,
+    terminate_on_contact: bool = False,
     **reward_settings: Any,
 ) -> EnvParts:
     """The parts of an env from its keywords (`IiwaReachEnv`'s table; each checked with a `ValueError`
@@ -173,7 +179,17 @@ def make_parts(
         backend=backend,
         physics_threads=_physics_threads(physics_threads, backend),
         plant_spec=plant_spec,
+        scene=_checked_scene(scene, backend),
+        terminate_on_contact=validation.flag("terminate_on_contact", terminate_on_contact),
     )
+
+
+def _checked_scene(scene: Any, backend: str) -> SceneSpec:
+    """`scene` as a `SceneSpec`; ValueError for a malformed one, or any scene on MuJoCo (not compiled there yet)."""
+    spec = SceneSpec(scene)
+    if not spec.empty and backend != "pybullet":
+        raise ValueError("scene needs backend='pybullet': the MuJoCo backend has no obstacles yet")
+    return spec
 
 
 PLANT_KINEMATICS_TOL_M = 1e-6

@@ -8,7 +8,7 @@ checks and draw are in `iiwa_env.goals`, its reward in `iiwa_env.reward`.
 from __future__ import annotations
 
 import bisect
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 
@@ -108,9 +108,12 @@ class ReachTask:
         """Number of goals (and deadlines) per episode."""
         return int(self.deadlines.shape[0])
 
-    def reset(self, rng: np.random.Generator, p_world_start: np.ndarray) -> np.ndarray:
-        """Choose this episode's goals (drawn from `rng` when sampling is "random"); returns them."""
-        goals = self.fixed_goals if self.goal_sampling == "fixed" else self.sample_goals(rng, p_world_start)
+    def reset(
+        self, rng: np.random.Generator, p_world_start: np.ndarray, admits: Callable[[np.ndarray], bool] | None = None
+    ) -> np.ndarray:
+        """Choose this episode's goals (drawn from `rng` when sampling is "random", from configurations q with
+        admits(q) when given: a scene's collision check); returns them."""
+        goals = self.fixed_goals if self.goal_sampling == "fixed" else self.sample_goals(rng, p_world_start, admits)
         self.set_goals(goals)
         return self.goals
 
@@ -133,7 +136,9 @@ class ReachTask:
             self.quat_goals_f32 = self.quat_goals.astype(np.float32).astype(np.float64)  # as observed
             self.rotation_goals = np.stack([rotations.to_matrix(quat) for quat in self.quat_goals])
 
-    def sample_goals(self, rng: np.random.Generator, p_world_start: np.ndarray) -> np.ndarray:
+    def sample_goals(
+        self, rng: np.random.Generator, p_world_start: np.ndarray, admits: Callable[[np.ndarray], bool] | None = None
+    ) -> np.ndarray:
         """This task's random goals (`goals.sample_goals` in its `GoalRegion`)."""
         return sample_goals(
             self.model,
@@ -142,6 +147,7 @@ class ReachTask:
             p_world_start=p_world_start,
             n_goals=self.n_goals,
             goal_type=self.goal_type,
+            admits=admits,
         )
 
     def goal_index(self, step: int) -> int:

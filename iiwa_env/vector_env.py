@@ -76,6 +76,8 @@ class IiwaReachVectorEnv(VectorEnv):
         if parts is not None and env_kwargs:
             raise ValueError(f"give the vector env its parts or its keywords, not both: {sorted(env_kwargs)}")
         self.parts = parts = make_parts(**env_kwargs) if parts is None else parts
+        if not parts.scene.empty:
+            raise ValueError("scene must be None for the vector env: scenes run on a single env")
         self.num_envs = n_arms = int(num_envs)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.spec_robot, self.model, self.actuation = parts.spec_robot, parts.model, parts.actuation

@@ -27,6 +27,7 @@ import pybullet
 
 from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
+from iiwa_env.scenes import Box, Cylinder, Primitive, Scene
 from iiwa_env.world import (
     GOAL_COLOURS_RGBA,
     GRAVITY_MPS2,
@@ -103,6 +104,25 @@ def _load_arm(cid: int, spec: RobotSpec, base_position_m: tuple[float, float, fl
     )
 
 
+ARM_GROUP, OBSTACLE_GROUP = 1, 2
+"""Collision filter groups of a scene's world: the arm's links and the obstacles."""
+OBSTACLE_RGBA = (0.55, 0.5, 0.45, 1.0)
+"""The colour of a scene's obstacles in PyBullet's renderer."""
+
+
+def _bullet_shape(primitive: Primitive) -> dict:
+    """PyBullet's shape keywords of a primitive (its cylinders take the full length)."""
+    if isinstance(primitive, Box):
+        return {"shapeType": pybullet.GEOM_BOX, "halfExtents": list(primitive.half_extents_m)}
+    if isinstance(primitive, Cylinder):
+        return {
+            "shapeType": pybullet.GEOM_CYLINDER,
+            "radius": primitive.radius_m,
+            "length": 2.0 * primitive.half_length_m,
+        }
+    return {"shapeType": pybullet.GEOM_SPHERE, "radius": primitive.radius_m}
+
+
 class BulletSim:
     """`n_arms` copies of one arm in one PyBullet world stepped at `time_step_s`, `steps_per_call`
     steps per `step`.
@@ -162,6 +182,8 @@ class BulletSim:
         arm = self.arms[0]
         self.robot_id, self.joint_indices, self.ee_link_index = arm.robot_id, arm.joint_indices, arm.ee_link_index
         self._marker_ids: list[int] = []
+        self._obstacle_ids: list[int] = []
+        self._obstacle_index: dict[int, int] = {}  # body id -> its primitive's index in the scene
         self._link_scales: list[np.ndarray | None] = [None] * self.n_arms  # None: the URDF's masses
 
     @property
@@ -305,6 +327,57 @@ class BulletSim:
     def count_bodies(self) -> int:
         """Number of bodies in this world (the arm plus any goal markers)."""
         return int(pybullet.getNumBodies(physicsClientId=self.client_id))
+
+    def load_scene(self, scene: Scene | None) -> None:
+        """Replace the world's obstacles with `scene`'s: static bodies (mass 0) with one collision and one
+        visual shape each, around arm 0; None removes them."""
+        cid = self.client_id
+        if self.n_arms > 1 and scene is not None:
+            raise ValueError("scenes need a world of one arm (the vector env has no scenes)")
+        for body in self._obstacle_ids:
+            pybullet.removeBody(body, physicsClientId=cid)
+        self._obstacle_ids, self._obstacle_index = [], {}
+        # The arm's links collide with the obstacles only (group 1 meets mask 2), never with themselves; without
+        # a scene, with nothing (group and mask 0, as loaded).
+        arm_group, arm_mask = (0, 0) if scene is None else (ARM_GROUP, OBSTACLE_GROUP)
+        for link in range(-1, pybullet.getNumJoints(self.robot_id, physicsClientId=cid)):
+            pybullet.setCollisionFilterGroupMask(self.robot_id, link, arm_group, arm_mask, physicsClientId=cid)
+        for primitive in () if scene is None else scene.primitives:
+            shape = _bullet_shape(primitive)
+            if "length" in shape:  # a cylinder: its collision shape names the length "height"
+                collision = pybullet.createCollisionShape(
+                    shapeType=shape["shapeType"], radius=shape["radius"], height=shape["length"], physicsClientId=cid
+                )
+            else:
+                collision = pybullet.createCollisionShape(**shape, physicsClientId=cid)
+            visual = pybullet.createVisualShape(**shape, rgbaColor=OBSTACLE_RGBA, physicsClientId=cid)
+            body = pybullet.createMultiBody(
+                baseMass=0.0,
+                baseCollisionShapeIndex=collision,
+                baseVisualShapeIndex=visual,
+                basePosition=list(primitive.centre_m),
+                baseOrientation=list(primitive.quat_xyzw),
+                physicsClientId=cid,
+            )
+            pybullet.setCollisionFilterGroupMask(body, -1, OBSTACLE_GROUP, ARM_GROUP, physicsClientId=cid)
+            self._obstacle_index[body] = len(self._obstacle_ids)
+            self._obstacle_ids.append(body)
+
+    def obstacle_contact(self) -> tuple[str, int] | None:
+        """A contact between arm 0 and the scene after the last step, as (the URDF link's name, the obstacle's
+        index in the scene), or None."""
+        if not self._obstacle_ids:
+            return None
+        cid = self.client_id
+        for point in pybullet.getContactPoints(bodyA=self.robot_id, physicsClientId=cid):
+            if point[2] in self._obstacle_index:
+                link = point[3]
+                if link < 0:
+                    name = pybullet.getBodyInfo(self.robot_id, physicsClientId=cid)[0].decode()
+                else:
+                    name = pybullet.getJointInfo(self.robot_id, link, physicsClientId=cid)[12].decode()
+                return name, self._obstacle_index[point[2]]
+        return None
 
     def show_goals(self, goals: np.ndarray, radius_m: float = 0.03) -> None:
         """Draw the goals as visual-only spheres (no collision, no mass), reusing earlier markers."""

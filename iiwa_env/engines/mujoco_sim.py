@@ -16,6 +16,7 @@ from iiwa_env.actuation import BackgroundTorques
 from iiwa_env.engines.mujoco_model import PAYLOAD_BODY, compile_arm, import_mujoco
 from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
+from iiwa_env.scenes import Scene
 from iiwa_env.world import check_world
 
 
@@ -174,6 +175,15 @@ class MujocoSim:
         """Every arm's joint state as rows (n_arms, 2 n): q [rad] then dq [rad/s]."""
         self.check_open()
         return np.array([np.concatenate([data.qpos, data.qvel]) for data in self.datas])
+
+    def load_scene(self, scene: Scene | None) -> None:
+        """Scenes are not compiled into the MuJoCo model yet: ValueError for any scene (None is the empty world)."""
+        if scene is not None:
+            raise ValueError("scene needs backend='pybullet': the MuJoCo backend has no obstacles yet")
+
+    def obstacle_contact(self) -> tuple[str, int] | None:
+        """No obstacles on this backend yet: never a contact."""
+        return None
 
     def show_goals(self, goals: np.ndarray, radius_m: float = 0.03) -> None:
         """Nothing to draw: this backend has no window or renderer."""

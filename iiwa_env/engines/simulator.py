@@ -12,6 +12,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from iiwa_env.perturbations import Dynamics
+from iiwa_env.scenes import Scene
 
 
 @runtime_checkable
@@ -69,6 +70,14 @@ class Simulator(Protocol):
 
     def joint_states_rows(self) -> np.ndarray:
         """Every arm's joint state as rows (n_arms, 2 n): q [rad] then dq [rad/s]."""
+        ...
+
+    def load_scene(self, scene: Scene | None) -> None:
+        """Replace the world's obstacles with `scene`'s (static, colliding with arm 0); None removes them."""
+        ...
+
+    def obstacle_contact(self) -> tuple[str, int] | None:
+        """(arm 0's link name, the obstacle's index in the scene) of a contact after the last step, or None."""
         ...
 
     def show_goals(self, goals: np.ndarray, radius_m: float = 0.03) -> None:
