@@ -157,7 +157,7 @@ class IiwaReachEnv(gym.Env):
     `scene=` takes back), random goals come from configurations clear of every obstacle, each step's info has
     `min_clearance_m` (the arm's smallest distance to the scene [m], < 0 in penetration, from the URDF's collision
     hulls) and `contact` (None, or the link and obstacle index touching), and success also needs an episode
-    without contact. PyBullet only for now, one arm (not the vector env).
+    without contact. On either engine (the same hulls; each reports its own contacts), one arm (not the vector env).
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
     at each reset from the env's generator (`iiwa_env.perturbations`).

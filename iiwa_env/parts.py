@@ -179,17 +179,9 @@ def make_parts(
         backend=backend,
         physics_threads=_physics_threads(physics_threads, backend),
         plant_spec=plant_spec,
-        scene=_checked_scene(scene, backend),
+        scene=SceneSpec(scene),
         terminate_on_contact=validation.flag("terminate_on_contact", terminate_on_contact),
     )
-
-
-def _checked_scene(scene: Any, backend: str) -> SceneSpec:
-    """`scene` as a `SceneSpec`; ValueError for a malformed one, or any scene on MuJoCo (not compiled there yet)."""
-    spec = SceneSpec(scene)
-    if not spec.empty and backend != "pybullet":
-        raise ValueError("scene needs backend='pybullet': the MuJoCo backend has no obstacles yet")
-    return spec
 
 
 PLANT_KINEMATICS_TOL_M = 1e-6

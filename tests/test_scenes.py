@@ -130,9 +130,40 @@ def test_contact_is_reported_scored_and_can_end_the_episode() -> None:
     assert step["contact"]["link"].startswith("lbr_iiwa_link") and 0 <= step["contact"]["obstacle"] < 6
 
 
-def test_scenes_are_refused_where_they_do_not_run_yet() -> None:
-    with pytest.raises(ValueError, match="scene needs backend='pybullet'"):
-        gym.make("IiwaReach-v0", scene="table", backend="mujoco")
+def _first_contacts(backend: str, family: str, seeds: range) -> list[tuple]:
+    """Per seed: (step, link, obstacle) of the report's impedance law's first contact, or None."""
+    from baselines import make_policy
+
+    env = gym.make("IiwaReach-v0", goal_sampling="random", scene=family, backend=backend)
+    policy, out = make_policy("impedance", env), []
+    for seed in seeds:
+        obs, info = env.reset(seed=seed)
+        policy.reset(obs, info)
+        first = None
+        for step in range(env.unwrapped.max_episode_steps):
+            obs, _, _, _, step_info = env.step(policy(obs))
+            if first is None and step_info["contact"] is not None:
+                first = (step, step_info["contact"]["link"], step_info["contact"]["obstacle"])
+                break
+        out.append(first)
+    env.close()
+    return out
+
+
+@pytest.mark.parametrize("family", ["bookshelf_small", "table"])
+def test_the_engines_agree_on_which_episodes_touch_and_where(family: str) -> None:
+    bullet = _first_contacts("pybullet", family, range(2))
+    mujoco = _first_contacts("mujoco", family, range(2))
+    assert [c is None for c in bullet] == [c is None for c in mujoco]
+    for ours, theirs in zip(bullet, mujoco, strict=True):
+        if ours is not None:
+            assert ours[1:] == theirs[1:]  # the same link meets the same obstacle
+            assert abs(ours[0] - theirs[0]) <= 50  # PyBullet's contact margin reports it a few ms earlier
+    if family == "bookshelf_small":
+        assert all(c is not None for c in bullet)  # the report's law meets the shelf
+
+
+def test_scenes_are_refused_where_they_do_not_run() -> None:
     with pytest.raises(ValueError, match="scene must be None for the vector env"):
         gym.make_vec("IiwaReach-v0", num_envs=2, vectorization_mode="vector_entry_point", scene="table")
     env = gym.make("IiwaReach-v0", scene=[{"type": "sphere", "centre_m": [0.0, 0.0, 0.9], "radius_m": 0.2}])

@@ -6,6 +6,7 @@ Pinocchio in tests/test_mujoco.py):
 - visual and collision elements dropped before compiling: the arm moves in free space with no contacts
   (as on PyBullet), and MuJoCo needs none of the meshes; rendering stays with the PyBullet backend; with
   no geoms left, the collision stage is switched off (`mjDSBL_CONTACT`), which saves its pass per step;
+  with a scene, the collision meshes stay and the obstacles join them (`_add_scene`);
 - `fusestatic="false"`: links on fixed joints stay bodies (a fused end-effector frame would vanish);
 - `balanceinertia="false"`: the URDF's inertia as written;
 - the URDF's joint damping and friction, which MuJoCo's URDF import reads, set to 0 (PyBullet's are switched
@@ -29,11 +30,13 @@ the sum as `Actuation.applied_torque`'s does; a `jointactuatorfrc` sensor per jo
 
 from __future__ import annotations
 
+import os
 import xml.etree.ElementTree as ET
 from typing import Any
 
 from iiwa_env.actuation import BackgroundTorques
 from iiwa_env.robots import RobotSpec
+from iiwa_env.scenes import Box, Cylinder, Scene
 from iiwa_env.world import GRAVITY_MPS2
 
 INSTALL_HINT = 'the MuJoCo backend needs the mujoco extra: pip install -e ".[mujoco]"'
@@ -50,25 +53,34 @@ def import_mujoco() -> Any:
     return mujoco
 
 
-def mujoco_xml(spec: RobotSpec) -> str:
-    """`spec`'s URDF without visual and collision elements, with the compiler settings of the docstring."""
+def mujoco_xml(spec: RobotSpec, *, collision: bool = False) -> str:
+    """`spec`'s URDF without visual elements and, unless `collision`, without collision elements, with the
+    compiler settings of the docstring (and the URDF's folder as the meshes' folder)."""
     root = ET.parse(spec.urdf_path).getroot()
     for link in root.iter("link"):
-        for tag in ("visual", "collision"):
+        for tag in ("visual",) if collision else ("visual", "collision"):
             for element in link.findall(tag):
                 link.remove(element)
     extension = ET.SubElement(root, "mujoco")
-    ET.SubElement(extension, "compiler", {"fusestatic": "false", "discardvisual": "true", "balanceinertia": "false"})
+    settings = {"fusestatic": "false", "discardvisual": "true", "balanceinertia": "false"}
+    if collision:
+        settings["meshdir"] = os.path.dirname(os.path.abspath(spec.urdf_path))
+    ET.SubElement(extension, "compiler", settings)
     return ET.tostring(root, encoding="unicode")
 
 
-def compile_arm(spec: RobotSpec, time_step_s: float, background: BackgroundTorques | None = None) -> Any:
+def compile_arm(
+    spec: RobotSpec, time_step_s: float, background: BackgroundTorques | None = None, scene: Scene | None = None
+) -> Any:
     """`spec`'s arm compiled by MuJoCo: no damping or friction, the spec's armature (its rotor inertia with
     `with_rotor_inertia`, else none), the payload body, gravity along -z, semi-implicit Euler at time_step_s,
-    and with `background` the actuators of the module docstring. Raises ValueError when the compiled joints
-    are not the spec's or the end-effector link is not a body."""
+    with `background` the actuators of the module docstring, and with `scene` the arm's collision meshes and
+    the obstacles (`_add_scene`). Raises ValueError when the compiled joints are not the spec's or the
+    end-effector link is not a body."""
     mujoco = import_mujoco()
-    model_spec = mujoco.MjSpec.from_string(mujoco_xml(spec))
+    model_spec = mujoco.MjSpec.from_string(mujoco_xml(spec, collision=scene is not None))
+    if scene is not None:
+        _add_scene(mujoco, model_spec, scene)
     ee_body = model_spec.body(spec.ee_frame)
     if ee_body is None:
         raise ValueError(f"link {spec.ee_frame!r} is not a body of {spec.urdf_path} in MuJoCo")
@@ -86,8 +98,39 @@ def compile_arm(spec: RobotSpec, time_step_s: float, background: BackgroundTorqu
     model.opt.gravity[:] = (0.0, 0.0, GRAVITY_MPS2)
     model.opt.timestep = float(time_step_s)
     model.opt.integrator = int(mujoco.mjtIntegrator.mjINT_EULER)
-    model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)  # no geoms: skip collision detection
+    if scene is None:
+        model.opt.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_CONTACT)  # no geoms: skip collision detection
     return model
+
+
+ARM_CONTYPE, OBSTACLE_CONTYPE = 1, 2
+"""Contact bits of a scene's model: an arm geom (contype 1, conaffinity 2) meets an obstacle (2, 1), never
+another arm geom, as on PyBullet."""
+OBSTACLE_PREFIX = "obstacle_"
+
+
+def _add_scene(mujoco: Any, model_spec: Any, scene: Scene) -> None:
+    """The arm's collision geoms (the URDF's meshes, which MuJoCo collides as their convex hulls) set to meet
+    obstacles only, and each primitive as a static world geom `obstacle_<index>`."""
+    for geom in model_spec.geoms:
+        geom.contype, geom.conaffinity = ARM_CONTYPE, OBSTACLE_CONTYPE
+    for index, primitive in enumerate(scene.primitives):
+        x, y, z, w = primitive.quat_xyzw
+        if isinstance(primitive, Box):
+            kind, size = mujoco.mjtGeom.mjGEOM_BOX, list(primitive.half_extents_m)
+        elif isinstance(primitive, Cylinder):
+            kind, size = mujoco.mjtGeom.mjGEOM_CYLINDER, [primitive.radius_m, primitive.half_length_m, 0.0]
+        else:
+            kind, size = mujoco.mjtGeom.mjGEOM_SPHERE, [primitive.radius_m, 0.0, 0.0]
+        model_spec.worldbody.add_geom(
+            name=f"{OBSTACLE_PREFIX}{index}",
+            type=kind,
+            size=size + [0.0] * (3 - len(size)),
+            pos=list(primitive.centre_m),
+            quat=[w, x, y, z],  # MuJoCo's order
+            contype=OBSTACLE_CONTYPE,
+            conaffinity=ARM_CONTYPE,
+        )
 
 
 def _add_background(mujoco: Any, model_spec: Any, background: BackgroundTorques) -> None:

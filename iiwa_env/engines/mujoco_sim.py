@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 
 from iiwa_env.actuation import BackgroundTorques
-from iiwa_env.engines.mujoco_model import PAYLOAD_BODY, compile_arm, import_mujoco
+from iiwa_env.engines.mujoco_model import OBSTACLE_PREFIX, PAYLOAD_BODY, compile_arm, import_mujoco
 from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
 from iiwa_env.scenes import Scene
@@ -56,13 +56,20 @@ class MujocoSim:
         self._link_bodies = [int(model0.jnt_bodyid[j]) for j in range(spec.n_joints)]  # each joint's child body
         self._link_masses_kg = model0.body_mass[self._link_bodies].copy()
         self._link_inertias = model0.body_inertia[self._link_bodies].copy()
+        self._threads = threads
         self._rollout = _BackgroundRollout(self, threads) if background is not None else None
-        # Arm 0's model, data and buffers, read once: each attribute read of an MjData array builds a new
-        # numpy view, and the env's 1 kHz step reads them every step.
-        self._model0, data = self.models[0], self.datas[0]
-        self._data0, self._mj_step = data, self._mujoco.mj_step
-        self._qfrc_applied, self._qpos, self._qvel = data.qfrc_applied, data.qpos, data.qvel
+        self._dynamics: list[Dynamics | None] = [None] * n_arms  # the last given, kept over a recompile
+        self._obstacle_geoms: dict[int, int] = {}  # geom id -> its primitive's index in the scene
+        self._mj_step = self._mujoco.mj_step
+        self._cache_arm0()
         self._open = True
+
+    def _cache_arm0(self) -> None:
+        """Arm 0's model, data and buffers, read once: each attribute read of an MjData array builds a new
+        numpy view, and the env's 1 kHz step reads them every step."""
+        self._model0, data = self.models[0], self.datas[0]
+        self._data0 = data
+        self._qfrc_applied, self._qpos, self._qvel = data.qfrc_applied, data.qpos, data.qvel
 
     @property
     def applies_background(self) -> bool:
@@ -86,6 +93,7 @@ class MujocoSim:
 
     def apply_dynamics(self, dynamics: Dynamics, arm: int = 0) -> None:
         """Give an episode's drawn link masses, payload, joint damping and joint friction to arm `arm`."""
+        self._dynamics[arm] = dynamics
         self.set_link_mass_scale(dynamics.link_mass_scale, arm=arm)
         self.set_payload_mass(dynamics.payload_mass, arm=arm)
         self.set_joint_damping(dynamics.joint_damping, arm=arm)
@@ -177,13 +185,43 @@ class MujocoSim:
         return np.array([np.concatenate([data.qpos, data.qvel]) for data in self.datas])
 
     def load_scene(self, scene: Scene | None) -> None:
-        """Scenes are not compiled into the MuJoCo model yet: ValueError for any scene (None is the empty world)."""
-        if scene is not None:
-            raise ValueError("scene needs backend='pybullet': the MuJoCo backend has no obstacles yet")
+        """Recompile arm 0 with `scene`'s obstacles and the arm's collision meshes (`compile_arm`; None: the
+        free-space model), keeping the dynamics given since construction; the state is the reset's to set."""
+        self.check_open()
+        if self.n_arms > 1 and scene is not None:
+            raise ValueError("scenes need a world of one arm (the vector env has no scenes)")
+        model = compile_arm(self.spec, self.time_step_s, self.background, scene)
+        self.models[0], self.datas[0] = model, self._mujoco.MjData(model)
+        self._obstacle_geoms = {} if scene is None else self._geoms_named(model, OBSTACLE_PREFIX)
+        self._cache_arm0()
+        if self._rollout is not None:
+            self._rollout.close()
+            self._rollout = _BackgroundRollout(self, self._threads)
+        if self._dynamics[0] is not None:
+            self.apply_dynamics(self._dynamics[0])
 
     def obstacle_contact(self) -> tuple[str, int] | None:
-        """No obstacles on this backend yet: never a contact."""
+        """A contact between arm 0 and the scene after the last step, as (the arm body's name, the obstacle's
+        index in the scene), or None."""
+        if not self._obstacle_geoms:
+            return None
+        model, data, mujoco = self.models[0], self.datas[0], self._mujoco
+        for k in range(data.ncon):
+            geoms = (int(data.contact[k].geom1), int(data.contact[k].geom2))
+            for obstacle, other in (geoms, geoms[::-1]):
+                if obstacle in self._obstacle_geoms:
+                    body = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, int(model.geom_bodyid[other]))
+                    return body, self._obstacle_geoms[obstacle]
         return None
+
+    def _geoms_named(self, model, prefix: str) -> dict[int, int]:
+        """geom id -> the index in its name `<prefix><index>`, for the geoms so named."""
+        mujoco, out = self._mujoco, {}
+        for geom in range(model.ngeom):
+            name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, geom) or ""
+            if name.startswith(prefix):
+                out[geom] = int(name[len(prefix) :])
+        return out
 
     def show_goals(self, goals: np.ndarray, radius_m: float = 0.03) -> None:
         """Nothing to draw: this backend has no window or renderer."""
