@@ -5,6 +5,7 @@
     python scripts/evaluate.py --model runs/sac --fixed-episodes 20 --env-kwargs '{"init_qpos_noise": 0.02}'
     python scripts/evaluate.py --robot all          # the same tables for every arm of iiwa_env.robots.ROBOTS
     python scripts/evaluate.py --num-envs 16        # 16 episodes at a time on the vector env: the same tables
+    python scripts/evaluate.py --scene bookshelf_small   # in a scene: success needs no contact; contact columns
 
 Prints a Markdown table per goal set and writes results.json, results.csv and the report's figures
 (desired vs actual joint and end-effector positions and velocities) to --out.
@@ -39,6 +40,7 @@ from baselines.evaluation.journal import Journal, JournalMismatchError
 from baselines.evaluation.plots import plot_episode
 from baselines.evaluation.thresholds import THRESHOLDS_M, curves_by_policy, peer_success, plot_curves
 from iiwa_env.robots import ROBOTS
+from iiwa_env.scenes import FAMILIES
 
 PROG = "evaluate.py"
 DEFAULT_ENV_ID = "IiwaReach-v0"
@@ -94,6 +96,11 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--out, and each policy's success at the peers' 5 cm (and 0.2 rad for pose goals)",
     )
     parser.add_argument(
+        "--scene",
+        default=None,
+        help=f"obstacles around the arm: a family of iiwa_env.scenes ({', '.join(FAMILIES)}), drawn per episode",
+    )
+    parser.add_argument(
         "--num-envs",
         type=int,
         default=1,
@@ -124,6 +131,14 @@ def main(argv: list[str] | None = None) -> int:
     if args.num_envs > 1 and (args.workers > 1 or args.ray_address):
         fail(PROG, "--num-envs runs the arms in this process: give it without --workers or --ray-address")
     env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
+    if args.scene is not None:
+        if args.scene not in FAMILIES:
+            fail(PROG, f"--scene must be one of {', '.join(FAMILIES)}, got {args.scene!r}")
+        if "scene" in env_kwargs:
+            fail(PROG, "give the scene with --scene or in --env-kwargs, not both")
+        if args.num_envs > 1:
+            fail(PROG, "--scene runs on a single env: give it without --num-envs")
+        env_kwargs["scene"] = args.scene
     if args.robot is not None and args.robot != "all" and args.robot not in ROBOTS:
         fail(PROG, f"unknown robot {args.robot!r}; known: {', '.join(ROBOTS)}, or all")
     if args.robot is not None and "robot" in env_kwargs:

@@ -560,6 +560,9 @@ class Impedance(CartesianController):
 CONTROLLERS: dict[str, type[Controller]] = {cls.name: cls for cls in (JointPDOnIK, ResolvedRate, Impedance)}
 """The report's three laws by name."""
 
+SCENE_CONTROLLERS = ("planned_joint_pd",)
+"""The controllers for scenes, by name (`baselines.control.planned`; OMPL, extra `plan`)."""
+
 
 def make_controller(
     name: str,
@@ -598,10 +601,18 @@ def make_controller(
 def build_controller(name: str, *, robot: RobotSpec | str, control_dt_s: float, **options: Any) -> Controller:
     """`make_controller` with the control period [s] itself (an env's `dt`, kept to its bits); `options`
     are the controller's keywords (`robust`, `loop_delay_s`, `gravity_by_robot`, `goal_type`) and gains fields."""
-    if name not in CONTROLLERS:
-        raise ValueError(f"unknown policy {name!r}; known policies: {', '.join(CONTROLLERS)}")
+    if name not in CONTROLLERS and name not in SCENE_CONTROLLERS:
+        known = ", ".join([*CONTROLLERS, *SCENE_CONTROLLERS])
+        raise ValueError(f"unknown policy {name!r}; known policies: {known}")
     keywords = ("robust", "loop_delay_s", "gravity_by_robot", "goal_type")
-    controller = CONTROLLERS[name](
+    if name in SCENE_CONTROLLERS:  # imported here: the planner baseline imports this module
+        from baselines.control.planned import PlannedJointPD
+
+        keywords += ("scene", "planner", "margin_m", "time_limit_s")
+        controller_cls: type[Controller] = PlannedJointPD
+    else:
+        controller_cls = CONTROLLERS[name]
+    controller = controller_cls(
         robot, control_dt_s=control_dt_s, **{k: options.pop(k) for k in keywords if k in options}
     )
     if options:

@@ -49,6 +49,9 @@ def _play(env: Any, act: Callable[[Any], Any], obs: Any) -> EpisodeRecord:
         record.at_limit.append(info["joints_at_position_limit"])
         if "rotation_error" in info:
             record.rotation_error_rad.append(info["rotation_error"])
+        if "min_clearance_m" in info:  # in a scene
+            record.clearance_m.append(info["min_clearance_m"])
+            record.contact.append(info["contact"] is not None)
     record.wall_time_s = time.perf_counter() - wall_start
     record.info, record.terminated = info, terminated
     return record
@@ -203,9 +206,24 @@ def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
                 "limit_clearance_deg": float(np.rad2deg(min(r.limit_clearance_rad for r in mine))),
                 "worst_seed": mine[int(np.argmax(badness))].seed,
                 **rotation,
+                **_scene_columns(mine),
             }
         )
     return rows
+
+
+def _scene_columns(results: list[EpisodeResult]) -> dict[str, float]:
+    """In a scene: the episodes with a contact, and the median and worst of the episodes' smallest clearance
+    [mm]; empty without a scene."""
+    if any(r.min_clearance_m is None for r in results):
+        return {}
+    clearance_mm = np.array([r.min_clearance_m for r in results]) * 1e3
+    return {
+        "contact_episodes": sum(r.contact_fraction > 0.0 for r in results),
+        "min_clearance_mm_median": float(np.median(clearance_mm)),
+        "min_clearance_mm_worst": float(clearance_mm.min()),
+        "worst_clearance_seed": results[int(np.argmin(clearance_mm))].seed,
+    }
 
 
 def _rotation_columns(results: list[EpisodeResult]) -> dict[str, float]:
@@ -230,6 +248,8 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
     if pose:
         goal_headers += [f"goal {i} angle mrad (mean / max)" for i in range(1, n_goals + 1)]
         goal_headers.append("median mm / mrad")
+    if any("contact_episodes" in r for r in rows):
+        goal_headers += ["contact episodes", "min clearance mm (median / worst, its seed)"]
     headers = [
         "policy",
         "episodes",
@@ -266,6 +286,11 @@ def _summary_cells(r: dict[str, Any], n_goals: int, pose: bool) -> list[str]:
     ]
     if pose:
         goal_cells += _rotation_cells(r, n_goals)
+    if "contact_episodes" in r:
+        goal_cells += [
+            str(r["contact_episodes"]),
+            f"{r['min_clearance_mm_median']:.1f} / {r['min_clearance_mm_worst']:.1f}, {r['worst_clearance_seed']}",
+        ]
     return [
         r["policy"],
         str(r["episodes"]),

@@ -75,6 +75,8 @@ class EpisodeResult:
         median_compute_us: median policy time per step [us].
         deadline_rotation_errors_rad: pose goals: the geodesic angle to each goal's orientation at its
             deadline [rad]; None for position goals.
+        contact_fraction: in a scene, the fraction of steps with an arm-obstacle contact (None: no scene).
+        min_clearance_m: in a scene, the smallest arm-obstacle distance of the episode [m] (None: no scene).
     """
 
     policy: str
@@ -93,6 +95,8 @@ class EpisodeResult:
     median_compute_us: float
     trace: EpisodeTrace | None = field(default=None, repr=False)
     deadline_rotation_errors_rad: list[float] | None = None
+    contact_fraction: float | None = None
+    min_clearance_m: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready scores (without the trace)."""
@@ -119,6 +123,8 @@ class EpisodeRecord:
     at_limit: list[np.ndarray] = field(default_factory=list)
     compute_s: list[float] = field(default_factory=list)
     rotation_error_rad: list[float] = field(default_factory=list)
+    clearance_m: list[float] = field(default_factory=list)
+    contact: list[bool] = field(default_factory=list)
     info: dict = field(default_factory=dict)
     terminated: bool = False
     wall_time_s: float = 0.0
@@ -187,4 +193,6 @@ def score_episode(
         deadline_rotation_errors_rad=[float(e) for e in info["deadline_rotation_errors"]]
         if "deadline_rotation_errors" in info
         else None,
+        contact_fraction=float(np.mean(played.contact)) if played.contact else None,
+        min_clearance_m=float(min(played.clearance_m)) if played.clearance_m else None,
     )

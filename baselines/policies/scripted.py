@@ -63,6 +63,8 @@ class ScriptedPolicy:
         q, dq = self.obs_layout.joint_state(obs)
         # An env with a delay line applies zero actions until the first command arrives.
         tau_before_nm = self.actuation.torque(np.zeros(q.shape), q, dq) if self.controller.robust else None
+        if hasattr(self.controller, "use_scene"):  # a controller for scenes plans among this episode's obstacles
+            self.controller.use_scene(info.get("scene"))
         self.controller.reset(q, info["goals"], info["deadlines"], tau_before_nm=tau_before_nm)
 
     def reference_ee(self, t_s: float) -> np.ndarray | None:

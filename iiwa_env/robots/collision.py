@@ -68,6 +68,7 @@ class ArmCollision:
         self.scene = scene
         self._n_links = len(self._arm)
         self._geometry, self._geometry_data = geometry, pin.GeometryData(geometry)
+        self._margin_m = 0.0  # the collision requests' security margin
 
     def clearance(self, q: np.ndarray) -> Clearance:
         """The smallest distance between the arm at q [rad] and the scene, with its pair and witness points."""
@@ -86,8 +87,13 @@ class ArmCollision:
         )
 
     def is_free(self, q: np.ndarray, margin_m: float = 0.0) -> bool:
-        """Whether every link is farther than `margin_m` [m] from every obstacle at q [rad]."""
-        return self.clearance(q).distance_m > margin_m
+        """Whether every link is farther than `margin_m` [m] from every obstacle at q [rad]: coal's collision
+        test with that security margin, stopping at the first pair within it (a fifth of `clearance`'s cost)."""
+        if margin_m != self._margin_m:
+            for request in self._geometry_data.collisionRequests:
+                request.security_margin = margin_m
+            self._margin_m = margin_m
+        return not pin.computeCollisions(self.model.model, self._data, self._geometry, self._geometry_data, q, True)
 
 
 def _coal_shape(coal, primitive: Primitive):
