@@ -35,6 +35,7 @@ from tqdm import tqdm
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
+from baselines.control.controllers import SCENE_CONTROLLERS
 from baselines.evaluation.episode import EpisodeResult, evaluate, markdown_table, run_episode, summarize
 from baselines.evaluation.journal import Journal, JournalMismatchError
 from baselines.evaluation.plots import plot_episode
@@ -52,7 +53,8 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         "--policies",
         nargs="*",
         default=list(POLICIES),
-        help=f"any of {', '.join(POLICIES)} (none: score only the --model agents)",
+        help=f"any of {', '.join(POLICIES)}, or in a scene {', '.join(SCENE_CONTROLLERS)} (the OMPL planner, extra "
+        "plan); none: score only the --model agents",
     )
     parser.add_argument("--episodes", type=int, default=50, help="random-goal episodes per policy (0: none)")
     parser.add_argument("--fixed-episodes", type=int, default=1, help="episodes on the report's goals per policy")
@@ -114,9 +116,9 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
 
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
-    unknown = [p for p in args.policies if p not in POLICIES]
+    unknown = [p for p in args.policies if p not in POLICIES and p not in SCENE_CONTROLLERS]
     if unknown:
-        fail(PROG, f"unknown policy {unknown[0]!r}; known policies: {', '.join(POLICIES)}")
+        fail(PROG, f"unknown policy {unknown[0]!r}; known policies: {', '.join([*POLICIES, *SCENE_CONTROLLERS])}")
     if args.episodes < 0 or args.fixed_episodes < 0 or args.episodes + args.fixed_episodes == 0:
         fail(PROG, "--episodes and --fixed-episodes must be >= 0, and not both 0")
     if not args.policies and not args.model:
@@ -266,6 +268,13 @@ def policy_factories(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, 
         for name in args.policies
         for robust in variants
     }
+    if any(name in SCENE_CONTROLLERS for name in args.policies):
+        from baselines.control.planning import import_ompl
+
+        try:
+            import_ompl()
+        except ImportError as error:
+            fail(PROG, str(error))
     if args.policies:
         probe = gym.make(args.env_id, **env_kwargs)
         try:
