@@ -393,6 +393,8 @@ class IiwaReachEnv(gym.Env):
             "dynamics": self._dynamics,
             "delayed_actions": self._delay.pending(),
             "obs_flat": self._obs_flat.copy(),
+            "scene": None if self.obstacles is None or self.obstacles.scene is None else self.obstacles.scene,
+            "touched": self._touched,
         }
         render = {
             "render_mode": self.render_mode,
@@ -411,6 +413,9 @@ class IiwaReachEnv(gym.Env):
             return
         q, dq = snapshot["q"], snapshot["dq"]
         self.task.set_goals(snapshot["goals"])
+        if snapshot["scene"] is not None:  # the episode's drawn scene, in the engine and the collision model
+            self.obstacles.use(snapshot["scene"])
+        self._touched = snapshot["touched"]
         self.sim.reset_state(q, dq)
         if not self.perturbations.nominal:
             self._use_dynamics(snapshot["dynamics"])

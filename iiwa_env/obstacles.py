@@ -41,7 +41,7 @@ class Obstacles:
             scene = self.spec.fixed or draw_family(
                 self.spec.family, rng, reach_m=self._reach_m, shoulder_z_m=self._shoulder_z_m
             )
-            self._use(scene)
+            self.use(scene)
             if self.collision.is_free(q_start, START_CLEARANCE_M):
                 return scene
         what = f"scene {scene.name!r}" if self.spec.fixed is not None else f"{MAX_SCENE_DRAWS} draws of {scene.name!r}"
@@ -63,7 +63,8 @@ class Obstacles:
         contact = None if touching is None else {"link": touching[0], "obstacle": touching[1]}
         return self.collision.clearance(q).distance_m, contact
 
-    def _use(self, scene: Scene) -> None:
+    def use(self, scene: Scene) -> None:
+        """Load `scene` in the engine and the collision model (nothing to do when it is the current one)."""
         if scene is self.scene:
             return
         if self.collision is None:

@@ -169,3 +169,20 @@ def test_scenes_are_refused_where_they_do_not_run() -> None:
     env = gym.make("IiwaReach-v0", scene=[{"type": "sphere", "centre_m": [0.0, 0.0, 0.9], "radius_m": 0.2}])
     with pytest.raises(ValueError, match="the start posture does not clear scene"):
         env.reset(seed=0)
+
+
+def test_a_copy_continues_the_episode_in_its_scene() -> None:
+    import copy
+
+    env = gym.make("IiwaReach-v0", goal_sampling="random", scene="table_pick").unwrapped
+    _, info = env.reset(seed=6)
+    action = np.full(7, 0.02, dtype=np.float32)
+    for _ in range(20):
+        env.step(action)
+    twin = copy.deepcopy(env)
+    for _ in range(30):
+        ours, theirs = env.step(action), twin.step(action)
+        assert np.array_equal(ours[0], theirs[0])
+        # GJK warm-starts from its last query, so two histories agree to its tolerance, not to the bit.
+        assert ours[4]["min_clearance_m"] == pytest.approx(theirs[4]["min_clearance_m"], abs=1e-9)
+    assert twin.obstacles.scene.to_dict() == info["scene"]
