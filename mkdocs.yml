@@ -21,6 +21,7 @@ nav:
   - Agents: agents.md
   - Arms: arms.md
   - Robustness: robustness.md
+  - Scenes: scenes.md
   - Robots: robot.md
   - Scale: scale.md
   - Viewer: viewer.md
