@@ -92,6 +92,16 @@ def _scores(results) -> str:
     return json.dumps([{k: v for k, v in r.to_dict().items() if k not in TIMED_FIELDS} for r in results])
 
 
+def _one_arm_and_rows(kwargs: dict, policies: dict, seeds, *, num_envs: int) -> tuple[list, list]:
+    """The same episodes evaluated one arm at a time and num_envs at a time on the vector env."""
+    make_env = lambda **extra: gym.make("IiwaReach-v0", **{**kwargs, **extra})  # noqa: E731
+    one = evaluate(make_env, policies, seeds)
+    rows = evaluate(
+        make_env, policies, seeds, num_envs=num_envs, make_vec_env=_vector_env_maker("IiwaReach-v0", kwargs)
+    )
+    return one, rows
+
+
 @pytest.mark.parametrize("backend", ["pybullet", "mujoco"])
 def test_evaluate_on_the_vector_env_scores_as_one_arm_at_a_time(backend: str) -> None:
     kwargs = {"goal_sampling": "random", "backend": backend}
@@ -100,14 +110,7 @@ def test_evaluate_on_the_vector_env_scores_as_one_arm_at_a_time(backend: str) ->
         "joint_pd_ik+robust": lambda env: make_policy("joint_pd_ik", env, robust=True),
     }
     seeds = range(40, 45)  # two batches of 3: a full one and a last one of 2
-    one = evaluate(lambda **extra: gym.make("IiwaReach-v0", **{**kwargs, **extra}), policies, seeds)
-    rows = evaluate(
-        lambda **extra: gym.make("IiwaReach-v0", **{**kwargs, **extra}),
-        policies,
-        seeds,
-        num_envs=3,
-        make_vec_env=_vector_env_maker("IiwaReach-v0", kwargs),
-    )
+    one, rows = _one_arm_and_rows(kwargs, policies, seeds, num_envs=3)
     assert _scores(rows) == _scores(one)
     assert [r.seed for r in rows] == [*seeds, *seeds]
     assert all(r.median_compute_us > 0.0 for r in rows)
@@ -123,15 +126,7 @@ def test_agents_on_the_vector_env_run_one_bound_agent_per_row() -> None:
     assert isinstance(agent.bind(vec_env), PolicyRows)
     vec_env.close()
     policies = {agent.name: agent.bind}
-    seeds = [3, 4]
-    one = evaluate(lambda **extra: gym.make("IiwaReach-v0", **{**kwargs, **extra}), policies, seeds)
-    rows = evaluate(
-        lambda **extra: gym.make("IiwaReach-v0", **{**kwargs, **extra}),
-        policies,
-        seeds,
-        num_envs=2,
-        make_vec_env=_vector_env_maker("IiwaReach-v0", kwargs),
-    )
+    one, rows = _one_arm_and_rows(kwargs, policies, [3, 4], num_envs=2)
     assert _scores(rows) == _scores(one)
 
 

@@ -105,7 +105,9 @@ def test_every_quick_shell_command_runs(command, tmp_path):
 
 
 def test_the_shell_commands_were_collected():
-    assert len(SHELL_COMMANDS) >= 10 and any(c.endswith("python scripts/evaluate.py") for c in SHELL_COMMANDS)
+    assert len(SHELL_COMMANDS) >= 10 and any(
+        c.endswith("python scripts/evaluate.py --num-envs 16") for c in SHELL_COMMANDS
+    )
     assert [c for c in SHELL_COMMANDS if c not in _exempt()]  # some run here, not every one is exempt
 
 

@@ -85,13 +85,18 @@ TIME_COLUMNS = ("compute us/step", "real-time factor")
 """The main job's table columns that are times (they change with the machine's load)."""
 
 
-def evaluate_run(tree: Path) -> tuple[float, list[list[str]]]:
-    """Wall time [s] of the main job, `python scripts/evaluate.py`, in the code of `tree`, and the rows of
-    the tables it printed without their time columns."""
+MAIN_JOB_ARGS = ("--num-envs", "16")
+"""The arguments of this tree's README main command, `python scripts/evaluate.py --num-envs 16` (an older commit's
+main command is the plain `python scripts/evaluate.py`)."""
+
+
+def evaluate_run(tree: Path, args: tuple[str, ...] = ()) -> tuple[float, list[list[str]]]:
+    """Wall time [s] of the main job, `python scripts/evaluate.py` with `args`, in the code of `tree`, and the
+    rows of the tables it printed without their time columns."""
     with tempfile.TemporaryDirectory() as out:
         start = time.perf_counter()
         done = subprocess.run(
-            [sys.executable, "scripts/evaluate.py", "--out", out],
+            [sys.executable, "scripts/evaluate.py", *args, "--out", out],
             cwd=tree,
             env={**os.environ, "PYTHONPATH": str(tree)},
             capture_output=True,
@@ -139,8 +144,8 @@ def against_figures(rev: str, repeats: int, *, evaluate: bool, steps: int) -> di
         for _ in range(repeats):
             for label, tree in (("old", old_tree), ("new", ROOT)):
                 runs[label].append(policy_step_figures(tree, [1000, 1001], steps))
-                if evaluate:
-                    wall_s, tables[label] = evaluate_run(tree)
+                if evaluate:  # each tree's README main command
+                    wall_s, tables[label] = evaluate_run(tree, MAIN_JOB_ARGS if label == "new" else ())
                     walls[label].append(wall_s)
     figures: dict[str, object] = {"rev": rev, "repeats": repeats}
     if evaluate:
@@ -190,7 +195,8 @@ def against_markdown(fig: dict) -> list[str]:
         old_s, new_s = fig["old_evaluate_wall_s"], fig["new_evaluate_wall_s"]
         lines += [
             "",
-            f"`python scripts/evaluate.py`: {old_s:.0f} s on {fig['rev']}, {new_s:.0f} s on this tree "
+            f"the main job: `python scripts/evaluate.py` {old_s:.0f} s on {fig['rev']}, "
+            f"`python scripts/evaluate.py {' '.join(MAIN_JOB_ARGS)}` {new_s:.0f} s on this tree "
             f"({new_s / old_s:.2f} of the old wall time; medians of {fig['repeats']} alternating runs); its tables "
             + ("equal" if fig["tables_equal_but_times"] else "DIFFER")
             + f" in every column but {' and '.join(TIME_COLUMNS)}.",
