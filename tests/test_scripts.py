@@ -68,6 +68,11 @@ def test_evaluate_script_scores_every_arm_into_its_own_folder(tmp_path):
         (["--fixed-episodes", "-1"], "must be >= 0"),
         (["--robot", "iiwa"], "unknown robot 'iiwa'; known: iiwa14, iiwa14_cad"),
         (["--robot", "iiwa14", "--env-kwargs", '{"robot": "iiwa14"}'], "not both"),
+        (["--num-envs", "0"], "--num-envs must be >= 1, got 0"),
+        (["--num-envs", "4", "--workers", "2"], "without --workers"),
+        (["--scene", "kitchen"], "--scene must be one of table, table_pick"),
+        (["--scene", "box", "--num-envs", "4"], "--scene runs on a single env"),
+        (["--scene", "box", "--env-kwargs", '{"scene": "box"}'], "not both"),
     ],
 )
 def test_evaluate_script_bad_arguments_are_one_clear_line(args, message):
