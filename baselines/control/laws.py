@@ -136,8 +136,10 @@ def resolved_rate(
         if dq_max is not None:
             dq_null = dq_null * _room_for(dq_des, dq_null, dq_max)
         dq_des = dq_des + dq_null
-    if dq_max is not None:  # dividing by 1.0 where no joint is too fast leaves those rows' bits
-        dq_des = dq_des / np.maximum(np.max(np.abs(dq_des) / dq_max, axis=-1, keepdims=True), 1.0)
+    if dq_max is not None:
+        ratio = np.max(np.abs(dq_des) / dq_max, axis=-1, keepdims=True)
+        if (ratio > 1.0).any():  # dividing by 1.0 where no joint is too fast leaves those rows' bits
+            dq_des = dq_des / np.maximum(ratio, 1.0)
     if band is not None:
         dq_des = np.minimum(np.maximum(dq_des, band.low), band.high)
     feedback = kd * (dq_des - dq)
