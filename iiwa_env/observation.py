@@ -263,11 +263,12 @@ class ObsLayout:
     def clock(self, obs: Any) -> tuple[Any, Any]:
         """(time left to the active deadline [s], active goal index) of an observation; of a batch of
         observations, as (N,) arrays (float64, int64)."""
+        head = obs if self.mode == "flat" else obs["observation"]
         if self.mode == "flat":
-            time_left, index = obs[..., self.time_left_s], obs[..., self.goal_index]
+            time_left, index = head[..., self.time_left_s], head[..., self.goal_index]
         else:  # the goal dict's observation ends with them
-            time_left, index = obs["observation"][..., -2], obs["observation"][..., -1]
-        if np.ndim(time_left) == 0:
+            time_left, index = head[..., -2], head[..., -1]
+        if head.ndim == 1:
             return float(time_left), round(float(index))
         return np.asarray(time_left, dtype=np.float64), np.rint(index).astype(np.int64)
 

@@ -322,8 +322,8 @@ WITHIN_LIMITS = ROOT / "models" / "iiwa14-reach-rl"
         (PURE_RL, None, (1000, 1001, 1002)),
         # DAgger on the stiffer expert with its torque's factors: 500 of seeds 1000-1499, all within the speed limits.
         (PRECISE, "dagger", (1000, 1001, 1002)),
-        # PPO from reward alone with the limit barrier: 460 of 1000-1499 (it misses 1002), these within the limits.
-        (WITHIN_LIMITS, None, (1000, 1001, 1003)),
+        # PPO from reward alone with the limit barrier, its learning rate annealed: 486 of 1000-1499, none at a limit.
+        (WITHIN_LIMITS, None, (1000, 1001, 1002)),
     ],
 )
 def test_the_shipped_agents_load_and_reach_random_goals_on_the_report_env(folder, method, seeds):

@@ -137,7 +137,7 @@ def resolved_rate(
             dq_null = dq_null * _room_for(dq_des, dq_null, dq_max)
         dq_des = dq_des + dq_null
     if dq_max is not None:
-        ratio = np.max(np.abs(dq_des) / dq_max, axis=-1, keepdims=True)
+        ratio = (np.abs(dq_des) / dq_max).max(axis=-1, keepdims=True)
         if (ratio > 1.0).any():  # dividing by 1.0 where no joint is too fast leaves those rows' bits
             dq_des = dq_des / np.maximum(ratio, 1.0)
     if band is not None:
