@@ -16,7 +16,7 @@ from baselines.evaluation.episode import evaluate
 from baselines.policies.rows import PolicyRows
 
 N_ARMS = 6
-TIMED_FIELDS = ("wall_time_s", "median_compute_us")
+TIMED_FIELDS = ("wall_time_s", "median_compute_us", "plan_time_s")
 
 
 def _episode_starts(env_id: str, n_arms: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

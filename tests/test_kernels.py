@@ -49,7 +49,7 @@ for name, seed in json.loads(sys.argv[1]):
     env = gym.make("IiwaReach-v0", goal_sampling="random")
     result = run_episode(env, make_policy(name, env), seed=seed, name=name).to_dict()
     env.close()
-    out.append({k: v for k, v in result.items() if k not in ("wall_time_s", "median_compute_us")})
+    out.append({k: v for k, v in result.items() if k not in ("wall_time_s", "median_compute_us", "plan_time_s")})
 print(json.dumps(out))
 """
 RELATIVE_TOLERANCE = 1e-4

@@ -77,14 +77,14 @@ def test_iiwa_env_imports_nothing_from_baselines():
 
 
 def test_control_knows_only_the_robot_model():
-    """baselines.control: from iiwa_env only the robots and the shared argument checks; no gymnasium,
-    no observation, no env."""
+    """baselines.control: from iiwa_env only the robots, the scenes (pure data) and the shared argument checks;
+    no gymnasium, no observation, no env."""
 
     def allowed(target: str) -> bool:
         if _within(target, "gymnasium", "gym"):
             return False
         if _within(target, "iiwa_env"):
-            return _within(target, "iiwa_env.robots", "iiwa_env.validation")
+            return _within(target, "iiwa_env.robots", "iiwa_env.scenes", "iiwa_env.validation")
         return not _within(target, "baselines") or _within(target, "baselines.control")
 
     assert _violations("baselines.control", allowed) == []
@@ -211,3 +211,15 @@ def test_the_robot_loop_knows_controllers_not_envs():
         return not _within(target, "baselines.policies", "baselines.evaluation", "baselines.learning")
 
     assert any(m.startswith("baselines.robot.") for m in IMPORTS) and _violations("baselines.robot", allowed) == []
+
+
+def test_the_scenes_are_pure_data():
+    """iiwa_env.scenes imports nothing of the project's but itself and no engine, so the laws may read it."""
+    forbidden = ("pybullet", "mujoco", "pinocchio", "coal", "gymnasium", "baselines")
+
+    def allowed(target: str) -> bool:
+        if _within(target, *forbidden):
+            return False
+        return not _within(target, "iiwa_env") or _within(target, "iiwa_env.scenes")
+
+    assert _violations("iiwa_env.scenes", allowed) == []

@@ -23,7 +23,7 @@ ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"deadlines": [0.3, 0.6], "goal_sampling": "random"}
-TIMING = {"wall_time_s", "median_compute_us"}
+TIMING = {"wall_time_s", "median_compute_us", "plan_time_s"}
 
 
 def scores(result: EpisodeResult) -> str:

@@ -20,7 +20,7 @@ from baselines.evaluation.journal import Journal, JournalMismatchError
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = json.dumps({"deadlines": [0.3, 0.6]})  # 600 steps at 1 kHz: about 0.1 s an episode
-TIME_FIELDS = ("wall_time_s", "median_compute_us")
+TIME_FIELDS = ("wall_time_s", "median_compute_us", "plan_time_s")
 EVALUATE = ["--policies", "joint_pd_ik", "resolved_rate", "--fixed-episodes", "1", "--episodes", "16", "--no-plots"]
 ROBUSTNESS = ["--quick", "--policies", "joint_pd_ik", "--robust", "off", "--episodes", "1"]
 

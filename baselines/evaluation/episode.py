@@ -72,9 +72,14 @@ def run_episode(
     act = as_policy(policy)
     label = name or getattr(policy, "name", type(policy).__name__)
     obs, info = env.reset(seed=seed)
+    plan_time_s = None
     if hasattr(act, "reset"):
+        start = time.perf_counter()
         act.reset(obs, info)
-    return score_episode(env.unwrapped, _play(env, act, obs), label=label, seed=seed, references=act, record=record)
+        plan_time_s = time.perf_counter() - start
+    played = _play(env, act, obs)
+    played.plan_time_s = plan_time_s
+    return score_episode(env.unwrapped, played, label=label, seed=seed, references=act, record=record)
 
 
 def evaluate(
@@ -213,12 +218,15 @@ def summarize(results: list[EpisodeResult]) -> list[dict[str, Any]]:
 
 
 def _scene_columns(results: list[EpisodeResult]) -> dict[str, float]:
-    """In a scene: the episodes with a contact, and the median and worst of the episodes' smallest clearance
-    [mm]; empty without a scene."""
+    """In a scene: the median and 95th percentile of the policy's plan time [ms], the episodes with a contact,
+    and the median and worst of the episodes' smallest clearance [mm]; empty without a scene."""
     if any(r.min_clearance_m is None for r in results):
         return {}
     clearance_mm = np.array([r.min_clearance_m for r in results]) * 1e3
+    plans_ms = [1e3 * r.plan_time_s for r in results if r.plan_time_s is not None]
     return {
+        "plan_ms_median": float(np.median(plans_ms)) if plans_ms else float("nan"),
+        "plan_ms_p95": float(np.percentile(plans_ms, 95)) if plans_ms else float("nan"),
         "contact_episodes": sum(r.contact_fraction > 0.0 for r in results),
         "min_clearance_mm_median": float(np.median(clearance_mm)),
         "min_clearance_mm_worst": float(clearance_mm.min()),
@@ -249,7 +257,7 @@ def markdown_table(rows: list[dict[str, Any]], title: str = "") -> str:
         goal_headers += [f"goal {i} angle mrad (mean / max)" for i in range(1, n_goals + 1)]
         goal_headers.append("median mm / mrad")
     if any("contact_episodes" in r for r in rows):
-        goal_headers += ["contact episodes", "min clearance mm (median / worst, its seed)"]
+        goal_headers += ["contact episodes", "min clearance mm (median / worst, its seed)", "plan ms (median / p95)"]
     headers = [
         "policy",
         "episodes",
@@ -290,6 +298,7 @@ def _summary_cells(r: dict[str, Any], n_goals: int, pose: bool) -> list[str]:
         goal_cells += [
             str(r["contact_episodes"]),
             f"{r['min_clearance_mm_median']:.1f} / {r['min_clearance_mm_worst']:.1f}, {r['worst_clearance_seed']}",
+            f"{r['plan_ms_median']:.0f} / {r['plan_ms_p95']:.0f}",
         ]
     return [
         r["policy"],

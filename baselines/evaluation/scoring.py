@@ -77,6 +77,7 @@ class EpisodeResult:
             deadline [rad]; None for position goals.
         contact_fraction: in a scene, the fraction of steps with an arm-obstacle contact (None: no scene).
         min_clearance_m: in a scene, the smallest arm-obstacle distance of the episode [m] (None: no scene).
+        plan_time_s: the policy's `reset` [s]: a law's IK and plan, the planner's search (None: not timed).
     """
 
     policy: str
@@ -97,6 +98,7 @@ class EpisodeResult:
     deadline_rotation_errors_rad: list[float] | None = None
     contact_fraction: float | None = None
     min_clearance_m: float | None = None
+    plan_time_s: float | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready scores (without the trace)."""
@@ -126,6 +128,7 @@ class EpisodeRecord:
     clearance_m: list[float] = field(default_factory=list)
     contact: list[bool] = field(default_factory=list)
     info: dict = field(default_factory=dict)
+    plan_time_s: float | None = None
     terminated: bool = False
     wall_time_s: float = 0.0
 
@@ -195,4 +198,5 @@ def score_episode(
         else None,
         contact_fraction=float(np.mean(played.contact)) if played.contact else None,
         min_clearance_m=float(min(played.clearance_m)) if played.clearance_m else None,
+        plan_time_s=played.plan_time_s,
     )

@@ -39,9 +39,14 @@ def run_episodes_rows(
     act = as_policy(policy)
     label = name or getattr(policy, "name", type(policy).__name__)
     obs, info = vec_env.reset(seed=list(seeds))
+    plan_time_s = None
     if hasattr(act, "reset"):
+        start = time.perf_counter()
         act.reset(obs, info)
+        plan_time_s = (time.perf_counter() - start) / n_arms  # each arm's share of the batch's plans
     records = _play_rows(vec_env, act, obs)
+    for record in records:
+        record.plan_time_s = plan_time_s
     arms = getattr(getattr(act, "controller", None), "arms", None) or getattr(act, "policies", None)
     return [
         score_episode(base, record, label=label, seed=seeds[arm], references=None if arms is None else arms[arm])
