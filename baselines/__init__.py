@@ -2,7 +2,7 @@
 policies of an env (`baselines.policies`), their evaluation (`baselines.evaluation`) and learned agents
 (`baselines.learning`, the `rl` extra)."""
 
-from baselines.control.controllers import CONTROLLERS, make_controller
+from baselines.control.registry import CONTROLLERS, make_controller
 from baselines.policies.scripted import POLICIES, make_policy
 
 __all__ = ["CONTROLLERS", "POLICIES", "make_controller", "make_policy"]

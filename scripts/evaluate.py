@@ -35,7 +35,7 @@ from tqdm import tqdm
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
-from baselines.control.controllers import SCENE_CONTROLLERS
+from baselines.control.registry import SCENE_CONTROLLERS
 from baselines.evaluation.episode import EpisodeResult, evaluate, markdown_table, run_episode, summarize
 from baselines.evaluation.journal import Journal, JournalMismatchError
 from baselines.evaluation.plots import plot_episode

@@ -15,7 +15,8 @@ from typing import Any
 
 import numpy as np
 
-from baselines.control.controllers import Controller, build_controller
+from baselines.control.controllers import Controller
+from baselines.control.registry import build_controller
 from iiwa_env import validation
 from iiwa_env.robots import RobotSpec
 
@@ -24,7 +25,7 @@ class BatchedController:
     """N arms' controllers of one law, gains and timing, driven as one (see the module docstring).
 
     Args:
-        name: a law of `baselines.control.controllers.CONTROLLERS`.
+        name: a law of `baselines.control.registry.CONTROLLERS`.
         n_arms: the number of arms N (>= 1).
         robot: a `RobotSpec` or a name of `iiwa_env.robots.ROBOTS`.
         control_dt_s: the period between torque calls [s].

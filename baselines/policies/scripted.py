@@ -17,13 +17,14 @@ from typing import Any
 import numpy as np
 
 from baselines.control.batched import BatchedController
-from baselines.control.controllers import CONTROLLERS, Controller, build_controller
+from baselines.control.controllers import Controller
+from baselines.control.registry import CONTROLLERS, build_controller
 from baselines.policies.env_protocol import unwrapped
 from iiwa_env.actuation import Actuation
 from iiwa_env.observation import ObsLayout
 
 POLICIES = CONTROLLERS
-"""The scripted policies by name: one per law of `baselines.control.controllers.CONTROLLERS`."""
+"""The scripted policies by name: one per law of `baselines.control.registry.CONTROLLERS`."""
 
 
 class ScriptedPolicy:
