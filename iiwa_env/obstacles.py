@@ -41,8 +41,9 @@ class Obstacles:
             scene = self.spec.fixed or draw_family(
                 self.spec.family, rng, reach_m=self._reach_m, shoulder_z_m=self._shoulder_z_m
             )
-            self.use(scene)
+            self._measure_against(scene)
             if self.collision.is_free(q_start, START_CLEARANCE_M):
+                self.use(scene)  # only the accepted draw goes to the engine
                 return scene
         what = f"scene {scene.name!r}" if self.spec.fixed is not None else f"{MAX_SCENE_DRAWS} draws of {scene.name!r}"
         clearance = self.collision.clearance(q_start)
@@ -67,9 +68,13 @@ class Obstacles:
         """Load `scene` in the engine and the collision model (nothing to do when it is the current one)."""
         if scene is self.scene:
             return
-        if self.collision is None:
-            self.collision = ArmCollision(self.model, scene)
-        else:
-            self.collision.set_scene(scene)
+        self._measure_against(scene)
         self.sim.load_scene(scene)
         self.scene = scene
+
+    def _measure_against(self, scene: Scene) -> None:
+        """Point the collision model at `scene` (built at the first scene; the arm's hulls kept after)."""
+        if self.collision is None:
+            self.collision = ArmCollision(self.model, scene)
+        elif self.collision.scene is not scene:
+            self.collision.set_scene(scene)

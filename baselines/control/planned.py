@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from baselines.control.controllers import JointPDOnIK, goal_posture
-from baselines.control.planning import JointPlanner, collision_free_ik
+from baselines.control.planning import JointPlanner, check_planner_settings, collision_free_ik
 from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan
 from iiwa_env.robots import RobotSpec
 from iiwa_env.robots.collision import ArmCollision
@@ -51,7 +51,7 @@ class PlannedJointPD(JointPDOnIK):
     ) -> None:
         super().__init__(robot, **options)
         self._planner_settings = {"planner": planner, "margin_m": margin_m, "time_limit_s": time_limit_s}
-        JointPlanner(self.model, collision=None, **self._planner_settings)  # the settings checked now
+        check_planner_settings(**self._planner_settings)
         self.planner: JointPlanner | None = None
         self.scene: Scene | None = None
         self.fallbacks: list[str] = []  # why a segment fell back to the straight path

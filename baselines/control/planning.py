@@ -53,7 +53,7 @@ class JointPlanner:
     """
 
     model: RobotModel
-    collision: ArmCollision | None
+    collision: ArmCollision
     margin_m: float = 0.02
     planner: str = "RRTConnect"
     time_limit_s: float = 5.0
@@ -62,10 +62,7 @@ class JointPlanner:
     planning_times_s: list[float] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        if self.planner not in PLANNERS:
-            raise ValueError(f"planner must be one of {PLANNERS}, got {self.planner!r}")
-        if not self.time_limit_s > 0:
-            raise ValueError(f"time_limit_s must be > 0, got {self.time_limit_s}")
+        check_planner_settings(planner=self.planner, margin_m=self.margin_m, time_limit_s=self.time_limit_s)
 
     def plan(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
         """Waypoints (k, n) [rad] from q_from to q_to (both included), every edge clear of the scene; ValueError
@@ -101,6 +98,16 @@ class JointPlanner:
         self.planning_times_s.append(time.perf_counter() - start)
         path = setup.getSolutionPath()
         return np.array([_array(path.getState(i), n) for i in range(path.getStateCount())])
+
+
+def check_planner_settings(*, planner: str, margin_m: float, time_limit_s: float) -> None:
+    """ValueError naming the setting that is out of range."""
+    if planner not in PLANNERS:
+        raise ValueError(f"planner must be one of {PLANNERS}, got {planner!r}")
+    if not margin_m >= 0:
+        raise ValueError(f"margin_m must be a clearance >= 0 [m], got {margin_m}")
+    if not time_limit_s > 0:
+        raise ValueError(f"time_limit_s must be > 0, got {time_limit_s}")
 
 
 def collision_free_ik(

@@ -9,7 +9,7 @@ env reports in `info["scene"]` and what `scene=` takes back.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Any
 
 import numpy as np
@@ -17,8 +17,18 @@ import numpy as np
 QUAT_IDENTITY = (0.0, 0.0, 0.0, 1.0)
 
 
+class _AsDict:
+    """`to_dict()` from a primitive's own fields: {"type": kind, field: value, ...}, tuples as lists (JSON)."""
+
+    kind = ""
+
+    def to_dict(self) -> dict[str, Any]:
+        values = {f.name: getattr(self, f.name) for f in fields(self)}  # type: ignore[arg-type]
+        return {"type": self.kind, **{k: list(v) if isinstance(v, tuple) else v for k, v in values.items()}}
+
+
 @dataclass(frozen=True)
-class Box:
+class Box(_AsDict):
     """A box: centre [m], half-extents along its own axes [m], orientation (x, y, z, w)."""
 
     centre_m: tuple[float, float, float]
@@ -26,21 +36,9 @@ class Box:
     quat_xyzw: tuple[float, float, float, float] = QUAT_IDENTITY
     kind = "box"
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "type": "box",
-            "centre_m": list(self.centre_m),
-            "half_extents_m": list(self.half_extents_m),
-            "quat_xyzw": list(self.quat_xyzw),
-        }
-
-    @property
-    def bounding_radius_m(self) -> float:
-        return math.hypot(*self.half_extents_m)
-
 
 @dataclass(frozen=True)
-class Cylinder:
+class Cylinder(_AsDict):
     """A cylinder about its local z axis: centre [m], radius [m], half its length [m], orientation (x, y, z, w)."""
 
     centre_m: tuple[float, float, float]
@@ -49,22 +47,9 @@ class Cylinder:
     quat_xyzw: tuple[float, float, float, float] = QUAT_IDENTITY
     kind = "cylinder"
 
-    def to_dict(self) -> dict[str, Any]:
-        return {
-            "type": "cylinder",
-            "centre_m": list(self.centre_m),
-            "radius_m": self.radius_m,
-            "half_length_m": self.half_length_m,
-            "quat_xyzw": list(self.quat_xyzw),
-        }
-
-    @property
-    def bounding_radius_m(self) -> float:
-        return math.hypot(self.radius_m, self.half_length_m)
-
 
 @dataclass(frozen=True)
-class Sphere:
+class Sphere(_AsDict):
     """A sphere: centre [m], radius [m]."""
 
     centre_m: tuple[float, float, float]
@@ -74,13 +59,6 @@ class Sphere:
     @property
     def quat_xyzw(self) -> tuple[float, float, float, float]:
         return QUAT_IDENTITY
-
-    def to_dict(self) -> dict[str, Any]:
-        return {"type": "sphere", "centre_m": list(self.centre_m), "radius_m": self.radius_m}
-
-    @property
-    def bounding_radius_m(self) -> float:
-        return self.radius_m
 
 
 Primitive = Box | Cylinder | Sphere
