@@ -8,14 +8,17 @@ import numpy as np
 import pytest
 
 import iiwa_env  # noqa: F401
+from baselines.control.pose_branch import travel_s
 from baselines.policies.features import (
     JACOBIAN_ERROR_SCALE_M,
+    ChainedGoalPostureOffset,
     GoalPostureOffset,
     ImpedanceTerms,
     JacobianError,
     JacobianLimits,
     make_feature,
 )
+from baselines.policies.goal_postures import LEG_TRAVEL_SHARE
 from iiwa_env import rotations
 from tests.bullet_probe import ee_pose, ee_position
 
@@ -56,6 +59,39 @@ def pybullet_jacobian_fd(base, q: np.ndarray, step_rad: float = 3e-3) -> np.ndar
         base.sim.reset_state(q - shift, np.zeros(len(q)))
         columns.append((ahead - ee_position(base.sim)) / (2 * step_rad))
     return np.stack(columns, axis=1)
+
+
+def _second_goal_observation(env, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The first and the first goal-2 observations of seed `seed` with zero actions."""
+    first, _ = env.reset(seed=seed)
+    obs = first
+    while env.unwrapped.obs_layout.unpack(obs).goal_index == 0:
+        obs, *_ = env.step(np.zeros(7, dtype=np.float32))
+    return first, obs
+
+
+def test_the_chained_offset_solves_goal_2_from_goal_1s_posture_within_the_legs_travel_budget():
+    env = gym.make("IiwaReachRL-v0", **POSE_RL)
+    base, layout = env.unwrapped, env.unwrapped.obs_layout
+    chained, from_start = ChainedGoalPostureOffset(env), GoalPostureOffset(env)
+    # 1117 and 1253: seeds where goal 2's solution from the start posture lies too far from goal 1's.
+    for seed in (1117, 1253):
+        first, second = _second_goal_observation(env, seed)
+        chained.reset()
+        q_goal_1 = layout.unpack(first).q + chained.extra(first).astype(np.float64)
+        np.testing.assert_allclose(q_goal_1, layout.unpack(first).q + from_start.extra(first), atol=1e-6)
+        parts = layout.unpack(second)
+        q_goal_2 = parts.q + chained.extra(second).astype(np.float64)
+        q_goal_2_from_start = parts.q + from_start.extra(second).astype(np.float64)
+        leg_s = travel_s(base.model, q_goal_1, q_goal_2)
+        assert leg_s <= LEG_TRAVEL_SHARE * parts.time_left_s < travel_s(base.model, q_goal_1, q_goal_2_from_start)
+        base.sim.reset_state(q_goal_2, np.zeros(7))
+        pose = ee_pose(base.sim)
+        assert np.linalg.norm(pose[:3] - parts.p_world_goal) < 1e-4
+        assert rotations.angle_rad(pose[3:], parts.quat_world_goal) < 1e-3
+        chained.reset()  # a new episode seen at goal 2 first solves it from the start posture
+        np.testing.assert_allclose(chained.extra(second), from_start.extra(second), atol=1e-6)
+    env.close()
 
 
 def test_the_jacobian_terms_equal_pybullets_finite_differences_at_moving_states():
@@ -179,7 +215,8 @@ def test_bad_feature_arguments_are_clear_value_errors():
     with pytest.raises(
         ValueError,
         match=r"obs_feature must be None or one of "
-        r"\['goal_posture', 'impedance_terms', 'jacobian_error', 'jacobian_limits', 'robust_terms'\]",
+        r"\['chained_goal_posture', 'goal_posture', 'impedance_terms', 'jacobian_error', 'jacobian_limits', "
+        r"'robust_terms'\]",
     ):
         make_feature("ik", env)
     assert make_feature(None, env) is None

@@ -132,6 +132,6 @@ def test_bad_robust_arguments_are_clear_value_errors():
         RobustGoalImpedanceGains(loop_delay_s=-0.001)
     with pytest.raises(ValueError, match="obs_feature must be 'robust_terms' for the robust_goal_impedance expert"):
         make_expert("robust_goal_impedance", env, feature=None)
-    with pytest.raises(ValueError, match="obs_feature 'robust_terms' tracks each episode's actions"):
+    with pytest.raises(ValueError, match="obs_feature 'robust_terms' tracks each episode"):
         FeatureVecEnv(DummyVecEnv([lambda: gym.make("IiwaReachRL-v0", **ROBUST_RL)]), RobustTerms(env))
     env.close()

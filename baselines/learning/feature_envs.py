@@ -46,10 +46,10 @@ class FeatureVecEnv(VecEnvWrapper):
     `info["terminal_observation"]` included (PPO and SAC bootstrap from them at a truncation)."""
 
     def __init__(self, venv: VecEnv, feature: Any) -> None:
-        if feature.stateful:
+        if feature.episodic:
             raise ValueError(
-                f"obs_feature {feature.name!r} tracks each episode's actions, which a VecEnv of many arms does not "
-                "give it one arm at a time; train with it on one env (scripts/clone.py)"
+                f"obs_feature {feature.name!r} tracks each episode, which a VecEnv of many arms does not give it "
+                "one arm at a time; train with it on one env (scripts/clone.py)"
             )
         super().__init__(venv, observation_space=extended_space(venv.observation_space, feature))
         self.feature = feature

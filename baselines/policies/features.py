@@ -6,6 +6,8 @@ one, of the episode so far), not learned.
 the goal alone). `goal_posture_rate` moves along exactly that offset far from a pose goal; without it in
 its input, a network has to learn the pose IK of the whole workspace, branch changes included
 (docs/agents.md). The IK is solved once per goal and memoised (`goal_postures.GoalPostures`).
+`ChainedGoalPostureOffset` is the same offset to the IK chain of `goal_postures.ChainedGoalPostures` (each
+goal's solution from the previous one's), so it is episodic (`Feature.episodic`).
 
 `JacobianError` appends J(q)^T e_hat and J(q)^T J(q) dq, 2n numbers: the joint-space images of the
 saturated goal error and of the end-effector velocity, the two terms a Cartesian spring-damper such as
@@ -30,7 +32,7 @@ from baselines.control.laws import limit_avoidance_velocity
 from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.experts import GoalImpedance, RobustGoalImpedance
-from baselines.policies.goal_postures import GoalPostures, observed_goal
+from baselines.policies.goal_postures import ChainedGoalPostures, GoalPostures, observed_goal
 from iiwa_env.reward import RewardConfig
 
 OFFSET_BOUND_RAD = 4.0 * np.pi
@@ -56,9 +58,12 @@ class Feature:
     name = ""
     bound = 0.0
     """Bound of each appended number in the extended observation space (its units)."""
+    episodic = False
+    """Whether `extra` depends on the episode's earlier observations: then `reset()` starts each episode, and
+    one feature object serves one arm."""
     stateful = False
-    """Whether `extra` depends on the episode so far: then `reset()` starts each episode, `extra(obs)` is
-    called exactly once per step and `applied(action)` after it with the action given to the env."""
+    """Whether `extra` tracks every step (episodic, and at the rate trained at): `extra(obs)` is called exactly
+    once per step and `applied(action)` after it with the action given to the env."""
 
     def __init__(self, env: Any, n_extra: int) -> None:
         base = unwrapped(env)
@@ -101,6 +106,29 @@ class GoalPostureOffset(Feature):
         """q*(goal) - q [rad]."""
         parts = self.obs_layout.unpack(obs)
         return (self.postures(observed_goal(parts)) - parts.q).astype(np.float32)
+
+
+class ChainedGoalPostureOffset(Feature):
+    """The flat observation with q*(goal) - q [rad] appended (n more numbers), q*(goal) the IK chain of
+    `ChainedGoalPostures`: each goal's solution from the previous goal's, what `goal_posture_rate` with
+    `chained=True` moves to. It depends on the episode's earlier goals, so it is episodic."""
+
+    name = "chained_goal_posture"
+    bound = OFFSET_BOUND_RAD
+    episodic = True
+
+    def __init__(self, env: Any) -> None:
+        base = unwrapped(env)
+        super().__init__(env, base.model.n_joints)
+        self.postures = ChainedGoalPostures(base.model, base.spec_robot, law=self.name)
+
+    def reset(self) -> None:
+        self.postures.reset()
+
+    def extra(self, obs: np.ndarray) -> np.ndarray:
+        """q*(goal) - q [rad]."""
+        parts = self.obs_layout.unpack(obs)
+        return (self.postures(observed_goal(parts), parts.time_left_s) - parts.q).astype(np.float32)
 
 
 def jacobian_terms(dq: np.ndarray, e_m: np.ndarray, jac: np.ndarray) -> list[np.ndarray]:
@@ -196,6 +224,7 @@ class RobustTerms(Feature):
 
     name = "robust_terms"
     bound = JACOBIAN_TERM_BOUND
+    episodic = True
     stateful = True
 
     def __init__(self, env: Any) -> None:
@@ -229,6 +258,7 @@ class RobustTerms(Feature):
 
 FEATURES: dict[str, type] = {
     GoalPostureOffset.name: GoalPostureOffset,
+    ChainedGoalPostureOffset.name: ChainedGoalPostureOffset,
     JacobianError.name: JacobianError,
     JacobianLimits.name: JacobianLimits,
     ImpedanceTerms.name: ImpedanceTerms,

@@ -40,6 +40,57 @@ class GoalPostures:
         return self._postures[key]
 
 
+LEG_TRAVEL_SHARE = 0.4
+"""Share of a leg's time left that `ChainedGoalPostures` lets the farthest-moving joint take at its speed limit
+(`pose_branch.travel_s`): the expert moves at up to 0.48-0.6 of the limits (its speed fraction, and the action
+range over the background damping), and the rest of the leg is for starting, stopping and settling."""
+
+
+class ChainedGoalPostures:
+    """q*(goal) [rad] of each goal of an episode solved from the previous goal's q* (the first from the start
+    posture), with a branch whose travel fits `LEG_TRAVEL_SHARE` of the time left when the goal is first seen:
+    the IK chain the scripted laws plan. `GoalPostures` solves every goal from the start posture, so a second
+    goal's solution can lie on a branch farther from the first's than the leg leaves time to travel.
+
+    A function of the episode's goals and of the time left at each goal's first observation, so it is state of
+    the episode: `reset()` at its start.
+
+    Args:
+        model: the arm's Pinocchio model.
+        spec: its `RobotSpec` (start and null postures).
+        law: the name in the error of an unreachable goal.
+    """
+
+    def __init__(self, model: RobotModel, spec: RobotSpec, law: str) -> None:
+        self.model, self.spec, self.law = model, spec, law
+        self._key: bytes | None = None
+        self._posture: np.ndarray | None = None
+        self._index = 0
+
+    def reset(self) -> None:
+        """A new episode: the next goal is solved from the start posture."""
+        self._key, self._posture, self._index = None, None, 0
+
+    def __call__(self, goal: np.ndarray, time_left_s: float) -> np.ndarray:
+        key = goal.tobytes()
+        if key != self._key:
+            first = self._posture is None
+            q_from = self.spec.q_start if first else self._posture
+            max_travel_s = np.inf if first else LEG_TRAVEL_SHARE * max(float(time_left_s), 0.0)
+            self._posture = goal_posture(
+                self.model,
+                law=self.law,
+                q_from=q_from,
+                goal=goal,
+                index=self._index,
+                q_null=self.spec.q_null,
+                max_travel_s=max_travel_s,
+            )
+            self._key = key
+            self._index += 1
+        return self._posture
+
+
 def observed_goal(parts: Any) -> np.ndarray:
     """The active goal of an unpacked observation as float64: p_world_goal (3), or with its quaternion (7)."""
     if parts.quat_world_goal is None:

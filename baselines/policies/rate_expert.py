@@ -28,7 +28,7 @@ import numpy as np
 
 from baselines.control.linalg import damped_least_squares
 from baselines.policies.env_protocol import unwrapped
-from baselines.policies.goal_postures import GoalPostures, observed_goal
+from baselines.policies.goal_postures import ChainedGoalPostures, GoalPostures, observed_goal
 from iiwa_env import validation
 
 
@@ -50,6 +50,9 @@ class GoalPostureRateGains:
     """Orientation error [rad] within which the task command takes over (fully at half of it)."""
     task_damping_sq: float = 1e-4
     """lambda^2 of the damped pseudo-inverse J# = J^T (J J^T + lambda^2 I)^-1."""
+    chained: bool = False
+    """q*(goal) of each goal solved from the previous goal's (`ChainedGoalPostures`) instead of from the start
+    posture (`GoalPostures`), on a branch the leg leaves time to reach."""
 
     def __post_init__(self) -> None:
         validation.real("speed_fraction", self.speed_fraction, "a number in (0, 1]", lambda x: 0 < x <= 1)
@@ -82,11 +85,14 @@ class GoalPostureRate:
         self.gains = GoalPostureRateGains() if gains is None else gains
         self.background_damping_nms = damping
         self.max_speed_radps = self.gains.speed_fraction * self.spec_robot.velocity_limits
-        self.goal_posture_rad = GoalPostures(self.model, self.spec_robot, law=self.name)
-        """q*(goal) [rad]: the IK solution the plans take from the start posture (memoised per goal)."""
+        postures = ChainedGoalPostures if self.gains.chained else GoalPostures
+        self.goal_postures = postures(self.model, self.spec_robot, law=self.name)
+        """q*(goal) [rad]: the IK solution of the observed goal (`gains.chained`: from the previous goal's)."""
 
     def reset(self, obs: Any, info: dict) -> None:
-        """Nothing to plan: the law reads everything from each observation."""
+        """A new episode: a chain of goal postures starts again; the law reads the rest from each observation."""
+        if self.gains.chained:
+            self.goal_postures.reset()
 
     def speed_command(self, q: np.ndarray, *, q_goal: np.ndarray, task_error: np.ndarray) -> np.ndarray:
         """dq_cmd [rad/s] at q toward q_goal [rad], with the task error [e; r] (m, rad) or e (m)."""
@@ -115,7 +121,8 @@ class GoalPostureRate:
             task_error = parts.e_world_goal
         else:
             task_error = np.concatenate([parts.e_world_goal, parts.r_world_goal])
-        q_goal = self.goal_posture_rad(observed_goal(parts))
+        goal = observed_goal(parts)
+        q_goal = self.goal_postures(goal, parts.time_left_s) if self.gains.chained else self.goal_postures(goal)
         dq_cmd = self.speed_command(parts.q, q_goal=q_goal, task_error=np.asarray(task_error, dtype=np.float64))
         # On top of the env's own g(q) - D dq, a policy torque D dq_cmd settles each joint at dq_cmd.
         return self.actuation.policy_action(self.background_damping_nms * dq_cmd)
