@@ -204,13 +204,21 @@ class RobotLoop:
         """Plan from the measured posture, cycle until `duration_s` after the start (default: the last
         deadline), stop the robot; the loop's timing."""
         self.start(goals, deadlines_s)
-        end_s = float(np.max(deadlines_s)) if duration_s is None else float(duration_s)
         try:
-            while self._t_last_s - self._t0_s < end_s:
-                self.cycle()
+            self.run_until(float(np.max(deadlines_s)) if duration_s is None else float(duration_s))
         finally:
             self.robot.stop()
         return self.timing
+
+    @property
+    def elapsed_s(self) -> float:
+        """The robot's time since the start's sample [s]."""
+        return self._t_last_s - self._t0_s
+
+    def run_until(self, t_s: float) -> None:
+        """Cycle until the robot's clock is t_s [s] past the start (after `start`; the robot keeps running)."""
+        while self.elapsed_s < t_s:
+            self.cycle()
 
     def start(self, goals: Any, deadlines_s: Any) -> RobotSample:
         """Read the first sample, check it, and plan the controller's episode from its q."""
@@ -221,7 +229,11 @@ class RobotLoop:
             self._stop(f"before the start: {problem}")
         self.velocity.reset()
         self.velocity.update(sample.t_s, q)
-        self.controller.reset(q, goals=goals, deadlines_s=deadlines_s)
+        try:
+            self.controller.reset(q, goals=goals, deadlines_s=deadlines_s)
+        except Exception:
+            self.robot.stop()  # nothing was written: the robot ends its cycle untouched
+            raise
         self._t0_s = self._t_last_s = float(sample.t_s)
         self._tau_last_nm = np.zeros_like(q)
         self.timing = LoopTiming()
