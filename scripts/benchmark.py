@@ -8,7 +8,7 @@
     python scripts/benchmark.py batched              # the vector env: N arms in one world
     python scripts/benchmark.py policies [--against REV [--evaluate]]   # each law against env.step
     python scripts/benchmark.py laws                 # each law per arm, one arm and batched over 16, vs env.step
-    python scripts/benchmark.py agent                # an agent's action: SB3's predict against its actor's layers
+    python scripts/benchmark.py agent                # an agent's action: SB3's predict, its torch and numpy layers
     python scripts/benchmark.py ik                   # position IK on every arm of the catalogue
     python scripts/benchmark.py pose-ik [ARM ...]    # pose IK on TRAC-IK's protocol (default: iiwa14 panda)
     python scripts/benchmark.py ray --episodes 2     # robustness.py's quick sweep, serial and on Ray
@@ -153,10 +153,19 @@ def agent(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, dict
 
     try:
         fig = suite.agent_action_figures(500 if args.quick else 5000)
+        bound = suite.bound_agent_figures(1000 if args.quick else 10000)
     except ImportError as error:
         fail(PROG, f"{error}: the agent needs the rl extra")
-    line = f"{fig['agent']}: predict {fig['predict_us']:.0f} us, actor layers {fig['layers_us']:.0f} us"
-    return f"{line}, ratio {fig['ratio']:.1f}", fig
+    lines = [
+        f"{fig['agent']}, one action [us, median / p99]: predict {fig['predict_us']:.0f} / "
+        f"{fig['predict_p99_us']:.0f}, torch layers {fig['layers_us']:.0f} / {fig['layers_p99_us']:.0f}, "
+        f"numpy layers {fig['numpy_us']:.0f} / {fig['numpy_p99_us']:.0f}; predict / torch {fig['ratio']:.1f}, "
+        f"torch / numpy {fig['numpy_ratio']:.1f}",
+        f"{bound['agent']} at 1 kHz [us, median / p99]: its action {bound['action_us']:.0f} / "
+        f"{bound['action_p99_us']:.0f}, the env step {bound['step_us']:.0f} / {bound['step_p99_us']:.0f}; "
+        f"action / step {bound['ratio']:.2f} (p99: {bound['p99_ratio']:.2f})",
+    ]
+    return "\n".join(lines), {"action": fig, "bound": bound}
 
 
 def ik(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, dict]:

@@ -1,7 +1,7 @@
 """Run a law on a Franka arm over libfranka (the `franka` extra): to a real robot's address, or to franka-sim.
 
     python scripts/run_robot.py --host 172.16.0.2 --law impedance --goals '[[0.55, 0.15, 0.45], [0.3, 0.4, 0.6]]'
-    python scripts/run_robot.py --host 127.0.0.1 --law joint_pd_ik --robust --random-goals 20 --seed 1000 --home
+    python scripts/run_robot.py --franka-sim --law joint_pd_ik --robust --random-goals 20 --loop-delay-s 0.005
 
 Prints each deadline's error measured from the robot's own O_T_EE, the loop's compute per cycle and libfranka's
 control_command_success_rate; the robot holds the last goal when the run ends. With --random-goals, each episode
@@ -13,6 +13,7 @@ or a goal out of reach ends the run with one line and exit status 2.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import sys
 
@@ -34,7 +35,13 @@ PERIOD_S = 1e-3
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
-    parser.add_argument("--host", required=True, help="the robot's address (127.0.0.1 for franka-sim)")
+    where = parser.add_mutually_exclusive_group(required=True)
+    where.add_argument("--host", help="the robot's address (or a franka-sim server's)")
+    where.add_argument(
+        "--franka-sim",
+        action="store_true",
+        help="start franka-sim on this machine for the run (its own virtual environment, made on first use)",
+    )
     parser.add_argument("--robot", default="fr3", choices=FRANKA_ARMS)
     parser.add_argument("--law", required=True, choices=sorted(CONTROLLERS))
     parser.add_argument("--robust", action="store_true", help="the law's robust variant")
@@ -130,11 +137,17 @@ def main(argv: list[str] | None = None) -> int:
         from baselines.robot.franka import FrankaError, FrankaRobot
     except ImportError as error:
         fail(PROG, str(error))
-    try:
-        robot = FrankaRobot(args.host, spec=ROBOTS[args.robot])
-    except (FrankaError, ImportError, ValueError) as error:
-        fail(PROG, str(error))
-    results = run_episodes(args, robot, todo)
+    with contextlib.ExitStack() as stack:
+        try:
+            if args.franka_sim:
+                from baselines.robot.franka_sim import FrankaSimServer
+
+                stack.enter_context(FrankaSimServer(ROBOTS[args.robot]))
+            robot = FrankaRobot("127.0.0.1" if args.franka_sim else args.host, spec=ROBOTS[args.robot])
+        except (FrankaError, ImportError, ValueError) as error:
+            fail(PROG, str(error))
+        results = run_episodes(args, robot, todo)
+        robot.close()
     if args.random_goals is not None:
         reached = sum(bool(r.get("success")) for r in results)
         errors = [max(r["deadline_errors_m"]) for r in results if "deadline_errors_m" in r]

@@ -364,6 +364,32 @@ def test_the_actor_layers_give_predicts_actions_to_the_bit():
     np.testing.assert_array_equal(deterministic_action(sac, obs), sac.predict(obs, deterministic=True)[0])
 
 
+def test_the_numpy_actor_gives_predicts_actions_one_at_a_time_and_batched():
+    """`ActorLayers` (numpy float32) against SB3's `predict(deterministic=True)` (torch float32) on three shipped
+    agents: within 5e-6 of the [-1, 1] range (float32 rounding of differently ordered sums), clipped alike; a
+    batch's rows within 5e-6 of the single calls (BLAS sums a matrix product in another order). A SAC policy
+    (squashed) has no numpy actor."""
+    from stable_baselines3 import SAC
+
+    from baselines.learning.actor import ActorLayers
+
+    rng = np.random.default_rng(1)
+    clipped = 0
+    for name in ("iiwa14-reach-precise", "iiwa14-pose-reach-random", "iiwa14-reach-robust"):
+        agent = load_agent(name)
+        actor = agent.actor
+        assert isinstance(actor, ActorLayers)
+        batch = rng.normal(0.0, 10.0, size=(200, agent.model.observation_space.shape[0])).astype(np.float32)
+        rows = actor(batch)
+        for obs, row in zip(batch, rows, strict=True):
+            expected = agent.model.predict(obs, deterministic=True)[0]
+            np.testing.assert_allclose(actor(obs), expected, atol=5e-6, rtol=0)
+            np.testing.assert_allclose(actor(obs), row, atol=5e-6, rtol=0)
+            clipped += int(np.sum(np.abs(expected) == 1.0))
+    assert clipped > 100  # the clipped branch was compared too
+    assert ActorLayers.of(SAC("MlpPolicy", gym.make("IiwaReachRL-v0"), seed=0, device="cpu")) is None
+
+
 def test_the_precise_agent_ends_within_half_a_millimetre_where_the_first_agent_does_not():
     """On seeds 1000-1002 the stiffer expert's agent ends within 0.5 mm at both deadlines (measured 0.06-0.12
     mm), and the first agent's median of 0.89 mm puts it outside that on at least one of them: the test tells
@@ -457,3 +483,17 @@ def test_the_pose_agent_reaches_random_pose_goals_on_the_report_env():
         assert result.success, (seed, result.deadline_errors_m, result.deadline_rotation_errors_rad)
         assert max(result.peak_speed_fraction) < 1.0 and result.clipped_fraction == 0.0
     env.close()
+
+
+def test_the_agent_benchmark_times_every_path_and_the_bound_agent_beside_its_env_step():
+    from baselines.benchmarks.policies import agent_action_figures, bound_agent_figures
+
+    action = agent_action_figures(20)
+    assert all(
+        action[f"{key}_us"] > 0.0 and action[f"{key}_p99_us"] >= action[f"{key}_us"]
+        for key in ("predict", "layers", "numpy")
+    )
+    assert action["ratio"] == pytest.approx(action["predict_us"] / action["layers_us"])
+    bound = bound_agent_figures(50)
+    assert bound["action_us"] > 0.0 and bound["step_us"] > 0.0
+    assert bound["ratio"] == pytest.approx(bound["action_us"] / bound["step_us"])

@@ -13,6 +13,7 @@ import tempfile
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -44,23 +45,65 @@ def policy_figures(repeats: int) -> dict[str, dict[str, float]]:
 
 
 def agent_action_figures(calls: int, name: str = "iiwa14-reach-precise") -> dict[str, float]:
-    """Median cost of one deterministic action of a shipped PPO agent [us]: SB3's `predict` and the actor's layers
-    alone (`agents.deterministic_action`), timed in turn on each of `calls` normalised observations (the cost
-    does not depend on their values), with the ratio."""
+    """Cost of one deterministic action of a shipped PPO agent [us], median and p99: SB3's `predict`, the actor's
+    torch layers alone (`agents.deterministic_action`) and its numpy copy (`actor.ActorLayers`), timed in turn
+    on each of `calls` normalised observations (the cost does not depend on their values), with the ratios."""
     from baselines.learning.agents import deterministic_action, load_agent
 
-    model = load_agent(name).model
+    agent = load_agent(name)
+    model, actor = agent.model, agent.actor
     observations = np.random.default_rng(0).normal(size=(calls, model.observation_space.shape[0]))
-    predict_s, layers_s = [], []
+    timed = {"predict": [], "layers": [], "numpy": []}
+    calls_by_name = {
+        "predict": lambda obs: model.predict(obs, deterministic=True),
+        "layers": lambda obs: deterministic_action(model, obs),
+        "numpy": actor,
+    }
     for obs in observations.astype(np.float32):
+        for key, call in calls_by_name.items():
+            t0 = time.perf_counter()
+            call(obs)
+            timed[key].append(time.perf_counter() - t0)
+    fig: dict[str, Any] = {"agent": name}
+    for key, seconds in timed.items():
+        fig[f"{key}_us"] = 1e6 * float(np.median(seconds))
+        fig[f"{key}_p99_us"] = 1e6 * float(np.percentile(seconds, 99))
+    fig["ratio"] = fig["predict_us"] / fig["layers_us"]
+    fig["numpy_ratio"] = fig["layers_us"] / fig["numpy_us"]
+    return fig
+
+
+def bound_agent_figures(steps: int, name: str = "iiwa14-reach-robust") -> dict[str, float]:
+    """A shipped agent scored at 1 kHz on IiwaReach-v0 (random goals, seed 1000): its whole action per step
+    (feature, normaliser, actor, actuation; `BoundAgent.__call__`) against the env step it drives, both timed
+    at every one of `steps` steps [us]: medians, p99s and the ratios of the agent's to the step's median."""
+    from baselines.learning.agents import load_agent
+
+    env = gym.make("IiwaReach-v0", goal_sampling="random")
+    policy = load_agent(name).bind(env)
+    obs, info = env.reset(seed=1000)
+    policy.reset(obs, info)
+    action_s, step_s = [], []
+    for _ in range(steps):
         t0 = time.perf_counter()
-        model.predict(obs, deterministic=True)
+        action = policy(obs)
         t1 = time.perf_counter()
-        deterministic_action(model, obs)
-        layers_s.append(time.perf_counter() - t1)
-        predict_s.append(t1 - t0)
-    predict_us, layers_us = 1e6 * float(np.median(predict_s)), 1e6 * float(np.median(layers_s))
-    return {"agent": name, "predict_us": predict_us, "layers_us": layers_us, "ratio": predict_us / layers_us}
+        obs, _, terminated, truncated, info = env.step(action)
+        step_s.append(time.perf_counter() - t1)
+        action_s.append(t1 - t0)
+        if terminated or truncated:
+            obs, info = env.reset(seed=1001)
+            policy.reset(obs, info)
+    env.close()
+    action_us, step_us = 1e6 * np.asarray(action_s), 1e6 * np.asarray(step_s)
+    fig = {
+        "agent": name,
+        "action_us": float(np.median(action_us)),
+        "action_p99_us": float(np.percentile(action_us, 99)),
+    }
+    fig.update(step_us=float(np.median(step_us)), step_p99_us=float(np.percentile(step_us, 99)))
+    fig.update(ratio=fig["action_us"] / fig["step_us"], p99_ratio=fig["action_p99_us"] / fig["step_us"])
+    return fig
 
 
 POLICY_STEP_PROBE = Path(__file__).with_name("policy_step_probe.py")

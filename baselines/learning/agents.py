@@ -15,11 +15,13 @@ stable-baselines3 (and torch) are imported only when an agent is loaded.
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from baselines.learning.actor import ActorLayers
 from baselines.learning.run_folder import BEST_MODEL_NAME, CHECKPOINT_PREFIX, RunFolder, resolve_run, stats_path_for
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.features import make_feature
@@ -104,6 +106,11 @@ class AgentPolicy:
         self.vec_normalize = vec_normalize
         self.name = name
 
+    @functools.cached_property
+    def actor(self) -> ActorLayers | None:
+        """The actor's layers in numpy (`baselines.learning.actor`), or None where the policy acts through SB3."""
+        return ActorLayers.of(self.model) if hasattr(self.model, "policy") else None
+
     @property
     def obs_mode(self) -> str:
         """The observation mode the agent was trained on."""
@@ -185,7 +192,8 @@ class BoundAgent:
             if self._feature is not None:  # computed from the scoring env's own observation
                 seen = np.concatenate([np.asarray(seen, dtype=np.float32), self._feature.extra(obs)])
             normed = self.agent.vec_normalize.normalize_obs(seen) if self.agent.vec_normalize is not None else seen
-            action = deterministic_action(self.agent.model, normed)
+            actor = self.agent.actor
+            action = actor(normed) if actor is not None else deterministic_action(self.agent.model, normed)
             self._action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
         self._calls += 1
         if self._same_actuation:

@@ -185,14 +185,14 @@ class FrankaRobot:
 
     def move_to(self, q_target_rad: np.ndarray, speed_fraction: float = HOME_SPEED_FRACTION) -> float:
         """Move to q_target [rad] with the robot's own joint-position control along a cosine profile whose peak
-        speed is speed_fraction of the farthest joint's limit, from the q of the motion's first state; the
-        duration [s]. For homing between runs."""
+        speed is speed_fraction of the farthest joint's limit, from the desired q of the motion's first state
+        (q_d: the robot refuses a generator that does not start there); the duration [s]. For homing."""
         self._check_idle("move_to")
         target = np.asarray(q_target_rad, dtype=np.float64)
         control = self.robot.start_joint_position_control(self.pf.ControllerMode.JointImpedance)
         try:
             self.state, _ = control.readOnce()
-            start = self.q_rad()
+            start = np.asarray(self.state.q_d, dtype=np.float64)  # a motion must start at the robot's desired q
             travel_s = float(np.max(np.abs(target - start) / (speed_fraction * self.spec.velocity_limits)))
             duration_s, elapsed_s = max(math.pi / 2 * travel_s, 0.1), 0.0
             while True:
