@@ -53,7 +53,7 @@ def test_the_fr3_spec_is_franka_descriptions_urdf_without_its_geometry():
     # libfranka builds its model from the served URDF and needs these (docs/robot.md)
     assert all(j.find("position_based_velocity_limits") is not None for j in joints)
     masses = [m.model.inertias[j].mass for m in [RobotModel(FR3)] for j in range(1, 8)]
-    assert sum(masses) == pytest.approx(15.4942, abs=1e-3)  # franka_description's links 1-7
+    assert sum(masses) == pytest.approx(15.4948, abs=1e-4)  # franka_description's links 1-7
 
 
 def test_an_unreachable_or_refusing_host_is_one_clear_error_within_seconds():

@@ -39,10 +39,11 @@ def iiwa14_cad() -> RobotSpec:
 
 
 FR3_FRAME_LINKS = (
+    "base",
     *(f"link{k}_accelerometer_{side}" for k in range(6) for side in ("top", "bottom")),
     "link8",
 )
-"""The FR3 URDF's frame-only links (its accelerometers and the flange), which carry no <inertial>."""
+"""The FR3 URDF's frame-only links (its root, its accelerometers and the flange), which carry no <inertial>."""
 
 
 def fr3() -> RobotSpec:
