@@ -465,8 +465,9 @@ def test_the_robust_agent_holds_the_drawn_payload_where_the_nominal_agents_fall(
 
 
 POSE = ROOT / "models" / "iiwa14-pose-reach-random"
-POSE_SEEDS = (1000, 1001, 1002)
-"""Seeds it reached when scored on 500 (seeds 1000-1499: 483 reached, all within the speed limits)."""
+POSE_SEEDS = (1000, 1001, 1253)
+"""Seeds it reached when scored on 500 (seeds 1000-1499: 499 reached, all within the speed limits); 1253's second
+leg was longer than the deadline for the expert whose goal postures were all solved from the start posture."""
 
 
 def test_the_pose_agent_reaches_random_pose_goals_on_the_report_env():
@@ -475,7 +476,7 @@ def test_the_pose_agent_reaches_random_pose_goals_on_the_report_env():
     evaluated, within 1 cm and 0.05 rad, within the speed limits and with no torque clipped."""
     assert sum(f.stat().st_size for f in POSE.iterdir()) < 10e6
     agent = load_agent(POSE)
-    assert agent.interface["obs_feature"] == "goal_posture" and agent.obs_layout.goal_type == "pose"
+    assert agent.interface["obs_feature"] == "chained_goal_posture" and agent.obs_layout.goal_type == "pose"
     env = gym.make("IiwaPoseReach-v0", goal_sampling="random")
     policy = agent.bind(env)
     for seed in POSE_SEEDS:

@@ -129,6 +129,19 @@ def test_a_late_sample_stops_the_loop_before_its_torque_is_written():
     assert robot.stopped and len(robot.written) == 4  # the cycles before the late sample
 
 
+def test_a_gap_of_exactly_max_late_cycles_periods_passes_the_watchdog_despite_float_rounding():
+    """A robot's clock in whole milliseconds read as floats: 9e-3 - 6e-3 is 3.000000000000001e-3 s."""
+    times_s = [k * 1e-3 for k in (5, 6, 9, 10)]
+    stream = [RobotSample(t_s=t, q_rad=np.zeros(7), dq_radps=np.zeros(7)) for t in times_s]
+    assert stream[2].t_s - stream[1].t_s > 3e-3  # the rounding the tolerance is for
+    robot = ScriptedRobot(stream)
+    loop = RobotLoop(ConstantController(np.ones(7)), robot, SafetyLimits(IIWA14), period_s=1e-3)
+    loop.start(GOALS, DEADLINES)
+    for _ in range(3):
+        loop.cycle()
+    assert len(robot.written) == 3 and not robot.stopped
+
+
 def test_a_non_finite_torque_or_state_is_never_written():
     robot = ScriptedRobot(samples(4))
     loop = RobotLoop(ConstantController(np.full(7, np.nan)), robot, SafetyLimits(IIWA14), period_s=1e-3)

@@ -28,6 +28,9 @@ import numpy as np
 from iiwa_env import validation
 from iiwa_env.robots import RobotSpec
 
+LATE_TOLERANCE_PERIODS = 1e-6
+"""The watchdog's tolerance on the sample gap, in periods: the gap of two clock readings is a float."""
+
 
 @dataclass(frozen=True)
 class RobotSample:
@@ -244,7 +247,8 @@ class RobotLoop:
         sample = self.robot.read()
         started = time.perf_counter()
         gap_s = float(sample.t_s) - self._t_last_s
-        if gap_s > self.limits.max_late_cycles * self.period_s:
+        # a robot's clock counts whole periods: 3.0 ms is 3 periods, not "more than 3" by a rounding error
+        if gap_s > (self.limits.max_late_cycles + LATE_TOLERANCE_PERIODS) * self.period_s:
             self._stop(f"the robot's sample came {1e3 * gap_s:.1f} ms after the last (watchdog)")
         q = np.asarray(sample.q_rad, dtype=np.float64)
         estimate = self.velocity.update(sample.t_s, q)
