@@ -15,8 +15,8 @@ MEMO_SIZE = 256
 """Goals whose IK solution `GoalPostures` keeps (an episode has two; the memo is emptied when full)."""
 
 
-class GoalPostures:
-    """q*(goal) [rad] of an arm, memoised per goal (3 position or 7 pose values, `controllers.goal_posture`).
+class PostureSolver:
+    """What solves an arm's goal postures (`controllers.goal_posture`): the base of the two below.
 
     Args:
         model: the arm's Pinocchio model.
@@ -26,6 +26,13 @@ class GoalPostures:
 
     def __init__(self, model: RobotModel, spec: RobotSpec, law: str) -> None:
         self.model, self.spec, self.law = model, spec, law
+
+
+class GoalPostures(PostureSolver):
+    """q*(goal) [rad] of an arm, memoised per goal (3 position or 7 pose values), each from the start posture."""
+
+    def __init__(self, model: RobotModel, spec: RobotSpec, law: str) -> None:
+        super().__init__(model, spec, law)
         self._postures: dict[bytes, np.ndarray] = {}
 
     def __call__(self, goal: np.ndarray) -> np.ndarray:
@@ -46,7 +53,7 @@ LEG_TRAVEL_SHARE = 0.4
 range over the background damping), and the rest of the leg is for starting, stopping and settling."""
 
 
-class ChainedGoalPostures:
+class ChainedGoalPostures(PostureSolver):
     """q*(goal) [rad] of each goal of an episode solved from the previous goal's q* (the first from the start
     posture), with a branch whose travel fits `LEG_TRAVEL_SHARE` of the time left when the goal is first seen:
     the IK chain the scripted laws plan. `GoalPostures` solves every goal from the start posture, so a second
@@ -54,15 +61,10 @@ class ChainedGoalPostures:
 
     A function of the episode's goals and of the time left at each goal's first observation, so it is state of
     the episode: `reset()` at its start.
-
-    Args:
-        model: the arm's Pinocchio model.
-        spec: its `RobotSpec` (start and null postures).
-        law: the name in the error of an unreachable goal.
     """
 
     def __init__(self, model: RobotModel, spec: RobotSpec, law: str) -> None:
-        self.model, self.spec, self.law = model, spec, law
+        super().__init__(model, spec, law)
         self._key: bytes | None = None
         self._posture: np.ndarray | None = None
         self._index = 0
