@@ -142,6 +142,36 @@ def test_a_gap_of_exactly_max_late_cycles_periods_passes_the_watchdog_despite_fl
     assert len(robot.written) == 3 and not robot.stopped
 
 
+class IdleFirstRobot(ScriptedRobot):
+    """A robot whose cycles start at its first read (libfranka's torque control): its idle sample comes 40 ms
+    before them, the time a Cartesian plan takes."""
+
+    def idle_sample(self) -> RobotSample:
+        return RobotSample(t_s=self.samples[0].t_s - 0.04, q_rad=np.zeros(7), dq_radps=np.zeros(7))
+
+
+def test_a_robot_with_an_idle_sample_is_planned_before_its_cycles_start():
+    class ClockController(ConstantController):
+        def command(self, t_s, q, dq) -> np.ndarray:
+            self.times_s = [*getattr(self, "times_s", []), t_s]
+            return self.tau_nm
+
+    robot, controller = IdleFirstRobot(samples(4)), ClockController(np.ones(7))
+    loop = RobotLoop(controller, robot, SafetyLimits(IIWA14), period_s=1e-3)
+    loop.start(GOALS, DEADLINES)
+    assert len(robot.samples) == 4  # planned from the idle sample: no cycle consumed
+    for _ in range(3):
+        loop.cycle()
+    assert len(robot.written) == 3 and not robot.stopped  # the 40 ms of planning are no late cycle
+    np.testing.assert_allclose(controller.times_s, [0.0, 1e-3, 2e-3], atol=1e-12)  # the clock starts at cycle 1
+    late = ScriptedRobot([*samples(2), RobotSample(t_s=0.04, q_rad=np.zeros(7), dq_radps=np.zeros(7))])
+    loop = RobotLoop(ConstantController(np.ones(7)), late, SafetyLimits(IIWA14), period_s=1e-3)
+    loop.start(GOALS, DEADLINES)
+    loop.cycle()
+    with pytest.raises(SafetyStopError, match="watchdog"):  # without one, a gap of the same 40 ms stops it
+        loop.cycle()
+
+
 def test_a_non_finite_torque_or_state_is_never_written():
     robot = ScriptedRobot(samples(4))
     loop = RobotLoop(ConstantController(np.full(7, np.nan)), robot, SafetyLimits(IIWA14), period_s=1e-3)

@@ -208,6 +208,14 @@ class FrankaRobot:
         except RuntimeError as error:
             raise self._error("move_to", error) from None
 
+    def idle_sample(self) -> RobotSample:
+        """A sample read before torque control starts (the loop plans from it), after a few readings: a new
+        connection's first states can be older than the arm."""
+        self._check_idle("idle_sample")
+        for _ in range(EE_ALIGN_READS // 10):
+            self.state = self.robot.read_once()
+        return self._sample()
+
     def read(self) -> RobotSample:
         """The next cycle's sample (torque control starts at the first read)."""
         try:
@@ -217,6 +225,9 @@ class FrankaRobot:
         except RuntimeError as error:
             self._control = None  # the robot ended the motion: nothing more is read or written in it
             raise self._error("read", error) from None
+        return self._sample()
+
+    def _sample(self) -> RobotSample:
         s = self.state
         return RobotSample(
             t_s=s.time.to_sec(),

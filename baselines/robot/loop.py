@@ -202,6 +202,7 @@ class RobotLoop:
         self.timing = LoopTiming()
         self._tau_last_nm = np.zeros(n)
         self._t0_s = self._t_last_s = 0.0
+        self._clock_pending = False
 
     def run(self, goals: Any, deadlines_s: Any, duration_s: float | None = None) -> LoopTiming:
         """Plan from the measured posture, cycle until `duration_s` after the start (default: the last
@@ -224,8 +225,12 @@ class RobotLoop:
             self.cycle()
 
     def start(self, goals: Any, deadlines_s: Any) -> RobotSample:
-        """Read the first sample, check it, and plan the controller's episode from its q."""
-        sample = self.robot.read()
+        """Read the first sample, check it, and plan the controller's episode from its q. A robot whose cycles
+        start with its first `read` and then run on their own clock (libfranka's torque control) offers
+        `idle_sample()`, a reading before them: planning takes tens of milliseconds, which inside the cycles
+        would be lost cycles. Its episode's clock then starts at its first cycle's sample."""
+        idle_sample = getattr(self.robot, "idle_sample", None)
+        sample = self.robot.read() if idle_sample is None else idle_sample()
         q = np.asarray(sample.q_rad, dtype=np.float64)
         problem = self.limits.check_state(q, np.zeros_like(q) if sample.dq_radps is None else sample.dq_radps)
         if problem is not None:
@@ -238,6 +243,7 @@ class RobotLoop:
             self.robot.stop()  # nothing was written: the robot ends its cycle untouched
             raise
         self._t0_s = self._t_last_s = float(sample.t_s)
+        self._clock_pending = idle_sample is not None
         self._tau_last_nm = np.zeros_like(q)
         self.timing = LoopTiming()
         return sample
@@ -246,6 +252,9 @@ class RobotLoop:
         """One cycle: read, check, compute, limit, write; the torque written [N m]."""
         sample = self.robot.read()
         started = time.perf_counter()
+        if self._clock_pending:  # the first cycle after an idle sample: the cycles' clock starts here
+            self._t0_s = self._t_last_s = float(sample.t_s)
+            self._clock_pending = False
         gap_s = float(sample.t_s) - self._t_last_s
         # a robot's clock counts whole periods: 3.0 ms is 3 periods, not "more than 3" by a rounding error
         if gap_s > (self.limits.max_late_cycles + LATE_TOLERANCE_PERIODS) * self.period_s:
