@@ -142,8 +142,8 @@ def test_the_final_fit_lowers_the_loss_and_a_resumed_run_refits_to_the_same_acto
         (["--expert", "goal_impedance", "--expert-gains", '{"kp": 1}'], "goal_impedance: unknown gains ['kp']"),
         (
             ["--obs-feature", "ik"],
-            "obs_feature must be None or one of ['goal_posture', 'impedance_terms', 'jacobian_error', "
-            "'jacobian_limits', 'robust_terms'], got 'ik'",
+            "obs_feature must be None or one of ['chained_goal_posture', 'goal_posture', 'impedance_terms', "
+            "'jacobian_error', 'jacobian_limits', 'robust_terms'], got 'ik'",
         ),
     ],
 )

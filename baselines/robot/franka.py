@@ -40,6 +40,9 @@ FRANKA_TORQUE_RATE_LIMIT_NMPS = 1000.0
 interface specifications"); at it, the robot stops the motion (controller_torque_discontinuity)."""
 FRANKA_TORQUE_RATE_NMPS = 0.9 * FRANKA_TORQUE_RATE_LIMIT_NMPS
 """The loop's torque-rate limit on a Franka arm [N m/s]: 10 % inside the robot's own."""
+FRANKA_LATE_CYCLES = 10.0
+"""The loop's watchdog on a Franka arm [periods]: half the 20 consecutive lost commands after which the robot
+itself stops (communication_constraints_violation), which it rides out by holding the last command."""
 EE_ALIGN_TOLERANCE_M = 1e-4
 """The robot's O_T_EE must lie within this of the model's flange after `align_end_effector` [m]."""
 EE_ALIGN_READS = 100
@@ -63,8 +66,9 @@ def import_pylibfranka() -> Any:
 
 
 def franka_limits(spec: RobotSpec) -> SafetyLimits:
-    """The loop's checks for a Franka arm: the defaults, with libfranka's torque-rate limit."""
-    return SafetyLimits(spec, torque_rate_nmps=FRANKA_TORQUE_RATE_NMPS)
+    """The loop's checks for a Franka arm: the defaults, with libfranka's torque-rate limit and a watchdog inside
+    the robot's own (`FRANKA_LATE_CYCLES`)."""
+    return SafetyLimits(spec, torque_rate_nmps=FRANKA_TORQUE_RATE_NMPS, max_late_cycles=FRANKA_LATE_CYCLES)
 
 
 def check_reachable(host: str, port: int = FCI_COMMAND_PORT, timeout_s: float = CONNECT_TIMEOUT_S) -> None:

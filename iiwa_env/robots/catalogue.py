@@ -67,6 +67,8 @@ def fr3() -> RobotSpec:
         mesh_dirs=(ROBOTS_DIR,),
         q_start=[0.0, -quarter, 0.0, -3 * quarter, 0.0, np.pi / 2, quarter],  # Franka's "ready" posture
         default_goals_m=((0.55, 0.15, 0.45), (0.3, 0.4, 0.6)),
+        # the flange's orientation in joint_pd_ik's IK solution of each position goal (tests/test_pose_env.py)
+        default_goal_quats=((0.9653, -0.2598, -0.0257, 0.001), (-0.9946, -0.0267, -0.0886, 0.047)),
         rated_payload_kg=3.0,  # FR3 datasheet
         max_reach_m=0.858,  # measured: largest distance of the flange from the reach centre, tests/test_arms.py
     )
