@@ -237,7 +237,8 @@ def test_a_learner_with_the_feature_acts_on_the_same_input_when_scored(tmp_path)
     obs, info = env.reset(seed=7)
     bound.reset(obs, info)
     for _ in range(5):
-        np.testing.assert_allclose(bound(obs), learner(obs), atol=1e-6)
+        # numpy actor against torch's: float32 sums in another order, within 5e-6 (tests/test_agents.py)
+        np.testing.assert_allclose(bound(obs), learner(obs), atol=5e-6, rtol=0)
         obs, *_ = env.step(learner(obs))
     with pytest.raises(ValueError, match="broadcast"):  # the saved normaliser is the extended observation's
         agent.vec_normalize.normalize_obs(obs)

@@ -102,7 +102,11 @@ def test_one_estimate_serves_the_feature_in_an_env_wrapper_and_in_a_bound_agent(
     alone.reset()
     for _ in range(300):
         action = bound(obs)
-        np.testing.assert_allclose(action, learner(obs), atol=1e-6)
+        expected = learner.act(learner.seen(obs))
+        learner.feature.applied(action)  # both estimates told the same action, so they stay equal
+        # the bound agent acts through the numpy actor, the learner through torch: float32 sums in another
+        # order, within 5e-6 of each other (tests/test_agents.py)
+        np.testing.assert_allclose(action, expected, atol=5e-6, rtol=0)
         np.testing.assert_allclose(seen[-7:], alone.update(seen[:size]) / alone.actuation.tau_max_nm, atol=1e-6)
         alone.applied(action)
         obs, *_ = scoring.step(action)
