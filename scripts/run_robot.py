@@ -21,6 +21,7 @@ import numpy as np
 from cli_common import fail
 
 from baselines.control.registry import CONTROLLERS, make_controller
+from baselines.robot.franka import FrankaError, FrankaRobot, franka_limits
 from baselines.robot.loop import SafetyStopError
 from baselines.robot.reach import ReachRun, random_goals, reach_goals
 from iiwa_env.goals import as_deadlines, as_goals
@@ -98,8 +99,6 @@ def run_episodes(args: argparse.Namespace, robot, todo) -> list[dict]:
     recovered, and the next one run."""
     spec = ROBOTS[args.robot]
     model, results = RobotModel(spec), []
-    from baselines.robot.franka import FrankaError, franka_limits
-
     for seed, goals, deadlines in todo:
         label = "episode" if seed is None else f"seed {seed}"
         controller = make_controller(
@@ -114,7 +113,7 @@ def run_episodes(args: argparse.Namespace, robot, todo) -> list[dict]:
             if args.home or seed is not None:
                 robot.move_to(spec.q_start)
             robot.align_end_effector(model)
-            controller.reset(robot.q_rad(), goals=goals, deadlines_s=deadlines)  # a goal out of reach: no motion
+            # the loop plans from the robot's idle sample: a goal out of reach raises before any torque
             run = reach_goals(
                 robot, controller, franka_limits(spec), goals=goals, deadlines_s=deadlines, period_s=PERIOD_S
             )
@@ -133,10 +132,6 @@ def run_episodes(args: argparse.Namespace, robot, todo) -> list[dict]:
 def main(argv: list[str] | None = None) -> int:
     args = parse_args(argv)
     todo = episodes(args)
-    try:
-        from baselines.robot.franka import FrankaError, FrankaRobot
-    except ImportError as error:
-        fail(PROG, str(error))
     with contextlib.ExitStack() as stack:
         try:
             if args.franka_sim:

@@ -32,7 +32,7 @@ from baselines.control.laws import limit_avoidance_velocity
 from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.experts import GoalImpedance, RobustGoalImpedance
-from baselines.policies.goal_postures import ChainedGoalPostures, GoalPostures, observed_goal
+from baselines.policies.goal_postures import ChainedGoalPostures, GoalPostures, PostureSolver, observed_goal
 from iiwa_env.reward import RewardConfig
 
 OFFSET_BOUND_RAD = 4.0 * np.pi
@@ -92,35 +92,16 @@ class Feature:
 
 
 class GoalPostureOffset(Feature):
-    """The flat observation with q*(goal) - q [rad] appended (n more numbers)."""
+    """The flat observation with q*(goal) - q [rad] appended (n more numbers), q*(goal) from `GoalPostures`."""
 
     name = "goal_posture"
     bound = OFFSET_BOUND_RAD
+    solver_cls: type[PostureSolver] = GoalPostures
 
     def __init__(self, env: Any) -> None:
         base = unwrapped(env)
         super().__init__(env, base.model.n_joints)
-        self.postures = GoalPostures(base.model, base.spec_robot, law=self.name)
-
-    def extra(self, obs: np.ndarray) -> np.ndarray:
-        """q*(goal) - q [rad]."""
-        parts = self.obs_layout.unpack(obs)
-        return (self.postures(observed_goal(parts)) - parts.q).astype(np.float32)
-
-
-class ChainedGoalPostureOffset(Feature):
-    """The flat observation with q*(goal) - q [rad] appended (n more numbers), q*(goal) the IK chain of
-    `ChainedGoalPostures`: each goal's solution from the previous goal's, what `goal_posture_rate` with
-    `chained=True` moves to. It depends on the episode's earlier goals, so it is episodic."""
-
-    name = "chained_goal_posture"
-    bound = OFFSET_BOUND_RAD
-    episodic = True
-
-    def __init__(self, env: Any) -> None:
-        base = unwrapped(env)
-        super().__init__(env, base.model.n_joints)
-        self.postures = ChainedGoalPostures(base.model, base.spec_robot, law=self.name)
+        self.postures = self.solver_cls(base.model, base.spec_robot, law=self.name)
 
     def reset(self) -> None:
         self.postures.reset()
@@ -129,6 +110,16 @@ class ChainedGoalPostureOffset(Feature):
         """q*(goal) - q [rad]."""
         parts = self.obs_layout.unpack(obs)
         return (self.postures(observed_goal(parts), parts.time_left_s) - parts.q).astype(np.float32)
+
+
+class ChainedGoalPostureOffset(GoalPostureOffset):
+    """`GoalPostureOffset` to the IK chain of `ChainedGoalPostures`: each goal's solution from the previous goal's,
+    what `goal_posture_rate` with `chained=True` moves to. It depends on the episode's earlier goals, so it is
+    episodic."""
+
+    name = "chained_goal_posture"
+    episodic = True
+    solver_cls = ChainedGoalPostures
 
 
 def jacobian_terms(dq: np.ndarray, e_m: np.ndarray, jac: np.ndarray) -> list[np.ndarray]:

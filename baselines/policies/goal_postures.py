@@ -16,7 +16,9 @@ MEMO_SIZE = 256
 
 
 class PostureSolver:
-    """What solves an arm's goal postures (`controllers.goal_posture`): the base of the two below.
+    """What solves an arm's goal postures (`controllers.goal_posture`): the base of the two below, both called
+    as `solver(goal, time_left_s)` with the observed goal and the time left to its deadline [s], and reset at
+    each episode's start.
 
     Args:
         model: the arm's Pinocchio model.
@@ -27,15 +29,22 @@ class PostureSolver:
     def __init__(self, model: RobotModel, spec: RobotSpec, law: str) -> None:
         self.model, self.spec, self.law = model, spec, law
 
+    def reset(self) -> None:
+        """A new episode."""
+
+    def __call__(self, goal: np.ndarray, time_left_s: float) -> np.ndarray:
+        raise NotImplementedError
+
 
 class GoalPostures(PostureSolver):
-    """q*(goal) [rad] of an arm, memoised per goal (3 position or 7 pose values), each from the start posture."""
+    """q*(goal) [rad] of an arm, memoised per goal (3 position or 7 pose values), each from the start posture: a
+    function of the goal alone (the time left is not used, and nothing of an episode is kept)."""
 
     def __init__(self, model: RobotModel, spec: RobotSpec, law: str) -> None:
         super().__init__(model, spec, law)
         self._postures: dict[bytes, np.ndarray] = {}
 
-    def __call__(self, goal: np.ndarray) -> np.ndarray:
+    def __call__(self, goal: np.ndarray, time_left_s: float) -> np.ndarray:
         key = goal.tobytes()
         if key not in self._postures:
             if len(self._postures) >= MEMO_SIZE:

@@ -91,8 +91,7 @@ class GoalPostureRate:
 
     def reset(self, obs: Any, info: dict) -> None:
         """A new episode: a chain of goal postures starts again; the law reads the rest from each observation."""
-        if self.gains.chained:
-            self.goal_postures.reset()
+        self.goal_postures.reset()
 
     def speed_command(self, q: np.ndarray, *, q_goal: np.ndarray, task_error: np.ndarray) -> np.ndarray:
         """dq_cmd [rad/s] at q toward q_goal [rad], with the task error [e; r] (m, rad) or e (m)."""
@@ -122,7 +121,7 @@ class GoalPostureRate:
         else:
             task_error = np.concatenate([parts.e_world_goal, parts.r_world_goal])
         goal = observed_goal(parts)
-        q_goal = self.goal_postures(goal, parts.time_left_s) if self.gains.chained else self.goal_postures(goal)
+        q_goal = self.goal_postures(goal, parts.time_left_s)
         dq_cmd = self.speed_command(parts.q, q_goal=q_goal, task_error=np.asarray(task_error, dtype=np.float64))
         # On top of the env's own g(q) - D dq, a policy torque D dq_cmd settles each joint at dq_cmd.
         return self.actuation.policy_action(self.background_damping_nms * dq_cmd)

@@ -47,6 +47,8 @@ EE_ALIGN_TOLERANCE_M = 1e-4
 """The robot's O_T_EE must lie within this of the model's flange after `align_end_effector` [m]."""
 EE_ALIGN_READS = 100
 """States `align_end_effector` reads (one per robot cycle, 1 ms) for the new frame to show in O_T_EE."""
+SETTLE_READS = 10
+"""States read before an idle sample is taken: a new connection's first states can be older than the arm."""
 HOME_SPEED_FRACTION = 0.2
 """`move_to` moves the farthest joint at this fraction of its speed limit at the profile's peak."""
 
@@ -156,10 +158,6 @@ class FrankaRobot:
             errors = ", ".join(reported_errors(self.state.last_motion_errors)) or "none reported"
             raise FrankaError(f"the robot at {host} is in {mode.name} mode, not Idle (last errors: {errors})")
 
-    def q_rad(self) -> np.ndarray:
-        """The last sample's q [rad]."""
-        return np.asarray(self.state.q, dtype=np.float64)
-
     def ee_pose(self) -> np.ndarray:
         """The robot's own O_T_EE in the last sample: the end effector's pose in its base frame (4x4)."""
         return pose_matrix(self.state.O_T_EE)
@@ -168,10 +166,7 @@ class FrankaRobot:
         """Set the robot's end-effector frame so that its O_T_EE is the model's flange at the measured q:
         NE_T_EE' = NE_T_EE O_T_EE^-1 T_model. Returns the position offset that was removed [m]; FrankaError when
         the robot still reports another point."""
-        self._check_idle("align_end_effector")
-        for _ in range(EE_ALIGN_READS // 10):  # a new connection's first states can be older than the arm's
-            self.state = self.robot.read_once()
-        q = self.q_rad()
+        q = self.idle_sample().q_rad
         p_model, rotation_model = model.fk_pose(q)
         t_model = np.eye(4)
         t_model[:3, :3], t_model[:3, 3] = rotation_model, p_model
@@ -213,10 +208,9 @@ class FrankaRobot:
             raise self._error("move_to", error) from None
 
     def idle_sample(self) -> RobotSample:
-        """A sample read before torque control starts (the loop plans from it), after a few readings: a new
-        connection's first states can be older than the arm."""
+        """A sample read before torque control starts (the loop plans from it), after `SETTLE_READS` readings."""
         self._check_idle("idle_sample")
-        for _ in range(EE_ALIGN_READS // 10):
+        for _ in range(SETTLE_READS):
             self.state = self.robot.read_once()
         return self._sample()
 

@@ -7,6 +7,7 @@ goal to the end effector the robot reports (a Franka arm's O_T_EE: the robot's k
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from typing import Any, Protocol
 
@@ -49,12 +50,7 @@ class ReachRun:
         return within and all(angle <= tolerance_rad for angle in self.deadline_angles_rad)
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "deadline_errors_m": self.deadline_errors_m,
-            "deadline_angles_rad": self.deadline_angles_rad,
-            "timing": self.timing,
-            "control_success_rate": self.control_success_rate,
-        }
+        return dataclasses.asdict(self)
 
 
 def reach_goals(
