@@ -118,7 +118,7 @@ def test_contact_is_reported_scored_and_can_end_the_episode() -> None:
     from baselines import make_policy
 
     env = gym.make("IiwaReach-v0", goal_sampling="random", scene="bookshelf_small", terminate_on_contact=True)
-    policy = make_policy("impedance", env)  # the report's law: no avoidance, it meets the shelf
+    policy = make_policy("impedance", env, avoid_obstacles=False)  # the law as written meets the shelf
     obs, info = env.reset(seed=0)
     policy.reset(obs, info)
     for _ in range(env.unwrapped.max_episode_steps):
@@ -135,7 +135,7 @@ def _first_contacts(backend: str, family: str, seeds: range) -> list[tuple]:
     from baselines import make_policy
 
     env = gym.make("IiwaReach-v0", goal_sampling="random", scene=family, backend=backend)
-    policy, out = make_policy("impedance", env), []
+    policy, out = make_policy("impedance", env, avoid_obstacles=False), []
     for seed in seeds:
         obs, info = env.reset(seed=seed)
         policy.reset(obs, info)

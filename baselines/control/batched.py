@@ -35,6 +35,8 @@ class BatchedController:
 
     def __init__(self, name: str, *, n_arms: int, robot: RobotSpec | str, control_dt_s: float, **options: Any) -> None:
         n_arms = validation.integer("n_arms", n_arms, "a whole number of arms >= 1", lambda n: n >= 1)
+        if options.get("scene") is not None:
+            raise ValueError("scene: the batched laws run in free space; a scene's laws run one arm at a time")
         first = build_controller(name, robot=robot, control_dt_s=control_dt_s, **dict(options))
         others = [
             build_controller(name, robot=robot, control_dt_s=control_dt_s, **dict(options)) for _ in range(n_arms - 1)

@@ -32,6 +32,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from baselines.control import laws
+from baselines.control.avoidance import ObstacleAvoidance
 from baselines.control.cartesian_plan import CartesianPlan
 from baselines.control.gains import Gains, ImpedanceGains, JointPDGains, ResolvedRateGains, is_stable
 from baselines.control.ik import moved_inside_limits, solve_ik
@@ -42,6 +43,7 @@ from baselines.control.state_filter import JointPositionFilter
 from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan
 from iiwa_env import validation
 from iiwa_env.robots import GOAL_TYPES, KinematicState, RobotModel, RobotSpec, resolve_robot
+from iiwa_env.scenes import scene_from_data
 
 POSTURE_GAIN_PER_S = 5.0
 """How fast the Cartesian laws' null space pulls toward the plan's joint posture [1/s]."""
@@ -198,6 +200,8 @@ class Controller:
         gravity_by_robot: leave g(q) out of the torque (the robot adds its own gravity compensation).
         q_null: the IK's preferred posture [rad] (default: the spec's `q_null`).
         goal_type: "position" (goals (n_goals, 3) [m]) or "pose" (goals (n_goals, 7)).
+        scene: obstacles to keep clear of (a `Scene` or its dict, `baselines.control.avoidance`); None:
+            free space, the law as written. `use_scene` changes it between episodes.
 
     Raises `ValueError` when the gains are unstable at this period and delay, or when no design reaches
     the task's bandwidth there (`LoopTiming.check_designable`).
@@ -217,6 +221,7 @@ class Controller:
         gravity_by_robot: bool = False,
         q_null: Any = None,
         goal_type: str = "position",
+        scene: Any = None,
     ) -> None:
         self.pose = validation.choice("goal_type", goal_type, GOAL_TYPES) == "pose"
         self.spec_robot = resolve_robot(robot)
@@ -237,6 +242,10 @@ class Controller:
         self._q_measured: np.ndarray | None = None
         self.deadlines_s: np.ndarray | None = None
         self.limit_margin_rad: np.ndarray | None = None  # set by a plan that keeps a margin to the limits
+        self.avoidance: ObstacleAvoidance | None = None
+        self._avoidance_built: ObstacleAvoidance | None = None  # kept across scene=None episodes
+        if scene is not None:
+            self.use_scene(scene)
 
     @property
     def robust(self) -> bool:
@@ -277,6 +286,18 @@ class Controller:
         self.check_stable(chosen)
         self.gains = chosen
 
+    def use_scene(self, scene: Any, floor: bool = True) -> None:
+        """Keep clear of `scene`'s obstacles from now on (a `Scene`, its dict, or None: free space); with
+        `floor=False` the law runs as written among them (what avoidance buys, measured)."""
+        if scene is None:
+            self.avoidance = None
+            return
+        if self._avoidance_built is None:
+            self._avoidance_built = ObstacleAvoidance(self.model, scene_from_data(scene), self.timing)
+        else:
+            self._avoidance_built.use_scene(scene)
+        self.avoidance = self._avoidance_built if floor else None
+
     # ------------------------------------------------------------------------------ the loop
     def reset(
         self, q: np.ndarray, goals: np.ndarray, deadlines_s: np.ndarray, tau_before_nm: np.ndarray | None = None
@@ -300,7 +321,10 @@ class Controller:
         """The joint torques [N m] the controller wants at time t_s [s] and state (q [rad], dq [rad/s])."""
         reference, q_law, disturbance_nm = self.reference_at(t_s, q, dq)
         terms = self.terms(reference, q_law, dq, limit_margin_rad=self.limit_margin_rad)
-        return self.finish(self.law_function(reference.state, dq, **terms), reference.state, disturbance_nm)
+        tau_nm = self.law_function(reference.state, dq, **terms)
+        if self.avoidance is not None:
+            tau_nm = self.avoidance.torque(q_law, dq, tau_nm)
+        return self.finish(tau_nm, reference.state, disturbance_nm)
 
     def reference_at(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray | None]:
         """What `command` computes of this arm alone at the measured (q, dq): the `reference` at the law's q

@@ -3,8 +3,9 @@
 `joint_pd`, `resolved_rate` and `cartesian_impedance` return joint torques [N m], shape (n), that
 include gravity compensation g(q) = rnea(q, 0, 0): at zero error and zero velocity each returns
 exactly g(q). `velocity_band`, `speed_brake` and `limit_avoidance_velocity` are the terms they are
-built from. None keeps state between calls; gains are keyword arguments, and the laws with several
-optional parts take them as small term objects (`VelocityBand`, `SpeedBrake`, `PostureTerm`).
+built from; `clearance_floor` is the obstacle term any of them gets among a scene's obstacles. None
+keeps state between calls; gains are keyword arguments, and the laws with several optional parts take
+them as small term objects (`VelocityBand`, `SpeedBrake`, `PostureTerm`, `ClearanceRows`).
 
 Each law is written once for one arm and for N: a state whose arrays have a leading axis of arms
 (q (N, n), J (N, m, n), M (N, n, n)) and references of the same leading axis give torques (N, n), each
@@ -261,6 +262,55 @@ def limit_avoidance_velocity(
     the zone of width zone_rad before each limit (zero outside the zones), for a law's null space."""
     lower, upper = position_limits
     return gain_per_s * (np.maximum(zone_rad - (q - lower), 0.0) - np.maximum(zone_rad - (upper - q), 0.0))
+
+
+class ClearanceRows(NamedTuple):
+    """The arm-obstacle pairs a `clearance_floor` watches at one state, k rows: distance d [m] (k,) and its
+    rate Jacobian J_d (k, n) [m/rad] (d_dot = J_d dq)."""
+
+    distance_m: np.ndarray
+    jac_distance: np.ndarray
+
+
+def clearance_floor(
+    tau_nm: np.ndarray,
+    dq: np.ndarray,
+    *,
+    rows: ClearanceRows,
+    mass: np.ndarray,
+    bias_nm: np.ndarray,
+    margin_m: float,
+    approach_gain_per_s: float,
+    bandwidth_per_s: float,
+    sweeps: int = 10,
+) -> np.ndarray:
+    """tau + J_d^T f [N m]: a velocity damper on each arm-obstacle distance, as a floor under the law's
+    acceleration along it. Each pair may approach at most at d_dot >= -xi (d - d_s) (xi =
+    approach_gain_per_s [1/s], d_s = margin_m: it slows exponentially and is pushed back inside d_s), a
+    velocity the pair's distance tracks at bandwidth w [1/s], so its acceleration is floored at
+
+        a_floor = w (-xi (d - d_s) - J_d dq),   a = J_d M^-1 (tau - b),  b = C(q, dq) dq + g(q) (`bias_nm`),
+
+    J_d-dot dq left out (second order in the speed). The forces f >= 0 [N] are the least that lift every
+    row to its floor: A f >= a_floor - a with A = J_d M^-1 J_d^T, f_i = 0 where the row is above it
+    (a linear complementarity problem, solved by projected Gauss-Seidel over the rows below their floor,
+    `sweeps` passes). A row above its floor adds nothing: the law is unchanged away from the obstacles.
+    """
+    jac = rows.jac_distance
+    if not len(jac):
+        return tau_nm
+    minv_jt = solve(mass, jac.T)
+    floor = bandwidth_per_s * (-approach_gain_per_s * (rows.distance_m - margin_m) - jac @ dq)
+    need = floor - (tau_nm - bias_nm) @ minv_jt
+    if not (need > 0.0).any():
+        return tau_nm
+    coupling = jac @ minv_jt
+    force = np.zeros(len(need))
+    movable = [i for i in range(len(need)) if coupling[i, i] > 0.0]  # a row the joints cannot move gets no force
+    for _ in range(sweeps):
+        for i in movable:
+            force[i] = max(0.0, force[i] + (need[i] - coupling[i] @ force) / coupling[i, i])
+    return tau_nm + jac.T @ force
 
 
 def _room_for(dq_task: np.ndarray, dq_null: np.ndarray, dq_max: np.ndarray) -> np.ndarray:

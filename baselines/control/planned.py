@@ -19,7 +19,6 @@ from baselines.control.controllers import JointPDOnIK, goal_posture
 from baselines.control.planning import JointPlanner, check_planner_settings, collision_free_ik
 from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan
 from iiwa_env.robots import RobotSpec
-from iiwa_env.robots.collision import ArmCollision
 from iiwa_env.scenes import Scene, scene_from_data
 
 PATH_SPEED_FRACTION = 0.5
@@ -57,15 +56,13 @@ class PlannedJointPD(JointPDOnIK):
         self.fallbacks: list[str] = []  # why a segment fell back to the straight path
         self.use_scene(scene)
 
-    def use_scene(self, scene: Any) -> None:
-        """Plan among `scene`'s obstacles from the next reset on (a `Scene`, its dict, or None: free space)."""
+    def use_scene(self, scene: Any, floor: bool = True) -> None:
+        """Plan among `scene`'s obstacles from the next reset on, and with `floor` keep clear of them as
+        every law does (a `Scene`, its dict, or None: free space)."""
         self.scene = None if scene is None else scene_from_data(scene)
-        if self.scene is None:
-            return
-        if self.planner is None:
-            self.planner = JointPlanner(self.model, ArmCollision(self.model, self.scene), **self._planner_settings)
-        else:
-            self.planner.collision.set_scene(self.scene)
+        super().use_scene(self.scene, floor)
+        if self.scene is not None and self.planner is None:  # the floor's collision model, pointed at each scene
+            self.planner = JointPlanner(self.model, self._avoidance_built.collision, **self._planner_settings)
 
     @property
     def planning_times_s(self) -> list[float]:

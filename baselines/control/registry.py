@@ -24,6 +24,7 @@ def make_controller(
     loop_delay_s: float = 0.0,
     gravity_by_robot: bool = False,
     goal_type: str = "position",
+    scene: Any = None,
     **gains: Any,
 ) -> Controller:
     """An env-free controller by name ("joint_pd_ik", "resolved_rate", "impedance") for `robot` (a name
@@ -34,6 +35,8 @@ def make_controller(
         loop_delay_s: expected loop delay [s] the gains are designed for.
         gravity_by_robot: leave g(q) out of the torques (KUKA FRI torque mode adds its own).
         goal_type: "position" (goals (n_goals, 3)) or "pose" (goals (n_goals, 7)).
+        scene: obstacles every law keeps clear of (`iiwa_env.scenes` primitives, a `Scene` or its dict;
+            `baselines.control.avoidance`); None: free space.
         gains: fields of the law's gains class overriding the ones chosen for the timing (e.g. `kp=[...]`,
             `stiffness=[...]`); the result must still be stable there.
     """
@@ -46,19 +49,21 @@ def make_controller(
         loop_delay_s=loop_delay_s,
         gravity_by_robot=gravity_by_robot,
         goal_type=goal_type,
+        scene=scene,
         **gains,
     )
 
 
 def build_controller(name: str, *, robot: RobotSpec | str, control_dt_s: float, **options: Any) -> Controller:
     """`make_controller` with the control period [s] itself (an env's `dt`, kept to its bits); `options`
-    are the controller's keywords (`robust`, `loop_delay_s`, `gravity_by_robot`, `goal_type`) and gains fields."""
+    are the controller's keywords (`robust`, `loop_delay_s`, `gravity_by_robot`, `goal_type`, `scene`) and gains
+    fields."""
     if name not in CONTROLLERS and name not in SCENE_CONTROLLERS:
         known = ", ".join([*CONTROLLERS, *SCENE_CONTROLLERS])
         raise ValueError(f"unknown policy {name!r}; known policies: {known}")
-    keywords = ("robust", "loop_delay_s", "gravity_by_robot", "goal_type")
+    keywords = ("robust", "loop_delay_s", "gravity_by_robot", "goal_type", "scene")
     if name in SCENE_CONTROLLERS:
-        keywords += ("scene", "planner", "margin_m", "time_limit_s")
+        keywords += ("planner", "margin_m", "time_limit_s")
         controller_cls: type[Controller] = SCENE_CONTROLLERS[name]
     else:
         controller_cls = CONTROLLERS[name]

@@ -20,6 +20,7 @@ from baselines.control.batched import BatchedController
 from baselines.control.controllers import Controller
 from baselines.control.registry import CONTROLLERS, build_controller
 from baselines.policies.env_protocol import unwrapped
+from iiwa_env import validation
 from iiwa_env.actuation import Actuation
 from iiwa_env.observation import ObsLayout
 
@@ -31,8 +32,15 @@ class ScriptedPolicy:
     """`controller` as a policy of an env whose observations follow `obs_layout` and whose actions
     become torques through `actuation`."""
 
-    def __init__(self, controller: Controller | BatchedController, obs_layout: ObsLayout, actuation: Actuation) -> None:
+    def __init__(
+        self,
+        controller: Controller | BatchedController,
+        obs_layout: ObsLayout,
+        actuation: Actuation,
+        avoid_obstacles: bool = True,
+    ) -> None:
         self.controller = controller
+        self.avoid_obstacles = avoid_obstacles
         self.name = controller.name
         self.obs_layout = obs_layout
         self.actuation = actuation
@@ -64,8 +72,8 @@ class ScriptedPolicy:
         q, dq = self.obs_layout.joint_state(obs)
         # An env with a delay line applies zero actions until the first command arrives.
         tau_before_nm = self.actuation.torque(np.zeros(q.shape), q, dq) if self.controller.robust else None
-        if hasattr(self.controller, "use_scene"):  # a controller for scenes plans among this episode's obstacles
-            self.controller.use_scene(info.get("scene"))
+        if hasattr(self.controller, "use_scene"):  # one arm's controller keeps clear of this episode's obstacles
+            self.controller.use_scene(info.get("scene"), floor=self.avoid_obstacles)
         self.controller.reset(q, info["goals"], info["deadlines"], tau_before_nm=tau_before_nm)
 
     def reference_ee(self, t_s: float) -> np.ndarray | None:
@@ -84,7 +92,14 @@ class ScriptedPolicy:
         return action
 
 
-def make_policy(name: str, env: Any, robust: bool = False, loop_delay_s: float = 0.0, **gains: Any) -> ScriptedPolicy:
+def make_policy(
+    name: str,
+    env: Any,
+    robust: bool = False,
+    loop_delay_s: float = 0.0,
+    avoid_obstacles: bool = True,
+    **gains: Any,
+) -> ScriptedPolicy:
     """A scripted policy by name ("joint_pd_ik", "resolved_rate", "impedance") for `env` (wrapped or not):
     the controller of `baselines.make_controller` on the env's arm at its control period and goal type
     (positions or poses), bound to its layout and actuation; on a vector env, one controller per arm
@@ -93,6 +108,8 @@ def make_policy(name: str, env: Any, robust: bool = False, loop_delay_s: float =
     Args:
         robust: add the momentum-observer compensation of unmodelled torques and the filter of q.
         loop_delay_s: expected loop delay [s] the gains are designed for (with the env's control period).
+        avoid_obstacles: on an env with a scene, the law keeps clear of each reset's obstacles
+            (`baselines.control.avoidance`); False: the law as written among them.
         gains: fields of the law's gains class overriding the ones chosen for the timing
             (e.g. `kp=[...]`, `stiffness=[...]`); the result must still be stable there.
     """
@@ -103,4 +120,5 @@ def make_policy(name: str, env: Any, robust: bool = False, loop_delay_s: float =
         controller = build_controller(name, robot=base.spec_robot, control_dt_s=base.dt, **options)
     else:
         controller = BatchedController(name, n_arms=n_arms, robot=base.spec_robot, control_dt_s=base.dt, **options)
-    return ScriptedPolicy(controller, base.obs_layout, base.actuation)
+    avoid_obstacles = validation.flag("avoid_obstacles", avoid_obstacles)
+    return ScriptedPolicy(controller, base.obs_layout, base.actuation, avoid_obstacles)
