@@ -6,6 +6,7 @@
     python scripts/evaluate.py --robot all          # the same tables for every arm of iiwa_env.robots.ROBOTS
     python scripts/evaluate.py --num-envs 16        # 16 episodes at a time on the vector env: the same tables
     python scripts/evaluate.py --scene bookshelf_small   # in a scene: success needs no contact; contact columns
+    python scripts/evaluate.py --scene box --avoidance both   # each law keeping clear and as written, side by side
 
 Prints a Markdown table per goal set and writes results.json, results.csv and the report's figures
 (desired vs actual joint and end-effector positions and velocities) to --out.
@@ -97,11 +98,7 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
         help="also success against the tolerance (0.1 mm to 5 cm) on the random goals: thresholds.png and .json in "
         "--out, and each policy's success at the peers' 5 cm (and 0.2 rad for pose goals)",
     )
-    parser.add_argument(
-        "--scene",
-        default=None,
-        help=f"obstacles around the arm: a family of iiwa_env.scenes ({', '.join(FAMILIES)}), drawn per episode",
-    )
+    add_scene_arguments(parser)
     parser.add_argument(
         "--num-envs",
         type=int,
@@ -112,6 +109,22 @@ def parse_args(argv: list[str] | None = None) -> argparse.Namespace:
     add_resume_argument(parser)
     add_scale_arguments(parser)
     return parser.parse_args(argv)
+
+
+def add_scene_arguments(parser: argparse.ArgumentParser) -> None:
+    """--scene and --avoidance."""
+    parser.add_argument(
+        "--scene",
+        default=None,
+        help=f"obstacles around the arm: a family of iiwa_env.scenes ({', '.join(FAMILIES)}), drawn per episode",
+    )
+    parser.add_argument(
+        "--avoidance",
+        choices=("on", "off", "both"),
+        default="on",
+        help="in a scene, score each policy keeping clear of the obstacles (on), as written among them (off, rows "
+        "'<policy>+as-written') or both",
+    )
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -133,6 +146,8 @@ def main(argv: list[str] | None = None) -> int:
     if args.num_envs > 1 and (args.workers > 1 or args.ray_address):
         fail(PROG, "--num-envs runs the arms in this process: give it without --workers or --ray-address")
     env_kwargs = parse_env_kwargs(args.env_kwargs, PROG)
+    if args.avoidance != "on" and args.scene is None:
+        fail(PROG, "--avoidance off or both needs --scene (without obstacles every law is as written)")
     if args.scene is not None:
         if args.scene not in FAMILIES:
             fail(PROG, f"--scene must be one of {', '.join(FAMILIES)}, got {args.scene!r}")
@@ -260,13 +275,16 @@ def score_goal_sets(
 def policy_factories(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, dict[str, dict]]:
     """name -> factory(env) of every scripted policy (and robust variant) and agent of `args`, and the env
     keywords each agent needs (its observation mode); a policy that cannot run on the env fails here."""
-    variants = {"off": (False,), "on": (True,), "both": (False, True)}[args.robust]
+    choices = {"off": (False,), "on": (True,), "both": (False, True)}
     factories = {
-        f"{name}+robust" if robust else name: (
-            lambda env, name=name, robust=robust: make_policy(name, env, robust=robust, loop_delay_s=args.loop_delay_s)
+        name + ("+robust" if robust else "") + ("" if avoid else "+as-written"): (
+            lambda env, name=name, robust=robust, avoid=avoid: make_policy(
+                name, env, robust=robust, loop_delay_s=args.loop_delay_s, avoid_obstacles=avoid
+            )
         )
         for name in args.policies
-        for robust in variants
+        for robust in choices[args.robust]
+        for avoid in choices[args.avoidance][::-1]
     }
     if any(name in SCENE_CONTROLLERS for name in args.policies):
         from baselines.control.planning import import_ompl
