@@ -66,20 +66,19 @@ def _spd(rng: np.random.Generator, n: int) -> np.ndarray:
 
 
 @settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(1, 6))
+@given(st.integers(0, 2**32 - 1), st.integers(1, 6))  # fewer rows than joints: f recovered from tau
 def test_the_floor_lifts_each_row_to_its_floor_with_the_least_force(seed: int, k: int) -> None:
-    """For random M, J_d, d, dq and a law's torque: after the floor every row's acceleration J_d M^-1 (tau - b)
-    is at least its floor; each force f >= 0, and f_i > 0 only on a row left exactly at its floor
-    (complementarity); a state with every row above its floor gets the law's own torque object back."""
+    """For random M, rows J, r_min, dq and a law's torque: after the floor every row's acceleration
+    J M^-1 (tau - b) is at least w (r_min - J dq); each force f >= 0, and f_i > 0 only on a row left exactly at
+    its floor (complementarity); a state with every row above its floor gets the law's own torque object back."""
     rng = np.random.default_rng(seed)
     n = 7
     mass, jac = _spd(rng, n), rng.normal(size=(k, n)) * 0.5
-    rows = laws.ClearanceRows(rng.uniform(-0.01, 0.1, k), jac)
+    rows = laws.FloorRows(jac, rng.uniform(-1.0, 0.2, k))
     dq, tau, bias = rng.normal(size=n), rng.normal(size=n) * 20.0, rng.normal(size=n)
-    design = {"margin_m": 0.01, "approach_gain_per_s": 10.0, "bandwidth_per_s": 600.0}
-    out = laws.clearance_floor(tau, dq, rows=rows, mass=mass, bias_nm=bias, sweeps=200, **design)
+    out = laws.rate_floor(tau, dq, rows=rows, mass=mass, bias_nm=bias, bandwidth_per_s=600.0, sweeps=200)
     minv_jt = np.linalg.solve(mass, jac.T)
-    floor = 600.0 * (-10.0 * (rows.distance_m - 0.01) - jac @ dq)
+    floor = 600.0 * (rows.rate_min - jac @ dq)
     before, after = (tau - bias) @ minv_jt, (out - bias) @ minv_jt
     scale = 1e-6 * (1.0 + np.abs(floor).max())
     if np.all(before >= floor):
@@ -111,20 +110,22 @@ def test_the_detection_distance_bounds_every_point_speed() -> None:
 
 def test_every_law_keeps_clear_of_a_shelf_the_law_as_written_touches() -> None:
     """The small bookshelf, seed 0: the impedance law as written touches the shelf (tests/test_scenes.py); each
-    of the three laws with the floor ends its episode without a contact, every link at least half the margin clear."""
+    of the three laws with the floor ends its episode without a contact, every link at least half the margin clear,
+    every joint within its speed limit."""
     env = gym.make("IiwaReach-v0", goal_sampling="random", scene="bookshelf_small")
     for name in ("joint_pd_ik", "resolved_rate", "impedance"):
         policy = make_policy(name, env)
         obs, info = env.reset(seed=0)
         policy.reset(obs, info)
-        clearances, contacts = [], 0
+        clearances, contacts, over_speed = [], 0, 0
         for _ in range(env.unwrapped.max_episode_steps):
             obs, _, terminated, truncated, step = env.step(policy(obs))
             clearances.append(step["min_clearance_m"])
             contacts += step["contact"] is not None
+            over_speed += step["joints_over_speed_limit"].any()
             if terminated or truncated:
                 break
-        assert contacts == 0, name
+        assert contacts == 0 and over_speed == 0, name
         assert min(clearances) > 0.5 * CLEARANCE_MARGIN_M, name
         assert policy.controller.avoidance.floor_steps > 100, name  # the floor acted
 

@@ -1,10 +1,15 @@
-"""Obstacle avoidance inside a law: the velocity damper of `laws.clearance_floor` on every near arm-obstacle pair.
+"""Obstacle avoidance inside a law: `laws.rate_floor` on every near arm-obstacle distance and every joint speed.
 
 Any controller given a scene (`make_controller(name, scene=...)`, or `use_scene` at each reset) adds, after
-its law, the least joint torque that keeps every link-obstacle distance d approaching no faster than
-xi (d - d_s): a pair slows exponentially as it nears the margin d_s = CLEARANCE_MARGIN_M and is pushed back
-inside it. The distances, witness points and their rate Jacobians come from Pinocchio with coal on the
-controller's own model (`iiwa_env.robots.collision.ArmCollision`), every control period.
+its law, the least joint torque that keeps
+
+- every link-obstacle distance d approaching no faster than xi (d - d_s) (a velocity damper: a pair slows
+  exponentially as it nears the margin d_s = CLEARANCE_MARGIN_M and is pushed back inside it), and
+- every joint within SPEED_FRACTION of its speed limit (a law held at an obstacle pushes on; without these rows
+  the floor turned that push into sliding along the obstacle at up to 4.5x the speed limits).
+
+The distances, witness points and rate Jacobians come from Pinocchio with coal on the controller's own model
+(`iiwa_env.robots.collision.ArmCollision`), every control period.
 
 The design, for the arm's speed limits and the control rate:
 - xi = APPROACH_GAIN_PER_S: a point approaching at v starts braking at d_s + v / xi and needs a
@@ -40,6 +45,9 @@ APPROACH_GAIN_PER_S = 10.0
 MIN_APPROACH_MPS = 0.1
 """The approach speed [m/s] the detection distance allows beyond the arm's speed bound (see the module docstring)."""
 
+SPEED_FRACTION = 0.9
+"""Among obstacles, every joint is held within this fraction of its speed limit."""
+
 
 class ObstacleAvoidance:
     """The clearance floor of `model`'s arm among `scene`'s obstacles at `timing` (see the module docstring)."""
@@ -49,6 +57,9 @@ class ObstacleAvoidance:
         self.collision = ArmCollision(model, scene)
         self.bandwidth_per_s = timing.velocity_bandwidth_per_s
         self.lever_m = arm_lengths_m(self.collision)
+        n = model.n_joints
+        speed_min = -SPEED_FRACTION * np.asarray(model.spec.velocity_limits)
+        self._speed_rows = laws.FloorRows(np.vstack([np.eye(n), -np.eye(n)]), np.concatenate([speed_min, speed_min]))
         self.floor_steps = 0  # control periods in which the floor added a torque
 
     @property
@@ -65,24 +76,24 @@ class ObstacleAvoidance:
         speed_bound_mps = float(np.abs(dq) @ self.lever_m)
         return CLEARANCE_MARGIN_M + (speed_bound_mps + MIN_APPROACH_MPS) / APPROACH_GAIN_PER_S
 
-    def rows(self, q: np.ndarray, dq: np.ndarray) -> laws.ClearanceRows:
-        """The pairs within the detection distance at (q [rad], dq [rad/s]), with their rate Jacobians."""
+    def rows(self, q: np.ndarray, dq: np.ndarray) -> laws.FloorRows:
+        """The rates floored at (q [rad], dq [rad/s]): each pair within the detection distance, d_dot >=
+        -xi (d - d_s), then each joint's speed, |dq_j| <= SPEED_FRACTION dq_max,j."""
         near = self.collision.near_pairs(q, self.detection_m(dq))
-        return laws.ClearanceRows(near.distance_m, near.jac_distance)
+        speed = self._speed_rows
+        if not len(near.distance_m):
+            return speed
+        approach_min = -APPROACH_GAIN_PER_S * (near.distance_m - CLEARANCE_MARGIN_M)
+        return laws.FloorRows(np.vstack([near.jac_distance, speed.jac]), np.concatenate([approach_min, speed.rate_min]))
 
     def torque(self, q: np.ndarray, dq: np.ndarray, tau_nm: np.ndarray) -> np.ndarray:
-        """The law's torque tau_nm [N m] at (q [rad], dq [rad/s]) with the clearance floor added."""
-        rows = self.rows(q, dq)
-        if not len(rows.distance_m):
-            return tau_nm
-        out = laws.clearance_floor(
+        """The law's torque tau_nm [N m] at (q [rad], dq [rad/s]) with the floor added."""
+        out = laws.rate_floor(
             tau_nm,
             dq,
-            rows=rows,
+            rows=self.rows(q, dq),
             mass=self.model.mass_matrix(q),
             bias_nm=self.model.rnea(q, dq, np.zeros_like(dq)),
-            margin_m=CLEARANCE_MARGIN_M,
-            approach_gain_per_s=APPROACH_GAIN_PER_S,
             bandwidth_per_s=self.bandwidth_per_s,
         )
         self.floor_steps += out is not tau_nm

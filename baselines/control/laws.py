@@ -3,9 +3,9 @@
 `joint_pd`, `resolved_rate` and `cartesian_impedance` return joint torques [N m], shape (n), that
 include gravity compensation g(q) = rnea(q, 0, 0): at zero error and zero velocity each returns
 exactly g(q). `velocity_band`, `speed_brake` and `limit_avoidance_velocity` are the terms they are
-built from; `clearance_floor` is the obstacle term any of them gets among a scene's obstacles. None
+built from; `rate_floor` is the term any of them gets among a scene's obstacles. None
 keeps state between calls; gains are keyword arguments, and the laws with several optional parts take
-them as small term objects (`VelocityBand`, `SpeedBrake`, `PostureTerm`, `ClearanceRows`).
+them as small term objects (`VelocityBand`, `SpeedBrake`, `PostureTerm`, `FloorRows`).
 
 Each law is written once for one arm and for N: a state whose arrays have a leading axis of arms
 (q (N, n), J (N, m, n), M (N, n, n)) and references of the same leading axis give torques (N, n), each
@@ -264,52 +264,53 @@ def limit_avoidance_velocity(
     return gain_per_s * (np.maximum(zone_rad - (q - lower), 0.0) - np.maximum(zone_rad - (upper - q), 0.0))
 
 
-class ClearanceRows(NamedTuple):
-    """The arm-obstacle pairs a `clearance_floor` watches at one state, k rows: distance d [m] (k,) and its
-    rate Jacobian J_d (k, n) [m/rad] (d_dot = J_d dq)."""
+class FloorRows(NamedTuple):
+    """k rates r = J dq that `rate_floor` keeps at or above r_min: J (k, n) [m/rad or rad/rad] and r_min (k,)
+    [m/s or rad/s] (an obstacle's distance, a joint's speed limit)."""
 
-    distance_m: np.ndarray
-    jac_distance: np.ndarray
+    jac: np.ndarray
+    rate_min: np.ndarray
 
 
-def clearance_floor(
+def rate_floor(
     tau_nm: np.ndarray,
     dq: np.ndarray,
     *,
-    rows: ClearanceRows,
+    rows: FloorRows,
     mass: np.ndarray,
     bias_nm: np.ndarray,
-    margin_m: float,
-    approach_gain_per_s: float,
     bandwidth_per_s: float,
     sweeps: int = 10,
 ) -> np.ndarray:
-    """tau + J_d^T f [N m]: a velocity damper on each arm-obstacle distance, as a floor under the law's
-    acceleration along it. Each pair may approach at most at d_dot >= -xi (d - d_s) (xi =
-    approach_gain_per_s [1/s], d_s = margin_m: it slows exponentially and is pushed back inside d_s), a
-    velocity the pair's distance tracks at bandwidth w [1/s], so its acceleration is floored at
+    """tau + J^T f [N m]: each rate r = J dq tracks r_min at bandwidth w [1/s] wherever it would fall below it,
+    by flooring its acceleration under the law's torque:
 
-        a_floor = w (-xi (d - d_s) - J_d dq),   a = J_d M^-1 (tau - b),  b = C(q, dq) dq + g(q) (`bias_nm`),
+        J M^-1 (tau + J^T f - b) >= w (r_min - J dq),   b = C(q, dq) dq + g(q) (`bias_nm`),
 
-    J_d-dot dq left out (second order in the speed). The forces f >= 0 [N] are the least that lift every
-    row to its floor: A f >= a_floor - a with A = J_d M^-1 J_d^T, f_i = 0 where the row is above it
-    (a linear complementarity problem, solved by projected Gauss-Seidel over the rows below their floor,
-    `sweeps` passes). A row above its floor adds nothing: the law is unchanged away from the obstacles.
+    J-dot dq left out (second order in the speed). The forces f >= 0 are the least that lift every row to its
+    floor, f_i = 0 on a row above it: the linear complementarity problem of A = J M^-1 J^T, solved by projected
+    Gauss-Seidel (`sweeps` passes) over the rows below their floor, growing the set while a row falls below.
+    A state with every row above its floor gets `tau_nm` itself back: the law unchanged.
     """
-    jac = rows.jac_distance
+    jac = rows.jac
     if not len(jac):
         return tau_nm
     minv_jt = solve(mass, jac.T)
-    floor = bandwidth_per_s * (-approach_gain_per_s * (rows.distance_m - margin_m) - jac @ dq)
-    need = floor - (tau_nm - bias_nm) @ minv_jt
+    need = bandwidth_per_s * (rows.rate_min - jac @ dq) - (tau_nm - bias_nm) @ minv_jt
     if not (need > 0.0).any():
         return tau_nm
     coupling = jac @ minv_jt
-    force = np.zeros(len(need))
-    movable = [i for i in range(len(need)) if coupling[i, i] > 0.0]  # a row the joints cannot move gets no force
-    for _ in range(sweeps):
-        for i in movable:
-            force[i] = max(0.0, force[i] + (need[i] - coupling[i] @ force) / coupling[i, i])
+    movable = np.diagonal(coupling) > 0.0  # a row the joints cannot move gets no force
+    tolerance = 1e-9 * (1.0 + np.abs(need).max())
+    active, force = (need > 0.0) & movable, np.zeros(len(need))
+    for _ in range(len(need)):
+        for _ in range(sweeps):
+            for i in np.flatnonzero(active):
+                force[i] = max(0.0, force[i] + (need[i] - coupling[i] @ force) / coupling[i, i])
+        below = (coupling @ force - need < -tolerance) & movable & ~active
+        if not below.any():
+            break
+        active |= below
     return tau_nm + jac.T @ force
 
 
