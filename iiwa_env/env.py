@@ -157,7 +157,8 @@ class IiwaReachEnv(gym.Env):
     `scene=` takes back), random goals come from configurations clear of every obstacle, each step's info has
     `min_clearance_m` (the arm's smallest distance to the scene [m], < 0 in penetration, from the URDF's collision
     hulls) and `contact` (None, or the link and obstacle index touching), and success also needs an episode
-    without contact. On either engine (the same hulls; each reports its own contacts), one arm (not the vector env).
+    without contact; `contact_weight` > 0 adds `reward_contact` (`RewardConfig`). On either engine (the same
+    hulls; each reports its own contacts), one arm (not the vector env).
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
     at each reset from the env's generator (`iiwa_env.perturbations`).
@@ -224,6 +225,8 @@ class IiwaReachEnv(gym.Env):
         self._deadline_rotation_errors = np.zeros(0)
         if not parts.scene.empty and parts.plant_spec is not None:
             raise ValueError("scene needs the model's own arm as the plant (plant=None)")
+        if parts.scene.empty and parts.task.reward_function.config.contact_weight:
+            raise ValueError("contact_weight needs a scene (scene=...): without obstacles there is no contact to price")
         self.obstacles = None if parts.scene.empty else Obstacles(parts.scene, self.model, self.sim)
         self.terminate_on_contact = parts.terminate_on_contact
         self._touched = False
@@ -301,12 +304,14 @@ class IiwaReachEnv(gym.Env):
         distance_m = goal_distance_scalar(self._p_world_ee_f32.tolist(), self.task.p_goals_f32_list[goal_index])
         rotation_rad = self._rotation_error_rad(goal_index) if self.task.is_pose else None
         deviation = self.limits.deviation(self._state)
+        clearance = None if self.obstacles is None else self.obstacles.measure(self._q)
         terms = self.task.reward_function.step_terms(
             distance_m,
             tau_normalised=self.actuation.normalised_torque(a_clipped, tau_nm),
             limits=self.limits,
             deviation=deviation,
             rotation_rad=rotation_rad,
+            touching=clearance is not None and clearance[1] is not None,
         )
         self._deadline_errors = self.task.record_deadline(
             self._deadline_errors, step=self._step_count, goal_index=goal_index, distance_m=distance_m
@@ -327,8 +332,8 @@ class IiwaReachEnv(gym.Env):
         terminated = self.terminate_on_violation and bool(info["joints_over_speed_limit"].any())
         if rotation_rad is not None:
             self._add_rotation_info(info, rotation_rad, goal_index)
-        if self.obstacles is not None:
-            info["min_clearance_m"], info["contact"] = self.obstacles.measure(self._q)
+        if clearance is not None:
+            info["min_clearance_m"], info["contact"] = clearance
             self._touched = self._touched or info["contact"] is not None
             terminated = terminated or (self.terminate_on_contact and info["contact"] is not None)
         if truncated or terminated:

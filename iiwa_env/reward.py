@@ -25,7 +25,7 @@ DEFAULT_ROTATION_WEIGHT = 0.2
 so a goal's position and orientation weigh alike at the edge of success."""
 LIMIT_SHAPES = ("linear", "reciprocal")
 """Shapes of the limit term (`RewardConfig`): linear in the depth inside the margin, or a reciprocal barrier."""
-STATE_TERMS = ("reward_effort", "reward_speed", "reward_limit")
+STATE_TERMS = ("reward_effort", "reward_speed", "reward_limit", "reward_contact")
 """The dense terms that do not depend on the goal: `compute_reward` reads them from the step's info."""
 
 
@@ -49,6 +49,8 @@ class RewardConfig:
       -173 limit_weight per joint at a stop, where the linear shape's -limit_weight costs less than
       missing the goal does.
 
+    - `reward_contact` (an env with a scene; needs contact_weight > 0) = -contact_weight while the engine
+      reports an arm-obstacle contact after the step, else 0: a learner in a scene pays for touching;
     - `reward_rotation` (pose goals only) = -rotation_weight * angle, the geodesic angle [rad] between
       the end-effector frame after the step and the active goal's orientation; rotation_weight [m/rad]
       (None: `DEFAULT_ROTATION_WEIGHT`; position goals have no such term, and a weight is a ValueError).
@@ -69,6 +71,7 @@ class RewardConfig:
     limit_margin_rad: float = 0.1745
     limit_shape: str = "linear"
     rotation_weight: float | None = None
+    contact_weight: float = 0.0
 
     def __post_init__(self) -> None:
         checked = {
@@ -89,6 +92,7 @@ class RewardConfig:
                 "limit_margin_rad", self.limit_margin_rad, "an angle > 0 rad", _positive
             ),
             "limit_shape": validation.choice("limit_shape", self.limit_shape, LIMIT_SHAPES),
+            "contact_weight": validation.real("contact_weight", self.contact_weight, "a number >= 0", _non_negative),
         }
         if self.rotation_weight is not None:
             checked["rotation_weight"] = validation.real(
@@ -101,14 +105,6 @@ class RewardConfig:
     def field_names(cls) -> tuple[str, ...]:
         """The settings' names, as the env's keyword arguments."""
         return tuple(f.name for f in fields(cls))
-
-
-def _non_negative(x: float) -> bool:
-    return x >= 0.0
-
-
-def _positive(x: float) -> bool:
-    return x > 0.0
 
 
 def _non_negative(x: float) -> bool:
@@ -200,6 +196,8 @@ class Reward:
         if self.is_pose:
             rotation = -r.rotation_weight * rotation_rad
             terms["reward_rotation"] = float(rotation) if single else rotation
+        if r.contact_weight:
+            terms["reward_contact"] = state_terms.get("reward_contact", 0.0)
         return terms
 
     def step_terms(
@@ -210,9 +208,13 @@ class Reward:
         limits: StateLimits,
         deviation: np.ndarray,
         rotation_rad: Any = None,
+        touching: bool = False,
     ) -> dict[str, Any]:
-        """The terms of one step of the env (or of every arm of the vector env); they sum to its reward."""
+        """The terms of one step of the env (or of every arm of the vector env); they sum to its reward.
+        `touching`: the engine reports an arm-obstacle contact after the step (one arm in a scene)."""
         state = {} if self.config.reward_type == "sparse" else self.state_terms(tau_normalised, limits, deviation)
+        if touching and self.config.contact_weight:
+            state["reward_contact"] = -self.config.contact_weight
         return self.terms(distance_m, rotation_rad, state)
 
     def compute_reward(

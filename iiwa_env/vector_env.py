@@ -78,6 +78,8 @@ class IiwaReachVectorEnv(VectorEnv):
         self.parts = parts = make_parts(**env_kwargs) if parts is None else parts
         if not parts.scene.empty:
             raise ValueError("scene must be None for the vector env: scenes run on a single env")
+        if parts.task.reward_function.config.contact_weight:
+            raise ValueError("contact_weight needs a scene, and scenes run on a single env")
         self.num_envs = n_arms = int(num_envs)
         self.metadata = {**self.metadata, "autoreset_mode": self.autoreset_mode}
         self.spec_robot, self.model, self.actuation = parts.spec_robot, parts.model, parts.actuation

@@ -142,3 +142,34 @@ def test_an_env_free_controller_takes_a_scene_and_refuses_bad_ones() -> None:
     env = gym.make("IiwaReach-v0")
     with pytest.raises(ValueError, match="avoid_obstacles"):
         make_policy("impedance", env, avoid_obstacles="yes")
+
+
+def test_a_contact_costs_its_weight_and_compute_reward_gives_the_step_reward_back() -> None:
+    """With contact_weight, each step the engine reports a contact adds -contact_weight to the reward (and none
+    otherwise); compute_reward on the step's goals and info returns the step reward to the bit; the weight is
+    refused without a scene, negative, and on the vector env."""
+    env = gym.make(
+        "IiwaReach-v0", goal_sampling="random", scene="bookshelf_small", contact_weight=2.0, obs_mode="goal_dict"
+    )
+    policy = make_policy("impedance", env, avoid_obstacles=False)  # the law as written meets the shelf
+    obs, info = env.reset(seed=0)
+    policy.reset(obs, info)
+    touching = free = 0
+    for _ in range(env.unwrapped.max_episode_steps):
+        goal = obs["desired_goal"]  # the goal this step is rewarded for
+        obs, reward, terminated, truncated, step = env.step(policy(obs))
+        expected = -2.0 if step["contact"] is not None else 0.0
+        assert step["reward_contact"] == expected
+        touching, free = touching + (expected != 0.0), free + (expected == 0.0)
+        assert env.unwrapped.compute_reward(obs["achieved_goal"], goal, step) == reward
+        if terminated or truncated:
+            break
+    assert touching > 0 and free > 0
+    with pytest.raises(ValueError, match="contact_weight"):
+        gym.make("IiwaReach-v0", contact_weight=1.0)
+    with pytest.raises(ValueError, match="contact_weight"):
+        gym.make("IiwaReach-v0", scene="table", contact_weight=-1.0)
+    from iiwa_env.vector_env import IiwaReachVectorEnv
+
+    with pytest.raises(ValueError, match="contact_weight"):
+        IiwaReachVectorEnv(num_envs=2, contact_weight=1.0)
