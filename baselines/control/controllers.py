@@ -14,6 +14,9 @@ A controller runs in any loop that reads q [rad] and dq [rad/s] and applies join
 actuation), a plain PyBullet loop, another engine, a real arm. With `gravity_by_robot=True` the torque
 leaves g(q) out, as KUKA's FRI torque mode adds the robot's own gravity compensation.
 
+With `scene=` (or `use_scene` between episodes) a law keeps clear of the scene's obstacles: a floor under its
+torque on every near link-obstacle distance and every joint's speed (`baselines.control.avoidance`).
+
 The robust variants subtract a momentum observer's estimate of the torques the model does not know
 (payload, friction, model error), learn the payload into their own model, and give the law q through a
 complementary filter (sensor noise). The observer must know what torque acted: `torque` assumes its
