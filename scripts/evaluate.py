@@ -275,7 +275,8 @@ def score_goal_sets(
 def policy_factories(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, dict[str, dict]]:
     """name -> factory(env) of every scripted policy (and robust variant) and agent of `args`, and the env
     keywords each agent needs (its observation mode); a policy that cannot run on the env fails here."""
-    choices = {"off": (False,), "on": (True,), "both": (False, True)}
+    robust_choices = {"off": (False,), "on": (True,), "both": (False, True)}
+    avoid_choices = {"on": (True,), "off": (False,), "both": (True, False)}
     factories = {
         name + ("+robust" if robust else "") + ("" if avoid else "+as-written"): (
             lambda env, name=name, robust=robust, avoid=avoid: make_policy(
@@ -283,8 +284,8 @@ def policy_factories(args: argparse.Namespace, env_kwargs: dict) -> tuple[dict, 
             )
         )
         for name in args.policies
-        for robust in choices[args.robust]
-        for avoid in choices[args.avoidance][::-1]
+        for robust in robust_choices[args.robust]
+        for avoid in avoid_choices[args.avoidance]
     }
     if any(name in SCENE_CONTROLLERS for name in args.policies):
         from baselines.control.planning import import_ompl

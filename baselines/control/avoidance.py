@@ -86,13 +86,14 @@ class ObstacleAvoidance:
         approach_min = -APPROACH_GAIN_PER_S * (near.distance_m - CLEARANCE_MARGIN_M)
         return laws.FloorRows(np.vstack([near.jac_distance, speed.jac]), np.concatenate([approach_min, speed.rate_min]))
 
-    def torque(self, q: np.ndarray, dq: np.ndarray, tau_nm: np.ndarray) -> np.ndarray:
-        """The law's torque tau_nm [N m] at (q [rad], dq [rad/s]) with the floor added."""
+    def torque(self, q: np.ndarray, dq: np.ndarray, tau_nm: np.ndarray, mass: np.ndarray | None = None) -> np.ndarray:
+        """The law's torque tau_nm [N m] at (q [rad], dq [rad/s]) with the floor added; `mass` is M(q) where the
+        law's state already has it (computed here otherwise)."""
         out = laws.rate_floor(
             tau_nm,
             dq,
             rows=self.rows(q, dq),
-            mass=self.model.mass_matrix(q),
+            mass=self.model.mass_matrix(q) if mass is None else mass,
             bias_nm=self.model.rnea(q, dq, np.zeros_like(dq)),
             bandwidth_per_s=self.bandwidth_per_s,
         )

@@ -326,7 +326,7 @@ class Controller:
         terms = self.terms(reference, q_law, dq, limit_margin_rad=self.limit_margin_rad)
         tau_nm = self.law_function(reference.state, dq, **terms)
         if self.avoidance is not None:
-            tau_nm = self.avoidance.torque(q_law, dq, tau_nm)
+            tau_nm = self.avoidance.torque(q_law, dq, tau_nm, mass=reference.state.mass)
         return self.finish(tau_nm, reference.state, disturbance_nm)
 
     def reference_at(self, t_s: float, q: np.ndarray, dq: np.ndarray) -> tuple[Any, np.ndarray, np.ndarray | None]:
