@@ -11,7 +11,9 @@ import pytest
 
 import iiwa_env  # noqa: F401  (registers the ids)
 from baselines import make_policy
-from baselines.control.planning import JointPlanner, collision_free_ik
+from baselines.control.planned import MAX_PATH_LOAD, PATH_SPEED_FRACTION
+from baselines.control.planning import DISTINCT_RAD, HELD_RAD, JointPlanner, collision_free_ik
+from baselines.control.trajectory import QUINTIC_PEAK_RATE
 from baselines.evaluation.episode import run_episode
 from iiwa_env.robots import IIWA14, RobotModel
 from iiwa_env.robots.collision import ArmCollision
@@ -29,20 +31,47 @@ def _shelf() -> tuple[RobotModel, ArmCollision, np.ndarray]:
 
 def test_a_planned_path_keeps_its_margin_everywhere_along_it() -> None:
     model, collision, goal = _shelf()
-    q_goal = collision_free_ik(model, collision, goal, q_init=IIWA14.q_start, q_null=IIWA14.q_null, margin_m=0.02)
-    assert np.linalg.norm(model.fk(q_goal) - goal) < 1e-5
-    planner = JointPlanner(model, collision, margin_m=0.02)
-    path = planner.plan(IIWA14.q_start, q_goal)
-    assert np.array_equal(path[0], IIWA14.q_start) and np.allclose(path[-1], q_goal)
+    margin_rad = float(np.deg2rad(5.0))
+    held = np.arange(7) == 6  # the flange's axis passes through the end-effector point
+    q_goals = collision_free_ik(
+        model,
+        collision,
+        goal,
+        q_init=IIWA14.q_start,
+        q_null=IIWA14.q_null,
+        margin_m=0.02,
+        limit_margin_rad=margin_rad,
+        count=4,
+        held=held,
+    )
+    assert len(q_goals) == 4  # distinct solutions, each on the goal, clear, inside the margin, q7 held
+    assert min(np.abs(a - b).max() for a, b in itertools.combinations(q_goals, 2)) > DISTINCT_RAD
+    for q in q_goals:
+        assert np.linalg.norm(model.fk(q) - goal) < 1e-5 and collision.is_free(q, 0.02)
+        assert np.min(IIWA14.limit_clearance_rad(q)) >= margin_rad - 1e-9 and q[6] == IIWA14.q_start[6]
+    planner = JointPlanner(model, collision, margin_m=0.02, limit_margin_rad=margin_rad)
+    path = planner.plan(IIWA14.q_start, q_goals, held=held)
+    assert len(path) > 2  # the straight edge is blocked here: OMPL's search found this path
+    assert np.array_equal(path[0], IIWA14.q_start) and any(np.allclose(path[-1], q) for q in q_goals)
+    assert np.ptp(path[:, 6]) <= HELD_RAD + 1e-12
     lower, upper = IIWA14.position_limits
     worst = np.inf
     for a, b in itertools.pairwise(path):
         for s in np.linspace(0.0, 1.0, max(2, int(np.abs(b - a).max() / 0.005) + 1)):
             q = a + s * (b - a)
-            assert np.all(q >= lower) and np.all(q <= upper)
+            assert np.all(q >= lower + margin_rad - 1e-9) and np.all(q <= upper - margin_rad + 1e-9)
             worst = min(worst, collision.clearance(q).distance_m)
     assert worst > 0.01  # the 2 cm margin, less what an edge can move between its checks
     assert len(planner.planning_times_s) == 1 and planner.planning_times_s[0] > 0.0
+
+
+def test_the_straight_edge_is_taken_where_it_is_clear() -> None:
+    model, collision, goal = _shelf()
+    q_goals = collision_free_ik(model, collision, goal, q_init=IIWA14.q_start, q_null=IIWA14.q_null, margin_m=0.02)
+    near = q_goals[0] + np.array([0.02, -0.02, 0.0, 0.02, 0.0, -0.02, 0.0])
+    assert collision.is_free(near, 0.02)
+    path = JointPlanner(model, collision, margin_m=0.02).plan(near, q_goals)
+    assert np.array_equal(path, np.array([near, q_goals[0]]))
 
 
 def test_the_planner_says_why_it_cannot_plan() -> None:
@@ -52,6 +81,37 @@ def test_the_planner_says_why_it_cannot_plan() -> None:
     inside = collision_free_ik(model, collision, goal, q_init=IIWA14.q_start, q_null=IIWA14.q_null, margin_m=0.0)
     with pytest.raises(ValueError, match=r"q_from is within 0\.5 m of the scene"):
         JointPlanner(model, collision, margin_m=0.5).plan(IIWA14.q_start, inside)
+    lower_cell = np.array(
+        draw_family("bookshelf_small", np.random.default_rng(2), reach_m=0.9, shoulder_z_m=0.36).goal_zones[0].centre_m
+    )
+    with pytest.raises(ValueError, match="no collision-free IK solution"):
+        collision_free_ik(
+            model,
+            collision,
+            lower_cell,
+            q_init=IIWA14.q_start,
+            q_null=IIWA14.q_null,
+            margin_m=0.02,
+            limit_margin_rad=float(np.deg2rad(5.0)),
+        )
+
+
+def test_the_path_is_timed_within_its_budgets() -> None:
+    """Every waypoint step asks the same share of its speed budget where speed binds, the steps fill the
+    segment where the limits allow, and a path too long for its segment arrives late instead of speeding."""
+    env = gym.make("IiwaReach-v0", goal_sampling="random", scene="table")
+    controller = make_policy("planned_joint_pd", env).controller
+    env.close()
+    path = np.array([[0.0] * 7, [1.0, 0.2, 0, 0, 0, 0, 0], [1.0, 0.2, 0.9, 0, 0, 0, 0], [1.005, 0.2, 0.9, 0, 0, 0, 0]])
+    speed_share = (QUINTIC_PEAK_RATE * np.abs(np.diff(path, axis=0)) / controller.dq_max).max(axis=1)
+    for duration_s in (3.0, 6.0):
+        steps_s = controller._step_durations_s(path, duration_s)
+        assert np.isclose(steps_s.sum(), duration_s)
+        loads = speed_share / steps_s
+        assert np.allclose(loads[:2], loads[0]) and loads[2] < loads[0]  # the short step is acceleration-bound
+    late_s = controller._step_durations_s(path, 0.5)
+    assert late_s.sum() > 0.5
+    assert np.max(speed_share / late_s) <= MAX_PATH_LOAD * PATH_SPEED_FRACTION + 1e-9
 
 
 @pytest.mark.parametrize("family", ["table", "box"])

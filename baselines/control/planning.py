@@ -8,7 +8,8 @@ the arm's reach (0.9 m on the iiwa) moves at most resolution_rad * 0.9 m between
 rad, inside the 2 cm margin. OMPL's random numbers take their seed once per process, before the first sample: a
 process that plans the same episodes in the same order plans the same paths (a resumed or parallel run may not).
 
-`collision_free_ik` solves a goal's IK from restarts until the solution clears the scene too.
+`collision_free_ik` solves a goal's IK from restarts until a few distinct solutions clear the scene too, the
+nearest first; `plan` takes them all as goals and ends at whichever it reaches.
 """
 
 from __future__ import annotations
@@ -19,7 +20,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.control.ik import solve_ik
+from baselines.control.ik import moved_inside_limits, solve_ik
 from iiwa_env.robots import RobotModel
 from iiwa_env.robots.collision import ArmCollision
 
@@ -27,6 +28,12 @@ INSTALL_HINT = 'the planner needs OMPL: pip install -e ".[plan]"'
 PLANNERS = ("RRTConnect", "RRTstar")
 IK_ATTEMPTS = 200
 """IK restarts tried for a goal before saying no collision-free solution was found."""
+RESTART_SPREAD = 0.1
+"""The IK restarts' neighbourhood of the path's start grows by this fraction of each joint's range per attempt."""
+HELD_RAD = 1e-3
+"""How far a held joint may move along a path [rad] (OMPL's bounds need a width)."""
+DISTINCT_RAD = 0.1
+"""Two IK solutions closer than this in every joint count as one [rad]."""
 
 
 def import_ompl() -> tuple[Any, Any, Any]:
@@ -46,6 +53,8 @@ class JointPlanner:
 
     Args:
         margin_m: the clearance every state of a path keeps [m].
+        limit_margin_rad: the distance every state of a path keeps from the position limits, where its ends
+            allow [rad].
         planner: "RRTConnect" (the first path found) or "RRTstar" (improves it until the time budget ends).
         time_limit_s: the planner's budget per path [s].
         resolution_rad: the largest joint motion between two checked states of an edge [rad].
@@ -55,6 +64,7 @@ class JointPlanner:
     model: RobotModel
     collision: ArmCollision
     margin_m: float = 0.02
+    limit_margin_rad: float = 0.0
     planner: str = "RRTConnect"
     time_limit_s: float = 5.0
     resolution_rad: float = 0.01
@@ -64,22 +74,79 @@ class JointPlanner:
     def __post_init__(self) -> None:
         check_planner_settings(planner=self.planner, margin_m=self.margin_m, time_limit_s=self.time_limit_s)
 
-    def plan(self, q_from: np.ndarray, q_to: np.ndarray) -> np.ndarray:
-        """Waypoints (k, n) [rad] from q_from to q_to (both included), every edge clear of the scene; ValueError
-        when an end is in collision or no path is found within the budget."""
-        for name, q in (("q_from", q_from), ("q_to", q_to)):
+    def plan(
+        self,
+        q_from: np.ndarray,
+        q_to: np.ndarray,
+        *,
+        held: np.ndarray | None = None,
+        attempt: int = 0,
+        time_limit_s: float | None = None,
+    ) -> np.ndarray:
+        """Waypoints (k, n) [rad] from q_from to q_to (both included), every edge clear of the scene; q_to may be
+        several configurations (m, n), any one of which ends the path; the joints `held` (a mask (n,)) stay
+        within HELD_RAD of q_from (the ends must hold them too); `attempt` > 0 searches again with another seed;
+        `time_limit_s` overrides the budget for this search [s]. The straight edge to a goal is taken where it
+        is clear. ValueError when an end is in collision or no path is found within the budget.
+
+        The search runs backwards, from the q_to as start states to q_from as the goal, and the path is
+        reversed: OMPL 2.0.0's Python `GoalStates(si)` refuses its SpaceInformation (a missing nanobind
+        caster), while several start states are supported, and RRTConnect and RRT* grow their start tree from
+        all of them."""
+        q_goals = np.atleast_2d(np.asarray(q_to, dtype=np.float64))
+        for name, q in (("q_from", q_from), *((f"q_to[{i}]", q) for i, q in enumerate(q_goals))):
             if not self.collision.is_free(q, self.margin_m):
                 clearance = self.collision.clearance(q)
                 raise ValueError(
                     f"{name} is within {self.margin_m} m of the scene ({clearance.link}: {clearance.distance_m:.3f} m)"
                 )
+        start = time.perf_counter()
+        path = self._direct(q_from, q_goals)
+        if path is None:
+            setup, space = self._setup(np.vstack([q_from, q_goals]), held, attempt)
+            budget_s = self.time_limit_s if time_limit_s is None else time_limit_s
+            path = self._search(setup, space, q_from, q_goals, budget_s)
+        self.planning_times_s.append(time.perf_counter() - start)
+        return path
+
+    def _direct(self, q_from: np.ndarray, q_goals: np.ndarray) -> np.ndarray | None:
+        """The straight edge to the nearest goal (in time at the speed limits) that is clear at every
+        resolution_rad of joint motion, or None."""
+        for q in sorted(q_goals, key=lambda q: float(np.max(np.abs(q - q_from) / self.model.spec.velocity_limits))):
+            checks = int(np.ceil(np.max(np.abs(q - q_from)) / self.resolution_rad)) + 1
+            if all(self.collision.is_free(q_from + s * (q - q_from), self.margin_m) for s in np.linspace(0, 1, checks)):
+                return np.array([q_from, q])
+        return None
+
+    def _search(self, setup: Any, space: Any, q_from: np.ndarray, q_goals: np.ndarray, budget_s: float) -> np.ndarray:
+        """OMPL's search and its simplified path, backwards from the goals (see `plan`)."""
+        for q in q_goals:
+            setup.addStartState(_state(space, q))
+        setup.setGoalState(_state(space, q_from))
+        solved = setup.solve(budget_s)
+        if not setup.haveExactSolutionPath():
+            raise ValueError(f"{self.planner} found no collision-free path in {budget_s:.3g} s ({solved})")
+        setup.simplifySolution()
+        path = setup.getSolutionPath()
+        n = self.model.n_joints
+        return np.array([_array(path.getState(i), n) for i in reversed(range(path.getStateCount()))])
+
+    def _setup(self, q_ends: np.ndarray, held: np.ndarray | None, attempt: int) -> tuple[Any, Any]:
+        """OMPL's SimpleSetup over the joint box (the limits less limit_margin_rad, widened to hold q_ends; the
+        held joints within HELD_RAD of q_ends[0]), this scene's validity check and the edge resolution, with the
+        planner; and its state space."""
         ob, og, ou = import_ompl()
-        ou.setLogLevel(ou.LOG_NONE)  # a failure is this method's ValueError
-        ou.RNG.setSeed(self.seed + 1)  # > 0; OMPL takes it once per process, before its first sample
+        ou.setLogLevel(ou.LOG_NONE)  # a failure is plan's ValueError
+        ou.RNG.setSeed(self.seed + 1 + attempt)  # > 0
         n = self.model.n_joints
         space = ob.RealVectorStateSpace(n)
         bounds = ob.RealVectorBounds(n)
         lower, upper = self.model.spec.position_limits
+        lower = np.minimum(lower + self.limit_margin_rad, q_ends.min(axis=0))
+        upper = np.maximum(upper - self.limit_margin_rad, q_ends.max(axis=0))
+        if held is not None:
+            lower = np.where(held, q_ends[0] - HELD_RAD, lower)
+            upper = np.where(held, q_ends[0] + HELD_RAD, upper)
         for j in range(n):
             bounds.setLow(j, float(lower[j]))
             bounds.setHigh(j, float(upper[j]))
@@ -88,16 +155,8 @@ class JointPlanner:
         setup.setStateValidityChecker(lambda state: self.collision.is_free(_array(state, n), self.margin_m))
         info = setup.getSpaceInformation()
         info.setStateValidityCheckingResolution(self.resolution_rad / space.getMaximumExtent())
-        setup.setStartAndGoalStates(_state(space, q_from), _state(space, q_to))
         setup.setPlanner(og.RRTConnect(info) if self.planner == "RRTConnect" else og.RRTstar(info))
-        start = time.perf_counter()
-        solved = setup.solve(self.time_limit_s)
-        if not setup.haveExactSolutionPath():
-            raise ValueError(f"{self.planner} found no collision-free path in {self.time_limit_s} s ({solved})")
-        setup.simplifySolution()
-        self.planning_times_s.append(time.perf_counter() - start)
-        path = setup.getSolutionPath()
-        return np.array([_array(path.getState(i), n) for i in range(path.getStateCount())])
+        return setup, space
 
 
 def check_planner_settings(*, planner: str, margin_m: float, time_limit_s: float) -> None:
@@ -118,15 +177,42 @@ def collision_free_ik(
     q_init: np.ndarray,
     q_null: np.ndarray,
     margin_m: float,
+    limit_margin_rad: float = 0.0,
+    count: int = 1,
+    held: np.ndarray | None = None,
 ) -> np.ndarray:
-    """An IK solution of `goal` (a position (3,) or pose (7,)) within the limits that clears the scene by margin_m
-    [m]: from q_init first, then from seeded random restarts; ValueError when none of IK_ATTEMPTS does."""
+    """Up to `count` IK solutions (k, n) [rad] of `goal` (a position (3,) or pose (7,)) at least limit_margin_rad
+    inside the position limits (moved there on their IK branch) that clear the scene by margin_m [m], nearest to
+    q_init first: from q_init, then from seeded restarts drawn around q_init over a widening neighbourhood
+    (RESTART_SPREAD * attempt of each joint's range, the whole range from 1 / RESTART_SPREAD attempts on), so the
+    paths to them are short; solutions within DISTINCT_RAD of one already found count once. The joints `held`
+    (a mask (n,), joints that do not move the goal) keep q_init's values. ValueError when none of IK_ATTEMPTS
+    is clear."""
+    rng = np.random.default_rng(0)
+    lower, upper = model.spec.position_limits
+    q_start = np.asarray(q_init, dtype=np.float64)
+    found: list[np.ndarray] = []
     for attempt in range(IK_ATTEMPTS):  # the posture term only first: it pulls every restart to one posture
         result = solve_ik(model, goal, q_init=q_init, q_null=None if attempt else q_null, seed=attempt, max_restarts=0)
-        if result.converged and collision.is_free(result.q, margin_m):
-            return result.q
-        q_init = np.random.default_rng(attempt).uniform(*model.spec.position_limits)
-    raise ValueError(f"no collision-free IK solution of goal {np.round(goal, 3).tolist()} in {IK_ATTEMPTS} attempts")
+        q = moved_inside_limits(model, goal, result.q, q_null=None, margin_rad=limit_margin_rad)
+        if held is not None:
+            q = np.where(held, q_start, q)
+        if result.converged and _inside(model, q, limit_margin_rad) and collision.is_free(q, margin_m):
+            if all(np.abs(q - q_found).max() > DISTINCT_RAD for q_found in found):
+                found.append(q)
+            if len(found) == count:
+                break
+        spread = min(RESTART_SPREAD * (attempt + 1), 1.0) * (upper - lower)
+        q_init = np.clip(q_start + rng.uniform(-spread, spread), lower + limit_margin_rad, upper - limit_margin_rad)
+    if not found:
+        raise ValueError(
+            f"no collision-free IK solution of goal {np.round(goal, 3).tolist()} in {IK_ATTEMPTS} attempts"
+        )
+    return np.array(found)
+
+
+def _inside(model: RobotModel, q: np.ndarray, margin_rad: float) -> bool:
+    return bool(np.min(model.spec.limit_clearance_rad(q)) >= margin_rad - 1e-9)
 
 
 def _state(space: Any, q: np.ndarray) -> Any:
