@@ -14,6 +14,7 @@ from iiwa_env.obstacles import Obstacles
 from iiwa_env.parts import REPORT_DEADLINES_S, EnvParts, make_parts
 from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.reward import goal_distance_scalar
+from iiwa_env.scenes import Scene, scene_features
 from iiwa_env.step_info import step_info
 from iiwa_env.world import PHYSICS_DT_S, PHYSICS_HZ
 
@@ -138,6 +139,7 @@ class IiwaReachEnv(gym.Env):
     | `physics_threads` | 0 | C threads of the rollout that steps arms with background torques (MuJoCo only) (***) |
     | `scene` | None | obstacles: a family of `iiwa_env.scenes.FAMILIES` drawn at each reset, or primitives (****) |
     | `terminate_on_contact` | False | end the episode at the first arm-obstacle contact (****) |
+    | `obs_scene_slots` | 0 | k > 0: the flat observation ends with the scene's primitives, 14 numbers each (****) |
     | `parts` | None | an `EnvParts` (`iiwa_env.parts.make_parts(**keywords)`) instead of the keywords above |
 
     (goals) the arm's `RobotSpec.default_goals_m`: the report's two goals on the iiwa (poses:
@@ -157,7 +159,9 @@ class IiwaReachEnv(gym.Env):
     `scene=` takes back), random goals come from configurations clear of every obstacle, each step's info has
     `min_clearance_m` (the arm's smallest distance to the scene [m], < 0 in penetration, from the URDF's collision
     hulls) and `contact` (None, or the link and obstacle index touching), and success also needs an episode
-    without contact; `contact_weight` > 0 adds `reward_contact` (`RewardConfig`). On either engine (the same
+    without contact; `contact_weight` > 0 adds `reward_contact` (`RewardConfig`); `obs_scene_slots` k appends
+    the scene as k rows of `iiwa_env.scenes.PRIMITIVE_FEATURES` (`ObsLayout.scene`; k at least the scene's
+    primitives: 1-8 for the families). On either engine (the same
     hulls; each reports its own contacts), one arm (not the vector env).
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
@@ -219,6 +223,7 @@ class IiwaReachEnv(gym.Env):
         self._delay = DelayLine(self._n_joints)
         self._obs_noise_std = 0.0
         self._goal_switch_step = 0
+        self._use_scene_features(None)  # empty rows until the first reset draws the scene
         self._set_state([0.0] * self._n_joints, [0.0] * self._n_joints, step=0)
         self._step_count: int | None = None  # None until the first reset
         self._deadline_errors = np.zeros(0)
@@ -264,6 +269,7 @@ class IiwaReachEnv(gym.Env):
         self.sim.check_open()  # a clear error when the env is closed
         q0 = self.spec_robot.start_configuration(self.np_random, self.init_qpos_noise)
         scene = None if self.obstacles is None else self.obstacles.reset(self.np_random, q0)
+        self._use_scene_features(scene)
         self.sim.reset_state(q0, np.zeros(self.spec_robot.n_joints))
         admits = None if self.obstacles is None else self.obstacles.admits
         goals = self.task.reset(self.np_random, self.model.fk(q0), admits)
@@ -420,6 +426,7 @@ class IiwaReachEnv(gym.Env):
         self.task.set_goals(snapshot["goals"])
         if snapshot["scene"] is not None:  # the episode's drawn scene, in the engine and the collision model
             self.obstacles.use(snapshot["scene"])
+        self._use_scene_features(snapshot["scene"])
         self._touched = snapshot["touched"]
         self.sim.reset_state(q, dq)
         if not self.perturbations.nominal:
@@ -464,11 +471,23 @@ class IiwaReachEnv(gym.Env):
         layout = self.obs_layout
         orientation = self._orientation(rotation_world_ee, goal_index) if self.task.is_pose else None
         self._obs_flat = layout.pack(
-            q, dq, p_world_ee.tolist(), self.task.p_goals_list[goal_index], time_left_s, goal_index, orientation
+            q,
+            dq,
+            p_world_ee.tolist(),
+            self.task.p_goals_list[goal_index],
+            time_left_s,
+            goal_index,
+            orientation,
+            self._scene_features,
         )
         self._p_world_ee_f32 = self._obs_flat[layout.p_world_ee]
         if orientation is not None:
             self._quat_world_ee_f32 = self._obs_flat[layout.quat_world_ee].astype(np.float64)
+
+    def _use_scene_features(self, scene: Scene | None) -> None:
+        """The observation's scene rows for this episode (`ObsLayout.scene`), None without scene slots."""
+        slots = self.obs_layout.scene_slots
+        self._scene_features = scene_features(scene, slots) if slots else None
 
     def _orientation(self, rotation_world_ee: np.ndarray, goal_index: int) -> tuple[list, list, list]:
         """The observation's orientation parts (pose goals): end-effector and goal quaternions (qw >= 0)

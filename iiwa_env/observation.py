@@ -15,6 +15,11 @@ The flat observation is, in this order (n joints):
 | `quat_world_ee` | 4 | pose goals only: end-effector orientation (qx, qy, qz, qw), qw >= 0 | - |
 | `quat_world_goal` | 4 | pose goals only: active goal's orientation, qw >= 0 | - |
 | `r_world_goal` | 3 | pose goals only: log3(R_goal R_ee^T), end-effector frame to goal's, world axes | rad |
+| `scene` | 14 k | only with `scene_slots` k: one row of `PRIMITIVE_FEATURES` per obstacle, then empty rows | m, - |
+
+A `scene` row is (present, is_box, is_cylinder, is_sphere, centre x y z [m], quaternion x y z w with w >= 0,
+half-sizes along the primitive's own axes [m]: a box's half-extents, a cylinder's (r, r, half-length), a
+sphere's (r, r, r)); an empty slot is all zeros. The scene's primitives fill the rows in its order.
 
 The goal-dict form (for Hindsight Experience Replay) holds `observation` (q, dq, p_world_ee,
 time_left_s, goal_index), `achieved_goal` (p_world_ee; pose goals: p_world_ee and quat_world_ee, 7) and
@@ -35,6 +40,7 @@ from gymnasium import spaces
 
 from iiwa_env import rotations, validation
 from iiwa_env.robots import GOAL_TYPES
+from iiwa_env.scenes import PRIMITIVE_FEATURES
 
 OBS_MODES = ("flat", "goal_dict")
 POSITION_BOUND_M = 4.0
@@ -55,6 +61,8 @@ class ObsParts(NamedTuple):
     quat_world_ee: np.ndarray | None = None
     quat_world_goal: np.ndarray | None = None
     r_world_goal: np.ndarray | None = None
+    scene: np.ndarray | None = None
+    """(scene_slots, 14) rows of `PRIMITIVE_FEATURES`, or None without scene slots."""
 
 
 def saturated_error(dx_m: float, dy_m: float, dz_m: float, scale_m: float) -> list[float]:
@@ -75,6 +83,7 @@ class ObsLayout:
         mode: "flat" or "goal_dict".
         error_scale_m: s [m] to append e / (norm(e) + s) to the flat observation, or None.
         goal_type: "position" or "pose" (the orientation parts appended).
+        scene_slots: k >= 0 primitives of the scene appended as 14 numbers each (flat mode only), or 0.
     """
 
     n_joints: int
@@ -83,6 +92,7 @@ class ObsLayout:
     mode: str = "flat"
     error_scale_m: float | None = None
     goal_type: str = "position"
+    scene_slots: int = 0
     q: slice = field(init=False, repr=False)
     dq: slice = field(init=False, repr=False)
     p_world_ee: slice = field(init=False, repr=False)
@@ -94,6 +104,7 @@ class ObsLayout:
     quat_world_ee: slice | None = field(init=False, repr=False)
     quat_world_goal: slice | None = field(init=False, repr=False)
     r_world_goal: slice | None = field(init=False, repr=False)
+    scene: slice | None = field(init=False, repr=False)
     size: int = field(init=False, repr=False)
     goal_dict_observation: np.ndarray = field(init=False, repr=False, compare=False)
     """Indices of the flat observation that make the goal dict's `observation`."""
@@ -116,8 +127,12 @@ class ObsLayout:
                     "relabelling changes); pass obs_error_scale_m=None with 'goal_dict'"
                 )
             object.__setattr__(self, "error_scale_m", float(scale))
+        slots = validation.integer("obs_scene_slots", self.scene_slots, "a whole number >= 0", lambda k: k >= 0)
+        if slots and self.mode != "flat":
+            raise ValueError("obs_scene_slots needs obs_mode='flat' (the goal dict has no room for the scene)")
         end = 2 * n + 11 + (0 if scale is None else 3)
         pose = self.goal_type == "pose"
+        pose_end, scene_size = end + (11 if pose else 0), slots * len(PRIMITIVE_FEATURES)
         parts = {
             "q": slice(0, n),
             "dq": slice(n, 2 * n),
@@ -130,7 +145,8 @@ class ObsLayout:
             "quat_world_ee": slice(end, end + 4) if pose else None,
             "quat_world_goal": slice(end + 4, end + 8) if pose else None,
             "r_world_goal": slice(end + 8, end + 11) if pose else None,
-            "size": end + (11 if pose else 0),
+            "scene": slice(pose_end, pose_end + scene_size) if slots else None,
+            "size": pose_end + scene_size,
             "goal_dict_observation": np.r_[0 : 2 * n + 3, 2 * n + 9, 2 * n + 10],
             "achieved_goal": np.r_[2 * n : 2 * n + 3, end : end + 4] if pose else np.r_[2 * n : 2 * n + 3],
             "desired_goal": np.r_[2 * n + 3 : 2 * n + 6, end + 4 : end + 8] if pose else np.r_[2 * n + 3 : 2 * n + 6],
@@ -153,9 +169,11 @@ class ObsLayout:
         time_left_s: float,
         goal_index: int,
         orientation: tuple[list[float], list[float], list[float]] | None = None,
+        scene: list[float] | None = None,
     ) -> np.ndarray:
         """The flat float32 observation of one state, from Python lists (q, dq [rad, rad/s], positions
-        [m]; pose goals: `orientation` = (quat_world_ee, quat_world_goal, r_world_goal [rad])). The env's
+        [m]; pose goals: `orientation` = (quat_world_ee, quat_world_goal, r_world_goal [rad]); with scene slots,
+        `scene` = `iiwa_env.scenes.scene_features` of the episode's scene). The env's
         hot path: one list and one array call, since numpy's per-call overhead on 7-vectors is most of
         the cost of a step."""
         ex, ey, ez = p_world_ee
@@ -166,6 +184,8 @@ class ObsLayout:
         if self.quat_world_ee is not None:
             quat_world_ee, quat_world_goal, r_world_goal = orientation
             obs += [*quat_world_ee, *quat_world_goal, *r_world_goal]
+        if self.scene is not None:
+            obs += scene
         return np.array(obs, dtype=np.float32)
 
     def pack_rows(
@@ -183,7 +203,9 @@ class ObsLayout:
         goals `orientation` = (quaternions (batch, 4), (batch, 4), rotation vectors (batch, 3) [rad]).
 
         The same float64 operations as `pack` element by element (IEEE-exact), so each row equals
-        `pack` of that arm to the bit."""
+        `pack` of that arm to the bit. Not with scene slots (scenes run on the single env)."""
+        if self.scene is not None:
+            raise ValueError("pack_rows has no scene: obs_scene_slots needs the single env")
         e_world_goal = p_world_goal - p_world_ee
         columns = [q, dq, p_world_ee, p_world_goal, e_world_goal, time_left_s[:, None], goal_index[:, None]]
         if self.error_scale_m is not None:
@@ -258,6 +280,7 @@ class ObsLayout:
             **{name: flat[getattr(self, name)] for name in ("quat_world_ee", "quat_world_goal", "r_world_goal")}
             if self.quat_world_ee is not None
             else {},
+            scene=None if self.scene is None else flat[self.scene].reshape(self.scene_slots, len(PRIMITIVE_FEATURES)),
         )
 
     def clock(self, obs: Any) -> tuple[Any, Any]:
@@ -294,6 +317,8 @@ class ObsLayout:
             for part in (self.quat_world_ee, self.quat_world_goal):
                 low[part], high[part] = -1.0, 1.0
             low[self.r_world_goal], high[self.r_world_goal] = -np.pi, np.pi
+        if self.scene is not None:
+            low[self.scene], high[self.scene] = np.tile(_scene_row_bounds(), (1, self.scene_slots))
         low32, high32 = low.astype(np.float32), high.astype(np.float32)
         if self.mode == "flat":
             return spaces.Box(low32, high32, dtype=np.float32)
@@ -317,9 +342,18 @@ class ObsLayout:
             "mode": self.mode,
             "error_scale_m": self.error_scale_m,
             "goal_type": self.goal_type,
+            "scene_slots": self.scene_slots,
         }
 
     @classmethod
     def from_dict(cls, data: dict[str, Any]) -> ObsLayout:
         """The layout `to_dict` described."""
         return cls(**data)
+
+
+def _scene_row_bounds() -> np.ndarray:
+    """(2, 14): the low and high bounds of one scene row: flags in [0, 1], the centre within +-4 m, the
+    quaternion within [-1, 1] (w in [0, 1]), the half-sizes within [0, 4] m."""
+    low = [0.0] * 4 + [-POSITION_BOUND_M] * 3 + [-1.0, -1.0, -1.0, 0.0] + [0.0] * 3
+    high = [1.0] * 4 + [POSITION_BOUND_M] * 3 + [1.0] * 4 + [POSITION_BOUND_M] * 3
+    return np.array([low, high])

@@ -126,6 +126,7 @@ def make_parts(
     link_mass_scale: Any = 1.0,
     scene: Any = None,
     terminate_on_contact: bool = False,
+    obs_scene_slots: int = 0,
     **reward_settings: Any,
 ) -> EnvParts:
     """The parts of an env from its keywords (`IiwaReachEnv`'s table; each checked with a `ValueError`
@@ -154,6 +155,7 @@ def make_parts(
         goal_type=goal_type,
         rotation_tolerance=rotation_tolerance,
     )
+    scene_spec = SceneSpec(scene)
     layout = ObsLayout(
         robot.n_joints,
         task.n_goals,
@@ -161,6 +163,7 @@ def make_parts(
         obs_mode,
         obs_error_scale_m,
         goal_type=goal_type,
+        scene_slots=_scene_slots(obs_scene_slots, scene_spec),
     )
     return EnvParts(
         spec_robot=robot,
@@ -179,9 +182,21 @@ def make_parts(
         backend=backend,
         physics_threads=_physics_threads(physics_threads, backend),
         plant_spec=plant_spec,
-        scene=SceneSpec(scene),
+        scene=scene_spec,
         terminate_on_contact=validation.flag("terminate_on_contact", terminate_on_contact),
     )
+
+
+def _scene_slots(obs_scene_slots: Any, scene: SceneSpec) -> int:
+    """obs_scene_slots checked: 0, or with a scene at least as many as its primitives (ValueError naming it)."""
+    slots = validation.integer("obs_scene_slots", obs_scene_slots, "a whole number >= 0", lambda k: k >= 0)
+    if slots and scene.empty:
+        raise ValueError("obs_scene_slots needs a scene (scene=...): without obstacles there is nothing to observe")
+    if slots and slots < scene.most_primitives():
+        raise ValueError(
+            f"obs_scene_slots must be at least the scene's {scene.most_primitives()} primitives, got {slots}"
+        )
+    return slots
 
 
 PLANT_KINEMATICS_TOL_M = 1e-6

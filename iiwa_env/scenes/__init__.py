@@ -10,11 +10,24 @@ from __future__ import annotations
 
 from typing import Any
 
+import numpy as np
+
 from iiwa_env.scenes.families import FAMILIES, draw_family
-from iiwa_env.scenes.primitives import Box, Cylinder, Primitive, Scene, Sphere, primitive_from_dict, scene_from_data
+from iiwa_env.scenes.primitives import (
+    PRIMITIVE_FEATURES,
+    Box,
+    Cylinder,
+    Primitive,
+    Scene,
+    Sphere,
+    primitive_from_dict,
+    scene_features,
+    scene_from_data,
+)
 
 __all__ = [
     "FAMILIES",
+    "PRIMITIVE_FEATURES",
     "Box",
     "Cylinder",
     "Primitive",
@@ -23,6 +36,7 @@ __all__ = [
     "Sphere",
     "draw_family",
     "primitive_from_dict",
+    "scene_features",
     "scene_from_data",
 ]
 
@@ -50,3 +64,12 @@ class SceneSpec:
     def empty(self) -> bool:
         """Whether there is no scene (today's task)."""
         return self.family is None and self.fixed is None
+
+    def most_primitives(self) -> int:
+        """The most primitives a reset's scene can have: the fixed scene's, or a family's (each family draws the
+        same number every time; one draw counts them)."""
+        if self.fixed is not None:
+            return len(self.fixed.primitives)
+        if self.family is None:
+            return 0
+        return len(draw_family(self.family, np.random.default_rng(0), reach_m=1.0, shoulder_z_m=0.3).primitives)

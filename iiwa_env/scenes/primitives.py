@@ -68,6 +68,13 @@ FIELDS = {
     "sphere": ("centre_m", "radius_m"),
 }
 """Each primitive type's fields (quat_xyzw optional, identity by default)."""
+PRIMITIVE_FEATURES = (
+    *("present", "is_box", "is_cylinder", "is_sphere"),
+    *("cx_m", "cy_m", "cz_m", "qx", "qy", "qz", "qw", "sx_m", "sy_m", "sz_m"),
+)
+"""One primitive as numbers (`primitive_features`): 1, its kind one-hot, its centre [m], its orientation (qw >= 0)
+and its half-sizes along its own axes [m]: a box's half-extents, a cylinder's (r, r, half-length), a sphere's
+(r, r, r). An empty slot is all zeros."""
 
 
 @dataclass(frozen=True)
@@ -170,3 +177,29 @@ def _quaternion(value: Any, where: str) -> tuple[float, float, float, float]:
     if abs(norm - 1.0) > 1e-12:  # a unit quaternion is kept to its bits, so a scene's JSON round-trips
         quat = quat / norm
     return tuple(float(v) for v in quat)
+
+
+def primitive_features(primitive: Primitive) -> list[float]:
+    """The PRIMITIVE_FEATURES of one primitive (floats)."""
+    kinds = [float(primitive.kind == kind) for kind in FIELDS]
+    quat = [float(v) for v in primitive.quat_xyzw]
+    quat = quat if quat[3] >= 0.0 else [-v for v in quat]  # q and -q are one orientation
+    if isinstance(primitive, Box):
+        sizes = list(primitive.half_extents_m)
+    elif isinstance(primitive, Cylinder):
+        sizes = [primitive.radius_m, primitive.radius_m, primitive.half_length_m]
+    else:
+        sizes = [primitive.radius_m] * 3
+    return [1.0, *kinds, *map(float, primitive.centre_m), *quat, *map(float, sizes)]
+
+
+def scene_features(scene: Scene | None, slots: int) -> list[float]:
+    """A scene as `slots` rows of PRIMITIVE_FEATURES, flattened (slots * 14 floats): its primitives in order,
+    then empty slots. ValueError naming `obs_scene_slots` when the scene has more primitives than slots."""
+    primitives = () if scene is None else scene.primitives
+    if len(primitives) > slots:
+        raise ValueError(
+            f"obs_scene_slots must be at least the scene's {len(primitives)} primitives ({scene.name!r}), got {slots}"
+        )
+    rows = [value for primitive in primitives for value in primitive_features(primitive)]
+    return rows + [0.0] * (len(PRIMITIVE_FEATURES) * (slots - len(primitives)))
