@@ -11,9 +11,8 @@ import pytest
 
 import iiwa_env  # noqa: F401  (registers the ids)
 from baselines import make_policy
-from baselines.control.planned import MAX_PATH_LOAD, PATH_SPEED_FRACTION
+from baselines.control.planned import CRUISE_PEAK_RATE, MAX_PATH_LOAD, PATH_SPEED_FRACTION
 from baselines.control.planning import DISTINCT_RAD, HELD_RAD, JointPlanner, collision_free_ik
-from baselines.control.trajectory import QUINTIC_PEAK_RATE
 from baselines.evaluation.episode import run_episode
 from iiwa_env.robots import IIWA14, RobotModel
 from iiwa_env.robots.collision import ArmCollision
@@ -103,7 +102,7 @@ def test_the_path_is_timed_within_its_budgets() -> None:
     controller = make_policy("planned_joint_pd", env).controller
     env.close()
     path = np.array([[0.0] * 7, [1.0, 0.2, 0, 0, 0, 0, 0], [1.0, 0.2, 0.9, 0, 0, 0, 0], [1.005, 0.2, 0.9, 0, 0, 0, 0]])
-    speed_share = (QUINTIC_PEAK_RATE * np.abs(np.diff(path, axis=0)) / controller.dq_max).max(axis=1)
+    speed_share = (CRUISE_PEAK_RATE * np.abs(np.diff(path, axis=0)) / controller.dq_max).max(axis=1)
     for duration_s in (3.0, 6.0):
         steps_s = controller._step_durations_s(path, duration_s)
         assert np.isclose(steps_s.sum(), duration_s)

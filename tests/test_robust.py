@@ -18,7 +18,7 @@ from baselines.control.observer import MomentumObserver, PayloadEstimator
 from baselines.control.state_filter import JointPositionFilter
 from baselines.control.trajectory import WaypointPlan
 from baselines.evaluation.episode import run_episode
-from iiwa_env.robots import IIWA14, RobotModel
+from iiwa_env.robots import IIWA14, ROBOTS, RobotModel
 
 
 def spectral_radius(a: float, n: int) -> float:
@@ -120,6 +120,30 @@ def test_the_observer_finds_an_unknown_payload_and_the_estimate_its_mass(make_en
         observer.commanded(env.actuation.torque(action, q, dq))
         obs, *_ = env.step(action)
     assert model.payload_kg == pytest.approx(5.0, rel=0.01)
+
+
+@pytest.mark.parametrize("robot", ["iiwa14", "panda"])
+def test_the_payload_derivatives_in_closed_form_are_the_heavier_models_difference(robot):
+    """d p / d m and d (C^T dq - g) / d m from the payload point's Jacobian equal the full terms (crba,
+    Pinocchio's Coriolis matrix and gravity) at one more kilogram minus those at the estimate."""
+    model = RobotModel(ROBOTS[robot])
+    estimator = PayloadEstimator(model, 0.001, observer_bandwidth_per_s=100.0, rate_per_s=5.0)
+    rng = np.random.default_rng(0)
+    lower, upper = model.spec.position_limits
+    for payload_kg in (0.0, 3.5):
+        model.set_payload_kg(payload_kg)
+        for _ in range(10):
+            q, dq = rng.uniform(lower, upper), rng.uniform(-2.0, 2.0, model.n_joints)
+            terms = []
+            for mass_kg in (payload_kg + 1.0, payload_kg):
+                model.set_payload_kg(mass_kg)
+                momentum = model.mass_matrix(q) @ dq
+                terms.append((momentum, model.coriolis_matrix(q, dq).T @ dq - model.gravity(q)))
+            dp, dbeta = estimator._derivatives(q, dq)
+            np.testing.assert_allclose(dp, terms[0][0] - terms[1][0], atol=1e-10)
+            np.testing.assert_allclose(dbeta, terms[0][1] - terms[1][1], atol=1e-10)
+            assert np.abs(dbeta).max() > 0.1 and np.abs(dp).max() > 1e-3  # real, non-zero terms
+        assert model.payload_kg == payload_kg
 
 
 @pytest.mark.parametrize("name", ["joint_pd_ik", "resolved_rate", "impedance"])

@@ -112,6 +112,7 @@ class PayloadEstimator:
         self.observer_bandwidth_per_s = observer_bandwidth_per_s
         self.rate_per_s = rate_per_s
         self.floor_sq = floor_nm_per_kg * floor_nm_per_kg
+        self._gravity_world_mps2 = np.array(model.model.gravity.linear)
         self._zero = np.zeros(model.n_joints)
         self._regressor = self._zero.copy()
         self._integral = self._zero.copy()
@@ -125,22 +126,19 @@ class PayloadEstimator:
         self._regressor = self._zero.copy()
         self._started = False
 
-    def _derivatives(
-        self, q: np.ndarray, dq: np.ndarray, p: np.ndarray, beta: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """(d p / d m, d (C^T dq - g) / d m) at (q, dq), from the terms (p, beta) at the current
-        estimate and the same at one more kilogram: exact, the model being linear in m."""
-        model, payload_kg = self.model, self.model.payload_kg
-        model.set_payload_kg(payload_kg + 1.0)
-        p1 = model.mass_matrix(q) @ dq
-        beta1 = model.coriolis_matrix(q, dq).T @ dq - model.gravity(q)
-        model.set_payload_kg(payload_kg)
-        return p1 - p, beta1 - beta
+    def _derivatives(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(d p / d m, d (C^T dq - g) / d m) at (q, dq) for a point mass at the payload's point, in closed form
+        from its Jacobian J_c and dJ_c/dt: p = m J_c^T J_c dq; C^T dq = m dJ_c^T J_c dq (Pinocchio's C has
+        M_dot = C + C^T, and a point mass's C dq is m J_c^T dJ_c dq); g = -m J_c^T g_world. Exact, the model
+        being linear in m, and the same as the difference of the full terms at one more kilogram."""
+        jac, djac = self.model.payload_jacobians(q, dq)
+        v_world_payload = jac @ dq
+        return jac.T @ v_world_payload, djac.T @ v_world_payload + jac.T @ self._gravity_world_mps2
 
     def update(self, q: np.ndarray, dq: np.ndarray, observer: MomentumObserver) -> float:
         """The payload estimate [kg] after one period, from the observer just updated at (q, dq)."""
         residual_nm = observer.estimate_nm
-        dp, dbeta = self._derivatives(q, dq, observer.momentum, observer.beta)
+        dp, dbeta = self._derivatives(q, dq)
         if not self._started:
             self._p0, self._integral, self._started = dp, self._zero.copy(), True
         else:

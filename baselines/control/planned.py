@@ -2,14 +2,14 @@
 
 At each reset, a few collision-free IK solutions of every goal are found, the nearest first
 (`planning.collision_free_ik`), OMPL plans a path from the previous goal's to whichever it reaches
-(`planning.JointPlanner`), and the path's waypoint-to-waypoint quintics are timed so that each asks the same
+(`planning.JointPlanner`), and the path's waypoint-to-waypoint steps are timed so that each asks the same
 fraction of its speed budget (PATH_SPEED_FRACTION of the limits) and its acceleration budget (from PATH_LAG_RAD
-and the tracker's gains) and the segment arrives at its deadline, or later where that would ask for more than
-MAX_PATH_LOAD times the budget. The joint PD law tracks the result, with critically damped inertia-weighted
-gains (`gains_for_timing`). Without a scene it is `joint_pd_ik`'s plan with those gains; a goal with no
-collision-free IK solution or no path found in the budget falls back to joint_pd_ik's straight segment
-(`fallbacks` says why). The scene comes with `use_scene` (the scripted policy passes the reset's
-`info["scene"]`) or the `scene=` keyword.
+and the tracker's gains; each step a `cruise_blend`, which cruises between short ramps) and the segment arrives
+at its deadline, or later where that would ask for more than MAX_PATH_LOAD times the budget. The joint PD law
+tracks the result, with critically damped inertia-weighted gains (`gains_for_timing`). Without a scene it is
+`joint_pd_ik`'s plan with those gains; a goal with no collision-free IK solution or no path found in the budget
+falls back to joint_pd_ik's straight segment (`fallbacks` says why). The scene comes with `use_scene` (the
+scripted policy passes the reset's `info["scene"]`) or the `scene=` keyword.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 from baselines.control.controllers import LIMIT_MARGIN_RAD, JointPDOnIK, goal_posture
 from baselines.control.gains import JointPDGains
 from baselines.control.planning import JointPlanner, check_planner_settings, collision_free_ik
-from baselines.control.trajectory import QUINTIC_PEAK_ACCEL, QUINTIC_PEAK_RATE, WaypointPlan
+from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan
 from iiwa_env.robots import RobotSpec
 from iiwa_env.scenes import Scene, scene_from_data
 
@@ -43,6 +43,11 @@ GOAL_BUDGET_FACTOR = 2.0
 """Searches a goal's path may take again while the path found is too long for its deadline."""
 TRACKING_BANDWIDTH_FRACTION = 0.25
 """The tracker's bandwidth as a fraction of the one designed for the loop's timing (`gains_for_timing`)."""
+CRUISE_RAMP_FRACTION = 0.25
+"""Each waypoint step is a `cruise_blend` whose ramps take this fraction of its time at each end: it peaks at
+CRUISE_PEAK_RATE |step| / T in speed, against a quintic's 1.875, and at CRUISE_PEAK_ACCEL |step| / T^2."""
+CRUISE_PEAK_RATE = 1.0 / (1.0 - CRUISE_RAMP_FRACTION)
+CRUISE_PEAK_ACCEL = QUINTIC_PEAK_RATE * CRUISE_PEAK_RATE / CRUISE_RAMP_FRACTION
 PATH_LAG_RAD = 0.01
 """The quasi-static lag M_jj a_j / kp_j of the joint PD that a waypoint step's peak acceleration a_j may ask for,
 M_jj the larger of the step's two ends [rad]; where the deadline allows."""
@@ -119,16 +124,18 @@ class PlannedJointPD(JointPDOnIK):
         if self.scene is None:
             super().plan(q0, goals, deadlines_s)
             return
-        times, points, q_from, t_from = [0.0], [q0], q0, 0.0
+        times, points, ramps, q_from, t_from = [0.0], [q0], [], q0, 0.0
         for k, goal in enumerate(goals):
             path = self._path(q_from, goal, k, deadlines_s[k] - t_from)
-            times += (t_from + np.cumsum(self._step_durations_s(path, deadlines_s[k] - t_from))).tolist()
+            steps_s = self._step_durations_s(path, deadlines_s[k] - t_from)
+            times += (t_from + np.cumsum(steps_s)).tolist()
+            ramps += (CRUISE_RAMP_FRACTION * steps_s).tolist()
             points += list(path[1:])
             q_from, t_from = path[-1], times[-1]
-        self.joint_plan = WaypointPlan(np.array(times), np.array(points))
+        self.joint_plan = WaypointPlan(np.array(times), np.array(points), np.array(ramps))
 
     def _step_durations_s(self, path: np.ndarray, duration_s: float) -> np.ndarray:
-        """The waypoint steps' quintic durations [s], filling duration_s where the limits allow, with every step
+        """The waypoint steps' durations [s] (cruise blends), filling duration_s where the limits allow, with every step
         loaded alike. With s_k and a_k the least durations within the speed budget (PATH_SPEED_FRACTION of the
         limits) and the acceleration budget (kp_j PATH_LAG_RAD / M_jj, or kp_j PATH_LAG_RAD for inertia-weighted
         gains, whose kp is in 1/s^2): T_k = max(s_k / r, a_k / sqrt(r)) at the one load r (peak speed over its
@@ -136,12 +143,12 @@ class PlannedJointPD(JointPDOnIK):
         arrives after its deadline instead of asking for speeds the floor would cap. Speed scales as 1/T and
         acceleration as 1/T^2, so scaling every step alike would overload the short ones."""
         steps = np.abs(np.diff(path, axis=0))
-        speed_s = (QUINTIC_PEAK_RATE * steps / (PATH_SPEED_FRACTION * self.dq_max)).max(axis=1)
+        speed_s = (CRUISE_PEAK_RATE * steps / (PATH_SPEED_FRACTION * self.dq_max)).max(axis=1)
         accel_budget = PATH_LAG_RAD * self.gains.kp
         if not self.gains.inertia_weighted:
             inertia = np.array([np.diag(self.model.state(q, jacobian=False, mass=True).mass) for q in path])
             accel_budget = accel_budget / np.maximum(inertia[:-1], inertia[1:])
-        accel_s = np.sqrt(QUINTIC_PEAK_ACCEL * steps / accel_budget).max(axis=1)
+        accel_s = np.sqrt(CRUISE_PEAK_ACCEL * steps / accel_budget).max(axis=1)
 
         def durations_at(load: float) -> np.ndarray:
             return np.maximum(speed_s / load, accel_s / np.sqrt(load))

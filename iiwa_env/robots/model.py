@@ -52,7 +52,6 @@ class RobotModel:
         self.model = pin.buildModelFromUrdf(spec.urdf_path)
         # Reflected rotor inertia, where the spec includes it: in crba, rnea and aba alike.
         self.model.armature[:] = spec.armature_kgm2
-        self.data = self.model.createData()
         if self.model.nq != spec.n_joints or self.model.nv != spec.n_joints:
             raise ValueError(
                 f"{spec.urdf_path} has nq={self.model.nq}, nv={self.model.nv}; "
@@ -65,6 +64,13 @@ class RobotModel:
         self._ee_joint = self.model.frames[self.ee_frame_id].parentJoint
         self._ee_body_inertia = self.model.inertias[self._ee_joint].copy()
         self.payload_kg = 0.0
+        # A frame at the payload's point, the end-effector link's centre of mass (no effect on the dynamics).
+        payload_point = pin.SE3(np.eye(3), self._ee_body_inertia.lever)
+        parent_frame = self.model.frames[self.ee_frame_id].parentFrame
+        self._payload_frame_id = self.model.addFrame(
+            pin.Frame("payload_point", self._ee_joint, parent_frame, payload_point, pin.FrameType.OP_FRAME)
+        )
+        self.data = self.model.createData()
 
     @functools.cached_property
     def reach_sphere(self) -> ReachSphere:
@@ -175,6 +181,17 @@ class RobotModel:
         mass = pin.crba(self.model, self.data, q).copy()
         mass[self._lower_triangle] = mass.T[self._lower_triangle]
         return mass
+
+    def payload_jacobians(self, q: np.ndarray, dq: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(J_c, dJ_c/dt), each (3, n): the world-aligned linear Jacobian of the payload's point (the
+        end-effector link's centre of mass, where `set_payload_kg` puts it) at (q, dq) [m/rad], and its time
+        derivative [m/(rad s)], from one pass of Pinocchio's Jacobian time variation."""
+        model, data, frame = self.model, self.data, self._payload_frame_id
+        pin.computeJointJacobiansTimeVariation(model, data, q, dq)
+        pin.updateFramePlacement(model, data, frame)
+        jac = pin.getFrameJacobian(model, data, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+        djac = pin.getFrameJacobianTimeVariation(model, data, frame, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)[:3]
+        return jac.copy(), djac.copy()
 
     def coriolis_matrix(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """Coriolis matrix C(q, dq) [N m s/rad], shape (n, n), with C dq the Coriolis and centrifugal
