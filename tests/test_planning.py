@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import iiwa_env  # noqa: F401  (registers the ids)
-from baselines import make_policy
+from baselines import make_controller, make_policy
 from baselines.control.planned import CRUISE_PEAK_RATE, MAX_PATH_LOAD, PATH_SPEED_FRACTION
 from baselines.control.planning import DISTINCT_RAD, HELD_RAD, JointPlanner, collision_free_ik
 from baselines.evaluation.episode import run_episode
@@ -123,3 +123,19 @@ def test_planned_joint_pd_reaches_goals_in_a_scene_without_contact(family: str) 
         assert result.success and result.contact_fraction == 0.0
         assert result.min_clearance_m > 0.01
     assert policy.controller.planning_times_s  # it planned
+
+
+def test_a_goal_without_a_clear_solution_holds_the_arm_where_it_is() -> None:
+    """A goal inside an obstacle has no collision-free IK solution: its segment holds the previous posture (no
+    drive into the obstacle), and the next goal is planned from there."""
+    goal_1, goal_2 = np.array([0.55, 0.0, 0.6]), np.array([0.3, 0.4, 0.6])
+    scene = [{"type": "sphere", "centre_m": goal_1.tolist(), "radius_m": 0.12}]
+    controller = make_controller("planned_joint_pd", robot="iiwa14", scene=scene)
+    controller.reset(IIWA14.q_start, np.array([goal_1, goal_2]), np.array([5.0, 10.0]))
+    assert len(controller.fallbacks) == 1 and controller.fallbacks[0].startswith("goal 0:")
+    assert "no collision-free IK solution" in controller.fallbacks[0]
+    for t_s in (0.0, 2.5, 5.0):
+        q_ref, dq_ref = controller.reference_joints(t_s)
+        np.testing.assert_array_equal(q_ref, IIWA14.q_start)
+        assert not dq_ref.any()
+    assert np.linalg.norm(controller.reference_ee(10.0) - goal_2) < 1e-5

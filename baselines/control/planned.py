@@ -7,8 +7,8 @@ fraction of its speed budget (PATH_SPEED_FRACTION of the limits) and its acceler
 and the tracker's gains; each step a `cruise_blend`, which cruises between short ramps) and the segment arrives
 at its deadline, or later where that would ask for more than MAX_PATH_LOAD times the budget. The joint PD law
 tracks the result, with critically damped inertia-weighted gains (`gains_for_timing`). Without a scene it is
-`joint_pd_ik`'s plan with those gains; a goal with no collision-free IK solution or no path found in the budget
-falls back to joint_pd_ik's straight segment (`fallbacks` says why). The scene comes with `use_scene` (the
+`joint_pd_ik`'s plan with those gains; where a goal has no collision-free IK solution or no path is found in the
+budget, the arm holds its posture through that segment (`fallbacks` says why). The scene comes with `use_scene` (the
 scripted policy passes the reset's `info["scene"]`) or the `scene=` keyword.
 """
 
@@ -19,7 +19,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.control.controllers import LIMIT_MARGIN_RAD, JointPDOnIK, goal_posture
+from baselines.control.controllers import LIMIT_MARGIN_RAD, JointPDOnIK
 from baselines.control.gains import JointPDGains
 from baselines.control.planning import JointPlanner, check_planner_settings, collision_free_ik
 from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan
@@ -143,6 +143,8 @@ class PlannedJointPD(JointPDOnIK):
         arrives after its deadline instead of asking for speeds the floor would cap. Speed scales as 1/T and
         acceleration as 1/T^2, so scaling every step alike would overload the short ones."""
         steps = np.abs(np.diff(path, axis=0))
+        if not np.any(steps):  # a path that stays put: the arm holds its posture for the segment
+            return np.full(len(steps), max(duration_s, self.timing.control_dt_s) / len(steps))
         speed_s = (CRUISE_PEAK_RATE * steps / (PATH_SPEED_FRACTION * self.dq_max)).max(axis=1)
         accel_budget = PATH_LAG_RAD * self.gains.kp
         if not self.gains.inertia_weighted:
@@ -204,8 +206,9 @@ class PlannedJointPD(JointPDOnIK):
 
     def _path(self, q_from: np.ndarray, goal: np.ndarray, index: int, duration_s: float) -> np.ndarray:
         """Waypoints from q_from to a collision-free IK solution of `goal` (`_quickest_path` for duration_s [s]),
-        at the planners' margins in turn; where none has a solution or finds a path, the straight joint path to
-        `joint_pd_ik`'s solution (the episode then shows the contact), with the reasons kept in `fallbacks`."""
+        at the planners' margins in turn; where none has a solution or finds a path, the arm holds q_from (the
+        deadline is missed clear of the scene; driving the blocked straight path into the floor pushed links
+        to within millimetres and over the speed limits), with the reasons kept in `fallbacks`."""
         held = self._held_joints(goal)
         reasons, until_s = [], time.perf_counter() + GOAL_BUDGET_FACTOR * self._planner_settings["time_limit_s"]
         for planner in self.planners:
@@ -227,9 +230,8 @@ class PlannedJointPD(JointPDOnIK):
                 return self._quickest_path(planner, q_from, q_goals, held=held, duration_s=duration_s, until_s=until_s)
             except ValueError as error:
                 reasons.append(f"at {planner.margin_m} m: {error}")
-        self.fallbacks.append("; ".join(reasons))
-        q_goal = goal_posture(self.model, law=self.name, q_from=q_from, goal=goal, index=index, q_null=self.q_null)
-        return np.array([q_from, q_goal])
+        self.fallbacks.append(f"goal {index}: " + "; ".join(reasons))
+        return np.array([q_from, q_from])
 
 
 def _budget_s(planner: JointPlanner, until_s: float) -> float:

@@ -1,12 +1,13 @@
 """Joint-space motion planning among a scene's obstacles (OMPL, extra `plan`), and the goals' collision-free IK.
 
-`JointPlanner.plan(q_from, q_to)` asks OMPL for a path between two configurations whose every state keeps
+`JointPlanner.plan(q_from, q_to)` gives a path from a configuration to one of several whose every state keeps
 each link `margin_m` from the obstacles (`iiwa_env.robots.collision.ArmCollision`, the hulls the env
-measures) and stays within the position limits, with RRTConnect (or the asymptotically optimal RRT*),
-simplified by OMPL's shortcutting. Edges are checked every `resolution_rad` of joint motion, so a link at
-the arm's reach (0.9 m on the iiwa) moves at most resolution_rad * 0.9 m between checks: 0.9 cm at 0.01
-rad, inside the 2 cm margin. OMPL's random numbers take their seed once per process, before the first sample: a
-process that plans the same episodes in the same order plans the same paths (a resumed or parallel run may not).
+measures) and stays `limit_margin_rad` inside the position limits: the straight edge where it is clear, else
+OMPL's RRTConnect (or the asymptotically optimal RRT*), simplified by OMPL's shortcutting. Edges are checked
+every `resolution_rad` of joint motion, so a link at the arm's reach (0.9 m on the iiwa) moves at most
+resolution_rad * 0.9 m between checks: 0.9 cm at 0.01 rad, inside the 2 cm margin. OMPL's random numbers are
+seeded before each search (`seed` plus the search's `attempt`), so the same problem gives the same path in any
+process, as long as the search ends within its wall-time budget.
 
 `collision_free_ik` solves a goal's IK from restarts until a few distinct solutions clear the scene too, the
 nearest first; `plan` takes them all as goals and ends at whichever it reaches.
