@@ -477,8 +477,8 @@ class IiwaReachEnv(gym.Env):
             self.task.p_goals_list[goal_index],
             time_left_s,
             goal_index,
-            orientation,
-            self._scene_features,
+            orientation=orientation,
+            scene=self._scene_features,
         )
         self._p_world_ee_f32 = self._obs_flat[layout.p_world_ee]
         if orientation is not None:
