@@ -66,9 +66,9 @@ def test_without_scene_slots_the_observation_is_unchanged() -> None:
     slotted = gym.make("IiwaReach-v0", goal_sampling="random", scene="box", obs_scene_slots=5)
     obs, _ = plain.reset(seed=4)
     obs_slotted, _ = slotted.reset(seed=4)
-    assert obs.shape == (25,) and obs_slotted.shape == (25 + 5 * 14,)
-    np.testing.assert_array_equal(obs_slotted[:25], obs)
     layout = slotted.unwrapped.obs_layout
+    assert obs.shape == (25,) and obs_slotted.shape == (25 + 5 * 14,) and layout.scene == slice(25, 95)
+    np.testing.assert_array_equal(np.delete(obs_slotted, np.arange(95)[layout.scene]), obs)
     assert ObsLayout.from_dict(layout.to_dict()) == layout
 
 
