@@ -161,8 +161,8 @@ class IiwaReachEnv(gym.Env):
     hulls) and `contact` (None, or the link and obstacle index touching), and success also needs an episode
     without contact; `contact_weight` > 0 adds `reward_contact` (`RewardConfig`); `obs_scene_slots` k appends
     the scene as k rows of `iiwa_env.scenes.PRIMITIVE_FEATURES` (`ObsLayout.scene`; k at least the scene's
-    primitives: 1-8 for the families). On either engine (the same
-    hulls; each reports its own contacts), one arm (not the vector env).
+    primitives: 1-8 for the families). On either engine (the same hulls; each reports its own contacts), one
+    arm (not the vector env).
 
     (*) model mismatch unknown to the controllers' model: a constant, or a (low, high) range drawn
     at each reset from the env's generator (`iiwa_env.perturbations`).

@@ -192,10 +192,9 @@ def _scene_slots(obs_scene_slots: Any, scene: SceneSpec) -> int:
     slots = validation.integer("obs_scene_slots", obs_scene_slots, "a whole number >= 0", lambda k: k >= 0)
     if slots and scene.empty:
         raise ValueError("obs_scene_slots needs a scene (scene=...): without obstacles there is nothing to observe")
-    if slots and slots < scene.most_primitives():
-        raise ValueError(
-            f"obs_scene_slots must be at least the scene's {scene.most_primitives()} primitives, got {slots}"
-        )
+    most = scene.most_primitives() if slots else 0
+    if slots < most:
+        raise ValueError(f"obs_scene_slots must be at least the scene's {most} primitives, got {slots}")
     return slots
 
 

@@ -195,10 +195,8 @@ def collision_free_ik(
     found: list[np.ndarray] = []
     for attempt in range(IK_ATTEMPTS):  # the posture term only first: it pulls every restart to one posture
         result = solve_ik(model, goal, q_init=q_init, q_null=None if attempt else q_null, seed=attempt, max_restarts=0)
-        q = moved_inside_limits(model, goal, result.q, q_null=None, margin_rad=limit_margin_rad)
-        if held is not None:
-            q = np.where(held, q_start, q)
-        if result.converged and _inside(model, q, limit_margin_rad) and collision.is_free(q, margin_m):
+        q = _clear_solution(model, goal, result, held=held, q_start=q_start, limit_margin_rad=limit_margin_rad)
+        if q is not None and collision.is_free(q, margin_m):
             if all(np.abs(q - q_found).max() > DISTINCT_RAD for q_found in found):
                 found.append(q)
             if len(found) == count:
@@ -212,8 +210,23 @@ def collision_free_ik(
     return np.array(found)
 
 
-def _inside(model: RobotModel, q: np.ndarray, margin_rad: float) -> bool:
-    return bool(np.min(model.spec.limit_clearance_rad(q)) >= margin_rad - 1e-9)
+def _clear_solution(
+    model: RobotModel,
+    goal: np.ndarray,
+    result: Any,
+    *,
+    held: np.ndarray | None,
+    q_start: np.ndarray,
+    limit_margin_rad: float,
+) -> np.ndarray | None:
+    """A converged IK result moved limit_margin_rad inside the limits on its branch, the held joints at q_start's
+    values; None where it did not converge or cannot be moved inside."""
+    if not result.converged:
+        return None
+    q = moved_inside_limits(model, goal, result.q, q_null=None, margin_rad=limit_margin_rad)
+    if held is not None:
+        q = np.where(held, q_start, q)
+    return q if np.min(model.spec.limit_clearance_rad(q)) >= limit_margin_rad - 1e-9 else None
 
 
 def _state(space: Any, q: np.ndarray) -> Any:

@@ -13,9 +13,6 @@ import numpy as np
 QUINTIC_PEAK_RATE = 15.0 / 8.0
 """The quintic blend's largest rate da/ds (at s = 1/2): a quintic over T moving |x1 - x0| peaks at
 15/8 |x1 - x0| / T."""
-QUINTIC_PEAK_ACCEL = 10.0 / np.sqrt(3.0)
-"""The quintic blend's largest |d2a/ds2| (at s = 1/2 -+ sqrt(3)/6): a quintic over T moving |x1 - x0| peaks at
-10/sqrt(3) |x1 - x0| / T^2 in acceleration."""
 
 
 def quintic(t_s: float, duration_s: float, x0: np.ndarray, x1: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
