@@ -11,6 +11,7 @@ import iiwa_env  # noqa: F401
 from baselines.evaluation.episode import run_episode
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.experts import GoalImpedance, GoalImpedanceGains
+from tests.expert_checks import assert_observation_alone_decides
 
 SPRING_ONLY = GoalImpedanceGains(posture_stiffness_nmprad=0.0, posture_damping_nmsprad=0.0, limit_stiffness_nmprad=0.0)
 
@@ -77,14 +78,7 @@ def test_the_action_is_a_function_of_the_observation_alone():
         driver, fresh = GoalImpedance(env), GoalImpedance(env)
         obs, info = env.reset(seed=4)
         driver.reset(obs, info)
-        actions, done = [], False
-        while not done:
-            action = driver(obs)
-            np.testing.assert_array_equal(fresh(obs), action)
-            actions.append(action)
-            obs, _, terminated, truncated, _ = env.step(action)
-            done = terminated or truncated
-        assert len(actions) == 100 and np.abs(actions).max() > 0.1
+        assert_observation_alone_decides(env, driver, fresh, obs, steps=100)
         env.close()
 
 

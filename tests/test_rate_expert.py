@@ -12,6 +12,7 @@ import pytest
 import iiwa_env  # noqa: F401
 from baselines.evaluation.episode import run_episode
 from baselines.policies.rate_expert import GoalPostureRate, GoalPostureRateGains
+from tests.expert_checks import assert_observation_alone_decides
 
 
 def _pose_env(**kwargs):
@@ -44,14 +45,7 @@ def test_the_action_is_a_function_of_the_observation_alone():
     env = _pose_env(deadlines=[0.5, 1.0], obs_mode="goal_dict", obs_error_scale_m=None)
     driver, fresh = GoalPostureRate(env), GoalPostureRate(env)
     obs, _ = env.reset(seed=4)
-    actions, done = [], False
-    while not done:
-        action = driver(obs)
-        np.testing.assert_array_equal(fresh(obs), action)
-        actions.append(action)
-        obs, _, terminated, truncated, _ = env.step(action)
-        done = terminated or truncated
-    assert len(actions) == 100 and np.abs(actions).max() > 0.1
+    assert_observation_alone_decides(env, driver, fresh, obs, steps=100)
     env.close()
 
 
