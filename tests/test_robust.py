@@ -10,7 +10,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from baselines import make_policy
+from baselines import make_controller, make_policy
 from baselines.control import laws
 from baselines.control.gains import IIWA_VELOCITY_GAINS_NMS
 from baselines.control.loop_design import LoopTiming, delay_stability_bound
@@ -236,3 +236,61 @@ def test_robust_cartesian_laws_stay_under_the_speed_limits_with_sensor_noise(nam
     env.close()
     assert result.success and max(result.deadline_errors_m) < 2e-3
     assert max(result.peak_speed_fraction) < 0.9 and result.clipped_fraction == 0.0
+
+
+def _observer_loop_growth(*, law_gain: float, observer_gain: float, inertia_ratio: float, steps: int = 4000) -> float:
+    """|v| after `steps` periods from v = 1 of one joint on a pure inertia `inertia_ratio` times lighter than the
+    model: the law damps -a v, the momentum observer's estimate c (v - J) is subtracted, and its integral J
+    advances by what it believes acted (MomentumObserver.update, normalised by the model's inertia and dt)."""
+    v, integral = 1.0, 0.0
+    for _ in range(steps):
+        estimate = observer_gain * (v - integral)
+        u = -law_gain * v - estimate
+        v, integral = v + inertia_ratio * u, integral + u + estimate
+    return abs(v)
+
+
+@given(st.floats(0.1, 0.6), st.floats(0.05, 0.4))
+def test_the_observer_on_a_lighter_link_is_stable_where_jurys_test_says(law_gain, observer_gain):
+    """The bound IMPEDANCE_OBSERVER_FRACTION is chosen by: rho (2 (a + c) - a c) < 4."""
+    bound = 4.0 / (2.0 * (law_gain + observer_gain) - law_gain * observer_gain)
+    assert _observer_loop_growth(law_gain=law_gain, observer_gain=observer_gain, inertia_ratio=0.97 * bound) < 1e-3
+    assert _observer_loop_growth(law_gain=law_gain, observer_gain=observer_gain, inertia_ratio=1.03 * bound) > 1e3
+
+
+def test_impedances_observer_keeps_the_cad_wrist_stable_where_the_others_fraction_would_not():
+    """a of joint 7 finite-differenced from the law itself, rho from both models' M_77 (Pinocchio)."""
+    from baselines.control.controllers import OBSERVER_TO_VELOCITY_BANDWIDTH, Impedance
+
+    controller = make_controller("impedance", robot="iiwa14", control_freq=1000)  # the law alone
+    q = np.array(IIWA14.q_start)
+    controller.reset(q, np.array([[0.5, 0.2, 0.6], [0.4, -0.3, 0.7]]), [3.0, 6.0])
+    step_radps = 1e-4
+    d_77 = (
+        controller.torque(0.5, q, np.zeros(7))[6] - controller.torque(0.5, q, step_radps * np.eye(7)[6])[6]
+    ) / step_radps
+    dt_s, m_77 = 1e-3, RobotModel(IIWA14).mass_matrix(q)[6, 6]
+    law_gain = dt_s * d_77 / m_77
+    rho = m_77 / RobotModel(ROBOTS["iiwa14_cad"]).mass_matrix(q)[6, 6]
+    timing = LoopTiming(dt_s)
+
+    def jury(fraction: float) -> float:
+        c = fraction * timing.velocity_bandwidth_per_s * dt_s
+        return rho * (2.0 * (law_gain + c) - law_gain * c)
+
+    assert 0.3 < law_gain < 0.45 and 3.0 < rho < 3.5
+    assert jury(Impedance.observer_fraction) < 0.95 * 4.0 < 4.0 < jury(OBSERVER_TO_VELOCITY_BANDWIDTH)
+
+
+def test_robust_impedance_is_clean_on_the_cad_plant(monkeypatch):
+    """Seed 1000 of the plant study: at the others' observer fraction the wrist chatters at its torque limit."""
+    from baselines.control.controllers import OBSERVER_TO_VELOCITY_BANDWIDTH, Impedance
+
+    env = gym.make("IiwaReach-v0", goal_sampling="random", plant="iiwa14_cad")
+    clean = run_episode(env, make_policy("impedance", env, robust=True), seed=1000)
+    monkeypatch.setattr(Impedance, "observer_fraction", OBSERVER_TO_VELOCITY_BANDWIDTH)
+    chatter = run_episode(env, make_policy("impedance", env, robust=True), seed=1000)
+    env.close()
+    assert clean.success and clean.clipped_fraction == 0.0 and clean.at_limit_fraction == 0.0
+    assert max(clean.peak_speed_fraction) < 0.5
+    assert chatter.clipped_fraction > 0.1 and max(chatter.peak_speed_fraction) > 10.0

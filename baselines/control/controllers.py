@@ -85,6 +85,13 @@ OBSERVER_TO_VELOCITY_BANDWIDTH = 0.5
 also sees an unknown payload's inertia as a disturbance, and compensating it through a slow filter is
 positive acceleration feedback through a lag."""
 
+IMPEDANCE_OBSERVER_FRACTION = 0.4
+"""`impedance`'s observer bandwidth over the velocity-loop bandwidth, below the others' 0.5: on a joint whose
+law damps a = dt D / M per period on the model's inertia M, the observer at c = K_O dt keeps the loop stable on
+a link rho times lighter while rho (2 (a + c) - a c) < 4 (a pure inertia, Jury's test). The law's null-space
+damping gives the iiwa's wrist a = 0.37 (0.27 for the other laws), so c = 0.3 tolerates rho up to 3.25, short of
+the CAD-derived model's last link (3.27 times lighter about its axis), and c = 0.24 up to 3.54 (docs/robustness.md)."""
+
 POSITION_FILTER_BANDWIDTH_PER_S = 20.0
 """Bandwidth of the robust laws' complementary filter of q [1/s] (`JointPositionFilter`): position noise
 comes out at 0.1 of its std at 1 kHz with no lag on the true motion."""
@@ -165,8 +172,10 @@ class Compensation:
     """The robust variants' additions: a momentum observer of the unmodelled torques, the payload estimate
     it feeds into the controller's own `model`, and the complementary filter of q."""
 
-    def __init__(self, model: RobotModel, timing: LoopTiming) -> None:
-        bandwidth = OBSERVER_TO_VELOCITY_BANDWIDTH * timing.velocity_bandwidth_per_s
+    def __init__(
+        self, model: RobotModel, timing: LoopTiming, observer_fraction: float = OBSERVER_TO_VELOCITY_BANDWIDTH
+    ) -> None:
+        bandwidth = observer_fraction * timing.velocity_bandwidth_per_s
         dt = timing.control_dt_s
         self.observer = MomentumObserver(model, dt, bandwidth, round(timing.delay_steps))
         self.payload = PayloadEstimator(model, dt, bandwidth, PAYLOAD_RATE_PER_S)
@@ -212,6 +221,8 @@ class Controller:
 
     name = "controller"
     gains_cls: type[Gains] = JointPDGains
+    observer_fraction = OBSERVER_TO_VELOCITY_BANDWIDTH
+    """The robust variant's observer bandwidth over the designed velocity-loop bandwidth."""
 
     def __init__(
         self,
@@ -239,7 +250,8 @@ class Controller:
         self.check_stable(self.gains)
         q_null = self.spec_robot.q_null if q_null is None else q_null
         self.q_null = validation.per_joint("q_null", q_null, self.n_joints, "a finite angle [rad]", np.isfinite)
-        self.compensation = Compensation(self.model, self.timing) if validation.flag("robust", robust) else None
+        robust = validation.flag("robust", robust)
+        self.compensation = Compensation(self.model, self.timing, self.observer_fraction) if robust else None
         # What the robot's own gravity compensation adds: the nominal arm's g(q), without the payload estimate.
         self._robot_gravity = RobotModel(self.spec_robot) if self.gravity_by_robot else None
         self._q_measured: np.ndarray | None = None
@@ -562,6 +574,7 @@ class Impedance(CartesianController):
 
     name = "impedance"
     gains_cls = ImpedanceGains
+    observer_fraction = IMPEDANCE_OBSERVER_FRACTION
     law_function = staticmethod(laws.cartesian_impedance)
 
     def terms(self, reference: Any, q: np.ndarray, dq: np.ndarray, *, limit_margin_rad: Any) -> dict[str, Any]:
