@@ -139,3 +139,5 @@ def test_a_goal_without_a_clear_solution_holds_the_arm_where_it_is() -> None:
         np.testing.assert_array_equal(q_ref, IIWA14.q_start)
         assert not dq_ref.any()
     assert np.linalg.norm(controller.reference_ee(10.0) - goal_2) < 1e-5
+    controller.reset(IIWA14.q_start, np.array([goal_2, goal_2]), np.array([5.0, 10.0]))
+    assert controller.fallbacks == []  # each episode's own reasons

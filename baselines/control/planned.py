@@ -81,7 +81,7 @@ class PlannedJointPD(JointPDOnIK):
         check_planner_settings(**self._planner_settings)
         self.planners: tuple[JointPlanner, ...] = ()  # the margins tried in turn
         self.scene: Scene | None = None
-        self.fallbacks: list[str] = []  # why a segment fell back to the straight path
+        self.fallbacks: list[str] = []  # why a goal's segment holds the arm, in the last plan
         self._free_joints: np.ndarray | None = None
         self.use_scene(scene)
 
@@ -125,6 +125,7 @@ class PlannedJointPD(JointPDOnIK):
             super().plan(q0, goals, deadlines_s)
             return
         times, points, ramps, q_from, t_from = [0.0], [q0], [], q0, 0.0
+        self.fallbacks = []
         for k, goal in enumerate(goals):
             path = self._path(q_from, goal, k, deadlines_s[k] - t_from)
             steps_s = self._step_durations_s(path, deadlines_s[k] - t_from)
