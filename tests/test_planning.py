@@ -12,7 +12,14 @@ import pytest
 import iiwa_env  # noqa: F401  (registers the ids)
 from baselines import make_controller, make_policy
 from baselines.control.planned import CRUISE_PEAK_RATE, MAX_PATH_LOAD, PATH_SPEED_FRACTION
-from baselines.control.planning import DISTINCT_RAD, HELD_RAD, JointPlanner, collision_free_ik
+from baselines.control.planning import (
+    DISTINCT_RAD,
+    HELD_RAD,
+    RETREAT_CLEARANCE_M,
+    RETREAT_MAX_M,
+    JointPlanner,
+    collision_free_ik,
+)
 from baselines.evaluation.episode import run_episode
 from iiwa_env.robots import IIWA14, RobotModel
 from iiwa_env.robots.collision import ArmCollision
@@ -62,6 +69,37 @@ def test_a_planned_path_keeps_its_margin_everywhere_along_it() -> None:
             worst = min(worst, collision.clearance(q).distance_m)
     assert worst > 0.01  # the 2 cm margin, less what an edge can move between its checks
     assert len(planner.planning_times_s) == 1 and planner.planning_times_s[0] > 0.0
+
+
+def _assert_clear_along(collision: ArmCollision, path: np.ndarray, clearance_m: float) -> None:
+    """Every state of every edge, every 0.005 rad, farther than clearance_m from the scene (coal's distances)."""
+    for a, b in itertools.pairwise(path):
+        for s in np.linspace(0.0, 1.0, max(2, int(np.abs(b - a).max() / 0.005) + 1)):
+            assert collision.clearance(a + s * (b - a)).distance_m > clearance_m
+
+
+def test_a_retreat_leaves_the_cell_on_a_straight_line_toward_the_arm() -> None:
+    model, collision, goal = _shelf()
+    held = np.arange(7) == 6
+    q_cell = collision_free_ik(
+        model, collision, goal, q_init=IIWA14.q_start, q_null=IIWA14.q_null, margin_m=0.02, held=held
+    )[0]
+    assert not collision.is_free(q_cell, RETREAT_CLEARANCE_M)  # in the cell: within 6 cm of a board
+    planner = JointPlanner(model, collision, margin_m=0.02)
+    way_out = planner.retreat(q_cell)
+    assert np.array_equal(way_out[0], q_cell) and len(way_out) >= 2
+    p_cell, p_out = model.fk(q_cell), model.fk(way_out[-1])
+    toward_axis = -np.array([p_cell[0], p_cell[1], 0.0]) / np.linalg.norm(p_cell[:2])
+    along_m = float((p_out - p_cell) @ toward_axis)
+    assert 0.0 < along_m <= RETREAT_MAX_M + 1e-9
+    assert np.linalg.norm(p_out - p_cell - along_m * toward_axis) < 1e-4  # on the line
+    assert collision.clearance(way_out[-1]).distance_m >= RETREAT_CLEARANCE_M  # out in the open
+    assert np.abs(way_out[:, 6] - q_cell[6]).max() < 1e-9  # the flange joint does not move the point
+    _assert_clear_along(collision, way_out, 0.01)
+    path = planner.plan_via_retreats(q_cell, np.array(IIWA14.q_start), held=held)
+    assert np.array_equal(path[0], q_cell) and np.array_equal(path[1], way_out[-1])
+    assert np.array_equal(path[-1], IIWA14.q_start)
+    _assert_clear_along(collision, path, 0.01)
 
 
 def test_the_straight_edge_is_taken_where_it_is_clear() -> None:

@@ -7,9 +7,11 @@ fraction of its speed budget (PATH_SPEED_FRACTION of the limits) and its acceler
 and the tracker's gains; each step a `cruise_blend`, which cruises between short ramps) and the segment arrives
 at its deadline, or later where that would ask for more than MAX_PATH_LOAD times the budget. The joint PD law
 tracks the result, with critically damped inertia-weighted gains (`gains_for_timing`). Without a scene it is
-`joint_pd_ik`'s plan with those gains; where a goal has no collision-free IK solution or no path is found in the
-budget, the arm holds its posture through that segment (`fallbacks` says why). The scene comes with `use_scene` (the
-scripted policy passes the reset's `info["scene"]`) or the `scene=` keyword.
+`joint_pd_ik`'s plan with those gains. Where the search finds no path, it searches again between the ends'
+retreats (`JointPlanner.plan_via_retreats`: out of a shelf's cell toward the arm, across in the open, in to the
+goal). Where a goal has no collision-free IK solution or no path is found in the budget, the arm holds its
+posture through that segment (`fallbacks` says why). The scene comes with `use_scene` (the scripted policy passes
+the reset's `info["scene"]`) or the `scene=` keyword.
 """
 
 from __future__ import annotations
@@ -21,7 +23,7 @@ import numpy as np
 
 from baselines.control.controllers import LIMIT_MARGIN_RAD, JointPDOnIK
 from baselines.control.gains import JointPDGains
-from baselines.control.planning import JointPlanner, check_planner_settings, collision_free_ik
+from baselines.control.planning import JointPlanner, PathNotFoundError, check_planner_settings, collision_free_ik
 from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan
 from iiwa_env.robots import RobotSpec
 from iiwa_env.scenes import Scene, scene_from_data
@@ -38,9 +40,10 @@ TIGHT_LIMIT_MARGIN_RAD = float(np.deg2rad(1.0))
 """Where a goal has no path at the planner's margins, the clearance and the limit margin tried next [m, rad]: the
 shelves' lower cells pass only within 2 cm of a board; 1.2 cm stays outside the floor's 1 cm."""
 REPLANS = 3
-GOAL_BUDGET_FACTOR = 2.0
-"""A goal's IK and searches, at every margin, stop after this many times the per-search budget."""
 """Searches a goal's path may take again while the path found is too long for its deadline."""
+GOAL_BUDGET_FACTOR = 4.0
+"""A goal's IK and searches, at every margin, stop after this many times the per-search budget (at each of the
+two margins a search, then one via the retreats)."""
 TRACKING_BANDWIDTH_FRACTION = 0.25
 """The tracker's bandwidth as a fraction of the one designed for the loop's timing (`gains_for_timing`)."""
 CRUISE_RAMP_FRACTION = 0.25
@@ -231,6 +234,12 @@ class PlannedJointPD(JointPDOnIK):
                 return self._quickest_path(planner, q_from, q_goals, held=held, duration_s=duration_s, until_s=until_s)
             except ValueError as error:
                 reasons.append(f"at {planner.margin_m} m: {error}")
+                if not isinstance(error, PathNotFoundError) or until_s - time.perf_counter() <= 0.0:
+                    continue  # no IK solution, an end within the margin, or no budget left
+            try:
+                return planner.plan_via_retreats(q_from, q_goals, held=held, time_limit_s=_budget_s(planner, until_s))
+            except ValueError as error:
+                reasons.append(f"at {planner.margin_m} m via the retreats: {error}")
         self.fallbacks.append(f"goal {index}: " + "; ".join(reasons))
         return np.array([q_from, q_from])
 

@@ -9,6 +9,12 @@ resolution_rad * 0.9 m between checks: 0.9 cm at 0.01 rad, inside the 2 cm margi
 seeded before each search (`seed` plus the search's `attempt`), so the same problem gives the same path in any
 process, as long as the search ends within its wall-time budget.
 
+Where the search fails between two configurations deep among obstacles (one shelf cell to another: the way out
+of a cell is a narrow passage in joint space), `plan_via_retreats` searches again between their retreats: each end
+effector moved in a straight line toward the arm's vertical axis, out of the cell (a shelf, a box or a table's
+underside opens toward the arm), until the arm clears the scene by RETREAT_CLEARANCE_M; the search then runs in
+the open, and the path is the way out, the searched path and the way in.
+
 `collision_free_ik` solves a goal's IK from restarts until a few distinct solutions clear the scene too, the
 nearest first; `plan` takes them all as goals and ends at whichever it reaches.
 """
@@ -35,6 +41,20 @@ HELD_RAD = 1e-3
 """How far a held joint may move along a path [rad] (OMPL's bounds need a width)."""
 DISTINCT_RAD = 0.1
 """Two IK solutions closer than this in every joint count as one [rad]."""
+RETREAT_STEP_M = 0.01
+"""A retreat's end-effector step along its line [m] (each solved by RETREAT_IK_ITERATIONS damped
+Gauss-Newton steps from the previous configuration, so the arm stays on its branch)."""
+RETREAT_MAX_M = 0.3
+"""The longest retreat [m]: deeper than the families' cells (0.2-0.3 m)."""
+RETREAT_CLEARANCE_M = 0.06
+"""A retreat stops where every link clears the scene by this much [m]: out in the open."""
+RETREAT_IK_ITERATIONS = 3
+RETREAT_DAMPING_M = 0.01
+"""lambda of the retreat's damped least squares dq = J^T (J J^T + lambda^2 I)^-1 e [m]."""
+
+
+class PathNotFoundError(ValueError):
+    """The search ended without a path within its budget (the ends themselves were clear)."""
 
 
 def import_ompl() -> tuple[Any, Any, Any]:
@@ -110,12 +130,62 @@ class JointPlanner:
         self.planning_times_s.append(time.perf_counter() - start)
         return path
 
+    def plan_via_retreats(
+        self,
+        q_from: np.ndarray,
+        q_to: np.ndarray,
+        *,
+        held: np.ndarray | None = None,
+        attempt: int = 0,
+        time_limit_s: float | None = None,
+    ) -> np.ndarray:
+        """`plan` between the `retreat`s of q_from and of each q_to (see the module docstring): q_from's way out,
+        the path between the retreats' ends, and the way in to the q_to whose retreat it reached."""
+        q_goals = np.atleast_2d(np.asarray(q_to, dtype=np.float64))
+        way_out = self.retreat(q_from)
+        ways_in = [self.retreat(q) for q in q_goals]
+        middle = self.plan(
+            way_out[-1], np.array([way[-1] for way in ways_in]), held=held, attempt=attempt, time_limit_s=time_limit_s
+        )
+        reached = int(np.argmin([np.max(np.abs(way[-1] - middle[-1])) for way in ways_in]))
+        return np.vstack([way_out[:-1], middle, ways_in[reached][-2::-1]])
+
+    def retreat(self, q: np.ndarray) -> np.ndarray:
+        """Configurations (k, n) [rad] from q whose end effector moves RETREAT_STEP_M at a time along the horizontal
+        line toward the world's vertical axis (the arm's base), each edge clear and within the limits (less
+        limit_margin_rad where q itself is), until every link clears the scene by RETREAT_CLEARANCE_M or RETREAT_MAX_M
+        is gone; stopped before a blocked step. The straight edge to its last configuration where that is clear."""
+        q = np.asarray(q, dtype=np.float64)
+        lower, upper = self.model.spec.position_limits
+        lower, upper = np.minimum(lower + self.limit_margin_rad, q), np.maximum(upper - self.limit_margin_rad, q)
+        p_start = self.model.fk(q)
+        away = -np.array([p_start[0], p_start[1], 0.0])
+        if np.linalg.norm(away) < RETREAT_STEP_M:  # above the axis: no way toward it
+            return q[None]
+        away /= np.linalg.norm(away)
+        path = [q]
+        for k in range(1, round(RETREAT_MAX_M / RETREAT_STEP_M) + 1):
+            q_next = path[-1]
+            for _ in range(RETREAT_IK_ITERATIONS):
+                p, jac = self.model.fk_and_jacobian(q_next)
+                gram = jac @ jac.T + RETREAT_DAMPING_M**2 * np.eye(3)
+                q_next = q_next + jac.T @ np.linalg.solve(gram, p_start + k * RETREAT_STEP_M * away - p)
+            if np.any(q_next < lower) or np.any(q_next > upper) or not self._edge_free(path[-1], q_next):
+                break
+            path.append(q_next)
+            if self.collision.is_free(q_next, RETREAT_CLEARANCE_M):
+                break
+        return np.array([q, path[-1]]) if self._edge_free(q, path[-1]) else np.array(path)
+
+    def _edge_free(self, q_a: np.ndarray, q_b: np.ndarray) -> bool:
+        """Whether the straight edge q_a -> q_b clears the scene by margin_m at every resolution_rad of joint motion."""
+        checks = int(np.ceil(np.max(np.abs(q_b - q_a)) / self.resolution_rad)) + 1
+        return all(self.collision.is_free(q_a + s * (q_b - q_a), self.margin_m) for s in np.linspace(0, 1, checks))
+
     def _direct(self, q_from: np.ndarray, q_goals: np.ndarray) -> np.ndarray | None:
-        """The straight edge to the nearest goal (in time at the speed limits) that is clear at every
-        resolution_rad of joint motion, or None."""
+        """The straight edge to the nearest goal (in time at the speed limits) that is clear, or None."""
         for q in sorted(q_goals, key=lambda q: float(np.max(np.abs(q - q_from) / self.model.spec.velocity_limits))):
-            checks = int(np.ceil(np.max(np.abs(q - q_from)) / self.resolution_rad)) + 1
-            if all(self.collision.is_free(q_from + s * (q - q_from), self.margin_m) for s in np.linspace(0, 1, checks)):
+            if self._edge_free(q_from, q):
                 return np.array([q_from, q])
         return None
 
@@ -126,7 +196,7 @@ class JointPlanner:
         setup.setGoalState(_state(space, q_from))
         solved = setup.solve(budget_s)
         if not setup.haveExactSolutionPath():
-            raise ValueError(f"{self.planner} found no collision-free path in {budget_s:.3g} s ({solved})")
+            raise PathNotFoundError(f"{self.planner} found no collision-free path in {budget_s:.3g} s ({solved})")
         setup.simplifySolution()
         path = setup.getSolutionPath()
         n = self.model.n_joints
