@@ -7,31 +7,15 @@ same machine."""
 
 from __future__ import annotations
 
-import time
-
 import gymnasium as gym
 import numpy as np
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
+from baselines.benchmarks.timing import policy_and_step_seconds
 from baselines.evaluation.tables import markdown_table
 
 GOAL_TYPE_IDS = {"position": "IiwaReach-v0", "pose": "IiwaPoseReach-v0"}
-
-
-def _episode_costs(env, policy, seeds: list[int] | int, steps: int, n_arms: int) -> tuple[list[float], list[float]]:
-    """(policy call [s] per arm, env step [s] per arm) over `steps` steps from a reset with `seeds`."""
-    obs, info = env.reset(seed=seeds)
-    policy.reset(obs, info)
-    policy_s, step_s = [], []
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        action = policy(obs)
-        t1 = time.perf_counter()
-        obs = env.step(action)[0]
-        policy_s.append((t1 - t0) / n_arms)
-        step_s.append((time.perf_counter() - t1) / n_arms)
-    return policy_s, step_s
 
 
 def law_figures(*, n_arms: int, episodes: int, steps: int) -> dict[str, dict[str, dict[str, float]]]:
@@ -45,11 +29,11 @@ def law_figures(*, n_arms: int, episodes: int, steps: int) -> dict[str, dict[str
             single, batched = make_policy(name, env), make_policy(name, vec_env)
             times: dict[str, list[float]] = {"single": [], "env": [], "batched": [], "vector_env": []}
             for episode in range(episodes):
-                policy_s, step_s = _episode_costs(env, single, 1000 + episode, steps, 1)
+                policy_s, step_s = policy_and_step_seconds(env, single, seed=1000 + episode, steps=steps)
                 times["single"] += policy_s
                 times["env"] += step_s
                 seeds = list(range(2000 + episode * n_arms, 2000 + (episode + 1) * n_arms))
-                policy_s, step_s = _episode_costs(vec_env, batched, seeds, steps, n_arms)
+                policy_s, step_s = policy_and_step_seconds(vec_env, batched, seed=seeds, steps=steps)
                 times["batched"] += policy_s
                 times["vector_env"] += step_s
             med = {key: 1e6 * float(np.median(values)) for key, values in times.items()}

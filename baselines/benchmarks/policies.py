@@ -20,6 +20,7 @@ import numpy as np
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines import POLICIES, make_policy
+from baselines.benchmarks.timing import policy_and_step_seconds
 from baselines.evaluation.episode import run_episode
 from baselines.evaluation.tables import markdown_table
 
@@ -80,20 +81,7 @@ def bound_agent_figures(steps: int, name: str = "iiwa14-reach-robust") -> dict[s
     from baselines.learning.agents import load_agent
 
     env = gym.make("IiwaReach-v0", goal_sampling="random")
-    policy = load_agent(name).bind(env)
-    obs, info = env.reset(seed=1000)
-    policy.reset(obs, info)
-    action_s, step_s = [], []
-    for _ in range(steps):
-        t0 = time.perf_counter()
-        action = policy(obs)
-        t1 = time.perf_counter()
-        obs, _, terminated, truncated, info = env.step(action)
-        step_s.append(time.perf_counter() - t1)
-        action_s.append(t1 - t0)
-        if terminated or truncated:
-            obs, info = env.reset(seed=1001)
-            policy.reset(obs, info)
+    action_s, step_s = policy_and_step_seconds(env, load_agent(name).bind(env), seed=1000, steps=steps)
     env.close()
     action_us, step_us = 1e6 * np.asarray(action_s), 1e6 * np.asarray(step_s)
     fig = {

@@ -14,6 +14,28 @@ from pathlib import Path
 import iiwa_env  # noqa: F401  (registers the env ids)
 
 
+def policy_and_step_seconds(env, policy, *, seed: list[int] | int, steps: int) -> tuple[list[float], list[float]]:
+    """(policy call [s], env step [s]) per arm at each of `steps` steps, timed in turn, from a reset with `seed`
+    (one per arm on a vector env, which resets its own arms); a single env whose episode ends is reset with the
+    next seed."""
+    n_arms = getattr(env, "num_envs", 1)
+    obs, info = env.reset(seed=seed)
+    policy.reset(obs, info)
+    policy_s, step_s = [], []
+    for _ in range(steps):
+        t0 = time.perf_counter()
+        action = policy(obs)
+        t1 = time.perf_counter()
+        obs, _, terminated, truncated, info = env.step(action)
+        policy_s.append((t1 - t0) / n_arms)
+        step_s.append((time.perf_counter() - t1) / n_arms)
+        if n_arms == 1 and (terminated or truncated):
+            seed += 1
+            obs, info = env.reset(seed=seed)
+            policy.reset(obs, info)
+    return policy_s, step_s
+
+
 def median_rates(runs: dict[str, tuple[Callable[[], None], int]], repeats: int) -> dict[str, float]:
     """Median calls per wall second of each (fn, calls) over `repeats` rounds. Each round runs every
     fn in turn, so the slow drifts of a shared machine's speed hit all of them alike."""
