@@ -23,7 +23,7 @@ from baselines.control.planning import (
 from baselines.evaluation.episode import run_episode
 from iiwa_env.robots import IIWA14, RobotModel
 from iiwa_env.robots.collision import ArmCollision
-from iiwa_env.scenes import draw_family
+from iiwa_env.scenes import draw_family, scene_from_data
 
 pytest.importorskip("ompl")
 
@@ -100,6 +100,20 @@ def test_a_retreat_leaves_the_cell_on_a_straight_line_toward_the_arm() -> None:
     assert np.array_equal(path[0], q_cell) and np.array_equal(path[1], way_out[-1])
     assert np.array_equal(path[-1], IIWA14.q_start)
     _assert_clear_along(collision, path, 0.01)
+
+
+def test_a_retreat_blocked_at_its_first_step_stays_where_it_is() -> None:
+    """The elbow at its limit, bent toward the base: the way toward the axis bends it further. q alone, not a
+    zero-length step (which a path's timing cannot take)."""
+    model = RobotModel(IIWA14)
+    collision = ArmCollision(
+        model, scene_from_data([{"type": "sphere", "centre_m": [-0.6, 0.0, 0.3], "radius_m": 0.05}])
+    )
+    q = np.array([0.0, 1.0, 0.0, IIWA14.position_limits[0, 3], 0.0, 0.5, 0.0])
+    way_out = JointPlanner(model, collision, margin_m=0.02).retreat(q)
+    assert way_out.shape == (1, 7) and np.array_equal(way_out[0], q)
+    q[3] += 0.3  # off the limit, the same posture retreats
+    assert len(JointPlanner(model, collision, margin_m=0.02).retreat(q)) == 2
 
 
 def test_the_straight_edge_is_taken_where_it_is_clear() -> None:

@@ -148,13 +148,15 @@ class JointPlanner:
             way_out[-1], np.array([way[-1] for way in ways_in]), held=held, attempt=attempt, time_limit_s=time_limit_s
         )
         reached = int(np.argmin([np.max(np.abs(way[-1] - middle[-1])) for way in ways_in]))
-        return np.vstack([way_out[:-1], middle, ways_in[reached][-2::-1]])
+        path = np.vstack([way_out[:-1], middle, ways_in[reached][-2::-1]])
+        return path[np.r_[True, np.any(np.diff(path, axis=0) != 0.0, axis=1)]]  # no zero-length step
 
     def retreat(self, q: np.ndarray) -> np.ndarray:
         """Configurations (k, n) [rad] from q whose end effector moves RETREAT_STEP_M at a time along the horizontal
         line toward the world's vertical axis (the arm's base), each edge clear and within the limits (less
         limit_margin_rad where q itself is), until every link clears the scene by RETREAT_CLEARANCE_M or RETREAT_MAX_M
-        is gone; stopped before a blocked step. The straight edge to its last configuration where that is clear."""
+        is gone; stopped before a blocked step (q alone, (1, n), where the first is). The straight edge to its last
+        configuration where that is clear."""
         q = np.asarray(q, dtype=np.float64)
         lower, upper = self.model.spec.position_limits
         lower, upper = np.minimum(lower + self.limit_margin_rad, q), np.maximum(upper - self.limit_margin_rad, q)
@@ -175,6 +177,8 @@ class JointPlanner:
             path.append(q_next)
             if self.collision.is_free(q_next, RETREAT_CLEARANCE_M):
                 break
+        if len(path) == 1:  # the first step is blocked: no way out here
+            return q[None]
         return np.array([q, path[-1]]) if self._edge_free(q, path[-1]) else np.array(path)
 
     def _edge_free(self, q_a: np.ndarray, q_b: np.ndarray) -> bool:
