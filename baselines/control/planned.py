@@ -17,6 +17,7 @@ the reset's `info["scene"]`) or the `scene=` keyword.
 from __future__ import annotations
 
 import time
+from collections.abc import Iterator
 from typing import Any
 
 import numpy as np
@@ -209,39 +210,65 @@ class PlannedJointPD(JointPDOnIK):
         return self._free_joints
 
     def _path(self, q_from: np.ndarray, goal: np.ndarray, index: int, duration_s: float) -> np.ndarray:
-        """Waypoints from q_from to a collision-free IK solution of `goal` (`_quickest_path` for duration_s [s]),
-        at the planners' margins in turn; where none has a solution or finds a path, the arm holds q_from (the
-        deadline is missed clear of the scene; driving the blocked straight path into the floor pushed links
-        to within millimetres and over the speed limits), with the reasons kept in `fallbacks`."""
+        """Waypoints from q_from to a collision-free IK solution of `goal`, at the planners' margins in turn
+        (`_paths_at`): the first path that can be flown in duration_s [s] within MAX_PATH_LOAD, else the quickest
+        found. Where none is found, the arm holds q_from (the deadline is missed clear of the scene; driving the
+        blocked straight path into the floor pushed links to within millimetres and over the speed limits), with
+        the reasons kept in `fallbacks`."""
         held = self._held_joints(goal)
         reasons, until_s = [], time.perf_counter() + GOAL_BUDGET_FACTOR * self._planner_settings["time_limit_s"]
+        best, best_s = None, np.inf
         for planner in self.planners:
             if until_s - time.perf_counter() <= 0.0:
                 reasons.append("the goal's planning budget is spent")
                 break
-            try:
-                q_goals = collision_free_ik(
-                    self.model,
-                    planner.collision,
-                    goal,
-                    q_init=q_from,
-                    q_null=self.q_null,
-                    margin_m=planner.margin_m,
-                    limit_margin_rad=planner.limit_margin_rad,
-                    count=GOAL_CANDIDATES,
-                    held=held,
-                )
-                return self._quickest_path(planner, q_from, q_goals, held=held, duration_s=duration_s, until_s=until_s)
-            except ValueError as error:
-                reasons.append(f"at {planner.margin_m} m: {error}")
-                if not isinstance(error, PathNotFoundError) or until_s - time.perf_counter() <= 0.0:
-                    continue  # no IK solution, an end within the margin, or no budget left
-            try:
-                return planner.plan_via_retreats(q_from, q_goals, held=held, time_limit_s=_budget_s(planner, until_s))
-            except ValueError as error:
-                reasons.append(f"at {planner.margin_m} m via the retreats: {error}")
+            for path in self._paths_at(
+                planner, q_from, goal, held=held, duration_s=duration_s, until_s=until_s, reasons=reasons
+            ):
+                path_s = self._step_durations_s(path, 0.0).sum()
+                best, best_s = (path, path_s) if path_s < best_s else (best, best_s)
+            if best_s <= duration_s:
+                break
+        if best is not None:
+            return best
         self.fallbacks.append(f"goal {index}: " + "; ".join(reasons))
         return np.array([q_from, q_from])
+
+    def _paths_at(
+        self,
+        planner: JointPlanner,
+        q_from: np.ndarray,
+        goal: np.ndarray,
+        *,
+        held: Any,
+        duration_s: float,
+        until_s: float,
+        reasons: list[str],
+    ) -> Iterator[np.ndarray]:
+        """The path found at one planner's margins: the quickest of its searches (`_quickest_path`), or where they
+        find none and the budget lasts, the search between the retreats; why each failed goes to `reasons`."""
+        try:
+            q_goals = collision_free_ik(
+                self.model,
+                planner.collision,
+                goal,
+                q_init=q_from,
+                q_null=self.q_null,
+                margin_m=planner.margin_m,
+                limit_margin_rad=planner.limit_margin_rad,
+                count=GOAL_CANDIDATES,
+                held=held,
+            )
+            yield self._quickest_path(planner, q_from, q_goals, held=held, duration_s=duration_s, until_s=until_s)
+            return
+        except ValueError as error:
+            reasons.append(f"at {planner.margin_m} m: {error}")
+            if not isinstance(error, PathNotFoundError) or until_s - time.perf_counter() <= 0.0:
+                return  # no IK solution, an end within the margin, or no budget left
+        try:
+            yield planner.plan_via_retreats(q_from, q_goals, held=held, time_limit_s=_budget_s(planner, until_s))
+        except ValueError as error:
+            reasons.append(f"at {planner.margin_m} m via the retreats: {error}")
 
 
 def _budget_s(planner: JointPlanner, until_s: float) -> float:
