@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from baselines.control.ik import moved_inside_limits, solve_ik
+from baselines.control.linalg import damped_least_squares
 from iiwa_env.robots import RobotModel
 from iiwa_env.robots.collision import ArmCollision
 
@@ -170,8 +171,8 @@ class JointPlanner:
             q_next = path[-1]
             for _ in range(RETREAT_IK_ITERATIONS):
                 p, jac = self.model.fk_and_jacobian(q_next)
-                gram = jac @ jac.T + RETREAT_DAMPING_M**2 * np.eye(3)
-                q_next = q_next + jac.T @ np.linalg.solve(gram, p_start + k * RETREAT_STEP_M * away - p)
+                error_m = p_start + k * RETREAT_STEP_M * away - p
+                q_next = q_next + damped_least_squares(jac, error_m, RETREAT_DAMPING_M**2)
             if np.any(q_next < lower) or np.any(q_next > upper) or not self._edge_free(path[-1], q_next):
                 break
             path.append(q_next)
