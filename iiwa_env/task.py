@@ -38,6 +38,7 @@ class ReachTask:
         goal_type: "position" or "pose": a pose goal is reached when the position is within
             `success_tolerance` [m] and the orientation within `rotation_tolerance` [rad, geodesic].
         rotation_tolerance: largest deadline angle that counts as a success [rad] (pose goals).
+        n_arms: episodes held at once, one per arm (`rows`; a vector env's arms, 1 for the single env).
     """
 
     def __init__(
@@ -52,6 +53,7 @@ class ReachTask:
         *,
         goal_type: str = "position",
         rotation_tolerance: float = 0.05,
+        n_arms: int = 1,
     ) -> None:
         validation.choice("goal_sampling", goal_sampling, GOAL_SAMPLING_MODES)
         self.goal_type = validation.choice("goal_type", goal_type, GOAL_TYPES)
@@ -76,6 +78,8 @@ class ReachTask:
                     f"farther than the arm's reach of {self.sphere.radius_m:.3f} m"
                 )
         self.goal_sampling = goal_sampling
+        self.rows = GoalRows(self.fixed_goals, n_arms=n_arms, is_pose=self.is_pose)
+        """Every arm's goals of its current episode, in the forms a step reads."""
         self.set_goals(self.fixed_goals)
         self.control_dt_s = float(control_dt_s)
         self.deadline_steps = np.ceil(self.deadlines / self.control_dt_s - 1e-9).astype(np.int64)
@@ -87,8 +91,8 @@ class ReachTask:
                 f"deadlines {self.deadlines.tolist()} fall in the same control step of {self.control_dt_s} s"
             )
 
-    def copy(self) -> ReachTask:
-        """A task with the same settings and goals, and state of its own (one per arm of a vector env)."""
+    def for_arms(self, n_arms: int) -> ReachTask:
+        """A task with the same settings and goals whose `rows` hold the episodes of `n_arms` arms (a vector env's)."""
         task = ReachTask(
             self.model,
             self.fixed_goals,
@@ -99,8 +103,10 @@ class ReachTask:
             self.control_dt_s,
             goal_type=self.goal_type,
             rotation_tolerance=self.rotation_tolerance,
+            n_arms=n_arms,
         )
-        task.set_goals(self.goals)
+        for arm in range(n_arms):
+            task.set_goals(self.goals, arm=arm)
         return task
 
     @property
@@ -109,32 +115,33 @@ class ReachTask:
         return int(self.deadlines.shape[0])
 
     def reset(
-        self, rng: np.random.Generator, p_world_start: np.ndarray, admits: Callable[[np.ndarray], bool] | None = None
+        self,
+        rng: np.random.Generator,
+        p_world_start: np.ndarray,
+        admits: Callable[[np.ndarray], bool] | None = None,
+        *,
+        arm: int = 0,
     ) -> np.ndarray:
-        """Choose this episode's goals (drawn from `rng` when sampling is "random", from configurations q with
-        admits(q) when given: a scene's collision check); returns them."""
+        """Choose arm `arm`'s episode goals (drawn from `rng` when sampling is "random", from configurations q with
+        admits(q) when given: a scene's collision check); returns them (a view of its row)."""
         goals = self.fixed_goals if self.goal_sampling == "fixed" else self.sample_goals(rng, p_world_start, admits)
-        self.set_goals(goals)
-        return self.goals
+        self.set_goals(goals, arm=arm)
+        return self.rows.goals[arm]
 
     @property
     def goal_size(self) -> int:
         """Numbers per goal: 3 (position) or 7 (pose)."""
         return GOAL_SIZES[self.goal_type]
 
-    def set_goals(self, goals: np.ndarray) -> None:
-        """Make `goals` (n_goals, 3) [m] or (n_goals, 7) poses this episode's goals (a copy is kept), with
-        their positions `p_goals` and, for poses, their canonical quaternions and rotation matrices."""
-        self.goals = np.array(goals, dtype=np.float64)
-        self.p_goals = self.goals[:, :3].copy()
-        self.p_goals_f32 = self.p_goals.astype(np.float32)
-        self.p_goals_f32_list = self.p_goals_f32.tolist()  # exact float32 values as Python floats
-        self.p_goals_list = self.p_goals.tolist()
-        if self.is_pose:
-            self.quat_goals = rotations.canonical(self.goals[:, 3:])
-            self.quat_goals_list = self.quat_goals.tolist()
-            self.quat_goals_f32 = self.quat_goals.astype(np.float32).astype(np.float64)  # as observed
-            self.rotation_goals = np.stack([rotations.to_matrix(quat) for quat in self.quat_goals])
+    def set_goals(self, goals: np.ndarray, *, arm: int = 0) -> None:
+        """Make `goals` (n_goals, 3) [m] or (n_goals, 7) poses arm `arm`'s episode goals (`rows`); for the first
+        arm, also the Python lists the single env reads at every step (exact float values)."""
+        self.rows.set_row(arm, goals)
+        if arm == 0:
+            self.p_goals_f32_list = self.rows.p_goals_f32[0].tolist()
+            self.p_goals_list = self.rows.p_goals[0].tolist()
+            if self.is_pose:
+                self.quat_goals_list = self.rows.quat_goals[0].tolist()
 
     def sample_goals(
         self, rng: np.random.Generator, p_world_start: np.ndarray, admits: Callable[[np.ndarray], bool] | None = None
@@ -149,6 +156,31 @@ class ReachTask:
             goal_type=self.goal_type,
             admits=admits,
         )
+
+    @property
+    def goals(self) -> np.ndarray:
+        """The first arm's goals (n_goals, 3) [m] or (n_goals, 7) poses (a view of `rows`)."""
+        return self.rows.goals[0]
+
+    @property
+    def p_goals(self) -> np.ndarray:
+        """The first arm's goal positions (n_goals, 3) [m]."""
+        return self.rows.p_goals[0]
+
+    @property
+    def quat_goals(self) -> np.ndarray:
+        """The first arm's canonical goal quaternions (n_goals, 4), qw >= 0 (pose goals)."""
+        return self.rows.quat_goals[0]
+
+    @property
+    def quat_goals_f32(self) -> np.ndarray:
+        """`quat_goals` as the observation shows them: float32 values, float64 array."""
+        return self.rows.quat_goals_f32[0]
+
+    @property
+    def rotation_goals(self) -> np.ndarray:
+        """The first arm's goal rotation matrices (n_goals, 3, 3) (pose goals)."""
+        return self.rows.rotation_goals[0]
 
     def goal_index(self, step: int) -> int:
         """Index of the goal active during control step `step` (from time step*dt to (step+1)*dt):
@@ -216,6 +248,41 @@ class ReachTask:
             angles = np.asarray(deadline_rotation_errors_rad)
             reached = reached and angles.shape == (self.n_goals,) and bool(np.all(angles <= self.rotation_tolerance))
         return reached
+
+
+class GoalRows:
+    """The goals of N episodes, one row per arm, in the forms a step reads: `goals` (N, n_goals, 3 or 7),
+    `p_goals` [m] and `p_goals_f32` (float32: the values the observation shows); for pose goals `quat_goals`
+    (canonical, qw >= 0), `quat_goals_f32` (their float32 values in float64) and `rotation_goals`
+    (N, n_goals, 3, 3). Every row starts as `goals` (n_goals, 3 or 7)."""
+
+    def __init__(self, goals: np.ndarray, *, n_arms: int, is_pose: bool) -> None:
+        validation.integer("n_arms", n_arms, "a whole number of arms >= 1", lambda n: n >= 1)
+        n_goals, size = goals.shape
+        self.is_pose = is_pose
+        self.goals = np.zeros((n_arms, n_goals, size))
+        self.p_goals = np.zeros((n_arms, n_goals, 3))
+        self.p_goals_f32 = np.zeros((n_arms, n_goals, 3), dtype=np.float32)
+        if is_pose:
+            self.quat_goals = np.zeros((n_arms, n_goals, 4))
+            self.quat_goals_f32 = np.zeros((n_arms, n_goals, 4))
+            self.rotation_goals = np.zeros((n_arms, n_goals, 3, 3))
+        for arm in range(n_arms):
+            self.set_row(arm, goals)
+
+    def set_row(self, arm: int, goals: np.ndarray) -> None:
+        """Row `arm` from `goals` (n_goals, 3 or 7): copied, and every derived form with it."""
+        goals = np.asarray(goals, dtype=np.float64)
+        if goals.shape != self.goals.shape[1:]:
+            raise ValueError(f"goals must have shape {self.goals.shape[1:]}, got {goals.shape}")
+        self.goals[arm] = goals
+        self.p_goals[arm] = goals[:, :3]
+        self.p_goals_f32[arm] = goals[:, :3]  # rounded to float32 on assignment, as astype rounds
+        if self.is_pose:
+            quats = rotations.canonical(goals[:, 3:])
+            self.quat_goals[arm] = quats
+            self.quat_goals_f32[arm] = quats.astype(np.float32)
+            self.rotation_goals[arm] = [rotations.to_matrix(quat) for quat in quats]
 
 
 def _positive(x: float) -> bool:

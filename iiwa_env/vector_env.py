@@ -86,8 +86,7 @@ class IiwaReachVectorEnv(VectorEnv):
         self.obs_layout, self.perturbations, self.substeps = parts.obs_layout, parts.perturbations, parts.substeps
         self.limits = parts.limits
         self.terminate_on_violation, self.init_qpos_noise = parts.terminate_on_violation, parts.init_qpos_noise
-        self.task = parts.task
-        self.tasks: list[ReachTask] = [parts.task] + [parts.task.copy() for _ in range(n_arms - 1)]
+        self.task: ReachTask = parts.task.for_arms(n_arms)
         self.single_action_space, self.single_observation_space = parts.action_space, parts.observation_space
         self.action_space = batch_space(self.single_action_space, n_arms)
         self.observation_space = batch_space(self.single_observation_space, n_arms)
@@ -111,13 +110,7 @@ class IiwaReachVectorEnv(VectorEnv):
         n, task = self.spec_robot.n_joints, self.task
         self._rngs: list[np.random.Generator | None] = [None] * n_arms
         self._steps = np.zeros(n_arms, dtype=np.int64)
-        self._goals = np.stack([t.goals for t in self.tasks])  # (N, n_goals, 3 or 7)
-        self._p_goals = self._goals[:, :, :3].copy()  # [m]
-        self._p_goals_f32 = self._p_goals.astype(np.float32).astype(np.float64)
         if task.is_pose:
-            self._quat_goals = np.stack([t.quat_goals for t in self.tasks])  # (N, n_goals, 4), qw >= 0
-            self._quat_goals_f32 = np.stack([t.quat_goals_f32 for t in self.tasks])
-            self._rotation_goals = np.stack([t.rotation_goals for t in self.tasks])  # (N, n_goals, 3, 3)
             self._deadline_rotation_errors = np.full((n_arms, task.n_goals), np.nan)
         self._deadline_errors = np.full((n_arms, task.n_goals), np.nan)
         # Nominal dynamics are constants: drawn once (without using any generator), shared by every arm.
@@ -154,7 +147,7 @@ class IiwaReachVectorEnv(VectorEnv):
     @property
     def goals(self) -> np.ndarray:
         """Every arm's goals of its current episode, (N, n_goals, 3) [m] or (N, n_goals, 7) poses (a copy)."""
-        return self._goals.copy()
+        return self.task.rows.goals.copy()
 
     # ------------------------------------------------------------------------------ gym API
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict | None = None) -> tuple[Any, dict]:
@@ -357,14 +350,8 @@ class IiwaReachVectorEnv(VectorEnv):
         rng = self._rngs[arm]
         q0 = self.spec_robot.start_configuration(rng, self.init_qpos_noise)
         self.sim.reset_state(q0, np.zeros(self.spec_robot.n_joints), arm=arm)
-        task = self.tasks[arm]
-        goals = task.reset(rng, self.model.fk(q0))
-        self._goals[arm] = goals
-        self._p_goals[arm] = task.p_goals
-        self._p_goals_f32[arm] = task.p_goals_f32
-        if task.is_pose:
-            self._quat_goals[arm], self._quat_goals_f32[arm] = task.quat_goals, task.quat_goals_f32
-            self._rotation_goals[arm] = task.rotation_goals
+        self.task.reset(rng, self.model.fk(q0), arm=arm)
+        if self.task.is_pose:
             self._deadline_rotation_errors[arm] = np.nan
         if not self.perturbations.nominal:
             dynamics = self._dynamics[arm] = self.perturbations.sample(rng)
@@ -423,12 +410,13 @@ class IiwaReachVectorEnv(VectorEnv):
         deadline, and that goal in float64 and float32: they change only at deadlines and resets."""
         goal_index, self._switch_steps = self.task.active_goal_rows(self._steps)
         self._goal_index, self._goal_index_f64 = goal_index, goal_index.astype(np.float64)
-        self._active_goal = self._p_goals[self._arange, goal_index]
-        self._active_goal_f32 = self._p_goals_f32[self._arange, goal_index]
+        rows = self.task.rows
+        self._active_goal = rows.p_goals[self._arange, goal_index]
+        self._active_goal_f32 = rows.p_goals_f32[self._arange, goal_index].astype(np.float64)
         if self.task.is_pose:
-            self._active_quat = self._quat_goals[self._arange, goal_index]
-            self._active_quat_f32 = self._quat_goals_f32[self._arange, goal_index]
-            self._active_rotation = self._rotation_goals[self._arange, goal_index]
+            self._active_quat = rows.quat_goals[self._arange, goal_index]
+            self._active_quat_f32 = rows.quat_goals_f32[self._arange, goal_index]
+            self._active_rotation = rows.rotation_goals[self._arange, goal_index]
 
     def _observation(self) -> Any:
         """The batch of observations in the layout's mode (new arrays)."""
@@ -438,7 +426,7 @@ class IiwaReachVectorEnv(VectorEnv):
         """The single env's reset info as (N, ...) arrays with `_key` masks of the arms in `mask`."""
         n_arms, n = self.num_envs, self.spec_robot.n_joints
         info: dict[str, Any] = {
-            "goals": self._goals.copy(),
+            "goals": self.task.rows.goals.copy(),
             "deadlines": np.tile(self.task.deadlines, (n_arms, 1)),
             "time_s": np.zeros(n_arms),
         }

@@ -96,7 +96,7 @@ def test_a_retreat_leaves_the_cell_on_a_straight_line_toward_the_arm() -> None:
     assert collision.clearance(way_out[-1]).distance_m >= RETREAT_CLEARANCE_M  # out in the open
     assert np.abs(way_out[:, 6] - q_cell[6]).max() < 1e-9  # the flange joint does not move the point
     _assert_clear_along(collision, way_out, 0.01)
-    path = planner.plan_via_retreats(q_cell, np.array(IIWA14.q_start), held=held)
+    path = planner.plan(q_cell, np.array(IIWA14.q_start), held=held, via_retreats=True)
     assert np.array_equal(path[0], q_cell) and np.array_equal(path[1], way_out[-1])
     assert np.array_equal(path[-1], IIWA14.q_start)
     _assert_clear_along(collision, path, 0.01)

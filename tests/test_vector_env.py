@@ -441,3 +441,27 @@ def test_batched_goal_distance_has_the_scalar_forms_bits():
     scalar = [goal_distance_scalar(a, d) for a, d in zip(achieved.tolist(), desired.tolist(), strict=True)]
     assert np.array_equal(batch, np.array(scalar))
     assert goal_distance(achieved[5], desired[5]) == scalar[5]
+
+
+def test_goal_rows_fill_one_arm_at_a_time_as_a_single_task_would():
+    """A task over 3 arms: resetting arm 1 writes row 1 (the goals a one-arm task draws from the same generator,
+    their float32 values, quaternions and rotations) and leaves rows 0 and 2 as they were; a row of the wrong
+    shape is refused and changes nothing."""
+    single = gym.make("IiwaPoseReach-v0", goal_sampling="random").unwrapped.task
+    batch = single.for_arms(3)
+    before = {
+        name: getattr(batch.rows, name).copy() for name in ("goals", "p_goals_f32", "quat_goals", "rotation_goals")
+    }
+    p_start = IIWA14.default_goals_m[0]
+    drawn = single.reset(np.random.default_rng(7), np.asarray(p_start)).copy()
+    batch.reset(np.random.default_rng(7), np.asarray(p_start), arm=1)
+    assert not np.array_equal(drawn, before["goals"][1])  # a new draw, not the fixed goals
+    assert np.array_equal(batch.rows.goals[1], drawn)
+    assert np.array_equal(batch.rows.p_goals_f32[1], single.p_goals.astype(np.float32))
+    assert np.array_equal(batch.rows.quat_goals[1], single.quat_goals)
+    assert np.array_equal(batch.rows.rotation_goals[1], single.rotation_goals)
+    for name, rows in before.items():
+        assert np.array_equal(getattr(batch.rows, name)[[0, 2]], rows[[0, 2]])
+    with pytest.raises(ValueError, match="goals must have shape"):
+        batch.set_goals(drawn[:, :3], arm=2)
+    assert np.array_equal(batch.rows.goals[2], before["goals"][2])

@@ -7,11 +7,11 @@ fraction of its speed budget (PATH_SPEED_FRACTION of the limits) and its acceler
 and the tracker's gains; each step a `cruise_blend`, which cruises between short ramps) and the segment arrives
 at its deadline, or later where that would ask for more than MAX_PATH_LOAD times the budget. The joint PD law
 tracks the result, with critically damped inertia-weighted gains (`gains_for_timing`). Without a scene it is
-`joint_pd_ik`'s plan with those gains. Where the search finds no path, it searches again between the ends'
-retreats (`JointPlanner.plan_via_retreats`: out of a shelf's cell toward the arm, across in the open, in to the
-goal). Where a goal has no collision-free IK solution or no path is found in the budget, the arm holds its
-posture through that segment (`fallbacks` says why). The scene comes with `use_scene` (the scripted policy passes
-the reset's `info["scene"]`) or the `scene=` keyword.
+`joint_pd_ik`'s plan with those gains. Where the search finds no path, it searches again between the ends' retreats
+(`JointPlanner.plan(..., via_retreats=True)`: out of a shelf's cell toward the arm, across in the open, in to the
+goal). Where a goal has no collision-free IK solution or no path is found in the budget, the arm holds its posture
+through that segment (`fallbacks` says why). The scene comes with `use_scene` (the scripted policy passes the
+reset's `info["scene"]`) or the `scene=` keyword.
 """
 
 from __future__ import annotations
@@ -266,7 +266,7 @@ class PlannedJointPD(JointPDOnIK):
             if not isinstance(error, PathNotFoundError) or until_s - time.perf_counter() <= 0.0:
                 return  # no IK solution, an end within the margin, or no budget left
         try:
-            yield planner.plan_via_retreats(q_from, q_goals, held=held, time_limit_s=_budget_s(planner, until_s))
+            yield planner.plan(q_from, q_goals, held=held, time_limit_s=_budget_s(planner, until_s), via_retreats=True)
         except ValueError as error:
             reasons.append(f"at {planner.margin_m} m via the retreats: {error}")
 

@@ -9,11 +9,11 @@ resolution_rad * 0.9 m between checks: 0.9 cm at 0.01 rad, inside the 2 cm margi
 seeded before each search (`seed` plus the search's `attempt`), so the same problem gives the same path in any
 process, as long as the search ends within its wall-time budget.
 
-Where the search fails between two configurations deep among obstacles (one shelf cell to another: the way out
-of a cell is a narrow passage in joint space), `plan_via_retreats` searches again between their retreats: each end
-effector moved in a straight line toward the arm's vertical axis, out of the cell (a shelf, a box or a table's
-underside opens toward the arm), until the arm clears the scene by RETREAT_CLEARANCE_M; the search then runs in
-the open, and the path is the way out, the searched path and the way in.
+Where the search fails between two configurations deep among obstacles (one shelf cell to another: the way out of a
+cell is a narrow passage in joint space), `plan(..., via_retreats=True)` searches again between their retreats:
+each end effector moved in a straight line toward the arm's vertical axis, out of the cell (a shelf, a box or a
+table's underside opens toward the arm), until the arm clears the scene by RETREAT_CLEARANCE_M; the search then
+runs in the open, and the path is the way out, the searched path and the way in.
 
 `collision_free_ik` solves a goal's IK from restarts until a few distinct solutions clear the scene too, the
 nearest first; `plan` takes them all as goals and ends at whichever it reaches.
@@ -104,18 +104,25 @@ class JointPlanner:
         held: np.ndarray | None = None,
         attempt: int = 0,
         time_limit_s: float | None = None,
+        via_retreats: bool = False,
     ) -> np.ndarray:
         """Waypoints (k, n) [rad] from q_from to q_to (both included), every edge clear of the scene; q_to may be
         several configurations (m, n), any one of which ends the path; the joints `held` (a mask (n,)) stay
         within HELD_RAD of q_from (the ends must hold them too); `attempt` > 0 searches again with another seed;
         `time_limit_s` overrides the budget for this search [s]. The straight edge to a goal is taken where it
-        is clear. ValueError when an end is in collision or no path is found within the budget.
+        is clear. ValueError when an end is in collision, `PathNotFoundError` when no path is found within the
+        budget. With `via_retreats` the search runs between the `retreat`s of q_from and of each q_to (see the
+        module docstring): the path is q_from's way out, the path between the retreats' ends, and the way in to
+        the q_to whose retreat it reached.
 
         The search runs backwards, from the q_to as start states to q_from as the goal, and the path is
         reversed: OMPL 2.0.0's Python `GoalStates(si)` refuses its SpaceInformation (a missing nanobind
         caster), while several start states are supported, and RRTConnect and RRT* grow their start tree from
         all of them."""
         q_goals = np.atleast_2d(np.asarray(q_to, dtype=np.float64))
+        search = {"held": held, "attempt": attempt, "time_limit_s": time_limit_s}
+        if via_retreats:
+            return self._via_retreats(np.asarray(q_from, dtype=np.float64), q_goals, search)
         for name, q in (("q_from", q_from), *((f"q_to[{i}]", q) for i, q in enumerate(q_goals))):
             if not self.collision.is_free(q, self.margin_m):
                 clearance = self.collision.clearance(q)
@@ -131,23 +138,11 @@ class JointPlanner:
         self.planning_times_s.append(time.perf_counter() - start)
         return path
 
-    def plan_via_retreats(
-        self,
-        q_from: np.ndarray,
-        q_to: np.ndarray,
-        *,
-        held: np.ndarray | None = None,
-        attempt: int = 0,
-        time_limit_s: float | None = None,
-    ) -> np.ndarray:
-        """`plan` between the `retreat`s of q_from and of each q_to (see the module docstring): q_from's way out,
-        the path between the retreats' ends, and the way in to the q_to whose retreat it reached."""
-        q_goals = np.atleast_2d(np.asarray(q_to, dtype=np.float64))
+    def _via_retreats(self, q_from: np.ndarray, q_goals: np.ndarray, search: dict[str, Any]) -> np.ndarray:
+        """`plan(..., via_retreats=True)`: the way out, the path between the retreats' ends, the way in."""
         way_out = self.retreat(q_from)
         ways_in = [self.retreat(q) for q in q_goals]
-        middle = self.plan(
-            way_out[-1], np.array([way[-1] for way in ways_in]), held=held, attempt=attempt, time_limit_s=time_limit_s
-        )
+        middle = self.plan(way_out[-1], np.array([way[-1] for way in ways_in]), **search)
         reached = int(np.argmin([np.max(np.abs(way[-1] - middle[-1])) for way in ways_in]))
         path = np.vstack([way_out[:-1], middle, ways_in[reached][-2::-1]])
         return path[np.r_[True, np.any(np.diff(path, axis=0) != 0.0, axis=1)]]  # no zero-length step

@@ -40,7 +40,7 @@ class SB3VectorEnv(VecEnv):
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
         self._actions: np.ndarray | None = None
         # Goal-dict envs: the goal-independent reward terms that compute_reward reads from infos.
-        reward = venv.tasks[0].reward
+        reward = venv.task.reward
         relabel = ["reward_effort", "reward_speed"] + (["reward_limit"] if reward.limit_weight else [])
         goal_env = venv.obs_layout.mode == "goal_dict" and reward.reward_type == "dense"
         self._relabel_keys = relabel if goal_env else []
