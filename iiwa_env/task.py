@@ -7,7 +7,6 @@ checks and draw are in `iiwa_env.goals`, its reward in `iiwa_env.reward`.
 
 from __future__ import annotations
 
-import bisect
 from collections.abc import Callable, Sequence
 
 import numpy as np
@@ -185,15 +184,15 @@ class ReachTask:
     def goal_index(self, step: int) -> int:
         """Index of the goal active during control step `step` (from time step*dt to (step+1)*dt):
         the first goal whose deadline is later than the step's start; the last goal afterwards."""
-        return min(bisect.bisect_right(self.deadline_steps_list, step), self.n_goals - 1)
+        return self.active_goal(step)[0]
 
     def active_goal(self, step: int) -> tuple[int, int]:
-        """(the goal active during control step `step`, the step of its deadline)."""
-        index = self.goal_index(step)
-        return index, self.deadline_steps_list[index]
+        """(the goal active during control step `step`, the step of its deadline): `active_goal_rows` of one arm."""
+        index, deadline_step = self.active_goal_rows(np.array([step]))
+        return int(index[0]), int(deadline_step[0])
 
     def active_goal_rows(self, steps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`active_goal` of each arm's step count (N,): goal indices and their deadline steps."""
+        """`goal_index` of each arm's step count (N,), and the steps of those goals' deadlines."""
         index = np.minimum(np.searchsorted(self.deadline_steps, steps, side="right"), self.n_goals - 1)
         return index, self.deadline_steps[index]
 
@@ -230,8 +229,9 @@ class ReachTask:
     def is_success_rows(
         self, deadline_errors_m: np.ndarray, deadline_rotation_errors_rad: np.ndarray | None = None
     ) -> np.ndarray:
-        """`is_success` per arm of (N, n_goals) errors [m] and, for pose goals, angles [rad] (NaN, a
-        deadline not passed, is no success)."""
+        """Per arm of (N, n_goals) errors [m] and, for pose goals, angles [rad]: whether every goal's error at its
+        deadline is within the tolerance (and every angle within the rotation tolerance). NaN, a deadline not
+        passed, is no success."""
         reached = np.all(deadline_errors_m <= self.success_tolerance, axis=1)
         if self.is_pose:
             reached &= np.all(deadline_rotation_errors_rad <= self.rotation_tolerance, axis=1)
@@ -240,14 +240,13 @@ class ReachTask:
     def is_success(
         self, deadline_errors_m: Sequence[float], deadline_rotation_errors_rad: Sequence[float] | None = None
     ) -> bool:
-        """True iff every goal's error at its deadline [m] is within the tolerance and, for pose goals,
-        every deadline angle [rad] within the rotation tolerance."""
-        errors = np.asarray(deadline_errors_m)
-        reached = errors.shape == (self.n_goals,) and bool(np.all(errors <= self.success_tolerance))
-        if self.is_pose:
-            angles = np.asarray(deadline_rotation_errors_rad)
-            reached = reached and angles.shape == (self.n_goals,) and bool(np.all(angles <= self.rotation_tolerance))
-        return reached
+        """`is_success_rows` of one arm's deadline errors [m] (and angles [rad]) so far: False until every
+        deadline has passed."""
+        errors = np.asarray(deadline_errors_m, dtype=np.float64)
+        angles = np.asarray(deadline_rotation_errors_rad if self.is_pose else errors, dtype=np.float64)
+        if errors.shape != (self.n_goals,) or angles.shape != (self.n_goals,):
+            return False
+        return bool(self.is_success_rows(errors[None], angles[None] if self.is_pose else None)[0])
 
 
 class GoalRows:
