@@ -136,7 +136,7 @@ def test_the_null_space_terms_equal_those_of_pybullets_jacobian_and_limits():
     feature, base = ImpedanceTerms(env), env.unwrapped
     n, size, rng = base.model.n_joints, base.obs_layout.size, np.random.default_rng(1)
     lower, upper = pybullet_limits(base)
-    zone = feature.expert.gains.limit_zone_rad
+    zone = feature.law.gains.limit_zone_rad
     pushed = 0
     for seed in range(4):
         obs, _ = env.reset(seed=seed)
@@ -154,7 +154,7 @@ def test_the_null_space_terms_equal_those_of_pybullets_jacobian_and_limits():
         jac = pybullet_jacobian_fd(base, q32)
         projector = np.eye(n) - np.linalg.pinv(jac) @ jac
         push = np.maximum(zone - (q32 - lower), 0.0) - np.maximum(zone - (upper - q32), 0.0)
-        expected = [projector @ (feature.expert.posture_rad - q32), projector @ dq32, projector @ push]
+        expected = [projector @ (feature.law.posture_rad - q32), projector @ dq32, projector @ push]
         np.testing.assert_allclose(seen[2:], np.stack(expected), atol=2e-3)
         np.testing.assert_allclose(jac @ seen[2:].T, 0.0, atol=2e-3)  # each lies in J's null space
         assert np.abs(seen[4]).max() > 0.01  # the limit term is exercised, not zero by construction

@@ -28,10 +28,11 @@ from typing import Any
 
 import numpy as np
 
+from baselines.control.experts import GoalImpedanceLaw, RobustGoalImpedanceLaw
 from baselines.control.laws import limit_avoidance_velocity
 from baselines.control.linalg import null_space_projector
 from baselines.policies.env_protocol import unwrapped
-from baselines.policies.experts import GoalImpedance, RobustGoalImpedance
+from baselines.policies.estimates import CompensationEstimate
 from baselines.policies.goal_postures import ChainedGoalPostures, GoalPostures, PostureSolver, observed_goal
 from iiwa_env.reward import RewardConfig
 
@@ -187,7 +188,7 @@ class JacobianLimits(JacobianError):  # noqa: N818  (a feature, not an exception
 class ImpedanceTerms(JacobianError):  # noqa: N818  (a feature, not an exception: it extends JacobianError's terms)
     """`JacobianError`'s two terms and P (q_post - q) [rad], P dq [rad/s] and P push(q) [rad] appended (5n
     more numbers): P = I - J^# J the null-space projector of the linear Jacobian, q_post and push(q) those
-    of `GoalImpedance` on the same env (its posture, and how far each joint is inside the zone next to a
+    of `GoalImpedanceLaw` on the env's arm (its posture, and how far each joint is inside the zone next to a
     position limit). With every factor of that law's torque in its input, a network's fit of the null-space
     torque is linear too; near the goal that torque is all that moves the arm.
     """
@@ -197,17 +198,17 @@ class ImpedanceTerms(JacobianError):  # noqa: N818  (a feature, not an exception
 
     def __init__(self, env: Any) -> None:
         super().__init__(env)
-        self.expert = GoalImpedance(env)
+        self.law = GoalImpedanceLaw(unwrapped(env).model)
 
     def terms(self, q: np.ndarray, dq: np.ndarray, e_m: np.ndarray, jac: np.ndarray) -> list[np.ndarray]:
         """`jacobian_terms`, then [P (q_post - q), P dq, P push(q)]."""
         projector = null_space_projector(jac)
-        null = [self.expert.posture_rad - q, dq, self.expert.limit_push_rad(q)]
+        null = [self.law.posture_rad - q, dq, self.law.limit_push_rad(q)]
         return jacobian_terms(dq, e_m, jac) + [projector @ term for term in null]
 
 
 class RobustTerms(Feature):
-    """The factors of `RobustGoalImpedance`'s torque, 7n more numbers: J^T e_hat [m] and J^T sat(e) [m] (sat with
+    """The factors of `RobustGoalImpedanceLaw`'s torque, 7n more numbers: J^T e_hat [m] and J^T sat(e) [m] (sat with
     the expert's e_sat), J^T J dq [m^2/s], P (q_post - q) [rad], P push(q) [rad], dq [rad/s] and the
     compensation estimate over the torque limits, (g_hat(q) - r) / tau_max. The action of the expert is linear
     in them; the last is state of the episode (`baselines.policies.estimates`), so this feature is stateful:
@@ -222,8 +223,8 @@ class RobustTerms(Feature):
         base = unwrapped(env)
         super().__init__(env, 7 * base.model.n_joints)
         self.model = base.model
-        self.expert = RobustGoalImpedance(env)
-        self.estimate = self.expert.estimate
+        self.law = RobustGoalImpedanceLaw(self.model)
+        self.estimate = CompensationEstimate(env, self.law.gains.loop_delay_s)
         self.tau_max_nm = np.asarray(base.spec_robot.torque_limits, dtype=np.float64)
 
     def reset(self) -> None:
@@ -240,9 +241,9 @@ class RobustTerms(Feature):
         e_m = np.asarray(parts.e_world_goal, dtype=np.float64)
         jac = self.model.jacobian(q)
         e_hat, velocity = jacobian_terms(dq, e_m, jac)
-        spring = jac.T @ (self.expert.task_force_n(e_m, np.zeros(3)) / self.expert.gains.stiffness_npm)
+        spring = jac.T @ (self.law.task_force_n(e_m, np.zeros(3)) / self.law.gains.stiffness_npm)
         projector = null_space_projector(jac)
-        null = [projector @ (self.expert.posture_rad - q), projector @ self.expert.limit_push_rad(q)]
+        null = [projector @ (self.law.posture_rad - q), projector @ self.law.limit_push_rad(q)]
         terms = [e_hat, spring, velocity, *null, dq, compensation_nm / self.tau_max_nm]
         return np.concatenate(terms).astype(np.float32)
 
