@@ -350,7 +350,7 @@ class IiwaReachEnv(gym.Env):
     def _rotation_error_rad(self, goal_index: int) -> float:
         """Geodesic angle [rad] between the observed (float32) end-effector and goal quaternions, so that
         `compute_reward` on observations reproduces the reward's rotation term exactly."""
-        return float(rotations.angle_rad(self._quat_world_ee_f32, self.task.quat_goals_f32[goal_index]))
+        return float(rotations.angle_rad(self._quat_world_ee_f32, self.task.rows.quat_goals_f32[0, goal_index]))
 
     def _add_rotation_info(self, info: dict[str, Any], rotation_rad: float, goal_index: int) -> None:
         """Pose goals: the step's angle, the end-effector orientation and the deadline angles [rad]."""
@@ -493,7 +493,7 @@ class IiwaReachEnv(gym.Env):
         """The observation's orientation parts (pose goals): end-effector and goal quaternions (qw >= 0)
         and the rotation vector from the end-effector frame to the goal's, world axes [rad]."""
         self._quat_world_ee = rotations.from_matrix(rotation_world_ee)
-        r_world_goal = rotations.rotation_vector_world(rotation_world_ee, self.task.rotation_goals[goal_index])
+        r_world_goal = rotations.rotation_vector_world(rotation_world_ee, self.task.rows.rotation_goals[0, goal_index])
         return self._quat_world_ee.tolist(), self.task.quat_goals_list[goal_index], r_world_goal.tolist()
 
     def _observation(self) -> Any:

@@ -166,21 +166,6 @@ class ReachTask:
         """The first arm's goal positions (n_goals, 3) [m]."""
         return self.rows.p_goals[0]
 
-    @property
-    def quat_goals(self) -> np.ndarray:
-        """The first arm's canonical goal quaternions (n_goals, 4), qw >= 0 (pose goals)."""
-        return self.rows.quat_goals[0]
-
-    @property
-    def quat_goals_f32(self) -> np.ndarray:
-        """`quat_goals` as the observation shows them: float32 values, float64 array."""
-        return self.rows.quat_goals_f32[0]
-
-    @property
-    def rotation_goals(self) -> np.ndarray:
-        """The first arm's goal rotation matrices (n_goals, 3, 3) (pose goals)."""
-        return self.rows.rotation_goals[0]
-
     def goal_index(self, step: int) -> int:
         """Index of the goal active during control step `step` (from time step*dt to (step+1)*dt):
         the first goal whose deadline is later than the step's start; the last goal afterwards."""

@@ -458,8 +458,8 @@ def test_goal_rows_fill_one_arm_at_a_time_as_a_single_task_would():
     assert not np.array_equal(drawn, before["goals"][1])  # a new draw, not the fixed goals
     assert np.array_equal(batch.rows.goals[1], drawn)
     assert np.array_equal(batch.rows.p_goals_f32[1], single.p_goals.astype(np.float32))
-    assert np.array_equal(batch.rows.quat_goals[1], single.quat_goals)
-    assert np.array_equal(batch.rows.rotation_goals[1], single.rotation_goals)
+    assert np.array_equal(batch.rows.quat_goals[1], single.rows.quat_goals[0])
+    assert np.array_equal(batch.rows.rotation_goals[1], single.rows.rotation_goals[0])
     for name, rows in before.items():
         assert np.array_equal(getattr(batch.rows, name)[[0, 2]], rows[[0, 2]])
     with pytest.raises(ValueError, match="goals must have shape"):
