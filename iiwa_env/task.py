@@ -104,7 +104,7 @@ class ReachTask:
             rotation_tolerance=self.rotation_tolerance,
             n_arms=n_arms,
         )
-        for arm in range(n_arms):
+        for arm in range(n_arms):  # the rows start at the fixed goals; this task's may have been drawn
             task.set_goals(self.goals, arm=arm)
         return task
 
@@ -228,10 +228,15 @@ class ReachTask:
         """`is_success_rows` of one arm's deadline errors [m] (and angles [rad]) so far: False until every
         deadline has passed."""
         errors = np.asarray(deadline_errors_m, dtype=np.float64)
-        angles = np.asarray(deadline_rotation_errors_rad if self.is_pose else errors, dtype=np.float64)
-        if errors.shape != (self.n_goals,) or angles.shape != (self.n_goals,):
+        if errors.shape != (self.n_goals,):
             return False
-        return bool(self.is_success_rows(errors[None], angles[None] if self.is_pose else None)[0])
+        angles = None
+        if self.is_pose:
+            angles = np.asarray(deadline_rotation_errors_rad, dtype=np.float64)
+            if angles.shape != (self.n_goals,):
+                return False
+            angles = angles[None]
+        return bool(self.is_success_rows(errors[None], angles)[0])
 
 
 class GoalRows:
@@ -245,7 +250,6 @@ class GoalRows:
         n_goals, size = goals.shape
         self.is_pose = is_pose
         self.goals = np.zeros((n_arms, n_goals, size))
-        self.p_goals = np.zeros((n_arms, n_goals, 3))
         self.p_goals_f32 = np.zeros((n_arms, n_goals, 3), dtype=np.float32)
         if is_pose:
             self.quat_goals = np.zeros((n_arms, n_goals, 4))
@@ -260,13 +264,17 @@ class GoalRows:
         if goals.shape != self.goals.shape[1:]:
             raise ValueError(f"goals must have shape {self.goals.shape[1:]}, got {goals.shape}")
         self.goals[arm] = goals
-        self.p_goals[arm] = goals[:, :3]
         self.p_goals_f32[arm] = goals[:, :3]  # rounded to float32 on assignment, as astype rounds
         if self.is_pose:
             quats = rotations.canonical(goals[:, 3:])
             self.quat_goals[arm] = quats
             self.quat_goals_f32[arm] = quats.astype(np.float32)
             self.rotation_goals[arm] = [rotations.to_matrix(quat) for quat in quats]
+
+    @property
+    def p_goals(self) -> np.ndarray:
+        """The goals' positions (N, n_goals, 3) [m] (a view of `goals`)."""
+        return self.goals[..., :3]
 
 
 def _positive(x: float) -> bool:

@@ -34,10 +34,10 @@ class GoalPostureRate(GoalPostureRateLaw):
 
     def __init__(self, env: Any, gains: GoalPostureRateGains | None = None) -> None:
         base = unwrapped(env)
-        damping = np.asarray(base.actuation.background_damping_nms, dtype=np.float64) * np.ones(base.model.n_joints)
-        if not np.all(damping > 0):
-            raise ValueError(f"env must have background damping on every joint, got {damping.tolist()} N m s/rad")
-        super().__init__(base.model, damping, gains)
+        try:
+            super().__init__(base.model, base.actuation.background_damping_nms, gains)
+        except ValueError as error:  # the law's check of the damping, said of the env it came from
+            raise ValueError(f"env must have background damping on every joint: {error}") from None
         self.obs_layout, self.actuation = base.obs_layout, base.actuation
         self.spec_robot = base.spec_robot
         postures = ChainedGoalPostures if self.gains.chained else GoalPostures
