@@ -11,15 +11,10 @@ import pytest
 
 import iiwa_env  # noqa: F401  (registers the ids)
 from baselines import make_controller, make_policy
+from baselines.control.clear_ik import DISTINCT_RAD, PUSH_EXTRA_M, collision_free_ik, pushed_clear
+from baselines.control.ik import solve_ik
 from baselines.control.planned import CRUISE_PEAK_RATE, MAX_PATH_LOAD, PATH_SPEED_FRACTION
-from baselines.control.planning import (
-    DISTINCT_RAD,
-    HELD_RAD,
-    RETREAT_CLEARANCE_M,
-    RETREAT_MAX_M,
-    JointPlanner,
-    collision_free_ik,
-)
+from baselines.control.planning import HELD_RAD, RETREAT_CLEARANCE_M, RETREAT_MAX_M, JointPlanner
 from baselines.evaluation.episode import run_episode
 from iiwa_env.robots import IIWA14, RobotModel
 from iiwa_env.robots.collision import ArmCollision
@@ -116,6 +111,43 @@ def test_a_retreat_blocked_at_its_first_step_stays_where_it_is() -> None:
     assert len(JointPlanner(model, collision, margin_m=0.02).retreat(q)) == 2
 
 
+def _max_norm_length(path: np.ndarray) -> float:
+    return float(np.abs(np.diff(path, axis=0)).max(axis=1).sum())
+
+
+def test_a_shortcut_path_is_shorter_in_its_cost_and_still_clear() -> None:
+    """The planned path among the shelf's boards, shortcut in its max-norm length: the same ends and held
+    joint, no longer in the cost, and clear along every edge (coal's distances, not the planner's test)."""
+    model, collision, goal = _shelf()
+    held = np.arange(7) == 6
+    q_goals = collision_free_ik(
+        model, collision, goal, q_init=IIWA14.q_start, q_null=IIWA14.q_null, margin_m=0.02, count=4, held=held
+    )
+    planner = JointPlanner(model, collision, margin_m=0.02)
+    path = planner.plan(IIWA14.q_start, q_goals, held=held)
+    short = planner.shortened(path, _max_norm_length)
+    assert np.array_equal(short[0], path[0]) and np.array_equal(short[-1], path[-1])
+    assert _max_norm_length(short) <= _max_norm_length(path)
+    assert np.ptp(short[:, 6]) <= HELD_RAD + 1e-12
+    _assert_clear_along(collision, short, 0.01)
+    assert np.array_equal(planner.shortened(path, _max_norm_length), short)  # seeded
+
+
+def test_a_detour_in_the_open_is_shortcut_to_the_straight_edge() -> None:
+    model = RobotModel(IIWA14)
+    collision = ArmCollision(
+        model, scene_from_data([{"type": "sphere", "centre_m": [-0.8, 0.0, 1.6], "radius_m": 0.05}])
+    )
+    q_a, q_b = np.array(IIWA14.q_start), np.array(IIWA14.q_start) + np.array([0.6, 0.2, 0.0, -0.3, 0.0, 0.2, 0.0])
+    detour = np.array([q_a, q_a + np.array([0.3, -0.4, 0.5, 0.2, 0.1, 0.0, 0.0]), q_b - 0.05, q_b])
+    assert all(collision.is_free(q, 0.02) for q in detour)
+    length = lambda path: float(np.linalg.norm(np.diff(path, axis=0), axis=1).sum())  # noqa: E731
+    short = JointPlanner(model, collision, margin_m=0.02).shortened(detour, length)
+    assert np.array_equal(short, np.array([q_a, q_b]))
+    kept = JointPlanner(model, collision, margin_m=0.02).shortened(detour, lambda path: 0.0)
+    assert np.array_equal(kept, detour)  # a shortcut must lower the cost, not tie it
+
+
 def test_the_straight_edge_is_taken_where_it_is_clear() -> None:
     model, collision, goal = _shelf()
     q_goals = collision_free_ik(model, collision, goal, q_init=IIWA14.q_start, q_null=IIWA14.q_null, margin_m=0.02)
@@ -132,19 +164,44 @@ def test_the_planner_says_why_it_cannot_plan() -> None:
     inside = collision_free_ik(model, collision, goal, q_init=IIWA14.q_start, q_null=IIWA14.q_null, margin_m=0.0)
     with pytest.raises(ValueError, match=r"q_from is within 0\.5 m of the scene"):
         JointPlanner(model, collision, margin_m=0.5).plan(IIWA14.q_start, inside)
-    lower_cell = np.array(
-        draw_family("bookshelf_small", np.random.default_rng(2), reach_m=0.9, shoulder_z_m=0.36).goal_zones[0].centre_m
-    )
+    inside_a_board = np.array(collision.scene.primitives[4].centre_m)  # the middle shelf board
     with pytest.raises(ValueError, match="no collision-free IK solution"):
-        collision_free_ik(
-            model,
-            collision,
-            lower_cell,
-            q_init=IIWA14.q_start,
-            q_null=IIWA14.q_null,
-            margin_m=0.02,
-            limit_margin_rad=float(np.deg2rad(5.0)),
-        )
+        collision_free_ik(model, collision, inside_a_board, q_init=IIWA14.q_start, q_null=IIWA14.q_null, margin_m=0.02)
+
+
+def test_a_solution_near_a_board_is_pushed_clear_without_leaving_the_goal() -> None:
+    """The shelf's lower cell, 5 degrees inside the limits: IK solutions from random starts that pass within
+    the 2 cm margin of a board, each pushed in the goal's null space. Those it returns are on the goal, clear by
+    the margin (coal's distance), inside the limits' margin, the held joint unmoved; and it clears some. The
+    goal's plain restarts find no clear solution; with the push, `collision_free_ik` does."""
+    model, collision, _ = _shelf()
+    goal = np.array(collision.scene.goal_zones[0].centre_m)
+    held, margin_rad = np.arange(7) == 6, float(np.deg2rad(5.0))
+    lower, upper = IIWA14.position_limits
+    rng = np.random.default_rng(0)
+    near_board, pushed = 0, []
+    for seed in range(40):
+        result = solve_ik(model, goal, q_init=rng.uniform(lower, upper), seed=seed, max_restarts=0)
+        clearance_m = collision.clearance(result.q).distance_m
+        if not result.converged or not 0.0 < clearance_m < 0.02:
+            continue
+        near_board += 1
+        q = pushed_clear(model, collision, goal, result.q, margin_m=0.02, held=held, limit_margin_rad=margin_rad)
+        if q is not None:
+            pushed.append(q)
+            assert q[6] == result.q[6] and np.linalg.norm(model.fk(q) - goal) < 1e-5
+            assert collision.clearance(q).distance_m >= 0.02
+            assert np.min(IIWA14.limit_clearance_rad(q)) >= margin_rad - 1e-9
+    assert near_board >= 5 and len(pushed) >= 2, (near_board, len(pushed))
+    assert max(collision.clearance(q).distance_m for q in pushed) >= 0.02 + 0.5 * PUSH_EXTRA_M
+    settings = {"q_null": IIWA14.q_null, "margin_m": 0.02, "limit_margin_rad": margin_rad, "held": held}
+    with pytest.raises(ValueError, match="no collision-free IK solution"):  # none of the plain restarts clears it
+        collision_free_ik(model, collision, goal, q_init=IIWA14.q_start, push=False, **settings)
+    q_goals = collision_free_ik(model, collision, goal, q_init=IIWA14.q_start, count=4, **settings)
+    assert len(q_goals) >= 1
+    for q in q_goals:
+        assert np.linalg.norm(model.fk(q) - goal) < 1e-5 and collision.clearance(q).distance_m >= 0.02
+        assert np.min(IIWA14.limit_clearance_rad(q)) >= margin_rad - 1e-9 and q[6] == IIWA14.q_start[6]
 
 
 def test_the_path_is_timed_within_its_budgets() -> None:

@@ -1,7 +1,7 @@
 """The planner baseline: joint PD along a collision-free joint path through the goals (`planned_joint_pd`).
 
 At each reset, a few collision-free IK solutions of every goal are found, the nearest first
-(`planning.collision_free_ik`), OMPL plans a path from the previous goal's to whichever it reaches
+(`clear_ik.collision_free_ik`), OMPL plans a path from the previous goal's to whichever it reaches
 (`planning.JointPlanner`), and the path's waypoint-to-waypoint steps are timed so that each asks the same
 fraction of its speed budget (PATH_SPEED_FRACTION of the limits) and its acceleration budget (from PATH_LAG_RAD
 and the tracker's gains; each step a `cruise_blend`, which cruises between short ramps) and the segment arrives
@@ -22,9 +22,10 @@ from typing import Any
 
 import numpy as np
 
+from baselines.control.clear_ik import collision_free_ik
 from baselines.control.controllers import LIMIT_MARGIN_RAD, JointPDOnIK
 from baselines.control.gains import JointPDGains
-from baselines.control.planning import JointPlanner, PathNotFoundError, check_planner_settings, collision_free_ik
+from baselines.control.planning import JointPlanner, PathNotFoundError, check_planner_settings
 from baselines.control.trajectory import QUINTIC_PEAK_RATE, WaypointPlan
 from iiwa_env.robots import RobotSpec
 from iiwa_env.scenes import Scene, scene_from_data
@@ -182,8 +183,10 @@ class PlannedJointPD(JointPDOnIK):
         """The quickest path of up to 1 + REPLANS searches, another only while the quickest cannot be flown in
         duration_s within MAX_PATH_LOAD and the goal's budget (until the perf_counter time until_s) lasts;
         the first search's ValueError when it finds none."""
-        best = planner.plan(q_from, q_goals, held=held, time_limit_s=_budget_s(planner, until_s))
-        best_s = self._step_durations_s(best, 0.0).sum()
+        best = self._shortened(
+            planner, planner.plan(q_from, q_goals, held=held, time_limit_s=_budget_s(planner, until_s))
+        )
+        best_s = self._path_duration_s(best)
         for attempt in range(1, REPLANS + 1):
             if best_s <= duration_s or until_s - time.perf_counter() <= 0.0:
                 break
@@ -193,9 +196,19 @@ class PlannedJointPD(JointPDOnIK):
                 )
             except ValueError:
                 break
-            path_s = self._step_durations_s(path, 0.0).sum()
+            path = self._shortened(planner, path, seed=attempt)
+            path_s = self._path_duration_s(path)
             best, best_s = (path, path_s) if path_s < best_s else (best, best_s)
         return best
+
+    def _path_duration_s(self, path: np.ndarray) -> float:
+        """The least time the path can be flown in within MAX_PATH_LOAD [s]."""
+        return float(self._step_durations_s(path, 0.0).sum())
+
+    def _shortened(self, planner: JointPlanner, path: np.ndarray, seed: int = 0) -> np.ndarray:
+        """The path shortcut in its flying time (`JointPlanner.shortened`): OMPL shortens in joint length,
+        while a waypoint costs a stop and a joint's time is its step over its speed limit."""
+        return planner.shortened(path, self._path_duration_s, seed=seed)
 
     def _held_joints(self, goal: np.ndarray) -> np.ndarray | None:
         """The joints a position goal leaves free, which the path then holds: those whose axis passes through
@@ -225,7 +238,7 @@ class PlannedJointPD(JointPDOnIK):
             for path in self._paths_at(
                 planner, q_from, goal, held=held, duration_s=duration_s, until_s=until_s, reasons=reasons
             ):
-                path_s = self._step_durations_s(path, 0.0).sum()
+                path_s = self._path_duration_s(path)
                 best, best_s = (path, path_s) if path_s < best_s else (best, best_s)
             if best_s <= duration_s:
                 break
@@ -266,7 +279,8 @@ class PlannedJointPD(JointPDOnIK):
             if not isinstance(error, PathNotFoundError) or until_s - time.perf_counter() <= 0.0:
                 return  # no IK solution, an end within the margin, or no budget left
         try:
-            yield planner.plan(q_from, q_goals, held=held, time_limit_s=_budget_s(planner, until_s), via_retreats=True)
+            path = planner.plan(q_from, q_goals, held=held, time_limit_s=_budget_s(planner, until_s), via_retreats=True)
+            yield self._shortened(planner, path)
         except ValueError as error:
             reasons.append(f"at {planner.margin_m} m via the retreats: {error}")
 

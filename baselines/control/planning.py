@@ -15,33 +15,27 @@ each end effector moved in a straight line toward the arm's vertical axis, out o
 table's underside opens toward the arm), until the arm clears the scene by RETREAT_CLEARANCE_M; the search then
 runs in the open, and the path is the way out, the searched path and the way in.
 
-`collision_free_ik` solves a goal's IK from restarts until a few distinct solutions clear the scene too, the
-nearest first; `plan` takes them all as goals and ends at whichever it reaches.
+`clear_ik.collision_free_ik` gives a goal's few distinct IK solutions clear of the scene; `plan` takes them all as
+goals and ends at whichever it reaches.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
-from baselines.control.ik import moved_inside_limits, solve_ik
 from baselines.control.linalg import damped_least_squares
 from iiwa_env.robots import RobotModel
 from iiwa_env.robots.collision import ArmCollision
 
 INSTALL_HINT = 'the planner needs OMPL: pip install -e ".[plan]"'
 PLANNERS = ("RRTConnect", "RRTstar")
-IK_ATTEMPTS = 200
-"""IK restarts tried for a goal before saying no collision-free solution was found."""
-RESTART_SPREAD = 0.1
-"""The IK restarts' neighbourhood of the path's start grows by this fraction of each joint's range per attempt."""
 HELD_RAD = 1e-3
 """How far a held joint may move along a path [rad] (OMPL's bounds need a width)."""
-DISTINCT_RAD = 0.1
-"""Two IK solutions closer than this in every joint count as one [rad]."""
 RETREAT_STEP_M = 0.01
 """A retreat's end-effector step along its line [m] (each solved by RETREAT_IK_ITERATIONS damped
 Gauss-Newton steps from the previous configuration, so the arm stays on its branch)."""
@@ -49,6 +43,8 @@ RETREAT_MAX_M = 0.3
 """The longest retreat [m]: deeper than the families' cells (0.2-0.3 m)."""
 RETREAT_CLEARANCE_M = 0.06
 """A retreat stops where every link clears the scene by this much [m]: out in the open."""
+SHORTCUT_ATTEMPTS = 100
+"""Random shortcuts tried on a path by `JointPlanner.shortened` (each costs an edge check, a few ms)."""
 RETREAT_IK_ITERATIONS = 3
 RETREAT_DAMPING_M = 0.01
 """lambda of the retreat's damped least squares dq = J^T (J J^T + lambda^2 I)^-1 e [m]."""
@@ -177,6 +173,30 @@ class JointPlanner:
             return q[None]
         return np.array([q, path[-1]]) if self._edge_free(q, path[-1]) else np.array(path)
 
+    def shortened(
+        self, path: np.ndarray, cost: Callable[[np.ndarray], float], *, attempts: int = SHORTCUT_ATTEMPTS, seed: int = 0
+    ) -> np.ndarray:
+        """The path (k, n) [rad] shortcut under `cost` (a path's duration [s]; OMPL's simplifier shortens it in
+        the joints' Euclidean length): `attempts` times, two points on it are joined by the straight edge where
+        that is clear and lowers the cost. The points are, in turn, two drawn uniformly in max-norm arc length
+        (cutting corners) and two vertices at least two apart (dropping the waypoints between). The ends, the
+        held joints (a straight edge between two states keeps what both keep) and the limits (a box is convex)
+        stay; seeded, so the same path gives the same result."""
+        rng = np.random.default_rng(seed)
+        path, path_cost = np.asarray(path, dtype=np.float64), cost(path)
+        for draw in range(attempts):
+            if len(path) < 3:
+                break
+            q_a, q_b, first, last = _shortcut_ends(path, rng, between_vertices=bool(draw % 2))
+            if first >= last:
+                continue
+            candidate = np.vstack([path[: first + 1], q_a, q_b, path[last:]])
+            candidate = candidate[np.r_[True, np.any(np.diff(candidate, axis=0) != 0.0, axis=1)]]
+            candidate_cost = cost(candidate)
+            if candidate_cost < path_cost and self._edge_free(q_a, q_b):
+                path, path_cost = candidate, candidate_cost
+        return path
+
     def _edge_free(self, q_a: np.ndarray, q_b: np.ndarray) -> bool:
         """Whether the straight edge q_a -> q_b clears the scene by margin_m at every resolution_rad of joint motion."""
         checks = int(np.ceil(np.max(np.abs(q_b - q_a)) / self.resolution_rad)) + 1
@@ -230,6 +250,24 @@ class JointPlanner:
         return setup, space
 
 
+def _shortcut_ends(
+    path: np.ndarray, rng: np.random.Generator, *, between_vertices: bool
+) -> tuple[np.ndarray, np.ndarray, int, int]:
+    """A shortcut's two ends on the path and the vertices kept around it (path[: first + 1] before q_a,
+    path[last:] after q_b): two vertices at least two apart, or two points drawn uniformly in max-norm arc
+    length on different edges (first >= last where they fall on one edge: no shortcut)."""
+    if between_vertices:
+        i = int(rng.integers(0, len(path) - 2))
+        j = int(rng.integers(i + 2, len(path)))
+        return path[i], path[j], i, j
+    arc = np.concatenate(([0.0], np.cumsum(np.abs(np.diff(path, axis=0)).max(axis=1))))
+    ends = np.sort(rng.uniform(0.0, arc[-1], size=2))
+    edges = np.clip(np.searchsorted(arc, ends, side="right") - 1, 0, len(path) - 2)
+    fractions = (ends - arc[edges]) / np.maximum(arc[edges + 1] - arc[edges], 1e-12)
+    q_a, q_b = (path[e] + f * (path[e + 1] - path[e]) for e, f in zip(edges, fractions, strict=True))
+    return q_a, q_b, int(edges[0]), int(edges[1]) + (edges[1] > edges[0])
+
+
 def check_planner_settings(*, planner: str, margin_m: float, time_limit_s: float) -> None:
     """ValueError naming the setting that is out of range."""
     if planner not in PLANNERS:
@@ -238,65 +276,6 @@ def check_planner_settings(*, planner: str, margin_m: float, time_limit_s: float
         raise ValueError(f"margin_m must be a clearance >= 0 [m], got {margin_m}")
     if not time_limit_s > 0:
         raise ValueError(f"time_limit_s must be > 0, got {time_limit_s}")
-
-
-def collision_free_ik(
-    model: RobotModel,
-    collision: ArmCollision,
-    goal: np.ndarray,
-    *,
-    q_init: np.ndarray,
-    q_null: np.ndarray,
-    margin_m: float,
-    limit_margin_rad: float = 0.0,
-    count: int = 1,
-    held: np.ndarray | None = None,
-) -> np.ndarray:
-    """Up to `count` IK solutions (k, n) [rad] of `goal` (a position (3,) or pose (7,)) at least limit_margin_rad
-    inside the position limits (moved there on their IK branch) that clear the scene by margin_m [m], nearest to
-    q_init first: from q_init, then from seeded restarts drawn around q_init over a widening neighbourhood
-    (RESTART_SPREAD * attempt of each joint's range, the whole range from 1 / RESTART_SPREAD attempts on), so the
-    paths to them are short; solutions within DISTINCT_RAD of one already found count once. The joints `held`
-    (a mask (n,), joints that do not move the goal) keep q_init's values. ValueError when none of IK_ATTEMPTS
-    is clear."""
-    rng = np.random.default_rng(0)
-    lower, upper = model.spec.position_limits
-    q_start = np.asarray(q_init, dtype=np.float64)
-    found: list[np.ndarray] = []
-    for attempt in range(IK_ATTEMPTS):  # the posture term only first: it pulls every restart to one posture
-        result = solve_ik(model, goal, q_init=q_init, q_null=None if attempt else q_null, seed=attempt, max_restarts=0)
-        q = _clear_solution(model, goal, result, held=held, q_start=q_start, limit_margin_rad=limit_margin_rad)
-        if q is not None and collision.is_free(q, margin_m):
-            if all(np.abs(q - q_found).max() > DISTINCT_RAD for q_found in found):
-                found.append(q)
-            if len(found) == count:
-                break
-        spread = min(RESTART_SPREAD * (attempt + 1), 1.0) * (upper - lower)
-        q_init = np.clip(q_start + rng.uniform(-spread, spread), lower + limit_margin_rad, upper - limit_margin_rad)
-    if not found:
-        raise ValueError(
-            f"no collision-free IK solution of goal {np.round(goal, 3).tolist()} in {IK_ATTEMPTS} attempts"
-        )
-    return np.array(found)
-
-
-def _clear_solution(
-    model: RobotModel,
-    goal: np.ndarray,
-    result: Any,
-    *,
-    held: np.ndarray | None,
-    q_start: np.ndarray,
-    limit_margin_rad: float,
-) -> np.ndarray | None:
-    """A converged IK result moved limit_margin_rad inside the limits on its branch, the held joints at q_start's
-    values; None where it did not converge or cannot be moved inside."""
-    if not result.converged:
-        return None
-    q = moved_inside_limits(model, goal, result.q, q_null=None, margin_rad=limit_margin_rad)
-    if held is not None:
-        q = np.where(held, q_start, q)
-    return q if np.min(model.spec.limit_clearance_rad(q)) >= limit_margin_rad - 1e-9 else None
 
 
 def _state(space: Any, q: np.ndarray) -> Any:
