@@ -1,8 +1,8 @@
 """The planner baseline: joint PD along a collision-free joint path through the goals (`planned_joint_pd`).
 
-At each reset, a few collision-free IK solutions of every goal are found, the nearest first
-(`clear_ik.collision_free_ik`), OMPL plans a path from the previous goal's to whichever it reaches
-(`planning.JointPlanner`), and the path's waypoint-to-waypoint steps are timed so that each asks the same
+At each reset, a few collision-free IK solutions of every goal are found, the nearest first, those within the
+margin pushed clear (`clear_ik.collision_free_ik`), OMPL plans a path from the previous goal's to whichever it
+reaches (`planning.JointPlanner`), shortcut in its flying time, and the path's waypoint-to-waypoint steps are timed so that each asks the same
 fraction of its speed budget (PATH_SPEED_FRACTION of the limits) and its acceleration budget (from PATH_LAG_RAD
 and the tracker's gains; each step a `cruise_blend`, which cruises between short ramps) and the segment arrives
 at its deadline, or later where that would ask for more than MAX_PATH_LOAD times the budget. The joint PD law
