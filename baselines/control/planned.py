@@ -2,10 +2,11 @@
 
 At each reset, a few collision-free IK solutions of every goal are found, the nearest first, those within the
 margin pushed clear (`clear_ik.collision_free_ik`), OMPL plans a path from the previous goal's to whichever it
-reaches (`planning.JointPlanner`), shortcut in its flying time, and the path's waypoint-to-waypoint steps are timed so that each asks the same
-fraction of its speed budget (PATH_SPEED_FRACTION of the limits) and its acceleration budget (from PATH_LAG_RAD
-and the tracker's gains; each step a `cruise_blend`, which cruises between short ramps) and the segment arrives
-at its deadline, or later where that would ask for more than MAX_PATH_LOAD times the budget. The joint PD law
+reaches (`planning.JointPlanner`), shortcut in its flying time, and the path's waypoint-to-waypoint steps are
+timed so that each asks the same fraction of its speed budget (PATH_SPEED_FRACTION of the limits) and its
+acceleration budget (from PATH_LAG_RAD and the tracker's gains; each step a `cruise_blend`, which cruises between
+short ramps) and the segment arrives at its deadline, or later where that would ask for more than MAX_PATH_LOAD
+times the budget. The joint PD law
 tracks the result, with critically damped inertia-weighted gains (`gains_for_timing`). Without a scene it is
 `joint_pd_ik`'s plan with those gains. Where the search finds no path, it searches again between the ends' retreats
 (`JointPlanner.plan(..., via_retreats=True)`: out of a shelf's cell toward the arm, across in the open, in to the
