@@ -24,10 +24,11 @@ from typing import Any
 import numpy as np
 
 from baselines.control.ik import moved_inside_limits, solve_ik
+from baselines.control.ik_steps import limited_step
 from baselines.control.ik_targets import make_target
 from baselines.control.linalg import damped_least_squares
 from iiwa_env.robots import RobotModel
-from iiwa_env.robots.collision import ArmCollision
+from iiwa_env.robots.collision import ArmCollision, NearPairs
 
 IK_ATTEMPTS = 200
 """IK restarts tried for a goal before saying no collision-free solution was found."""
@@ -131,28 +132,23 @@ def pushed_clear(
         if not near.distance_m.size:
             break
         err, jac, _, _ = target.posture_residual(q)
-        dq = clearing_step(jac, err, (near.distance_m, near.jac_distance), want=want_m, free=free)
-        q = np.where(
-            free, np.clip(q + dq * min(1.0, PUSH_STEP_RAD / max(float(np.abs(dq).max()), 1e-12)), lower, upper), q
-        )
+        dq = clearing_step(jac, err, near, want_m=want_m, free=free)
+        q = np.where(free, limited_step(q, dq, PUSH_STEP_RAD, lower, upper), q)
     result = solve_ik(model, goal, q_init=q, q_null=None, seed=0, max_restarts=0)
     q = _clear_solution(model, goal, result, held=held, q_start=q, limit_margin_rad=limit_margin_rad)
     return q if q is not None and collision.is_free(q, margin_m) else None
 
 
-def clearing_step(
-    jac: np.ndarray, err: np.ndarray, rows: tuple[np.ndarray, np.ndarray], *, want: Any, free: np.ndarray
-) -> np.ndarray:
+def clearing_step(jac: np.ndarray, err: np.ndarray, near: NearPairs, *, want_m: float, free: np.ndarray) -> np.ndarray:
     """The module docstring's two-level step dq (n,) [rad] over the joints `free` (a mask; zero on the others):
     the task's error err with its Jacobian jac (jac dq = err to first order) first, then, in what it leaves free,
-    the distances of `rows` = (d (k,), J_d (k, n)) raised toward `want` (a scalar or (k,))."""
-    distance, jac_distance = rows[0], rows[1][:, free]
-    jac = jac[:, free]
+    the near pairs' distances raised toward want_m [m]."""
+    jac, jac_distance = jac[:, free], near.jac_distance[:, free]
     null = np.eye(int(free.sum())) - damped_least_squares(jac, jac, PUSH_DAMPING_SQ)
     dq_task = damped_least_squares(jac, err, PUSH_DAMPING_SQ)
-    shortfall = want - distance - jac_distance @ dq_task
+    shortfall_m = want_m - near.distance_m - jac_distance @ dq_task
     dq = np.zeros(len(free))
-    dq[free] = dq_task + null @ damped_least_squares(jac_distance @ null, shortfall, PUSH_DAMPING_SQ)
+    dq[free] = dq_task + null @ damped_least_squares(jac_distance @ null, shortfall_m, PUSH_DAMPING_SQ)
     return dq
 
 
