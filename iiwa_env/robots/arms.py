@@ -67,6 +67,34 @@ _UR_RANGE = radians([360.0, 360.0, 180.0, 360.0, 360.0, 360.0])
 # the range in which the forearm cannot pass through the upper arm.
 _UR_HOME = [0.0, -PI / 2, PI / 2, -PI / 2, -PI / 2, 0.0]  # elbow at 90 deg, tool pointing down
 
+
+def _ur_cb3(
+    model: str,
+    *,
+    torque_limits: list[float],
+    velocity_limits: np.ndarray,
+    default_goals_m: tuple[tuple[float, float, float], ...],
+    default_goal_quats: tuple[tuple[float, float, float, float], ...],
+    rated_payload_kg: float,
+    max_reach_m: float,
+) -> _Arm:
+    """A UR CB3 arm of ur_description (`model` "ur5" or "ur10"): tool0 as the end effector, `_UR_RANGE` and
+    `_UR_HOME`."""
+    return _Arm(
+        name=f"Universal Robots {model.upper()} (CB3)",
+        urdf=f"ur_description/urdf/{model}_robot.urdf",
+        ee_frame="tool0",
+        torque_limits=torque_limits,
+        velocity_limits=velocity_limits,
+        position_limits=np.stack([-_UR_RANGE, _UR_RANGE]),
+        q_start=_UR_HOME,
+        default_goals_m=default_goals_m,
+        default_goal_quats=default_goal_quats,
+        rated_payload_kg=rated_payload_kg,
+        max_reach_m=max_reach_m,
+    )
+
+
 ARMS: dict[str, _Arm] = {
     "panda": _Arm(
         name="Franka Emika Panda",
@@ -89,30 +117,22 @@ ARMS: dict[str, _Arm] = {
         # The gripper's fingers locked: the arm is the 7 joints; the fingers' mass stays on the hand.
         edits=UrdfEdits(fixed_joints=("panda_finger_joint1", "panda_finger_joint2")),
     ),
-    "ur5": _Arm(
-        name="Universal Robots UR5 (CB3)",
-        urdf="ur_description/urdf/ur5_robot.urdf",
-        ee_frame="tool0",
+    "ur5": _ur_cb3(
+        "ur5",
         # UR support article "Max. joint torques" (CB3): base, shoulder, elbow 150 N m, wrists 28 N m.
         torque_limits=[150.0, 150.0, 150.0, 28.0, 28.0, 28.0],
         velocity_limits=radians([180.0] * 6),  # UR5 technical specifications: all joints 180 deg/s
-        position_limits=np.stack([-_UR_RANGE, _UR_RANGE]),
-        q_start=_UR_HOME,
         default_goals_m=((0.45, 0.25, 0.35), (0.2, 0.5, 0.55)),
         default_goal_quats=((0.796, -0.5983, -0.072, 0.0578), (-0.942, 0.2828, 0.031, 0.1781)),
         rated_payload_kg=5.0,  # UR5 technical specifications
         max_reach_m=0.950,  # measured: largest distance from the reach centre, tests/test_arms.py
     ),
-    "ur10": _Arm(
-        name="Universal Robots UR10 (CB3)",
-        urdf="ur_description/urdf/ur10_robot.urdf",
-        ee_frame="tool0",
+    "ur10": _ur_cb3(
+        "ur10",
         # UR support article "Max. joint torques" (CB3): base, shoulder 330 N m, elbow 150, wrists 54.
         torque_limits=[330.0, 330.0, 150.0, 54.0, 54.0, 54.0],
         # UR10 technical specifications: base and shoulder 120 deg/s, the other joints 180 deg/s.
         velocity_limits=radians([120.0, 120.0, 180.0, 180.0, 180.0, 180.0]),
-        position_limits=np.stack([-_UR_RANGE, _UR_RANGE]),
-        q_start=_UR_HOME,
         default_goals_m=((0.75, 0.3, 0.5), (0.35, 0.8, 0.8)),
         default_goal_quats=((0.7619, -0.6419, -0.0653, 0.0567), (-0.9368, 0.2844, 0.0031, 0.2036)),
         rated_payload_kg=10.0,  # UR10 technical specifications
