@@ -16,7 +16,7 @@ from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.reward import goal_distance_scalar
 from iiwa_env.scenes import Scene, scene_features
 from iiwa_env.step_info import step_info
-from iiwa_env.world import PHYSICS_DT_S, PHYSICS_HZ
+from iiwa_env.world import PHYSICS_HZ, SimWorld
 
 __all__ = ["PHYSICS_HZ", "REPORT_DEADLINES_S", "IiwaReachEnv"]
 
@@ -212,9 +212,7 @@ class IiwaReachEnv(gym.Env):
         self.sim = make_sim(
             parts.backend,
             parts.plant,
-            time_step_s=PHYSICS_DT_S,
-            gui=render_mode == "human",
-            steps_per_call=parts.physics_steps_per_call,
+            SimWorld(gui=render_mode == "human", steps_per_call=parts.physics_steps_per_call),
             background=parts.native_background,
             threads=parts.physics_threads,
         )

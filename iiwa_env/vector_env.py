@@ -23,7 +23,7 @@ from iiwa_env.perturbations import DelayLine, Dynamics
 from iiwa_env.reward import goal_distance
 from iiwa_env.step_info import step_info
 from iiwa_env.task import ReachTask
-from iiwa_env.world import PHYSICS_DT_S
+from iiwa_env.world import SimWorld
 
 AUTORESET_MODES = tuple(AutoresetMode)
 
@@ -95,11 +95,9 @@ class IiwaReachVectorEnv(VectorEnv):
         self.sim = make_sim(
             parts.backend,
             parts.plant,
-            time_step_s=PHYSICS_DT_S,
-            steps_per_call=parts.physics_steps_per_call,
+            SimWorld(steps_per_call=parts.physics_steps_per_call, n_arms=n_arms),
             background=parts.native_background,
             threads=parts.physics_threads,
-            n_arms=n_arms,
         )
         self._dt = parts.dt
         self._arange = np.arange(n_arms)

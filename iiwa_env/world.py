@@ -7,6 +7,7 @@ One place for these constants, so the engines, the env's parts and the evaluatio
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -42,12 +43,28 @@ def damping_stability_margin(model: RobotModel, damping_nms: np.ndarray, dt_s: f
     return worst_loop_gain(model, lambda q: d, dt_s=dt_s)
 
 
-def check_world(*, steps_per_call: int, n_arms: int) -> None:
-    """The checks every simulator makes of its world's arguments (`ValueError` naming the argument)."""
-    if steps_per_call < 1:
-        raise ValueError(f"steps_per_call must be >= 1, got {steps_per_call}")
-    if not isinstance(n_arms, int) or n_arms < 1:
-        raise ValueError(f"n_arms must be a whole number >= 1, got {n_arms!r}")
+@dataclass(frozen=True)
+class SimWorld:
+    """What a simulator is built with besides the arm, the same for every engine: its physics step [s], a
+    window (`gui`, PyBullet's only), the physics steps per `step` call (the torque held over them), and the
+    arms in it. ValueError naming the field when one is out of range."""
+
+    time_step_s: float = PHYSICS_DT_S
+    gui: bool = False
+    steps_per_call: int = 1
+    n_arms: int = 1
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.time_step_s) and self.time_step_s > 0):
+            raise ValueError(f"time_step_s must be a finite number > 0, got {self.time_step_s!r}")
+        if self.steps_per_call < 1:
+            raise ValueError(f"steps_per_call must be >= 1, got {self.steps_per_call}")
+        if not isinstance(self.n_arms, int) or self.n_arms < 1:
+            raise ValueError(f"n_arms must be a whole number >= 1, got {self.n_arms!r}")
+
+
+DEFAULT_WORLD = SimWorld()
+"""One arm at `PHYSICS_HZ`, headless, one physics step per `step` call (a frozen value, shared safely)."""
 
 
 def arm_base_positions(n_arms: int, spacing_m: float = ARM_SPACING_M) -> list[tuple[float, float, float]]:

@@ -133,7 +133,7 @@ class SimulatedFRIRobot:
     """The robot side: an iiwa 14 on an engine, with its own gravity compensation."""
 
     def __init__(self, backend: str, sample_time_s: float = 1e-3) -> None:
-        self.sim = make_sim(backend, IIWA14, time_step_s=PHYSICS_DT_S)
+        self.sim = make_sim(backend, IIWA14)
         self.sim.reset_state(np.zeros(7), np.zeros(7))
         self.model = RobotModel(IIWA14)
         self.sample_time_s = sample_time_s

@@ -16,6 +16,7 @@ from baselines.evaluation.episode import run_episode
 from iiwa_env.engines.mujoco_model import compile_arm, import_mujoco
 from iiwa_env.engines.mujoco_sim import MujocoSim
 from iiwa_env.robots import ROBOTS, RobotModel
+from iiwa_env.world import SimWorld
 
 mujoco = import_mujoco()
 
@@ -46,7 +47,7 @@ def test_mujoco_inverse_dynamics_is_pinocchio_rnea(name):
 def test_one_mujoco_step_is_semi_implicit_euler_on_pinocchio_aba(name):
     """v+ = v + dt aba(q, v, tau), q+ = q + dt v+: the integrator PyBullet steps with too."""
     spec, dt = ROBOTS[name], 1e-3
-    sim = MujocoSim(spec, time_step_s=dt)
+    sim = MujocoSim(spec, SimWorld(time_step_s=dt))
     pin_model = RobotModel(spec).model
     pin_data = pin_model.createData()
     worst_dq = worst_q = 0.0
@@ -187,8 +188,8 @@ def test_mujocos_actuators_apply_the_background_torques_as_actuation_does(name):
         "ArmReach-v0", robot=name, backend="mujoco", control_freq=100, gravity_compensation=True, background_damping=0.1
     )
     actuation, spec = env.unwrapped.actuation, env.unwrapped.spec_robot
-    native = MujocoSim(spec, steps_per_call=10, n_arms=4, background=actuation.background())
-    reference = MujocoSim(spec, n_arms=4)
+    native = MujocoSim(spec, SimWorld(steps_per_call=10, n_arms=4), background=actuation.background())
+    reference = MujocoSim(spec, SimWorld(n_arms=4))
     rng, worst, clipped_joints = np.random.default_rng(5), 0.0, 0
     for _ in range(10):
         states = list(_states(spec, rng, 4))
@@ -263,7 +264,7 @@ def test_with_rotor_inertia_every_law_designs_its_gains_and_resolved_rate_reache
 def test_both_engines_are_simulators_that_refuse_calls_once_closed(backend):
     from iiwa_env.engines import Simulator, make_sim
 
-    sim = make_sim(backend, ROBOTS["iiwa14"], time_step_s=1e-3, n_arms=2)
+    sim = make_sim(backend, ROBOTS["iiwa14"], SimWorld(n_arms=2))
     assert isinstance(sim, Simulator) and sim.n_arms == 2 and sim.is_open and not sim.applies_background
     sim.check_open()
     sim.step_rows(np.zeros((2, 7)))

@@ -7,6 +7,7 @@ import pytest
 
 from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14
+from iiwa_env.world import SimWorld
 
 Q_BENT = np.array([0.3, 0.6, -0.4, -1.2, 0.5, 0.8, 0.2])
 
@@ -81,7 +82,7 @@ def test_close_twice_is_harmless_and_use_after_close_is_an_error():
 def test_gui_without_display_is_a_clear_error(monkeypatch):
     monkeypatch.delenv("DISPLAY", raising=False)
     with pytest.raises(RuntimeError, match="display"):
-        BulletSim(IIWA14, gui=True)
+        BulletSim(IIWA14, SimWorld(gui=True))
 
 
 def test_no_hidden_damping_one_step_from_a_moving_state_matches_aba(sim, model):
@@ -98,7 +99,7 @@ def test_no_hidden_damping_one_step_from_a_moving_state_matches_aba(sim, model):
 def test_held_steps_inside_pybullet_equal_explicit_steps():
     """steps_per_call=10 (PyBullet's numSubSteps) must equal ten 1 ms steps with the same torque."""
     tau = np.array([5.0, 10.0, 2.0, 3.0, 1.0, 0.5, 0.1])
-    explicit, held = BulletSim(IIWA14), BulletSim(IIWA14, steps_per_call=10)
+    explicit, held = BulletSim(IIWA14), BulletSim(IIWA14, SimWorld(steps_per_call=10))
     try:
         for world in (explicit, held):
             world.reset_state(Q_BENT, np.zeros(7))

@@ -21,6 +21,7 @@ import iiwa_env  # noqa: F401
 from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14
 from iiwa_env.vector_env import IiwaReachVectorEnv
+from iiwa_env.world import SimWorld
 
 ROOT = Path(__file__).resolve().parents[1]
 N_ARMS = 3
@@ -204,7 +205,7 @@ def test_arms_in_one_world_move_as_they_would_alone():
     rng = np.random.default_rng(3)
     tau_max = np.asarray(IIWA14.torque_limits)
     torques = rng.uniform(-0.5, 0.5, (600, 4, 7)) * tau_max
-    world = BulletSim(IIWA14, n_arms=4)
+    world = BulletSim(IIWA14, SimWorld(n_arms=4))
     alone = [BulletSim(IIWA14) for _ in range(4)]
     hit_limit = False
     for tau in torques:

@@ -18,6 +18,7 @@ from baselines.benchmarks.timing import median_rate, median_rates
 from baselines.evaluation.tables import markdown_table
 from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14, RobotModel
+from iiwa_env.world import SimWorld
 
 BATCHED_ARM_COUNTS = (1, 4, 16, 64)
 
@@ -61,7 +62,7 @@ def batched_rates(calls: int, repeats: int, arm_counts: tuple[int, ...]) -> dict
     out = {}
     single = BulletSim(IIWA14)
     for n_arms in arm_counts:
-        world, floor_world = BulletSim(IIWA14, n_arms=n_arms), BulletSim(IIWA14, n_arms=n_arms)
+        world, floor_world = BulletSim(IIWA14, SimWorld(n_arms=n_arms)), BulletSim(IIWA14, SimWorld(n_arms=n_arms))
         vec = make_batched(n_arms)
         world_calls = max(calls // n_arms, 50)
         rates = median_rates(
@@ -104,8 +105,8 @@ def batched_100hz_rates(calls: int, repeats: int, n_arms: int) -> dict[str, dict
     background torques (the bare loops are its physics too)."""
     out: dict[str, dict[str, float]] = {}
     substeps = 1000 // VEC_CONTROL_HZ
-    bare_world = BulletSim(IIWA14, steps_per_call=substeps, n_arms=n_arms)
-    bare_single = BulletSim(IIWA14, steps_per_call=substeps)
+    bare_world = BulletSim(IIWA14, SimWorld(steps_per_call=substeps, n_arms=n_arms))
+    bare_single = BulletSim(IIWA14, SimWorld(steps_per_call=substeps))
     peer = None
     with contextlib.suppress(Exception):  # a missing peer is reported by peer_rates
         import panda_gym  # noqa: F401
@@ -158,7 +159,7 @@ def _two_core_worker(args: tuple[str, int, int, object]) -> float:
         vec = make_batched(n_arms)
         step, close = vector_stepper(vec), vec.close
     else:
-        world = BulletSim(IIWA14, n_arms=n_arms)
+        world = BulletSim(IIWA14, SimWorld(n_arms=n_arms))
         step, close = world_torque_loop(world), world.close
     step()
     barrier.wait()

@@ -16,6 +16,7 @@ from baselines.evaluation.tables import markdown_table
 from iiwa_env import RL_KWARGS
 from iiwa_env.engines.bullet import BulletSim
 from iiwa_env.robots import IIWA14
+from iiwa_env.world import SimWorld
 
 RL_BACKGROUND = ("control_freq", "gravity_compensation", "background_damping")
 """IiwaReachRL-v0's settings that change the cost of a step."""
@@ -180,7 +181,7 @@ def rollout_rates(calls: int, repeats: int, n_arms: int = 16) -> dict[str, float
     actuation, spec, substeps = env.unwrapped.actuation, env.unwrapped.spec_robot, env.unwrapped.substeps
     env.close()
     tau_policy_nm = np.zeros((n_arms, spec.n_joints))
-    per_arm = MujocoSim(spec, n_arms=n_arms)
+    per_arm = MujocoSim(spec, SimWorld(n_arms=n_arms))
 
     def python_period() -> None:
         n = spec.n_joints
@@ -190,7 +191,7 @@ def rollout_rates(calls: int, repeats: int, n_arms: int = 16) -> dict[str, float
 
     sims = {
         threads: MujocoSim(
-            spec, steps_per_call=substeps, n_arms=n_arms, background=actuation.background(), threads=threads
+            spec, SimWorld(steps_per_call=substeps, n_arms=n_arms), background=actuation.background(), threads=threads
         )
         for threads in (0, 2)
     }

@@ -53,7 +53,7 @@ class SimulatedRobot:
         plant_spec = self.spec if plant is None else resolve_robot(plant)
         if plant_spec.n_joints != self.spec.n_joints:
             raise ValueError(f"plant must have {self.spec.n_joints} joints like robot, got {plant_spec.n_joints}")
-        self.sim = make_sim(backend, plant_spec, time_step_s=PHYSICS_DT_S)
+        self.sim = make_sim(backend, plant_spec)
         q_start = np.array(self.spec.q_start if q0 is None else q0, dtype=np.float64)
         self.sim.reset_state(q_start, np.zeros(self.spec.n_joints))
         self.t_s = 0.0

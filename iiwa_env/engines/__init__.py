@@ -10,6 +10,7 @@ from __future__ import annotations
 from iiwa_env.actuation import BackgroundTorques
 from iiwa_env.engines.simulator import Simulator
 from iiwa_env.robots import RobotSpec
+from iiwa_env.world import DEFAULT_WORLD, SimWorld
 
 BACKENDS = ("pybullet", "mujoco")
 """Engine names of the `backend` keyword."""
@@ -20,24 +21,20 @@ __all__ = ["BACKENDS", "Simulator", "make_sim"]
 def make_sim(
     backend: str,
     spec: RobotSpec,
+    world: SimWorld = DEFAULT_WORLD,
     *,
-    time_step_s: float,
-    gui: bool = False,
-    steps_per_call: int = 1,
-    n_arms: int = 1,
     background: BackgroundTorques | None = None,
     threads: int = 0,
 ) -> Simulator:
-    """The simulator of `backend` for `spec` (`bullet.BulletSim` or `mujoco_sim.MujocoSim`). `background`
+    """The simulator of `backend` for `spec` in `world` (`bullet.BulletSim` or `mujoco_sim.MujocoSim`). `background`
     and `threads` are MuJoCo's (its actuators apply the background torques, its rollout steps the arms);
     ValueError when given for PyBullet, where the env applies the background torques itself."""
-    world = {"time_step_s": time_step_s, "gui": gui, "steps_per_call": steps_per_call, "n_arms": n_arms}
     if backend == "mujoco":
         from iiwa_env.engines.mujoco_sim import MujocoSim
 
-        return MujocoSim(spec, **world, background=background, threads=threads)
+        return MujocoSim(spec, world, background=background, threads=threads)
     if background is not None or threads:
         raise ValueError("background torques applied by the engine and physics_threads need backend='mujoco'")
     from iiwa_env.engines.bullet import BulletSim
 
-    return BulletSim(spec, **world)
+    return BulletSim(spec, world)

@@ -29,11 +29,12 @@ from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
 from iiwa_env.scenes import Box, Cylinder, Primitive, Scene
 from iiwa_env.world import (
+    DEFAULT_WORLD,
     GOAL_COLOURS_RGBA,
     GRAVITY_MPS2,
     MAX_JOINT_SPEED_RADPS,
+    SimWorld,
     arm_base_positions,
-    check_world,
 )
 
 
@@ -124,8 +125,8 @@ def _bullet_shape(primitive: Primitive) -> dict:
 
 
 class BulletSim:
-    """`n_arms` copies of one arm in one PyBullet world stepped at `time_step_s`, `steps_per_call`
-    steps per `step`.
+    """`world.n_arms` copies of one arm in one PyBullet world stepped at `world.time_step_s`,
+    `world.steps_per_call` steps per `step`.
 
     Arm 0 stands at the origin and is the arm of the single-arm methods (`step`, `joint_state`,
     `reset_state`, ...); the `*_rows` methods and the `arm=` arguments address every arm of a world
@@ -135,46 +136,36 @@ class BulletSim:
 
     Args:
         spec: the robot to load.
-        time_step_s: physics step [s]; 0.001 for 1 kHz.
-        steps_per_call: physics steps that one `step` call advances with the same torque (a
-            zero-order hold done inside PyBullet through its numSubSteps, bit-identical to calling
-            `step` that many times with steps_per_call=1, and faster).
-        gui: open PyBullet's GUI window instead of the headless DIRECT mode. Needs a display.
-        n_arms: arms in the world (>= 1).
+        world: the physics step (0.001 s for 1 kHz); `gui` opens PyBullet's GUI window instead of the
+            headless DIRECT mode and needs a display; `steps_per_call` physics steps advance with the same
+            torque in one `step` (a zero-order hold done inside PyBullet through its numSubSteps,
+            bit-identical to calling `step` that many times with steps_per_call=1, and faster).
     """
 
-    def __init__(
-        self,
-        spec: RobotSpec,
-        time_step_s: float = 1e-3,
-        gui: bool = False,
-        steps_per_call: int = 1,
-        n_arms: int = 1,
-    ) -> None:
-        if gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
+    def __init__(self, spec: RobotSpec, world: SimWorld = DEFAULT_WORLD) -> None:
+        if world.gui and sys.platform.startswith("linux") and not os.environ.get("DISPLAY"):
             raise RuntimeError(
                 "render_mode='human' needs a display (PyBullet GUI), but DISPLAY is not set; "
                 "use render_mode='rgb_array' for headless rendering"
             )
-        check_world(steps_per_call=steps_per_call, n_arms=n_arms)
         if spec.with_rotor_inertia:
             raise ValueError("rotor_inertia needs backend='mujoco': PyBullet has no joint armature")
         self.spec = spec
-        self.time_step_s = float(time_step_s)
-        self._cid = pybullet.connect(pybullet.GUI if gui else pybullet.DIRECT)
+        self.time_step_s = float(world.time_step_s)
+        self._cid = pybullet.connect(pybullet.GUI if world.gui else pybullet.DIRECT)
         if self._cid < 0:
             raise RuntimeError("could not connect to a PyBullet physics server")
         self._open = True
         cid = self._cid
         pybullet.setGravity(0.0, 0.0, GRAVITY_MPS2, physicsClientId=cid)
-        self.steps_per_call = int(steps_per_call)
+        self.steps_per_call = int(world.steps_per_call)
         pybullet.setPhysicsEngineParameter(
             fixedTimeStep=self.time_step_s * self.steps_per_call,
             numSubSteps=self.steps_per_call if self.steps_per_call > 1 else 0,
             physicsClientId=cid,
         )
         try:
-            self.arms = [_load_arm(cid, spec, base) for base in arm_base_positions(n_arms)]
+            self.arms = [_load_arm(cid, spec, base) for base in arm_base_positions(world.n_arms)]
         except Exception:
             self.close()
             raise

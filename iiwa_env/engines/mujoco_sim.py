@@ -17,12 +17,12 @@ from iiwa_env.engines.mujoco_model import OBSTACLE_PREFIX, PAYLOAD_BODY, compile
 from iiwa_env.perturbations import Dynamics
 from iiwa_env.robots import RobotSpec
 from iiwa_env.scenes import Scene
-from iiwa_env.world import check_world
+from iiwa_env.world import DEFAULT_WORLD, SimWorld
 
 
 class MujocoSim:
-    """`n_arms` copies of one arm, each its own MuJoCo model and data, stepped at `time_step_s`,
-    `steps_per_call` steps per `step` (the torque held over them). The arguments and methods are
+    """`world.n_arms` copies of one arm, each its own MuJoCo model and data, stepped at `world.time_step_s`,
+    `world.steps_per_call` steps per `step` (the torque held over them). The arguments and methods are
     `BulletSim`'s; `gui` (a window) and rendering are not offered on this backend. With `background`
     the arms are stepped only by `step_background_rows` (`threads`: the rollout's C threads).
 
@@ -32,23 +32,19 @@ class MujocoSim:
     def __init__(
         self,
         spec: RobotSpec,
-        time_step_s: float = 1e-3,
-        gui: bool = False,
-        steps_per_call: int = 1,
-        n_arms: int = 1,
+        world: SimWorld = DEFAULT_WORLD,
         *,
         background: BackgroundTorques | None = None,
         threads: int = 0,
     ) -> None:
-        if gui:
+        if world.gui:
             raise ValueError("render_mode='human' needs backend='pybullet': the MuJoCo backend has no window")
-        check_world(steps_per_call=steps_per_call, n_arms=n_arms)
         self._mujoco = import_mujoco()
         self.spec = spec
-        self.time_step_s = float(time_step_s)
-        self.steps_per_call = int(steps_per_call)
+        self.time_step_s = float(world.time_step_s)
+        self.steps_per_call = int(world.steps_per_call)
         self.background = background
-        self.models = [compile_arm(spec, self.time_step_s, background) for _ in range(n_arms)]
+        self.models = [compile_arm(spec, self.time_step_s, background) for _ in range(world.n_arms)]
         self.datas = [self._mujoco.MjData(model) for model in self.models]
         self.ee_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, spec.ee_frame)
         self.payload_body = self._mujoco.mj_name2id(self.models[0], self._mujoco.mjtObj.mjOBJ_BODY, PAYLOAD_BODY)
@@ -58,7 +54,7 @@ class MujocoSim:
         self._link_inertias = model0.body_inertia[self._link_bodies].copy()
         self._threads = threads
         self._rollout = _BackgroundRollout(self, threads) if background is not None else None
-        self._dynamics: list[Dynamics | None] = [None] * n_arms  # the last given, kept over a recompile
+        self._dynamics: list[Dynamics | None] = [None] * world.n_arms  # the last given, kept over a recompile
         self._obstacle_geoms: dict[int, int] = {}  # geom id -> its primitive's index in the scene
         self._mj_step = self._mujoco.mj_step
         self._cache_arm0()
