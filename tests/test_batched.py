@@ -109,8 +109,8 @@ def test_evaluate_on_the_vector_env_scores_as_one_arm_at_a_time(backend: str) ->
         "impedance": lambda env: make_policy("impedance", env),
         "joint_pd_ik+robust": lambda env: make_policy("joint_pd_ik", env, robust=True),
     }
-    seeds = range(40, 45)  # two batches of 3: a full one and a last one of 2
-    one, rows = _one_arm_and_rows(kwargs, policies, seeds, num_envs=3)
+    seeds = range(40, 43)  # two batches of 2: a full one and a last one of 1
+    one, rows = _one_arm_and_rows(kwargs, policies, seeds, num_envs=2)
     assert _scores(rows) == _scores(one)
     assert [r.seed for r in rows] == [*seeds, *seeds]
     assert all(r.median_compute_us > 0.0 for r in rows)

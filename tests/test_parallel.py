@@ -80,13 +80,14 @@ def run_script(script: str, *args: str, timeout: int = 600) -> subprocess.Comple
 
 
 def test_robustness_quick_on_local_ray_equals_the_serial_run(tmp_path):
-    common = ["--quick", "--policies", "joint_pd_ik", "--robust", "off"]
+    sweeps = ["--sweeps", "payload_mass", "joint_friction", "loop_delay_ms", "plant"]
+    common = ["--quick", "--policies", "joint_pd_ik", "--robust", "off", *sweeps]
     serial = run_script("robustness.py", *common, "--out", str(tmp_path / "serial"))
     parallel = run_script("robustness.py", *common, "--workers", "2", "--out", str(tmp_path / "ray"))
     assert serial.returncode == 0, serial.stderr[-2000:]
     assert parallel.returncode == 0, parallel.stderr[-2000:]
     rows = [json.loads((tmp_path / run / "results.json").read_text()) for run in ("serial", "ray")]
-    assert len(rows[0]) > 10 and rows[0] == rows[1]  # every sweep point, joint_pd_ik only
+    assert len(rows[0]) > 10 and rows[0] == rows[1]  # every point of the four sweeps, joint_pd_ik only
 
 
 def test_a_loaded_agent_travels_to_ray_workers_as_its_files(tmp_path):

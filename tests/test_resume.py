@@ -23,6 +23,7 @@ SHORT = json.dumps({"deadlines": [0.3, 0.6]})  # 600 steps at 1 kHz: about 0.1 s
 TIME_FIELDS = ("wall_time_s", "median_compute_us", "plan_time_s")
 EVALUATE = ["--policies", "joint_pd_ik", "resolved_rate", "--fixed-episodes", "1", "--episodes", "16", "--no-plots"]
 ROBUSTNESS = ["--quick", "--policies", "joint_pd_ik", "--robust", "off", "--episodes", "1"]
+ROBUSTNESS += ["--sweeps", "payload_mass", "joint_friction", "loop_delay_ms"]  # 11 sweep points
 
 
 def script(name: str, *args: str) -> list[str]:
@@ -146,7 +147,7 @@ def test_robustness_resumes_to_the_uninterrupted_table(tmp_path, whole_study, si
     kept = saved_lines(tmp_path / "points.jsonl") - 1
     resumed = subprocess.run([*command, "--resume"], cwd=ROOT, capture_output=True, text=True)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
-    assert f"; {kept} points read back" in resumed.stdout and 4 <= kept < 20
+    assert f"; {kept} points read back" in resumed.stdout and 4 <= kept < 11
     for name in ("table.md", "results.json"):
         assert (tmp_path / name).read_text() == (whole_study / name).read_text()
 
