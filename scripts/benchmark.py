@@ -12,6 +12,7 @@
     python scripts/benchmark.py ik                   # position IK on every arm of the catalogue
     python scripts/benchmark.py pose-ik [ARM ...]    # pose IK on TRAC-IK's protocol (default: iiwa14 panda)
     python scripts/benchmark.py ray --episodes 2     # robustness.py's quick sweep, serial and on Ray
+    python scripts/benchmark.py dagger --episodes 16 # DAgger's rollouts: one arm against 4 and 8 (the rl extra)
 
 Every rate is the median over --repeats runs. Peers (panda-gym PandaReach-v3, Gymnasium-Robotics
 FetchReach-v4) and SB3's SubprocVecEnv are measured when installed (`pip install -e ".[bench]"`,
@@ -29,7 +30,7 @@ from pathlib import Path
 from cli_common import fail
 
 PROG = "benchmark.py"
-SUITES = ("all", "engines", "goal-types", "batched", "policies", "laws", "agent", "ik", "pose-ik", "ray")
+SUITES = ("all", "engines", "goal-types", "batched", "policies", "laws", "agent", "ik", "pose-ik", "ray", "dagger")
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
@@ -68,6 +69,7 @@ def main(argv: list[str] | None = None) -> int:
         "ik": ik,
         "pose-ik": pose_ik,
         "ray": ray,
+        "dagger": dagger,
     }[args.suite]
     text, figures = run(args, calls, repeats)
     print(text)
@@ -198,6 +200,19 @@ def ray(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, dict]:
     except ImportError:
         fail(PROG, 'Ray is not installed: pip install -e ".[scale]"')
     return "\n".join(scale.ray_markdown(fig)[1:]), fig
+
+
+def dagger(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, dict]:
+    try:
+        from baselines.benchmarks import dagger_rollouts as suite
+    except ImportError:
+        fail(PROG, 'DAgger needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
+    episodes = args.episodes or (8 if args.quick else 16)
+    try:
+        fig = suite.dagger_rollout_figures(episodes, 1 if args.quick else repeats)
+    except ValueError as error:
+        fail(PROG, str(error))
+    return "\n".join(suite.dagger_rollout_markdown(fig)), fig
 
 
 if __name__ == "__main__":

@@ -53,6 +53,12 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     )
     parser.add_argument("--eval-episodes", type=int, default=20, help="learner-only episodes after each round")
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--num-envs",
+        type=int,
+        default=1,
+        help="arms whose episodes are played at once on the vector env (a divisor of --episodes-per-round)",
+    )
     parser.add_argument("--threads", type=int, default=1, help="torch threads")
     parser.add_argument("--max-wall-minutes", type=float, default=None, help="stop after the round that passes it")
     parser.add_argument("--out", default=None, help="output folder (default runs/dagger)")
@@ -105,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
             seed=args.seed,
             final_updates=args.final_updates,
             obs_feature=args.obs_feature,
+            num_envs=args.num_envs,
         )
         probe = gym.make(args.env_id, **env_kwargs)
         try:

@@ -134,6 +134,8 @@ def test_the_final_fit_lowers_the_loss_and_a_resumed_run_refits_to_the_same_acto
         (["--expert", "lqr"], "unknown expert 'lqr'"),
         (["--rounds", "0"], "rounds must be an integer >= 1"),
         (["--net-arch", "a,b"], "--net-arch must be comma-separated integers"),
+        (["--num-envs", "0"], "num_envs must be a whole number of arms >= 1"),
+        (["--num-envs", "7"], "episodes_per_round a multiple of num_envs"),
         (["--expert", "joint_pd_ik", "--expert-gains", '{"kd": 1e9}'], "unstable"),
         (
             ["--expert", "goal_impedance", "--expert-gains", '{"stiffness_npm": -1}'],

@@ -49,22 +49,29 @@ def algorithm_classes() -> dict[str, type]:
 
 
 def deterministic_action(model: Any, obs_norm: np.ndarray) -> np.ndarray:
-    """`model.predict(obs_norm, deterministic=True)[0]` for one normalised flat observation. For an actor-critic
-    policy with a Gaussian head and no squashing (PPO, A2C: the action is the actor's mean, clipped to the
-    action space), the actor's layers alone: the same float32 operations without predict's per-call mode
-    switch and distribution objects, which cost most of a step at 1 kHz (`scripts/benchmark.py --agent-only`). Any other
-    policy goes through `predict`."""
+    """`model.predict(obs_norm, deterministic=True)[0]` for one normalised flat observation
+    (`deterministic_actions` of it as one row)."""
+    rows = deterministic_actions(model, np.asarray(obs_norm).reshape(1, -1))
+    return rows.reshape(model.policy.action_space.shape)
+
+
+def deterministic_actions(model: Any, obs_norm_rows: np.ndarray) -> np.ndarray:
+    """`model.predict(obs_norm_rows, deterministic=True)[0]` for normalised flat observations, one per row. For an
+    actor-critic policy with a Gaussian head and no squashing (PPO, A2C: the action is the actor's mean, clipped
+    to the action space), the actor's layers alone: the same float32 operations without predict's per-call mode
+    switch and distribution objects, which cost most of a step at 1 kHz (`scripts/benchmark.py --agent-only`). Any
+    other policy goes through `predict`."""
     import torch
     from stable_baselines3.common.distributions import DiagGaussianDistribution
 
     policy = model.policy
     gaussian = isinstance(getattr(policy, "action_dist", None), DiagGaussianDistribution)
     if not gaussian or policy.squash_output or not hasattr(policy, "mlp_extractor"):
-        return model.predict(obs_norm, deterministic=True)[0]
+        return model.predict(obs_norm_rows, deterministic=True)[0]
     with torch.no_grad():
-        obs = torch.as_tensor(np.asarray(obs_norm).reshape(1, -1)).float()
+        obs = torch.as_tensor(np.asarray(obs_norm_rows)).float()
         latent = policy.mlp_extractor.forward_actor(policy.extract_features(obs, policy.pi_features_extractor))
-        mean = policy.action_net(latent).numpy().reshape(policy.action_space.shape)
+        mean = policy.action_net(latent).numpy()
     return np.clip(mean, policy.action_space.low, policy.action_space.high)
 
 

@@ -35,9 +35,10 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines.evaluation.episode import run_episode
-from baselines.learning.agents import deterministic_action, training_interface
+from baselines.learning.agents import deterministic_action, deterministic_actions, training_interface
 from baselines.learning.feature_envs import FeatureObservation
 from baselines.learning.run_folder import RunFolder
+from baselines.learning.vector_rollout import ArmRollout, VectorRollouts, rollouts_rows
 from baselines.policies.experts import EXPERTS, RobustGoalImpedance
 from baselines.policies.features import RobustTerms, check_feature_name, make_feature
 from baselines.policies.scripted import make_policy
@@ -69,6 +70,9 @@ class DaggerConfig:
     final_updates: int = 0
     obs_feature: str | None = None
     """A feature of `baselines.policies.features.FEATURES` appended to what the learner sees, or None."""
+    num_envs: int = 1
+    """Arms whose episodes are played at once on the vector env (`vector_rollout`); 1: one env, one episode at a
+    time. Round 0 gives the same data either way; later rounds' mixtures draw in another order."""
 
     def __post_init__(self) -> None:
         for name in ("rounds", "episodes_per_round", "updates_per_round", "batch_size"):
@@ -81,6 +85,14 @@ class DaggerConfig:
         if self.eval_episodes < 0 or self.seed < 0 or self.final_updates < 0:
             raise ValueError("eval_episodes, seed and final_updates must be >= 0")
         check_feature_name(self.obs_feature)
+        if isinstance(self.num_envs, bool) or not isinstance(self.num_envs, int) or self.num_envs < 1:
+            raise ValueError(f"num_envs must be a whole number of arms >= 1, got {self.num_envs!r}")
+        if self.num_envs > 1 and (self.expert not in EXPERTS or self.episodes_per_round % self.num_envs):
+            raise ValueError(
+                f"num_envs > 1 needs an expert of {sorted(EXPERTS)} (one per arm) and episodes_per_round a multiple "
+                f"of num_envs, got expert {self.expert!r}, episodes_per_round {self.episodes_per_round}, "
+                f"num_envs {self.num_envs}"
+            )
 
 
 class Learner:
@@ -102,6 +114,10 @@ class Learner:
     def act(self, seen: np.ndarray) -> np.ndarray:
         """The action, in [-1, 1], for what the actor sees (`seen(obs)`)."""
         return np.clip(deterministic_action(self.model, self.normalizer.normalize_obs(seen)), -1.0, 1.0)
+
+    def act_rows(self, seen_rows: np.ndarray) -> np.ndarray:
+        """`act` of each row, in one call of the actor."""
+        return np.clip(deterministic_actions(self.model, self.normalizer.normalize_obs(seen_rows)), -1.0, 1.0)
 
     def mean_action(self, obs_norm: torch.Tensor) -> torch.Tensor:
         """The actor's mean action for normalised observations (what `predict(deterministic=True)` gives
@@ -271,6 +287,7 @@ def train_dagger(
     env = gym.make(env_id, **env_kwargs)
     learner = make_learner(env_id, env_kwargs, config)
     expert = make_expert(config.expert, env, config.expert_gains, feature=learner.feature)
+    vector = make_vector_rollouts(env_id, env_kwargs, config)
     run = RunFolder(out)
     rng = np.random.default_rng(config.seed)
     if resume and run.dagger_state_path.is_file():
@@ -284,7 +301,7 @@ def train_dagger(
     save = {"env_id": env_id, "env_kwargs": env_kwargs, "interface": interface}  # what save_run writes
     try:
         for round_index in range(progress.next_round, config.rounds):
-            line = dagger_round(env, expert, learner, progress, round_index, config=config, rng=rng)
+            line = dagger_round(env, expert, learner, progress, round_index, config=config, rng=rng, vector=vector)
             success, errors = score(env, learner, eval_seeds) if eval_seeds else (float("nan"), None)
             if errors is None:
                 errors = np.full(env.unwrapped.task.n_goals, np.nan)
@@ -316,6 +333,8 @@ def train_dagger(
             )
     finally:
         env.close()
+        if vector is not None:
+            vector.vec_env.close()
     return learner
 
 
@@ -353,6 +372,43 @@ def final_fit(
     log(f"final fit: {config.final_updates} annealed updates, loss {loss:.4f}, {progress.wall_s / 60.0:.1f} min")
 
 
+def round_episodes(
+    env: Any,
+    expert: Any,
+    learner: Learner,
+    *,
+    vector: VectorRollouts | None,
+    driven: bool,
+    beta: float,
+    rng: np.random.Generator,
+    seeds: list[int],
+) -> list[tuple[np.ndarray, np.ndarray, dict]]:
+    """The round's episodes, one per seed in order: on `env` one at a time, or on `vector`'s arms a batch at a
+    time. `driven`: the learner drives with probability 1 - beta (else the expert always does)."""
+    if vector is None:
+        driver = learner.act if driven else None
+        return [
+            rollout(env, expert, driver, beta, rng, seed, seen=learner.seen, feature=learner.feature) for seed in seeds
+        ]
+    n_arms = len(vector.arms)
+    act_rows = learner.act_rows if driven else None
+    return [
+        episode
+        for start in range(0, len(seeds), n_arms)
+        for episode in rollouts_rows(vector.vec_env, vector.arms, act_rows, beta, rng, seeds[start : start + n_arms])
+    ]
+
+
+def make_vector_rollouts(env_id: str, env_kwargs: dict, config: DaggerConfig) -> VectorRollouts | None:
+    """`config.num_envs` arms of `env_id`'s vector env, each with its own expert and feature (None for one arm)."""
+    if config.num_envs == 1:
+        return None
+    vec_env = gym.make_vec(env_id, num_envs=config.num_envs, vectorization_mode="vector_entry_point", **env_kwargs)
+    features = [make_feature(config.obs_feature, vec_env) for _ in range(config.num_envs)]
+    arms = [ArmRollout(make_expert(config.expert, vec_env, config.expert_gains, feature=f), f) for f in features]
+    return VectorRollouts(vec_env, arms)
+
+
 def dagger_round(
     env: Any,
     expert: Any,
@@ -362,17 +418,18 @@ def dagger_round(
     *,
     config: DaggerConfig,
     rng: np.random.Generator,
+    vector: VectorRollouts | None = None,
 ) -> str:
-    """One round: `config.episodes_per_round` episodes driven by the expert (round 0) or the beta mixture,
-    their states labelled by the expert and added to `progress`, then the actor refitted on all of it.
-    Returns the round's log line."""
+    """One round: `config.episodes_per_round` episodes (on `vector`'s arms when given) driven by the expert
+    (round 0) or the beta mixture, their states labelled by the expert and added to `progress`, then the actor
+    refitted on all of it. Returns the round's log line."""
     beta = config.beta_decay**round_index
-    driver = None if round_index == 0 else learner.act
+    seeds = list(range(progress.train_seed, progress.train_seed + config.episodes_per_round))
+    episodes = round_episodes(
+        env, expert, learner, vector=vector, driven=round_index > 0, beta=beta, rng=rng, seeds=seeds
+    )
     new_obs, new_act, driver_success = [], [], []
-    for _ in range(config.episodes_per_round):
-        obs, act, info = rollout(
-            env, expert, driver, beta, rng, progress.train_seed, seen=learner.seen, feature=learner.feature
-        )
+    for obs, act, info in episodes:
         progress.train_seed += 1
         progress.env_steps += len(obs)
         new_obs.append(obs)
