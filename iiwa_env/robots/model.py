@@ -97,12 +97,7 @@ class RobotModel:
 
     def fk_rows(self, q: np.ndarray) -> np.ndarray:
         """`fk` of each row of q (batch, n) [rad]: end-effector positions (batch, 3) [m]."""
-        model, data, frame = self.model, self.data, self.ee_frame_id
-        p_world_ee = np.empty((q.shape[0], 3))
-        for row, q_row in enumerate(q):
-            pin.forwardKinematics(model, data, q_row)
-            p_world_ee[row] = pin.updateFramePlacement(model, data, frame).translation
-        return p_world_ee
+        return np.array([self.fk(q_row) for q_row in q]).reshape(len(q), 3)
 
     def fk_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """End-effector position p_world_ee [m], (3,), and orientation R_world_ee, (3, 3), at q [rad]."""
@@ -112,13 +107,9 @@ class RobotModel:
 
     def fk_pose_rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`fk_pose` of each row of q (batch, n) [rad]: positions (batch, 3) [m], rotations (batch, 3, 3)."""
-        model, data, frame = self.model, self.data, self.ee_frame_id
-        p_world_ee, rotation_world_ee = np.empty((q.shape[0], 3)), np.empty((q.shape[0], 3, 3))
-        for row, q_row in enumerate(q):
-            pin.forwardKinematics(model, data, q_row)
-            placement = pin.updateFramePlacement(model, data, frame)
-            p_world_ee[row], rotation_world_ee[row] = placement.translation, placement.rotation
-        return p_world_ee, rotation_world_ee
+        poses = [self.fk_pose(q_row) for q_row in q]
+        p_world_ee = np.array([p for p, _ in poses]).reshape(len(q), 3)
+        return p_world_ee, np.array([rotation for _, rotation in poses]).reshape(len(q), 3, 3)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Linear end-effector Jacobian, world-aligned, shape (3, n) [m/rad]."""
@@ -160,11 +151,7 @@ class RobotModel:
 
     def gravity_rows(self, q: np.ndarray) -> np.ndarray:
         """`gravity` of each row of q (batch, n) [rad]: g (batch, n) [N m]."""
-        model, data = self.model, self.data
-        g_nm = np.empty(q.shape)
-        for row, q_row in enumerate(q):
-            g_nm[row] = pin.computeGeneralizedGravity(model, data, q_row)  # a view of data.g: copied here
-        return g_nm
+        return np.array([self.gravity(q_row) for q_row in q]).reshape(q.shape)
 
     def rnea(self, q: np.ndarray, dq: np.ndarray, ddq: np.ndarray) -> np.ndarray:
         """Inverse dynamics M(q) ddq + C(q, dq) dq + g(q) [N m], shape (n,)."""
