@@ -85,6 +85,42 @@ def test_clearance_agrees_with_pybullets_closest_points() -> None:
     assert near >= 3  # some of the postures come close to an obstacle
 
 
+def _sphere_at_gap(collision: ArmCollision, q: np.ndarray, gap_m: float, radius_m: float = 0.05) -> Scene:
+    """A sphere whose surface is `gap_m` from the arm at q, along the line from the arm's nearest point to a probe
+    sphere's centre (the closest direction of a convex hull to a sphere)."""
+    nearest = collision.clearance(q)
+    direction = nearest.p_world_obstacle - nearest.p_world_link
+    centre = nearest.p_world_link + (gap_m + radius_m) * direction / np.linalg.norm(direction)
+    return Scene("gap", (Sphere(tuple(centre), radius_m),))
+
+
+def test_a_contact_is_a_touch_not_pybullets_points_still_apart() -> None:
+    """PyBullet keeps manifold points a few mm apart (positive contactDistance); 1.5 mm apart is no contact, and
+    1.5 mm of overlap is, on the link the coal distance names."""
+    q = np.array([0.3, 0.6, 0.0, -1.2, 0.0, 0.8, 0.0])
+    probe = Scene("probe", (Sphere((0.75, 0.1, 0.35), 0.05),))
+    model = RobotModel(IIWA14)
+    collision = ArmCollision(model, probe)
+    link = collision.clearance(q).link
+    env = gym.make("IiwaReach-v0", scene=probe)
+    env.reset(seed=0)
+    sim = env.unwrapped.sim
+    found = {}
+    for gap_m in (0.0015, -0.0015):
+        scene = _sphere_at_gap(collision, q, gap_m)
+        assert ArmCollision(model, scene).clearance(q).distance_m == pytest.approx(gap_m, abs=5e-4)
+        sim.load_scene(scene)
+        sim.reset_state(q, np.zeros(7))
+        pybullet.performCollisionDetection(physicsClientId=sim.client_id)
+        points = [p[8] for p in pybullet.getContactPoints(bodyA=sim.robot_id, physicsClientId=sim.client_id)]
+        found[gap_m] = (points, sim.obstacle_contact())
+    env.close()
+    apart, touching = found[0.0015], found[-0.0015]
+    assert apart[0] and min(apart[0]) > 0.0  # PyBullet reports points that are still apart ...
+    assert apart[1] is None  # ... which are no contact
+    assert min(touching[0]) < 0.0 and touching[1] == (link, 0)
+
+
 @pytest.mark.parametrize("goal_type", ["position", "pose"])
 def test_random_goals_have_a_configuration_clear_of_the_scene(goal_type: str) -> None:
     env_id = "IiwaPoseReach-v0" if goal_type == "pose" else "IiwaReach-v0"

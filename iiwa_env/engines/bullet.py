@@ -356,12 +356,13 @@ class BulletSim:
 
     def obstacle_contact(self) -> tuple[str, int] | None:
         """A contact between arm 0 and the scene after the last step, as (the URDF link's name, the obstacle's
-        index in the scene), or None."""
+        index in the scene), or None. A contact is a point at a distance <= 0: PyBullet also keeps manifold points
+        that are still apart, up to its contact processing threshold (millimetres), which are no touch."""
         if not self._obstacle_ids:
             return None
         cid = self.client_id
         for point in pybullet.getContactPoints(bodyA=self.robot_id, physicsClientId=cid):
-            if point[2] in self._obstacle_index:
+            if point[2] in self._obstacle_index and point[8] <= 0.0:  # point[8]: contactDistance [m]
                 link = point[3]
                 if link < 0:
                     name = pybullet.getBodyInfo(self.robot_id, physicsClientId=cid)[0].decode()
