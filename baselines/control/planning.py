@@ -141,7 +141,7 @@ class JointPlanner:
         middle = self.plan(way_out[-1], np.array([way[-1] for way in ways_in]), **search)
         reached = int(np.argmin([np.max(np.abs(way[-1] - middle[-1])) for way in ways_in]))
         path = np.vstack([way_out[:-1], middle, ways_in[reached][-2::-1]])
-        return path[np.r_[True, np.any(np.diff(path, axis=0) != 0.0, axis=1)]]  # no zero-length step
+        return without_repeats(path)
 
     def retreat(self, q: np.ndarray) -> np.ndarray:
         """Configurations (k, n) [rad] from q whose end effector moves RETREAT_STEP_M at a time along the horizontal
@@ -191,7 +191,7 @@ class JointPlanner:
             if first >= last:
                 continue
             candidate = np.vstack([path[: first + 1], q_a, q_b, path[last:]])
-            candidate = candidate[np.r_[True, np.any(np.diff(candidate, axis=0) != 0.0, axis=1)]]
+            candidate = without_repeats(candidate)
             candidate_cost = cost(candidate)
             if candidate_cost < path_cost and self._edge_free(q_a, q_b):
                 path, path_cost = candidate, candidate_cost
@@ -248,6 +248,11 @@ class JointPlanner:
         info.setStateValidityCheckingResolution(self.resolution_rad / space.getMaximumExtent())
         setup.setPlanner(og.RRTConnect(info) if self.planner == "RRTConnect" else og.RRTstar(info))
         return setup, space
+
+
+def without_repeats(path: np.ndarray) -> np.ndarray:
+    """The path without its zero-length steps (a waypoint equal to the one before it)."""
+    return path[np.r_[True, np.any(np.diff(path, axis=0) != 0.0, axis=1)]]
 
 
 def _shortcut_ends(
