@@ -504,6 +504,15 @@ class CartesianController(Controller):
             state, laws.task_error(state, ref.p_des, ref.rotation_des), xdot_des, ref.q_post, ref.dq_post
         )
 
+    def task_terms(self, reference: TaskReference) -> dict[str, Any]:
+        """The law's keywords every Cartesian law takes: the plan's task error and velocity, and the gains'
+        inertia weighting."""
+        return {
+            "task_error": reference.task_error,
+            "xdot_des": reference.xdot_des,
+            "inertia_weighted": self.gains.inertia_weighted,
+        }
+
     def velocity_band(self, q: np.ndarray, speed_fraction: float, limit_margin_rad: np.ndarray) -> laws.VelocityBand:
         """The joint velocities [rad/s] the law keeps to at q: speed_fraction of the limits, and slower
         toward a near position limit, keeping `limit_margin_rad` from it (`laws.velocity_band`)."""
@@ -539,7 +548,7 @@ class ResolvedRate(CartesianController):
 
     def terms(self, reference: Any, q: np.ndarray, dq: np.ndarray, *, limit_margin_rad: Any) -> dict[str, Any]:
         g = self.gains
-        _, task_error, xdot_des, q_post, dq_post = reference
+        q_post, dq_post = reference.q_post, reference.dq_post
         null_velocity = None
         if self.has_null_space:
             null_velocity = laws.limit_avoidance_velocity(
@@ -556,8 +565,7 @@ class ResolvedRate(CartesianController):
         if g.speed_gain is not None:
             brake = laws.SpeedBrake(laws.VelocityBand.symmetric(self._speed_fraction(g.brake_fraction)), g.speed_gain)
         return {
-            "task_error": task_error,
-            "xdot_des": xdot_des,
+            **self.task_terms(reference),
             "task_gain": g.task_gain,
             "kd": g.kd,
             "pinv_damping_m": g.pinv_damping_m,
@@ -565,7 +573,6 @@ class ResolvedRate(CartesianController):
             "null_velocity": null_velocity,
             "band": self.velocity_band(q, g.speed_fraction, limit_margin_rad),
             "brake": brake,
-            "inertia_weighted": g.inertia_weighted,
         }
 
 
@@ -579,21 +586,19 @@ class Impedance(CartesianController):
 
     def terms(self, reference: Any, q: np.ndarray, dq: np.ndarray, *, limit_margin_rad: Any) -> dict[str, Any]:
         g = self.gains
-        _, task_error, xdot_des, q_post, dq_post = reference
+        q_post, dq_post = reference.q_post, reference.dq_post
         posture = None
         if g.posture_damping is not None and self.has_null_space:
             posture = laws.PostureTerm(
                 self.posture_velocity(q, q_post, dq_post), g.posture_damping, g.projector_damping_m
             )
         return {
-            "task_error": task_error,
-            "xdot_des": xdot_des,
+            **self.task_terms(reference),
             "stiffness": g.stiffness,
             "cartesian_damping": g.cartesian_damping,
             "joint_damping_gain": g.joint_damping_gain,
             "brake": laws.SpeedBrake(self.velocity_band(q, g.speed_fraction, limit_margin_rad), g.speed_gain),
             "posture": posture,
-            "inertia_weighted": g.inertia_weighted,
         }
 
 
