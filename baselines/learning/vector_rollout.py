@@ -31,6 +31,7 @@ class ArmRollout:
     feature: Any = None
 
     def seen(self, obs: np.ndarray) -> np.ndarray:
+        """What the learner sees of this arm's observation (a stateful feature takes it once per step)."""
         return obs if self.feature is None else self.feature(obs)
 
 
