@@ -127,7 +127,7 @@ def test_a_joint_at_its_stop_gets_the_floor_solved_for_the_arm_it_leaves(seed: i
     assert np.all(force >= -scale)  # the stop row's own force is not in the torque
 
 
-def test_the_floor_has_a_stop_row_only_for_a_joint_at_its_limit() -> None:
+def test_the_floor_has_a_stop_row_only_for_a_joint_resting_at_its_limit() -> None:
     model = RobotModel(ROBOTS["iiwa14"])
     avoidance = ObstacleAvoidance(model, SCENE, LoopTiming(1e-3, 0.0))
     lower, upper = np.asarray(model.spec.position_limits)
@@ -138,6 +138,10 @@ def test_the_floor_has_a_stop_row_only_for_a_joint_at_its_limit() -> None:
     stops = rows.jac[rows.supplied]
     np.testing.assert_array_equal(stops, [np.eye(7)[1], -np.eye(7)[5]])
     assert not rows.supplied[: len(rows.supplied) - 2].any() and np.all(rows.rate_min[rows.supplied] == 0.0)
+    striking = np.zeros(7)
+    striking[5] = 0.5  # joint 6 moving into its upper stop: the strike is the engine's, no row
+    rows = avoidance.rows(q, striking)
+    np.testing.assert_array_equal(rows.jac[rows.supplied], [np.eye(7)[1]])
 
 
 def test_the_detection_distance_bounds_every_point_speed() -> None:

@@ -8,9 +8,10 @@ its law, the least joint torque that keeps
 - every joint within SPEED_FRACTION of its speed limit (a law held at an obstacle pushes on; without these rows
   the floor turned that push into sliding along the obstacle at up to 4.5x the speed limits),
 
-solved for the arm as it can move: a joint at a position limit is held there by the engine's stop, so its row
-(the rate away from the stop, floored at 0) takes part in the solve with the stop's force, not the law's. Solved
-as if that joint were free, the floor's force went partly into the stop, and a link slid to 0.6 mm of a board.
+solved for the arm as it can move: a joint resting at a position limit is held there by the engine's stop, so
+its row (the rate away from the stop, floored at 0) takes part in the solve with the stop's force, not the
+law's. Solved as if that joint were free, the floor's force went partly into the stop, and a link slid to 0.6 mm
+of a board.
 
 The distances, witness points and rate Jacobians come from Pinocchio with coal on the controller's own model
 (`iiwa_env.robots.collision.ArmCollision`), every control period.
@@ -53,8 +54,12 @@ SPEED_FRACTION = 0.9
 """Among obstacles, every joint is held within this fraction of its speed limit."""
 
 STOP_TOLERANCE_RAD = 1e-3
-"""A joint this close to a position limit is at its stop: the engine holds it there like a wall, so the floor
-solves its rows for the arm with that joint stopped (a row whose force the stop supplies)."""
+"""A joint this close to a position limit [rad] is at its stop, which the engine holds like a wall."""
+
+STOP_REST_RADPS = 0.01
+"""A joint at its stop moving into it no faster than this [rad/s] rests there: the floor solves its rows for the
+arm with that joint stopped. A faster one is striking the stop, whose impulse is the engine's alone (a floor
+solved as if the stop held it gave a 1.8x speed spike at the strike)."""
 
 
 class ObstacleAvoidance:
@@ -90,7 +95,7 @@ class ObstacleAvoidance:
         -xi (d - d_s), then each joint's speed, |dq_j| <= SPEED_FRACTION dq_max,j, then the joints at a stop
         (rows the stop supplies)."""
         near = self.collision.near_pairs(q, self.detection_m(dq))
-        speed, stops = self._speed_rows, self._stop_rows(q)
+        speed, stops = self._speed_rows, self._stop_rows(q, dq)
         if not len(near.distance_m) and stops is None:
             return speed
         approach_min = -APPROACH_GAIN_PER_S * (near.distance_m - CLEARANCE_MARGIN_M)
@@ -100,11 +105,13 @@ class ObstacleAvoidance:
         supplied = np.concatenate([np.zeros(len(rate_min), dtype=bool), np.ones(len(stops), dtype=bool)])
         return laws.FloorRows(np.vstack([jac, stops]), np.concatenate([rate_min, np.zeros(len(stops))]), supplied)
 
-    def _stop_rows(self, q: np.ndarray) -> np.ndarray | None:
-        """One row per joint at a stop (within STOP_TOLERANCE_RAD of a position limit): the rate away from the
-        stop, +dq_j at the lower limit and -dq_j at the upper, floored at 0; None where no joint is at one."""
+    def _stop_rows(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray | None:
+        """One row per joint resting at a stop (within STOP_TOLERANCE_RAD of a position limit, moving into it no
+        faster than STOP_REST_RADPS): the rate away from the stop, +dq_j at the lower limit and -dq_j at the
+        upper, floored at 0; None where no joint rests at one."""
         lower, upper = self._limits_rad
         sign = np.where(q <= lower + STOP_TOLERANCE_RAD, 1.0, 0.0) - np.where(q >= upper - STOP_TOLERANCE_RAD, 1.0, 0.0)
+        sign[sign * dq < -STOP_REST_RADPS] = 0.0
         if not sign.any():
             return None
         return np.diag(sign)[sign != 0.0]
