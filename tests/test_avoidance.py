@@ -91,59 +91,6 @@ def test_the_floor_lifts_each_row_to_its_floor_with_the_least_force(seed: int, k
     assert np.any(force > scale)  # a real case: some row was lifted
 
 
-@settings(max_examples=60, deadline=None)
-@given(st.integers(0, 2**32 - 1), st.integers(1, 4), st.integers(0, 6), st.sampled_from([-1.0, 1.0]))
-def test_a_joint_at_its_stop_gets_the_floor_solved_for_the_arm_it_leaves(seed: int, k: int, j: int, side: float):
-    """Joint j pressed hard into its stop with a stop row whose force is the plant's. The plant: a = M^-1 (tau - b),
-    unless that drives joint j into its stop, which then holds it (a_j = 0, the other joints from the reduced
-    dynamics M_FF a_F = (tau - b)_F). After the floor every other row's acceleration in that plant is at least its
-    floor, and the torque added is J^T f of those rows alone."""
-    rng = np.random.default_rng(seed)
-    n = 7
-    mass, jac = _spd(rng, n), rng.normal(size=(k, n)) * 0.5
-    dq, tau, bias = rng.normal(size=n), rng.normal(size=n) * 20.0, rng.normal(size=n)
-    dq[j] = 0.0
-    tau[j] = bias[j] + side * 1e4  # into the stop: +1 the upper one, -1 the lower
-    stop = -side * np.eye(n)[j]  # the rate away from the stop
-    free = np.arange(n) != j
-
-    def plant_accel(torque: np.ndarray) -> np.ndarray:
-        accel = np.linalg.solve(mass, torque - bias)
-        if side * accel[j] <= 0.0:  # away from the stop: the joint is free
-            return accel
-        accel = np.zeros(n)
-        accel[free] = np.linalg.solve(mass[np.ix_(free, free)], (torque - bias)[free])
-        return accel
-
-    rate_min = rng.uniform(-1.0, 0.2, k)
-    rate_min[0] = jac[0] @ dq + (jac[0] @ plant_accel(tau) + 5.0) / 600.0  # a real case: row 0 below its floor
-    rows = laws.FloorRows(np.vstack([jac, stop]), np.concatenate([rate_min, [0.0]]), np.arange(k + 1) == k)
-    out = laws.rate_floor(tau, dq, rows=rows, mass=mass, bias_nm=bias, bandwidth_per_s=600.0, sweeps=400)
-    floor = 600.0 * (rows.rate_min[:k] - jac @ dq)
-    scale = 1e-5 * (1.0 + np.abs(floor).max())
-    assert out is not tau and np.all(jac @ plant_accel(out) >= floor - scale)
-    force = np.linalg.lstsq(jac.T, out - tau, rcond=None)[0]
-    np.testing.assert_allclose(jac.T @ force, out - tau, atol=1e-6 * (1.0 + np.abs(out - tau).max()))
-    assert np.all(force >= -scale)  # the stop row's own force is not in the torque
-
-
-def test_the_floor_has_a_stop_row_only_for_a_joint_resting_at_its_limit() -> None:
-    model = RobotModel(ROBOTS["iiwa14"])
-    avoidance = ObstacleAvoidance(model, SCENE, LoopTiming(1e-3, 0.0))
-    lower, upper = np.asarray(model.spec.position_limits)
-    q = 0.5 * (lower + upper)
-    assert avoidance.rows(q, np.zeros(7)).supplied is None
-    q[5], q[1] = upper[5], lower[1] + 0.5e-3
-    rows = avoidance.rows(q, np.zeros(7))
-    stops = rows.jac[rows.supplied]
-    np.testing.assert_array_equal(stops, [np.eye(7)[1], -np.eye(7)[5]])
-    assert not rows.supplied[: len(rows.supplied) - 2].any() and np.all(rows.rate_min[rows.supplied] == 0.0)
-    striking = np.zeros(7)
-    striking[5] = 0.5  # joint 6 moving into its upper stop: the strike is the engine's, no row
-    rows = avoidance.rows(q, striking)
-    np.testing.assert_array_equal(rows.jac[rows.supplied], [np.eye(7)[1]])
-
-
 def test_the_detection_distance_bounds_every_point_speed() -> None:
     """No hull point moves faster than sum_j |dq_j| L_j: at 200 random states the largest |d_dot| of any pair
     is within the bound, and the bound is tight to a factor of 4 at the speed limits."""

@@ -6,12 +6,7 @@ its law, the least joint torque that keeps
 - every link-obstacle distance d approaching no faster than xi (d - d_s) (a velocity damper: a pair slows
   exponentially as it nears the margin d_s = CLEARANCE_MARGIN_M and is pushed back inside it), and
 - every joint within SPEED_FRACTION of its speed limit (a law held at an obstacle pushes on; without these rows
-  the floor turned that push into sliding along the obstacle at up to 4.5x the speed limits),
-
-solved for the arm as it can move: a joint resting at a position limit is held there by the engine's stop, so
-its row (the rate away from the stop, floored at 0) takes part in the solve with the stop's force, not the
-law's. Solved as if that joint were free, the floor's force went partly into the stop, and a link slid to 0.6 mm
-of a board.
+  the floor turned that push into sliding along the obstacle at up to 4.5x the speed limits).
 
 The distances, witness points and rate Jacobians come from Pinocchio with coal on the controller's own model
 (`iiwa_env.robots.collision.ArmCollision`), every control period.
@@ -53,14 +48,6 @@ MIN_APPROACH_MPS = 0.1
 SPEED_FRACTION = 0.9
 """Among obstacles, every joint is held within this fraction of its speed limit."""
 
-STOP_TOLERANCE_RAD = 1e-3
-"""A joint this close to a position limit [rad] is at its stop, which the engine holds like a wall."""
-
-STOP_REST_RADPS = 0.01
-"""A joint at its stop moving into it no faster than this [rad/s] rests there: the floor solves its rows for the
-arm with that joint stopped. A faster one is striking the stop, whose impulse is the engine's alone (a floor
-solved as if the stop held it gave a 1.8x speed spike at the strike)."""
-
 
 class ObstacleAvoidance:
     """The clearance floor of `model`'s arm among `scene`'s obstacles at `timing` (see the module docstring)."""
@@ -73,7 +60,6 @@ class ObstacleAvoidance:
         n = model.n_joints
         speed_min = -SPEED_FRACTION * np.asarray(model.spec.velocity_limits)
         self._speed_rows = laws.FloorRows(np.vstack([np.eye(n), -np.eye(n)]), np.concatenate([speed_min, speed_min]))
-        self._limits_rad = np.asarray(model.spec.position_limits, dtype=np.float64)
         self.floor_steps = 0  # control periods in which the floor added a torque
 
     @property
@@ -92,29 +78,13 @@ class ObstacleAvoidance:
 
     def rows(self, q: np.ndarray, dq: np.ndarray) -> laws.FloorRows:
         """The rates floored at (q [rad], dq [rad/s]): each pair within the detection distance, d_dot >=
-        -xi (d - d_s), then each joint's speed, |dq_j| <= SPEED_FRACTION dq_max,j, then the joints at a stop
-        (rows the stop supplies)."""
+        -xi (d - d_s), then each joint's speed, |dq_j| <= SPEED_FRACTION dq_max,j."""
         near = self.collision.near_pairs(q, self.detection_m(dq))
-        speed, stops = self._speed_rows, self._stop_rows(q, dq)
-        if not len(near.distance_m) and stops is None:
+        speed = self._speed_rows
+        if not len(near.distance_m):
             return speed
         approach_min = -APPROACH_GAIN_PER_S * (near.distance_m - CLEARANCE_MARGIN_M)
-        jac, rate_min = np.vstack([near.jac_distance, speed.jac]), np.concatenate([approach_min, speed.rate_min])
-        if stops is None:
-            return laws.FloorRows(jac, rate_min)
-        supplied = np.concatenate([np.zeros(len(rate_min), dtype=bool), np.ones(len(stops), dtype=bool)])
-        return laws.FloorRows(np.vstack([jac, stops]), np.concatenate([rate_min, np.zeros(len(stops))]), supplied)
-
-    def _stop_rows(self, q: np.ndarray, dq: np.ndarray) -> np.ndarray | None:
-        """One row per joint resting at a stop (within STOP_TOLERANCE_RAD of a position limit, moving into it no
-        faster than STOP_REST_RADPS): the rate away from the stop, +dq_j at the lower limit and -dq_j at the
-        upper, floored at 0; None where no joint rests at one."""
-        lower, upper = self._limits_rad
-        sign = np.where(q <= lower + STOP_TOLERANCE_RAD, 1.0, 0.0) - np.where(q >= upper - STOP_TOLERANCE_RAD, 1.0, 0.0)
-        sign[sign * dq < -STOP_REST_RADPS] = 0.0
-        if not sign.any():
-            return None
-        return np.diag(sign)[sign != 0.0]
+        return laws.FloorRows(np.vstack([near.jac_distance, speed.jac]), np.concatenate([approach_min, speed.rate_min]))
 
     def torque(self, q: np.ndarray, dq: np.ndarray, tau_nm: np.ndarray, mass: np.ndarray | None = None) -> np.ndarray:
         """The law's torque tau_nm [N m] at (q [rad], dq [rad/s]) with the floor added; `mass` is M(q) where the

@@ -266,13 +266,10 @@ def limit_avoidance_velocity(
 
 class FloorRows(NamedTuple):
     """k rates r = J dq that `rate_floor` keeps at or above r_min: J (k, n) [m/rad or rad/rad] and r_min (k,)
-    [m/s or rad/s] (an obstacle's distance, a joint's speed limit). `supplied` (k,) bool, or None for none: the
-    rows whose force the plant supplies itself, a joint held at its stop; they take part in the solve, so that
-    the other rows' forces act on the arm as it can move, and add no torque."""
+    [m/s or rad/s] (an obstacle's distance, a joint's speed limit)."""
 
     jac: np.ndarray
     rate_min: np.ndarray
-    supplied: np.ndarray | None = None
 
 
 def rate_floor(
@@ -293,8 +290,7 @@ def rate_floor(
     J-dot dq left out (second order in the speed). The forces f >= 0 are the least that lift every row to its
     floor, f_i = 0 on a row above it: the linear complementarity problem of A = J M^-1 J^T, solved by projected
     Gauss-Seidel (`sweeps` passes) over the rows below their floor, growing the set while a row falls below.
-    The torque added is J^T f over the rows but the `supplied` ones, whose force is the plant's. A state with
-    every row above its floor, or only supplied rows lifted, gets `tau_nm` itself back: the law unchanged.
+    A state with every row above its floor gets `tau_nm` itself back: the law unchanged.
     """
     jac = rows.jac
     if not len(jac):
@@ -315,10 +311,7 @@ def rate_floor(
         if not below.any():
             break
         active |= below
-    if rows.supplied is None:
-        return tau_nm + jac.T @ force
-    applied = ~rows.supplied
-    return tau_nm + jac[applied].T @ force[applied] if force[applied].any() else tau_nm
+    return tau_nm + jac.T @ force
 
 
 def _room_for(dq_task: np.ndarray, dq_null: np.ndarray, dq_max: np.ndarray) -> np.ndarray:
