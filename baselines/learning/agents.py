@@ -48,9 +48,11 @@ def algorithm_classes() -> dict[str, type]:
     return algos
 
 
-def deterministic_action(model: Any, obs_norm: np.ndarray) -> np.ndarray:
-    """`model.predict(obs_norm, deterministic=True)[0]` for one normalised flat observation
-    (`deterministic_actions` of it as one row)."""
+def deterministic_action(model: Any, obs_norm: Any) -> np.ndarray:
+    """`model.predict(obs_norm, deterministic=True)[0]` for one normalised observation: `deterministic_actions` of
+    it as one row where the actor's layers give the action, else `predict` itself (a goal dict, say)."""
+    if not _acts_by_its_layers(model):
+        return model.predict(obs_norm, deterministic=True)[0]
     rows = deterministic_actions(model, np.asarray(obs_norm).reshape(1, -1))
     return rows.reshape(model.policy.action_space.shape)
 
@@ -62,17 +64,24 @@ def deterministic_actions(model: Any, obs_norm_rows: np.ndarray) -> np.ndarray:
     switch and distribution objects, which cost most of a step at 1 kHz (`scripts/benchmark.py --agent-only`). Any
     other policy goes through `predict`."""
     import torch
-    from stable_baselines3.common.distributions import DiagGaussianDistribution
 
-    policy = model.policy
-    gaussian = isinstance(getattr(policy, "action_dist", None), DiagGaussianDistribution)
-    if not gaussian or policy.squash_output or not hasattr(policy, "mlp_extractor"):
+    if not _acts_by_its_layers(model):
         return model.predict(obs_norm_rows, deterministic=True)[0]
+    policy = model.policy
     with torch.no_grad():
         obs = torch.as_tensor(np.asarray(obs_norm_rows)).float()
         latent = policy.mlp_extractor.forward_actor(policy.extract_features(obs, policy.pi_features_extractor))
         mean = policy.action_net(latent).numpy()
     return np.clip(mean, policy.action_space.low, policy.action_space.high)
+
+
+def _acts_by_its_layers(model: Any) -> bool:
+    """Whether the deterministic action is the actor's mean, clipped: a Gaussian head without squashing."""
+    from stable_baselines3.common.distributions import DiagGaussianDistribution
+
+    policy = model.policy
+    gaussian = isinstance(getattr(policy, "action_dist", None), DiagGaussianDistribution)
+    return gaussian and not policy.squash_output and hasattr(policy, "mlp_extractor")
 
 
 def training_interface(env: Any) -> dict[str, Any]:
