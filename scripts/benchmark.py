@@ -204,9 +204,12 @@ def ray(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, dict]:
 
 def dagger(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, dict]:
     try:
+        import torch
+
         from baselines.benchmarks import dagger_rollouts as suite
     except ImportError:
         fail(PROG, 'DAgger needs stable-baselines3: pip install torch==2.13.0 && pip install -e ".[rl]"')
+    torch.set_num_threads(1)  # as scripts/clone.py by default
     episodes = args.episodes or (8 if args.quick else 16)
     try:
         fig = suite.dagger_rollout_figures(episodes, 1 if args.quick else repeats)

@@ -8,7 +8,6 @@ import time
 
 import gymnasium as gym
 import numpy as np
-import torch
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines.evaluation.tables import markdown_table
@@ -30,13 +29,13 @@ def _round_seconds(env, expert, learner, vector, *, driven: bool, seeds: list[in
 
 def dagger_rollout_figures(episodes: int, repeats: int, arm_counts: tuple[int, ...] = (1, 4, 8)) -> dict:
     """Median seconds per episode for each arm count and driver; every repeat plays each count in turn on the
-    same seeds (`episodes`, a multiple of every count)."""
+    same seeds (`episodes`, a multiple of every count). The caller sets torch's threads (scripts/benchmark.py: 1,
+    as scripts/clone.py by default)."""
     if any(episodes % n for n in arm_counts):
         raise ValueError(f"episodes must be a multiple of every arm count {arm_counts}, got {episodes}")
     env = gym.make(ENV_ID, **ENV_KWARGS)
     learner = make_learner(ENV_ID, ENV_KWARGS, DaggerConfig(expert=EXPERT))
     expert = make_expert(EXPERT, env)
-    torch.set_num_threads(1)  # as scripts/clone.py by default
     vectors = {
         n: make_vector_rollouts(
             ENV_ID, ENV_KWARGS, DaggerConfig(expert=EXPERT, episodes_per_round=episodes, num_envs=n)
