@@ -17,20 +17,27 @@ pytest.importorskip("stable_baselines3")
 import iiwa_env  # noqa: F401
 from baselines.evaluation.episode import run_episode
 from baselines.learning.agents import load_agent
-from baselines.learning.dagger import DaggerConfig, fit_actor, make_learner, rollout, train_dagger
+from baselines.learning.dagger import DaggerConfig, fit_actor, make_learner, train_dagger
+from baselines.learning.vector_rollout import ArmRollout, OneArm, rollouts_rows
 from baselines.policies.scripted import make_policy
 
 ROOT = Path(__file__).resolve().parents[1]
 SHORT = {"goal_sampling": "random", "deadlines": [0.3, 0.6]}  # 60 decisions per episode at 100 Hz
 
 
+def _episode(env, expert, act_rows, beta, rng, seed):
+    """One DAgger episode on the single env: (what the learner saw, the expert's labels, the last info)."""
+    (episode,) = rollouts_rows(OneArm(env), [ArmRollout(expert)], act_rows, beta, rng, [seed])
+    return episode
+
+
 def test_rollout_labels_every_visited_state_with_the_experts_action():
     env = gym.make("IiwaReachRL-v0", **SHORT)
     expert = make_policy("joint_pd_ik", env)
     rng = np.random.default_rng(0)
-    wrong = lambda obs: -np.ones(7, dtype=np.float32)  # noqa: E731  (a learner that drives elsewhere)
-    visited, labels, _ = rollout(env, expert, wrong, 0.0, rng, seed=5)
-    visited_by_expert, labels_expert, _ = rollout(env, expert, None, 1.0, rng, seed=5)
+    wrong = lambda rows: -np.ones((len(rows), 7), dtype=np.float32)  # noqa: E731  (a learner that drives elsewhere)
+    visited, labels, _ = _episode(env, expert, wrong, 0.0, rng, seed=5)
+    visited_by_expert, labels_expert, _ = _episode(env, expert, None, 1.0, rng, seed=5)
     assert len(visited) == len(labels) == 60
     assert np.abs(visited - visited_by_expert).max() > 0.01  # the learner really drove
     # the labels are the expert's answers at the learner's states (its plan is fixed at reset)
@@ -45,7 +52,7 @@ def test_fit_brings_the_actor_to_the_experts_actions():
     env = gym.make("IiwaReachRL-v0", **SHORT)
     expert = make_policy("joint_pd_ik", env)
     rng = np.random.default_rng(1)
-    batches = [rollout(env, expert, None, 1.0, rng, seed) for seed in range(4)]
+    batches = [_episode(env, expert, None, 1.0, rng, seed) for seed in range(4)]
     env.close()
     obs, act = np.concatenate([b[0] for b in batches]), np.concatenate([b[1] for b in batches])
     config = DaggerConfig(updates_per_round=300, batch_size=64, net_arch=(64, 64))

@@ -1,7 +1,10 @@
 """DAgger's episodes on the vector env (baselines.learning.vector_rollout): each arm's data are the single env's
-episode of its seed, and a run on N arms fits the same actor in round 0. Needs the `rl` extra (CI installs it)."""
+episode of its seed, a run on N arms fits the same actor in round 0, and a run on one arm is a plain episode loop's.
+Needs the `rl` extra (CI installs it)."""
 
 from __future__ import annotations
+
+from dataclasses import replace
 
 import gymnasium as gym
 import numpy as np
@@ -10,9 +13,8 @@ import pytest
 pytest.importorskip("stable_baselines3")
 
 import iiwa_env  # noqa: F401
-from baselines.learning.dagger import DaggerConfig, make_expert, make_learner, rollout, train_dagger
-from baselines.learning.vector_rollout import ArmRollout, rollouts_rows
-from baselines.policies.features import make_feature
+from baselines.learning.dagger import DaggerConfig, make_expert, make_learner, make_vector_rollouts, train_dagger
+from baselines.learning.vector_rollout import ArmRollout, OneArm, VectorArms, rollouts_rows
 
 SHORT = {"goal_sampling": "random", "deadlines": [0.3, 0.6]}  # 60 decisions per episode at 100 Hz
 ROBUST = {  # the robust expert's env: no background torques, a payload and friction drawn at each reset
@@ -29,27 +31,56 @@ SEEDS = [21, 22, 23]
 
 def _rows_and_singles(env_kwargs: dict, expert: str, feature: str | None, *, beta: float, driven: bool):
     """The same three episodes played on a vector env of three arms and one at a time on the single env."""
-    config = DaggerConfig(expert=expert, obs_feature=feature, net_arch=(32, 32))
+    config = DaggerConfig(
+        expert=expert, obs_feature=feature, net_arch=(32, 32), num_envs=len(SEEDS), episodes_per_round=len(SEEDS)
+    )
     learner = make_learner("IiwaReachRL-v0", env_kwargs, config)
-    vec_env = gym.make_vec("IiwaReachRL-v0", num_envs=len(SEEDS), vectorization_mode="vector_entry_point", **env_kwargs)
-    arms = []
-    for _ in SEEDS:
-        arm_feature = make_feature(feature, vec_env)
-        arms.append(ArmRollout(make_expert(expert, vec_env, feature=arm_feature), arm_feature))
     act_rows = learner.act_rows if driven else None
-    rows = rollouts_rows(vec_env, arms, act_rows, beta, np.random.default_rng(0), SEEDS)
-    vec_env.close()
     env = gym.make("IiwaReachRL-v0", **env_kwargs)
-    single_expert = make_expert(expert, env, feature=learner.feature)
-    driver = learner.act if driven else None
-    singles = [
-        rollout(
-            env, single_expert, driver, beta, np.random.default_rng(0), seed, seen=learner.seen, feature=learner.feature
-        )
-        for seed in SEEDS
-    ]
+    vector = make_vector_rollouts(env, env_id="IiwaReachRL-v0", env_kwargs=env_kwargs, config=config)
+    assert isinstance(vector.arms_env, VectorArms)
+    rows = rollouts_rows(vector.arms_env, vector.arms, act_rows, beta, np.random.default_rng(0), SEEDS)
+    vector.arms_env.close()
+    one = make_vector_rollouts(env, env_id="IiwaReachRL-v0", env_kwargs=env_kwargs, config=replace(config, num_envs=1))
+    assert isinstance(one.arms_env, OneArm)
+    singles = [rollouts_rows(one.arms_env, one.arms, act_rows, beta, np.random.default_rng(0), [s])[0] for s in SEEDS]
     env.close()
     return rows, singles
+
+
+def _plain_episode(env, expert, learner, beta: float, rng, seed: int):
+    """DAgger's episode written as a plain loop on the single env, the reference of the rows on one arm."""
+    obs, info = env.reset(seed=seed)
+    expert.reset(obs, info)
+    seen, labels = [], []
+    done = False
+    while not done:
+        seen.append(obs)
+        labels.append(expert(obs))
+        action = labels[-1] if rng.random() < beta else learner.act(obs)
+        obs, _, terminated, truncated, info = env.step(action)
+        done = terminated or truncated
+    return np.asarray(seen, dtype=np.float32), np.asarray(labels, dtype=np.float32), info
+
+
+def test_the_rows_on_one_arm_are_a_plain_episode_loop_to_the_bit():
+    """beta = 0.5: the learner and the expert share the driving, drawn in the loop's order from one generator."""
+    learner = make_learner("IiwaReachRL-v0", SHORT, DaggerConfig(net_arch=(32, 32)))
+    env = gym.make("IiwaReachRL-v0", **SHORT)
+    expert = make_expert("goal_impedance", env)
+    (seen, labels, info), *_ = rollouts_rows(
+        OneArm(env), [ArmRollout(expert)], learner.act_rows, 0.5, np.random.default_rng(7), [SEEDS[0]]
+    )
+    seen_plain, labels_plain, info_plain = _plain_episode(env, expert, learner, 0.5, np.random.default_rng(7), SEEDS[0])
+    env.close()
+    assert len(seen) >= 60
+    np.testing.assert_array_equal(seen, seen_plain)
+    np.testing.assert_array_equal(labels, labels_plain)
+    np.testing.assert_array_equal(info["deadline_errors"], info_plain["deadline_errors"])
+    env = gym.make("IiwaReachRL-v0", **SHORT)
+    driven_by_expert, _, _ = _plain_episode(env, expert, learner, 1.0, np.random.default_rng(7), SEEDS[0])
+    env.close()
+    assert np.abs(seen - driven_by_expert).max() > 0.01  # the learner really drove some steps
 
 
 @pytest.mark.parametrize(
@@ -58,8 +89,9 @@ def _rows_and_singles(env_kwargs: dict, expert: str, feature: str | None, *, bet
         (SHORT, "goal_impedance", None),
         (SHORT, "goal_posture_rate", "goal_posture"),
         (ROBUST, "robust_goal_impedance", "robust_terms"),  # a stateful feature sharing its estimate per arm
+        (SHORT, "impedance", None),  # a scripted baseline: one controller per arm, planned at each arm's reset
     ],
-    ids=["goal_impedance", "goal_posture_rate", "robust_goal_impedance"],
+    ids=["goal_impedance", "goal_posture_rate", "robust_goal_impedance", "impedance"],
 )
 def test_the_experts_episodes_on_the_vector_env_are_the_single_envs_to_the_bit(env_kwargs, expert, feature):
     rows, singles = _rows_and_singles(env_kwargs, expert, feature, beta=1.0, driven=False)
@@ -101,5 +133,3 @@ def test_num_envs_is_refused_where_it_cannot_run():
         DaggerConfig(num_envs=0)
     with pytest.raises(ValueError, match="episodes_per_round a multiple of num_envs"):
         DaggerConfig(episodes_per_round=5, num_envs=2)
-    with pytest.raises(ValueError, match="needs an expert of"):
-        DaggerConfig(expert="joint_pd_ik", episodes_per_round=4, num_envs=2)

@@ -11,7 +11,7 @@ import numpy as np
 
 import iiwa_env  # noqa: F401  (registers the env ids)
 from baselines.evaluation.tables import markdown_table
-from baselines.learning.dagger import DaggerConfig, make_expert, make_learner, make_vector_rollouts, round_episodes
+from baselines.learning.dagger import DaggerConfig, make_learner, make_vector_rollouts, round_episodes
 
 ENV_ID = "IiwaReachRL-v0"
 ENV_KWARGS = {"goal_sampling": "random"}
@@ -19,11 +19,11 @@ ENV_KWARGS = {"goal_sampling": "random"}
 EXPERT = "goal_impedance"
 
 
-def _round_seconds(env, expert, learner, vector, *, driven: bool, seeds: list[int]) -> float:
+def _round_seconds(learner, vector, *, driven: bool, seeds: list[int]) -> float:
     """Wall seconds per episode of one round's episodes on `seeds`."""
     rng = np.random.default_rng(0)
     start = time.perf_counter()
-    round_episodes(env, expert, learner, vector=vector, driven=driven, beta=0.0, rng=rng, seeds=seeds)
+    round_episodes(vector, learner, driven=driven, beta=0.0, rng=rng, seeds=seeds)
     return (time.perf_counter() - start) / len(seeds)
 
 
@@ -35,10 +35,12 @@ def dagger_rollout_figures(episodes: int, repeats: int, arm_counts: tuple[int, .
         raise ValueError(f"episodes must be a multiple of every arm count {arm_counts}, got {episodes}")
     env = gym.make(ENV_ID, **ENV_KWARGS)
     learner = make_learner(ENV_ID, ENV_KWARGS, DaggerConfig(expert=EXPERT))
-    expert = make_expert(EXPERT, env)
     vectors = {
         n: make_vector_rollouts(
-            ENV_ID, ENV_KWARGS, DaggerConfig(expert=EXPERT, episodes_per_round=episodes, num_envs=n)
+            env,
+            env_id=ENV_ID,
+            env_kwargs=ENV_KWARGS,
+            config=DaggerConfig(expert=EXPERT, episodes_per_round=episodes, num_envs=n),
         )
         for n in arm_counts
     }
@@ -48,13 +50,10 @@ def dagger_rollout_figures(episodes: int, repeats: int, arm_counts: tuple[int, .
         for driven in (False, True):
             for n, vector in vectors.items():
                 key = f"{'learner' if driven else 'expert'}@{n}"
-                samples.setdefault(key, []).append(
-                    _round_seconds(env, expert, learner, vector, driven=driven, seeds=seeds)
-                )
-    env.close()
+                samples.setdefault(key, []).append(_round_seconds(learner, vector, driven=driven, seeds=seeds))
     for vector in vectors.values():
-        if vector is not None:
-            vector.vec_env.close()
+        vector.arms_env.close()
+    env.close()
     medians = {key: statistics.median(values) for key, values in samples.items()}
     return {"episodes": episodes, "repeats": repeats, "arm_counts": list(arm_counts), "s_per_episode": medians}
 

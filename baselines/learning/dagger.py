@@ -38,7 +38,7 @@ from baselines.evaluation.episode import run_episode
 from baselines.learning.agents import deterministic_action, deterministic_actions, training_interface
 from baselines.learning.feature_envs import FeatureObservation
 from baselines.learning.run_folder import RunFolder
-from baselines.learning.vector_rollout import ArmRollout, VectorRollouts, rollouts_rows
+from baselines.learning.vector_rollout import ArmRollout, OneArm, VectorArms, VectorRollouts, rollouts_rows
 from baselines.policies.experts import EXPERTS, RobustGoalImpedance
 from baselines.policies.features import RobustTerms, check_feature_name, make_feature
 from baselines.policies.scripted import make_policy
@@ -71,8 +71,8 @@ class DaggerConfig:
     obs_feature: str | None = None
     """A feature of `baselines.policies.features.FEATURES` appended to what the learner sees, or None."""
     num_envs: int = 1
-    """Arms whose episodes are played at once on the vector env (`vector_rollout`); 1: one env, one episode at a
-    time. Round 0 gives the same data either way; later rounds' mixtures draw in another order."""
+    """Arms whose episodes are played at once on the vector env (`vector_rollout`); 1: the single env, one episode at
+    a time. Round 0 gives the same data either way; later rounds' mixtures draw in another order."""
 
     def __post_init__(self) -> None:
         for name in ("rounds", "episodes_per_round", "updates_per_round", "batch_size"):
@@ -87,16 +87,15 @@ class DaggerConfig:
         check_feature_name(self.obs_feature)
         if isinstance(self.num_envs, bool) or not isinstance(self.num_envs, int) or self.num_envs < 1:
             raise ValueError(f"num_envs must be a whole number of arms >= 1, got {self.num_envs!r}")
-        if self.num_envs > 1 and (self.expert not in EXPERTS or self.episodes_per_round % self.num_envs):
+        if self.episodes_per_round % self.num_envs:
             raise ValueError(
-                f"num_envs > 1 needs an expert of {sorted(EXPERTS)} (one per arm) and episodes_per_round a multiple "
-                f"of num_envs, got expert {self.expert!r}, episodes_per_round {self.episodes_per_round}, "
-                f"num_envs {self.num_envs}"
+                f"num_envs {self.num_envs} needs episodes_per_round a multiple of num_envs, got episodes_per_round "
+                f"{self.episodes_per_round}"
             )
 
 
 class Learner:
-    """The PPO actor being fitted and the normaliser in front of it, as a policy for `rollout`; `feature`
+    """The PPO actor being fitted and the normaliser in front of it, as a policy for `score`; `feature`
     (or None) extends each env observation into what the actor sees (`seen`)."""
 
     def __init__(
@@ -136,41 +135,6 @@ class Learner:
         if self.feature is not None:
             self.feature.applied(action)
         return action
-
-
-def rollout(
-    env: Any,
-    expert: Any,
-    learner: Callable[[np.ndarray], np.ndarray] | None,
-    beta: float,
-    rng,
-    seed: int,
-    *,
-    seen: Callable[[Any], np.ndarray] | None = None,
-    feature: Any = None,
-) -> tuple[np.ndarray, np.ndarray, dict]:
-    """One episode: each step takes the expert's action with probability `beta` (always without a
-    learner), else the learner's, given what the learner sees (the observation, or `seen(obs)`). Returns
-    what the learner saw at each step, the expert's action there, and the last info. `feature`: the
-    learner's `Feature`, told of each episode's start and of every action taken (a stateful one, such as
-    `robust_terms`, tracks them; its estimate may be the expert's too)."""
-    obs, info = env.reset(seed=seed)
-    if feature is not None:
-        feature.reset()
-    expert.reset(obs, info)
-    observations, labels = [], []
-    done = False
-    while not done:
-        visible = obs if seen is None else seen(obs)  # first: a stateful feature updates the expert's estimate
-        label = expert(obs)
-        observations.append(visible)
-        labels.append(label)
-        act = label if learner is None or rng.random() < beta else learner(visible)
-        if feature is not None:
-            feature.applied(act)
-        obs, _, terminated, truncated, info = env.step(act)
-        done = terminated or truncated
-    return np.asarray(observations, dtype=np.float32), np.asarray(labels, dtype=np.float32), info
 
 
 def fit_actor(
@@ -217,7 +181,7 @@ def score(env: Any, learner: Learner, seeds: list[int]) -> tuple[float, np.ndarr
 def make_expert(name: str, env: Any, gains: dict | None = None, feature: Any = None) -> Any:
     """The expert by name on `env`: a Markov expert of `baselines.policies.experts.EXPERTS` (`gains`: fields of its
     gains class) or a scripted baseline (`gains`: `make_policy` keywords). `robust_goal_impedance` reads the
-    learner's `robust_terms` feature's estimate (`feature`), which `rollout` updates with the actions taken;
+    learner's `robust_terms` feature's estimate (`feature`), which the rollout updates with the actions taken;
     ValueError naming `obs_feature` for any other feature."""
     if name not in EXPERTS:
         return make_policy(name, env, **(gains or {}))
@@ -286,8 +250,7 @@ def train_dagger(
     start = time.perf_counter()
     env = gym.make(env_id, **env_kwargs)
     learner = make_learner(env_id, env_kwargs, config)
-    expert = make_expert(config.expert, env, config.expert_gains, feature=learner.feature)
-    vector = make_vector_rollouts(env_id, env_kwargs, config)
+    vector = make_vector_rollouts(env, env_id=env_id, env_kwargs=env_kwargs, config=config)
     run = RunFolder(out)
     rng = np.random.default_rng(config.seed)
     if resume and run.dagger_state_path.is_file():
@@ -301,7 +264,7 @@ def train_dagger(
     save = {"env_id": env_id, "env_kwargs": env_kwargs, "interface": interface}  # what save_run writes
     try:
         for round_index in range(progress.next_round, config.rounds):
-            line = dagger_round(env, expert, learner, progress, round_index, config=config, rng=rng, vector=vector)
+            line = dagger_round(vector, learner, progress, round_index, config=config, rng=rng)
             success, errors = score(env, learner, eval_seeds) if eval_seeds else (float("nan"), None)
             if errors is None:
                 errors = np.full(env.unwrapped.task.n_goals, np.nan)
@@ -332,9 +295,8 @@ def train_dagger(
                 save=save,
             )
     finally:
+        vector.arms_env.close()
         env.close()
-        if vector is not None:
-            vector.vec_env.close()
     return learner
 
 
@@ -373,61 +335,54 @@ def final_fit(
 
 
 def round_episodes(
-    env: Any,
-    expert: Any,
+    vector: VectorRollouts,
     learner: Learner,
     *,
-    vector: VectorRollouts | None,
     driven: bool,
     beta: float,
     rng: np.random.Generator,
     seeds: list[int],
 ) -> list[tuple[np.ndarray, np.ndarray, dict]]:
-    """The round's episodes, one per seed in order: on `env` one at a time, or on `vector`'s arms a batch at a
-    time. `driven`: the learner drives with probability 1 - beta (else the expert always does)."""
-    if vector is None:
-        driver = learner.act if driven else None
-        return [
-            rollout(env, expert, driver, beta, rng, seed, seen=learner.seen, feature=learner.feature) for seed in seeds
-        ]
+    """The round's episodes, one per seed in order, on `vector`'s arms a batch at a time (`rollouts_rows`).
+    `driven`: the learner drives with probability 1 - beta (else the expert always does)."""
     n_arms = len(vector.arms)
     act_rows = learner.act_rows if driven else None
     return [
         episode
         for start in range(0, len(seeds), n_arms)
-        for episode in rollouts_rows(vector.vec_env, vector.arms, act_rows, beta, rng, seeds[start : start + n_arms])
+        for episode in rollouts_rows(vector.arms_env, vector.arms, act_rows, beta, rng, seeds[start : start + n_arms])
     ]
 
 
-def make_vector_rollouts(env_id: str, env_kwargs: dict, config: DaggerConfig) -> VectorRollouts | None:
-    """`config.num_envs` arms of `env_id`'s vector env, each with its own expert and feature (None for one arm)."""
+def make_vector_rollouts(env: Any, *, env_id: str, env_kwargs: dict, config: DaggerConfig) -> VectorRollouts:
+    """Where a round's episodes are played: `env` itself for one arm (`OneArm`; a scene, which the native vector
+    env refuses, runs there too), else `config.num_envs` arms of `env_id`'s vector env with `env_kwargs`. Each arm
+    has its own expert and feature, bound to `env`'s observation layout and actuation, which every arm shares."""
     if config.num_envs == 1:
-        return None
-    vec_env = gym.make_vec(env_id, num_envs=config.num_envs, vectorization_mode="vector_entry_point", **env_kwargs)
-    features = [make_feature(config.obs_feature, vec_env) for _ in range(config.num_envs)]
-    arms = [ArmRollout(make_expert(config.expert, vec_env, config.expert_gains, feature=f), f) for f in features]
-    return VectorRollouts(vec_env, arms)
+        arms_env: OneArm | VectorArms = OneArm(env)
+    else:
+        vec_env = gym.make_vec(env_id, num_envs=config.num_envs, vectorization_mode="vector_entry_point", **env_kwargs)
+        arms_env = VectorArms(vec_env)
+    features = [make_feature(config.obs_feature, env) for _ in range(config.num_envs)]
+    arms = [ArmRollout(make_expert(config.expert, env, config.expert_gains, feature=f), f) for f in features]
+    return VectorRollouts(arms_env, arms)
 
 
 def dagger_round(
-    env: Any,
-    expert: Any,
+    vector: VectorRollouts,
     learner: Learner,
     progress: DaggerProgress,
     round_index: int,
     *,
     config: DaggerConfig,
     rng: np.random.Generator,
-    vector: VectorRollouts | None = None,
 ) -> str:
-    """One round: `config.episodes_per_round` episodes (on `vector`'s arms when given) driven by the expert
+    """One round: `config.episodes_per_round` episodes on `vector`'s arms, driven by the expert
     (round 0) or the beta mixture, their states labelled by the expert and added to `progress`, then the actor
     refitted on all of it. Returns the round's log line."""
     beta = config.beta_decay**round_index
     seeds = list(range(progress.train_seed, progress.train_seed + config.episodes_per_round))
-    episodes = round_episodes(
-        env, expert, learner, vector=vector, driven=round_index > 0, beta=beta, rng=rng, seeds=seeds
-    )
+    episodes = round_episodes(vector, learner, driven=round_index > 0, beta=beta, rng=rng, seeds=seeds)
     new_obs, new_act, driver_success = [], [], []
     for obs, act, info in episodes:
         progress.train_seed += 1

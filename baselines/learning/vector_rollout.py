@@ -1,25 +1,96 @@
-"""DAgger's episodes on N arms at once: one vector env step and one batched actor call per step for every arm.
+"""DAgger's episodes, played as rows: one step of every running arm and one actor call for all of them per step.
 
-`rollouts_rows(vec_env, arms, act_rows, beta, rng, seeds)` resets arm i with seeds[i] (the vector env seeds each
-arm's own stream, so arm i plays the single env's episode of that seed to the bit) and gives each arm what
-`dagger.rollout` gives one episode: what the learner saw at each step, the expert's action there, and the last
-info. Each arm keeps its own expert and feature (both may hold the episode's state); the learner's actions for
-every arm come from one call on the rows. With beta = 1 (no learner) or beta = 0 an arm's data equal the single
-env's to the bit; in between, the mixture draws one number per running arm per step, in arm order, so the draws
-differ from those of the same episodes played one at a time.
+`rollouts_rows(arms_env, arms, act_rows, beta, rng, seeds)` resets arm i with seeds[i] and gives each arm one
+episode: what the learner saw at each step, the expert's action there, and the last info. `arms_env` is one
+single env as a one-arm rows env (`OneArm`) or N arms of the native vector env (`VectorArms`, which seeds each
+arm's own stream, so arm i plays the single env's episode of that seed to the bit). Each arm keeps its own
+expert and feature (both may hold the episode's state); the learner's actions for every arm come from one call
+on the rows where it drives. Each step draws one number per running arm, in arm order, when the learner may drive
+(the expert's action with probability `beta`): on one arm, the draws of a plain episode loop.
 
-The vector env must autoreset on the next step (its default): an arm that has ended waits, with zero actions,
-for the others, and the rows of the step that resets it are not recorded.
+On the vector env an arm that has ended waits, with zero actions, for the others (it must autoreset on the next
+step, its default), and the rows of the step that resets it are not recorded.
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
+
+
+class ArmsEnv(Protocol):
+    """Arms stepped together: observations as rows (num_envs, obs_dim), each arm's info its own dict."""
+
+    num_envs: int
+    action_shape: tuple[int, ...]
+    """One arm's action shape."""
+
+    def reset_arms(self, seeds: Sequence[int]) -> tuple[np.ndarray, list[dict]]: ...
+
+    def step_arms(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Observation rows after the step, and which arms' episodes ended (terminated or truncated)."""
+        ...
+
+    def last_info(self, arm: int) -> dict: ...
+
+
+class OneArm:
+    """A single env (wrapped or not) as a one-arm `ArmsEnv`; its info is passed on as it is (a scene included)."""
+
+    num_envs = 1
+
+    def __init__(self, env: Any) -> None:
+        self.env = env
+        self.action_shape = env.action_space.shape
+        self._info: dict = {}
+
+    def reset_arms(self, seeds: Sequence[int]) -> tuple[np.ndarray, list[dict]]:
+        (seed,) = seeds
+        obs, self._info = self.env.reset(seed=seed)
+        return obs[None], [self._info]
+
+    def step_arms(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        obs, _, terminated, truncated, self._info = self.env.step(actions[0])
+        return obs[None], np.array([terminated or truncated])
+
+    def last_info(self, arm: int) -> dict:
+        return self._info
+
+    def close(self) -> None:
+        """Nothing: the env is its owner's to close."""
+
+
+class VectorArms:
+    """N arms of a vector env as an `ArmsEnv`: arm i's info is the i-th row of each per-arm entry (`arm_info`)."""
+
+    def __init__(self, vec_env: Any) -> None:
+        base = vec_env.unwrapped
+        if base.autoreset_mode != AutoresetMode.NEXT_STEP:
+            raise ValueError(
+                f"the vector env must autoreset on the next step, got autoreset_mode={base.autoreset_mode}"
+            )
+        self.vec_env = vec_env
+        self.num_envs = base.num_envs
+        self.action_shape = vec_env.single_action_space.shape
+        self._info: dict = {}
+
+    def reset_arms(self, seeds: Sequence[int]) -> tuple[np.ndarray, list[dict]]:
+        obs, self._info = self.vec_env.reset(seed=list(seeds))
+        return obs, [self.last_info(i) for i in range(self.num_envs)]
+
+    def step_arms(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        obs, _, terminated, truncated, self._info = self.vec_env.step(actions)
+        return obs, terminated | truncated
+
+    def last_info(self, arm: int) -> dict:
+        return arm_info(self._info, arm, self.num_envs)
+
+    def close(self) -> None:
+        self.vec_env.close()
 
 
 @dataclass
@@ -37,9 +108,9 @@ class ArmRollout:
 
 @dataclass
 class VectorRollouts:
-    """A vector env and one `ArmRollout` per arm: where DAgger plays a round's episodes N at a time."""
+    """Arms stepped together and one `ArmRollout` per arm: where DAgger plays a round's episodes."""
 
-    vec_env: Any
+    arms_env: OneArm | VectorArms
     arms: list[ArmRollout]
 
 
@@ -53,7 +124,7 @@ def arm_info(info: dict, arm: int, n_arms: int) -> dict:
 
 
 def rollouts_rows(
-    vec_env: Any,
+    arms_env: ArmsEnv,
     arms: Sequence[ArmRollout],
     act_rows: Callable[[np.ndarray], np.ndarray] | None,
     beta: float,
@@ -62,36 +133,35 @@ def rollouts_rows(
 ) -> list[tuple[np.ndarray, np.ndarray, dict]]:
     """One episode per arm (see the module docstring); `act_rows` maps the rows of what the learner sees to its
     actions (None: the expert drives every step, as in round 0). Returns (seen, labels, last info) per arm."""
-    base = vec_env.unwrapped
-    n_arms = base.num_envs
+    n_arms = arms_env.num_envs
     if len(arms) != n_arms or len(seeds) != n_arms:
         raise ValueError(f"arms and seeds must have one entry per arm ({n_arms}), got {len(arms)} and {len(seeds)}")
-    if base.autoreset_mode != AutoresetMode.NEXT_STEP:
-        raise ValueError(f"the vector env must autoreset on the next step, got autoreset_mode={base.autoreset_mode}")
-    obs, info = vec_env.reset(seed=list(seeds))
+    obs, infos = arms_env.reset_arms(seeds)
     for i, arm in enumerate(arms):
         if arm.feature is not None:
             arm.feature.reset()
-        arm.expert.reset(obs[i], arm_info(info, i, n_arms))
+        arm.expert.reset(obs[i], infos[i])
     seen: list[list[np.ndarray]] = [[] for _ in arms]
     labels: list[list[np.ndarray]] = [[] for _ in arms]
     last_info: list[dict] = [{} for _ in arms]
     running = np.ones(n_arms, dtype=bool)
-    action = np.zeros(vec_env.action_space.shape)  # float64, as the single env is given the expert's action
+    action = np.zeros((n_arms, *arms_env.action_shape))  # float64, as the expert's action
     while running.any():
-        rows = np.flatnonzero(running)
+        rows = np.flatnonzero(running).tolist()
         _label_rows(arms, obs, rows, seen, labels)
-        learner = None if act_rows is None else act_rows(np.stack([seen[i][-1] for i in rows]))
+        driven = [] if act_rows is None else [i for i in rows if not rng.random() < beta]
         action[:] = 0.0
-        for k, i in enumerate(rows.tolist()):
-            expert_drives = learner is None or rng.random() < beta
-            action[i] = labels[i][-1] if expert_drives else learner[k]
+        for i in rows:
+            action[i] = labels[i][-1]
+        if driven:  # the learner's actions only where it drives: one actor call for those rows
+            action[driven] = act_rows(np.stack([seen[i][-1] for i in driven]))
+        for i in rows:
             if arms[i].feature is not None:
                 arms[i].feature.applied(action[i])
-        obs, _, terminated, truncated, info = vec_env.step(action)
-        for i in np.flatnonzero(running & (terminated | truncated)).tolist():
+        obs, done = arms_env.step_arms(action)
+        for i in np.flatnonzero(running & done).tolist():
             running[i] = False
-            last_info[i] = arm_info(info, i, n_arms)
+            last_info[i] = arms_env.last_info(i)
     return [
         (np.asarray(s, dtype=np.float32), np.asarray(a, dtype=np.float32), last)
         for s, a, last in zip(seen, labels, last_info, strict=True)
@@ -99,10 +169,10 @@ def rollouts_rows(
 
 
 def _label_rows(
-    arms: Sequence[ArmRollout], obs: np.ndarray, rows: np.ndarray, seen: list[list], labels: list[list]
+    arms: Sequence[ArmRollout], obs: np.ndarray, rows: list[int], seen: list[list], labels: list[list]
 ) -> None:
     """Each running arm's view and its expert's label; the view first, since a stateful feature updates the
     estimate the robust expert shares with it."""
-    for i in rows.tolist():
+    for i in rows:
         seen[i].append(arms[i].seen(obs[i]))
         labels[i].append(arms[i].expert(obs[i]))
