@@ -46,6 +46,7 @@ class BatchedController:
         self.n_arms, self.n_joints = n_arms, first.n_joints
         self.tau_max_nm = first.tau_max_nm
         self.deadlines_s: np.ndarray | None = None
+        self._limit_margins_rad: np.ndarray | None = None  # every arm's margin, fixed by its plan at reset
 
     @property
     def robust(self) -> bool:
@@ -78,6 +79,8 @@ class BatchedController:
         for arm, controller in enumerate(self.arms):
             controller.reset(q[arm], goals[arm], deadlines_s[arm], None if before is None else before[arm])
         self.deadlines_s = np.array(deadlines_s)
+        margins = [controller.limit_margin_rad for controller in self.arms]
+        self._limit_margins_rad = None if margins[0] is None else rows_of(margins)
 
     def command(self, t_s: float | np.ndarray, q: np.ndarray, dq: np.ndarray) -> np.ndarray:
         """The joint torques (N, n) [N m] at times t_s [s] (one for all, or (N,)) and states q, dq (N, n)."""
@@ -87,11 +90,10 @@ class BatchedController:
         times = np.broadcast_to(np.asarray(t_s, dtype=np.float64), (self.n_arms,)).tolist()
         parts = [arm.reference_at(times[i], q[i], dq[i]) for i, arm in enumerate(self.arms)]
         reference = stack_term([part[0] for part in parts])
-        q_law = np.stack([part[1] for part in parts])
-        disturbance_nm = None if parts[0][2] is None else np.stack([part[2] for part in parts])
+        q_law = rows_of([part[1] for part in parts])
+        disturbance_nm = None if parts[0][2] is None else rows_of([part[2] for part in parts])
         first = self.arms[0]
-        margins = None if first.limit_margin_rad is None else np.stack([arm.limit_margin_rad for arm in self.arms])
-        terms = first.terms(reference, q_law, dq, limit_margin_rad=margins)
+        terms = first.terms(reference, q_law, dq, limit_margin_rad=self._limit_margins_rad)
         return first.finish(first.law_function(reference.state, dq, **terms), reference.state, disturbance_nm)
 
     def applied(self, tau_nm: np.ndarray) -> None:
@@ -110,13 +112,13 @@ class BatchedController:
     def reference_ee(self, t_s: float) -> np.ndarray | None:
         """Every arm's reference end-effector position (N, 3) [m] at t_s, where the law has one."""
         rows = [arm.reference_ee(t_s) for arm in self.arms]
-        return None if rows[0] is None else np.stack(rows)
+        return None if rows[0] is None else rows_of(rows)
 
     def reference_joints(self, t_s: float) -> tuple[np.ndarray, np.ndarray] | None:
         """Every arm's reference joint positions (N, n) [rad] and velocities (N, n) [rad/s] at t_s, where
         the law has them."""
         rows = [arm.reference_joints(t_s) for arm in self.arms]
-        return None if rows[0] is None else (np.stack([r[0] for r in rows]), np.stack([r[1] for r in rows]))
+        return None if rows[0] is None else (rows_of([r[0] for r in rows]), rows_of([r[1] for r in rows]))
 
     def _rows(self, name: str, value: Any) -> np.ndarray:
         rows = np.asarray(value, dtype=np.float64)
@@ -138,7 +140,16 @@ def stack_term(values: list[Any]) -> Any:
         if any(value != values[0] for value in values):
             raise ValueError(f"the arms disagree on a scalar term: {sorted(set(values))}")
         return values[0]
-    return np.stack(values)
+    return rows_of(values)
+
+
+def rows_of(arrays: list[np.ndarray]) -> np.ndarray:
+    """Arrays of one shape as the rows of one array (N, ...): `np.stack`'s result, by `np.array`, which copies
+    the same values at a third of `np.stack`'s overhead on 16 small arrays; ValueError on unequal shapes."""
+    rows = np.array(arrays)
+    if rows.dtype == object or rows.shape[1:] != np.shape(arrays[0]):
+        raise ValueError(f"the arms' terms must have one shape, got {sorted({np.shape(a) for a in arrays})}")
+    return rows
 
 
 def make_batched_controller(

@@ -114,15 +114,16 @@ class EpisodeResult:
 
 @dataclass
 class EpisodeRecord:
-    """What the episode loop keeps at each step; every score is computed after the loop."""
+    """What the episode loop keeps at each step; every score is computed after the loop. The per-joint series are a
+    list of one row per step (the single env's loop) or the array of those rows (the vector env's)."""
 
     times: list[float] = field(default_factory=list)
-    q: list[np.ndarray] = field(default_factory=list)
-    dq: list[np.ndarray] = field(default_factory=list)
-    p_world_ee: list[np.ndarray] = field(default_factory=list)
-    tau: list[np.ndarray] = field(default_factory=list)
-    clipped: list[np.ndarray] = field(default_factory=list)
-    at_limit: list[np.ndarray] = field(default_factory=list)
+    q: list[np.ndarray] | np.ndarray = field(default_factory=list)
+    dq: list[np.ndarray] | np.ndarray = field(default_factory=list)
+    p_world_ee: list[np.ndarray] | np.ndarray = field(default_factory=list)
+    tau: list[np.ndarray] | np.ndarray = field(default_factory=list)
+    clipped: list[np.ndarray] | np.ndarray = field(default_factory=list)
+    at_limit: list[np.ndarray] | np.ndarray = field(default_factory=list)
     compute_s: list[float] = field(default_factory=list)
     rotation_error_rad: list[float] = field(default_factory=list)
     clearance_m: list[float] = field(default_factory=list)

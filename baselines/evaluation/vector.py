@@ -54,37 +54,47 @@ def run_episodes_rows(
     ]
 
 
+ROW_KEYS = ("ee_pos", "tau", "torque_clipped", "joints_at_position_limit")
+"""The step info's per-arm rows an episode's record keeps (as `p_world_ee`, `tau`, `clipped`, `at_limit`)."""
+
+
 def _play_rows(vec_env: Any, act: Any, obs: Any) -> list[EpisodeRecord]:
-    """Step every arm to the end of its episode; each arm's record holds its own steps only."""
+    """Step every arm to the end of its episode; each arm's record holds its own steps only. Each step's rows are
+    kept once for all arms: every arm starts at the batch's reset, so arm i's steps are the first n_i."""
     base = vec_env.unwrapped
     n_arms = base.num_envs
+    kept: dict[str, list] = {key: [] for key in ("q", "dq", "time_s", "rotation_error", *ROW_KEYS)}
+    compute_s: list[float] = []
     records = [EpisodeRecord() for _ in range(n_arms)]
+    n_steps = np.zeros(n_arms, dtype=int)
     running = np.ones(n_arms, dtype=bool)
     wall_start = time.perf_counter()
     while running.any():
         t0 = time.perf_counter()
         action = act(obs)
-        compute_s = (time.perf_counter() - t0) / n_arms
+        compute_s.append((time.perf_counter() - t0) / n_arms)
         obs, _, terminated, truncated, info = vec_env.step(action)
-        q, dq = base.qpos, base.qvel
-        rotation = info.get("rotation_error")
-        for arm in np.flatnonzero(running).tolist():
+        kept["q"].append(base.qpos)
+        kept["dq"].append(base.qvel)
+        for key in ("time_s", "rotation_error", *ROW_KEYS):
+            if key in info:
+                kept[key].append(info[key])
+        n_steps[running] += 1
+        for arm in np.flatnonzero(running & (terminated | truncated)).tolist():
+            running[arm] = False
             record = records[arm]
-            record.compute_s.append(compute_s)
-            record.times.append(float(info["time_s"][arm]))
-            record.q.append(q[arm])
-            record.dq.append(dq[arm])
-            record.p_world_ee.append(info["ee_pos"][arm])
-            record.tau.append(info["tau"][arm])
-            record.clipped.append(info["torque_clipped"][arm])
-            record.at_limit.append(info["joints_at_position_limit"][arm])
-            if rotation is not None:
-                record.rotation_error_rad.append(float(rotation[arm]))
-            if terminated[arm] or truncated[arm]:
-                running[arm] = False
-                record.info = {key: info[key][arm] for key in INFO_KEYS if key in info}
-                record.terminated = bool(terminated[arm])
-                record.wall_time_s = (time.perf_counter() - wall_start) / n_arms
+            record.info = {key: info[key][arm] for key in INFO_KEYS if key in info}
+            record.terminated = bool(terminated[arm])
+            record.wall_time_s = (time.perf_counter() - wall_start) / n_arms
+    rows = {key: np.array(values) for key, values in kept.items() if values}
+    for arm, (record, n) in enumerate(zip(records, n_steps.tolist(), strict=True)):
+        record.compute_s = compute_s[:n]
+        record.times = rows["time_s"][:n, arm].tolist()
+        record.q, record.dq = rows["q"][:n, arm], rows["dq"][:n, arm]
+        record.p_world_ee, record.tau = rows["ee_pos"][:n, arm], rows["tau"][:n, arm]
+        record.clipped, record.at_limit = rows["torque_clipped"][:n, arm], rows["joints_at_position_limit"][:n, arm]
+        if "rotation_error" in rows:
+            record.rotation_error_rad = rows["rotation_error"][:n, arm].tolist()
     return records
 
 
