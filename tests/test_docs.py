@@ -145,3 +145,17 @@ def test_the_history_pattern_finds_what_it_must():
     for text in ("in " + "ses" + "sion 12", "Ses" + "sion 5: the interfaces", "iss" + "ue 19", "iss" + "ue #3"):
         assert HISTORY.search(text), text
     assert not HISTORY.search('@pytest.fixture(scope="session")'.replace('scope="session"', ""))
+
+
+def test_the_benchmark_reads_each_trees_main_command_from_its_readme(tmp_path):
+    """`benchmark.py policies --against REV --evaluate` times each tree's README main command as written."""
+    from baselines.benchmarks.policies import readme_main_args
+
+    assert readme_main_args(ROOT) == ("--num-envs", "16")
+    (tmp_path / "README.md").write_text(
+        "# old\n\npython3 -m venv .venv && . .venv/bin/activate && pip install -e . && python scripts/evaluate.py\n"
+    )
+    assert readme_main_args(tmp_path) == ()
+    (tmp_path / "README.md").write_text("# no command\n\n`python scripts/evaluate.py --episodes 5`\n")
+    with pytest.raises(ValueError, match="has no main command"):
+        readme_main_args(tmp_path)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shlex
 import statistics
 import subprocess
 import sys
@@ -116,9 +117,17 @@ TIME_COLUMNS = ("compute us/step", "real-time factor")
 """The main job's table columns that are times (they change with the machine's load)."""
 
 
-MAIN_JOB_ARGS = ("--num-envs", "16")
-"""The arguments of this tree's README main command, `python scripts/evaluate.py --num-envs 16` (an older commit's
-main command is the plain `python scripts/evaluate.py`)."""
+MAIN_JOB_COMMAND = "python scripts/evaluate.py"
+"""What a README's main command runs after its install (`readme_main_args` reads the arguments that follow)."""
+
+
+def readme_main_args(tree: Path) -> tuple[str, ...]:
+    """The arguments of the main command in `tree`'s README.md, as written: the first line that installs and runs
+    `MAIN_JOB_COMMAND` (this tree's `--num-envs 16`; an older commit's none)."""
+    for line in (tree / "README.md").read_text().splitlines():
+        if "pip install" in line and MAIN_JOB_COMMAND in line:
+            return tuple(shlex.split(line.split(MAIN_JOB_COMMAND, 1)[1]))
+    raise ValueError(f"{tree / 'README.md'} has no main command (a line installing and running {MAIN_JOB_COMMAND})")
 
 
 def evaluate_run(tree: Path, args: tuple[str, ...] = ()) -> tuple[float, list[list[str]]]:
@@ -172,13 +181,14 @@ def against_figures(rev: str, repeats: int, *, evaluate: bool, steps: int) -> di
     walls: dict[str, list[float]] = {"old": [], "new": []}
     tables: dict[str, list] = {}
     with checkout(rev) as old_tree:
+        commands = {"old": readme_main_args(old_tree), "new": readme_main_args(ROOT)}
         for _ in range(repeats):
             for label, tree in (("old", old_tree), ("new", ROOT)):
                 runs[label].append(policy_step_figures(tree, [1000, 1001], steps))
                 if evaluate:  # each tree's README main command
-                    wall_s, tables[label] = evaluate_run(tree, MAIN_JOB_ARGS if label == "new" else ())
+                    wall_s, tables[label] = evaluate_run(tree, commands[label])
                     walls[label].append(wall_s)
-    figures: dict[str, object] = {"rev": rev, "repeats": repeats}
+    figures: dict[str, object] = {"rev": rev, "repeats": repeats, "commands": commands}
     if evaluate:
         figures["tables_equal_but_times"] = tables["old"] == tables["new"]
     for label, samples in runs.items():
@@ -224,10 +234,10 @@ def against_markdown(fig: dict) -> list[str]:
     lines = markdown_table(headers, rows)
     if "new_evaluate_wall_s" in fig:
         old_s, new_s = fig["old_evaluate_wall_s"], fig["new_evaluate_wall_s"]
+        old_command, new_command = (" ".join((MAIN_JOB_COMMAND, *fig["commands"][k])) for k in ("old", "new"))
         lines += [
             "",
-            f"the main job: `python scripts/evaluate.py` {old_s:.0f} s on {fig['rev']}, "
-            f"`python scripts/evaluate.py {' '.join(MAIN_JOB_ARGS)}` {new_s:.0f} s on this tree "
+            f"the main job: `{old_command}` {old_s:.0f} s on {fig['rev']}, `{new_command}` {new_s:.0f} s on this tree "
             f"({new_s / old_s:.2f} of the old wall time; medians of {fig['repeats']} alternating runs); its tables "
             + ("equal" if fig["tables_equal_but_times"] else "DIFFER")
             + f" in every column but {' and '.join(TIME_COLUMNS)}.",
