@@ -22,39 +22,10 @@ from baselines.evaluation.scoring import (  # noqa: F401  (SB3Policy and Episode
     as_policy,
     score_episode,
 )
+from baselines.evaluation.vector import SingleSteps, play_rows
 
 CLIPPING_WARNING_FRACTION = 0.01
 """An episode that clips a torque in more than this fraction of its steps is flagged in the tables."""
-
-
-def _play(env: Any, act: Callable[[Any], Any], obs: Any) -> EpisodeRecord:
-    """Step `act` from `obs` to the episode's end; the loop only records, so wall_time_s is the episode's
-    own cost (policy + env), not the evaluator's."""
-    base = env.unwrapped
-    record = EpisodeRecord()
-    wall_start = time.perf_counter()
-    done = False
-    while not done:
-        t0 = time.perf_counter()
-        action = act(obs)
-        record.compute_s.append(time.perf_counter() - t0)
-        obs, _, terminated, truncated, info = env.step(action)
-        done = terminated or truncated
-        record.times.append(info["time_s"])
-        record.q.append(base.qpos)
-        record.dq.append(base.qvel)
-        record.p_world_ee.append(info["ee_pos"])
-        record.tau.append(info["tau"])
-        record.clipped.append(info["torque_clipped"])
-        record.at_limit.append(info["joints_at_position_limit"])
-        if "rotation_error" in info:
-            record.rotation_error_rad.append(info["rotation_error"])
-        if "min_clearance_m" in info:  # in a scene
-            record.clearance_m.append(info["min_clearance_m"])
-            record.contact.append(info["contact"] is not None)
-    record.wall_time_s = time.perf_counter() - wall_start
-    record.info, record.terminated = info, terminated
-    return record
 
 
 def run_episode(
@@ -77,7 +48,7 @@ def run_episode(
         start = time.perf_counter()
         act.reset(obs, info)
         plan_time_s = time.perf_counter() - start
-    played = _play(env, act, obs)
+    (played,) = play_rows(SingleSteps(env), act, obs)
     played.plan_time_s = plan_time_s
     return score_episode(env.unwrapped, played, label=label, seed=seed, references=act, record=record)
 

@@ -1,4 +1,7 @@
-"""Episodes of N arms at once on the vector env, scored one by one as `run_episode` scores them.
+"""The evaluator's episode loop over rows: N arms at once on the vector env, or one env as one arm.
+
+`play_rows(steps, act, obs)` plays every arm to the end of its episode and records each arm's own steps
+(`VectorSteps`: the vector env's arms; `SingleSteps`: one env, which `run_episode` plays).
 
 `run_episodes_rows(vec_env, policy, seeds)` resets arm i with seeds[i] (the vector env seeds each arm's own
 stream, so arm i plays the single env's episode of that seed to the bit), steps every arm with one call
@@ -14,7 +17,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterable, Sequence
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from gymnasium.vector import AutoresetMode
@@ -44,7 +47,7 @@ def run_episodes_rows(
         start = time.perf_counter()
         act.reset(obs, info)
         plan_time_s = (time.perf_counter() - start) / n_arms  # each arm's share of the batch's plans
-    records = _play_rows(vec_env, act, obs)
+    records = play_rows(VectorSteps(vec_env), act, obs)
     for record in records:
         record.plan_time_s = plan_time_s
     arms = getattr(getattr(act, "controller", None), "arms", None) or getattr(act, "policies", None)
@@ -54,48 +57,123 @@ def run_episodes_rows(
     ]
 
 
-ROW_KEYS = ("ee_pos", "tau", "torque_clipped", "joints_at_position_limit")
-"""The step info's per-arm rows an episode's record keeps (as `p_world_ee`, `tau`, `clipped`, `at_limit`)."""
+ROW_KEYS = (
+    "time_s",
+    "ee_pos",
+    "tau",
+    "torque_clipped",
+    "joints_at_position_limit",
+    "rotation_error",
+    "min_clearance_m",
+)
+"""The step info's per-arm entries an episode's record keeps where the info has them, beside q and dq
+(`rotation_error`: pose goals; `min_clearance_m`: a scene's, on a single env)."""
 
 
-def _play_rows(vec_env: Any, act: Any, obs: Any) -> list[EpisodeRecord]:
-    """Step every arm to the end of its episode; each arm's record holds its own steps only. Each step's rows are
-    kept once for all arms: every arm starts at the batch's reset, so arm i's steps are the first n_i."""
-    base = vec_env.unwrapped
-    n_arms = base.num_envs
-    kept: dict[str, list] = {key: [] for key in ("q", "dq", "time_s", "rotation_error", *ROW_KEYS)}
+class Step(NamedTuple):
+    """One step of every arm, as `play_rows` reads it: the observation for the next action (rows, or one arm's
+    own), which arms' episodes ended and which of those terminated (one bool per arm), the kept series' values
+    at this step (in the order of the steps' `keys`), and an ending arm's `INFO_KEYS` by arm."""
+
+    obs: Any
+    ended: list[bool]
+    terminated: list[bool]
+    values: tuple
+    arm_info: Callable[[int], dict]
+
+
+class VectorSteps:
+    """The vector env's arms for `play_rows`: its info's per-arm entries are rows (N, ...) already."""
+
+    def __init__(self, vec_env: Any) -> None:
+        self.vec_env, self.base = vec_env, vec_env.unwrapped
+        self.n_arms = self.base.num_envs
+        self.keys: tuple[str, ...] = ()  # the series kept, known from the first step's info
+
+    def step(self, action: Any) -> Step:
+        obs, _, terminated, truncated, info = self.vec_env.step(action)
+        if not self.keys:
+            self.keys = ("q", "dq", *(key for key in ROW_KEYS if key in info))
+        values = (self.base.qpos, self.base.qvel, *(info[key] for key in self.keys[2:]))
+        ended, terminated = (terminated | truncated).tolist(), terminated.tolist()
+        return Step(obs, ended, terminated, values, lambda arm: {k: info[k][arm] for k in INFO_KEYS if k in info})
+
+    @staticmethod
+    def arm_series(stacked: np.ndarray, arm: int, n_steps: int) -> np.ndarray:
+        """Arm `arm`'s first n_steps values of a series stacked over steps (steps, N, ...)."""
+        return stacked[:n_steps, arm]
+
+
+class SingleSteps:
+    """One env (wrapped or not) as one arm for `play_rows`; its policy acts on its own observation. In a scene,
+    also whether the engine reported a contact (`touching`)."""
+
+    n_arms = 1
+
+    def __init__(self, env: Any) -> None:
+        self.env, self.base = env, env.unwrapped
+        self.keys: tuple[str, ...] = ()
+        self._info_keys: tuple[str, ...] = ()
+        self._scene = False
+
+    def step(self, action: Any) -> Step:
+        obs, _, terminated, truncated, info = self.env.step(action)
+        if not self.keys:
+            self._info_keys, self._scene = tuple(key for key in ROW_KEYS if key in info), "contact" in info
+            self.keys = ("q", "dq", *self._info_keys, *(("touching",) if self._scene else ()))
+        values = (self.base.qpos, self.base.qvel, *(info[key] for key in self._info_keys))
+        if self._scene:
+            values = (*values, info["contact"] is not None)
+        ended = [terminated or truncated]
+        return Step(obs, ended, [bool(terminated)], values, lambda arm: {k: info[k] for k in INFO_KEYS if k in info})
+
+    @staticmethod
+    def arm_series(stacked: np.ndarray, arm: int, n_steps: int) -> np.ndarray:
+        """The first n_steps values of a series stacked over steps (steps, ...)."""
+        return stacked[:n_steps]
+
+
+def play_rows(steps: VectorSteps | SingleSteps, act: Any, obs: Any) -> list[EpisodeRecord]:
+    """Step every arm to the end of its episode; each arm's record holds its own steps only. Each step's values
+    are kept once for all arms: every arm starts at the batch's reset, so arm i's steps are the first n_i. The
+    records' compute and wall times are each arm's share of the batch's."""
+    n_arms = steps.n_arms
+    kept: list[list] = []  # one list per series: no container per step for the garbage collector to scan
     compute_s: list[float] = []
     records = [EpisodeRecord() for _ in range(n_arms)]
-    n_steps = np.zeros(n_arms, dtype=int)
-    running = np.ones(n_arms, dtype=bool)
+    n_steps = [0] * n_arms
+    running = list(range(n_arms))
     wall_start = time.perf_counter()
-    while running.any():
+    while running:
         t0 = time.perf_counter()
         action = act(obs)
         compute_s.append((time.perf_counter() - t0) / n_arms)
-        obs, _, terminated, truncated, info = vec_env.step(action)
-        kept["q"].append(base.qpos)
-        kept["dq"].append(base.qvel)
-        for key in ("time_s", "rotation_error", *ROW_KEYS):
-            if key in info:
-                kept[key].append(info[key])
-        n_steps[running] += 1
-        for arm in np.flatnonzero(running & (terminated | truncated)).tolist():
-            running[arm] = False
-            record = records[arm]
-            record.info = {key: info[key][arm] for key in INFO_KEYS if key in info}
-            record.terminated = bool(terminated[arm])
-            record.wall_time_s = (time.perf_counter() - wall_start) / n_arms
-    rows = {key: np.array(values) for key, values in kept.items() if values}
-    for arm, (record, n) in enumerate(zip(records, n_steps.tolist(), strict=True)):
-        record.compute_s = compute_s[:n]
-        record.times = rows["time_s"][:n, arm].tolist()
-        record.q, record.dq = rows["q"][:n, arm], rows["dq"][:n, arm]
-        record.p_world_ee, record.tau = rows["ee_pos"][:n, arm], rows["tau"][:n, arm]
-        record.clipped, record.at_limit = rows["torque_clipped"][:n, arm], rows["joints_at_position_limit"][:n, arm]
-        if "rotation_error" in rows:
-            record.rotation_error_rad = rows["rotation_error"][:n, arm].tolist()
+        obs, ended, terminated, values, arm_info = steps.step(action)
+        kept = kept or [[] for _ in values]
+        for series, value in zip(kept, values, strict=True):
+            series.append(value)
+        for arm in [arm for arm in running if ended[arm]]:
+            running.remove(arm)
+            n_steps[arm] = len(compute_s)
+            records[arm].info, records[arm].terminated = arm_info(arm), terminated[arm]
+            records[arm].wall_time_s = (time.perf_counter() - wall_start) / n_arms
+    stacked = {key: np.array(series) for key, series in zip(steps.keys, kept, strict=True)}
+    for arm, n in enumerate(n_steps):
+        series = {key: steps.arm_series(values, arm, n) for key, values in stacked.items()}
+        _fill_record(records[arm], series, compute_s[:n])
     return records
+
+
+def _fill_record(record: EpisodeRecord, rows: dict[str, np.ndarray], compute_s: list[float]) -> None:
+    """One arm's series from its rows of the kept steps."""
+    record.compute_s = compute_s
+    record.times = rows["time_s"].tolist()
+    record.q, record.dq, record.p_world_ee, record.tau = rows["q"], rows["dq"], rows["ee_pos"], rows["tau"]
+    record.clipped, record.at_limit = rows["torque_clipped"], rows["joints_at_position_limit"]
+    if "rotation_error" in rows:
+        record.rotation_error_rad = rows["rotation_error"].tolist()
+    if "touching" in rows:
+        record.clearance_m, record.contact = rows["min_clearance_m"].tolist(), rows["touching"].tolist()
 
 
 def evaluate_rows(
