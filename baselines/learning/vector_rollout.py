@@ -31,7 +31,7 @@ class ArmsEnv(Protocol):
 
     def reset_arms(self, seeds: Sequence[int]) -> tuple[np.ndarray, list[dict]]: ...
 
-    def step_arms(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def step_arms(self, actions: np.ndarray) -> tuple[np.ndarray, list[bool]]:
         """Observation rows after the step, and which arms' episodes ended (terminated or truncated)."""
         ...
 
@@ -53,9 +53,9 @@ class OneArm:
         obs, self._info = self.env.reset(seed=seed)
         return obs[None], [self._info]
 
-    def step_arms(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def step_arms(self, actions: np.ndarray) -> tuple[np.ndarray, list[bool]]:
         obs, _, terminated, truncated, self._info = self.env.step(actions[0])
-        return obs[None], np.array([terminated or truncated])
+        return obs[None], [terminated or truncated]
 
     def last_info(self, arm: int) -> dict:
         return self._info
@@ -82,9 +82,9 @@ class VectorArms:
         obs, self._info = self.vec_env.reset(seed=list(seeds))
         return obs, [self.last_info(i) for i in range(self.num_envs)]
 
-    def step_arms(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    def step_arms(self, actions: np.ndarray) -> tuple[np.ndarray, list[bool]]:
         obs, _, terminated, truncated, self._info = self.vec_env.step(actions)
-        return obs, terminated | truncated
+        return obs, (terminated | truncated).tolist()
 
     def last_info(self, arm: int) -> dict:
         return arm_info(self._info, arm, self.num_envs)
@@ -144,23 +144,22 @@ def rollouts_rows(
     seen: list[list[np.ndarray]] = [[] for _ in arms]
     labels: list[list[np.ndarray]] = [[] for _ in arms]
     last_info: list[dict] = [{} for _ in arms]
-    running = np.ones(n_arms, dtype=bool)
+    running = list(range(n_arms))
     action = np.zeros((n_arms, *arms_env.action_shape))  # float64, as the expert's action
-    while running.any():
-        rows = np.flatnonzero(running).tolist()
-        _label_rows(arms, obs, rows, seen, labels)
-        driven = [] if act_rows is None else [i for i in rows if not rng.random() < beta]
+    while running:
+        _label_rows(arms, obs, running, seen, labels)
+        driven = [] if act_rows is None else [i for i in running if not rng.random() < beta]
         action[:] = 0.0
-        for i in rows:
+        for i in running:
             action[i] = labels[i][-1]
         if driven:  # the learner's actions only where it drives: one actor call for those rows
-            action[driven] = act_rows(np.stack([seen[i][-1] for i in driven]))
-        for i in rows:
+            action[driven] = act_rows(np.array([seen[i][-1] for i in driven]))
+        for i in running:
             if arms[i].feature is not None:
                 arms[i].feature.applied(action[i])
         obs, done = arms_env.step_arms(action)
-        for i in np.flatnonzero(running & done).tolist():
-            running[i] = False
+        for i in [i for i in running if done[i]]:
+            running.remove(i)
             last_info[i] = arms_env.last_info(i)
     return [
         (np.asarray(s, dtype=np.float32), np.asarray(a, dtype=np.float32), last)
