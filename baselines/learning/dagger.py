@@ -38,7 +38,7 @@ from baselines.evaluation.episode import run_episode
 from baselines.learning.agents import deterministic_action, deterministic_actions, training_interface
 from baselines.learning.feature_envs import FeatureObservation
 from baselines.learning.run_folder import RunFolder
-from baselines.learning.vector_rollout import ArmRollout, OneArm, VectorArms, VectorRollouts, rollouts_rows
+from baselines.learning.vector_rollout import ArmRollout, ArmsEnv, OneArm, VectorArms, VectorRollouts, rollouts_rows
 from baselines.policies.experts import EXPERTS, RobustGoalImpedance
 from baselines.policies.features import RobustTerms, check_feature_name, make_feature
 from baselines.policies.scripted import make_policy
@@ -359,7 +359,7 @@ def make_vector_rollouts(env: Any, *, env_id: str, env_kwargs: dict, config: Dag
     env refuses, runs there too), else `config.num_envs` arms of `env_id`'s vector env with `env_kwargs`. Each arm
     has its own expert and feature, bound to `env`'s observation layout and actuation, which every arm shares."""
     if config.num_envs == 1:
-        arms_env: OneArm | VectorArms = OneArm(env)
+        arms_env: ArmsEnv = OneArm(env)
     else:
         vec_env = gym.make_vec(env_id, num_envs=config.num_envs, vectorization_mode="vector_entry_point", **env_kwargs)
         arms_env = VectorArms(vec_env)

@@ -1,8 +1,8 @@
 """DAgger's episodes, played as rows: one step of every running arm and one actor call for all of them per step.
 
 `rollouts_rows(arms_env, arms, act_rows, beta, rng, seeds)` resets arm i with seeds[i] and gives each arm one
-episode: what the learner saw at each step, the expert's action there, and the last info. `arms_env` is one
-single env as a one-arm rows env (`OneArm`) or N arms of the native vector env (`VectorArms`, which seeds each
+episode: what the learner saw at each step, the expert's action there, and the last info. `arms_env` is a
+single env as one arm (`OneArm`) or N arms of the native vector env (`VectorArms`, which seeds each
 arm's own stream, so arm i plays the single env's episode of that seed to the bit). Each arm keeps its own
 expert and feature (both may hold the episode's state); the learner's actions for every arm come from one call
 on the rows where it drives. Each step draws one number per running arm, in arm order, when the learner may drive
@@ -36,6 +36,8 @@ class ArmsEnv(Protocol):
         ...
 
     def last_info(self, arm: int) -> dict: ...
+
+    def close(self) -> None: ...
 
 
 class OneArm:
@@ -110,7 +112,7 @@ class ArmRollout:
 class VectorRollouts:
     """Arms stepped together and one `ArmRollout` per arm: where DAgger plays a round's episodes."""
 
-    arms_env: OneArm | VectorArms
+    arms_env: ArmsEnv
     arms: list[ArmRollout]
 
 
