@@ -133,3 +133,16 @@ def test_num_envs_is_refused_where_it_cannot_run():
         DaggerConfig(num_envs=0)
     with pytest.raises(ValueError, match="episodes_per_round a multiple of num_envs"):
         DaggerConfig(episodes_per_round=5, num_envs=2)
+
+
+def test_one_arm_runs_a_scene_env_and_gives_its_expert_the_scene():
+    """The native vector env refuses scenes; DAgger on one arm plays the single env itself, whose reset info
+    carries the scene to a scripted expert, which then keeps clear of it."""
+    scene_kwargs = {**SHORT, "scene": "box"}
+    config = DaggerConfig(expert="impedance", net_arch=(32, 32))
+    env = gym.make("IiwaReachRL-v0", **scene_kwargs)
+    vector = make_vector_rollouts(env, env_id="IiwaReachRL-v0", env_kwargs=scene_kwargs, config=config)
+    ((seen, labels, _),) = rollouts_rows(vector.arms_env, vector.arms, None, 1.0, np.random.default_rng(0), [3])
+    env.close()
+    assert len(seen) == len(labels) >= 60
+    assert vector.arms[0].expert.controller.avoidance is not None  # the law keeps clear of the episode's box
