@@ -348,7 +348,7 @@ class IiwaReachEnv(gym.Env):
     def _rotation_error_rad(self, goal_index: int) -> float:
         """Geodesic angle [rad] between the observed (float32) end-effector and goal quaternions, so that
         `compute_reward` on observations reproduces the reward's rotation term exactly."""
-        return float(rotations.angle_rad(self._quat_world_ee_f32, self.task.rows.quat_goals_f32[0, goal_index]))
+        return rotations.angle_rad_of_pair(self._quat_world_ee_f32, self.task.quat_goals_f32_list[goal_index])
 
     def _add_rotation_info(self, info: dict[str, Any], rotation_rad: float, goal_index: int) -> None:
         """Pose goals: the step's angle, the end-effector orientation and the deadline angles [rad]."""
@@ -434,7 +434,7 @@ class IiwaReachEnv(gym.Env):
         self._obs_flat = snapshot["obs_flat"]  # with the noise drawn for it, not a new draw
         self._p_world_ee_f32 = self._obs_flat[self.obs_layout.p_world_ee]
         if self.task.is_pose:
-            self._quat_world_ee_f32 = self._obs_flat[self.obs_layout.quat_world_ee].astype(np.float64)
+            self._quat_world_ee_f32 = self._obs_flat[self.obs_layout.quat_world_ee].tolist()
         self._deadline_errors = snapshot["deadline_errors"]
         self._deadline_errors.setflags(write=False)
         self._deadline_rotation_errors = snapshot["deadline_rotation_errors"]
@@ -480,7 +480,7 @@ class IiwaReachEnv(gym.Env):
         )
         self._p_world_ee_f32 = self._obs_flat[layout.p_world_ee]
         if orientation is not None:
-            self._quat_world_ee_f32 = self._obs_flat[layout.quat_world_ee].astype(np.float64)
+            self._quat_world_ee_f32 = self._obs_flat[layout.quat_world_ee].tolist()
 
     def _use_scene_features(self, scene: Scene | None) -> None:
         """The observation's scene rows for this episode (`ObsLayout.scene`), None without scene slots."""

@@ -64,7 +64,7 @@ def angle_rad(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
     a = np.asarray(quat_a, dtype=np.float64)
     b = np.asarray(quat_b, dtype=np.float64)
     if a.ndim == 1 and b.ndim == 1:
-        return _angle_of_one_pair(a.tolist(), b.tolist())
+        return angle_rad_of_pair(a.tolist(), b.tolist())
     ax, ay, az, aw = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
     bx, by, bz, bw = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
     # r_xyz = a_w b_xyz - b_w a_xyz - a_xyz x b_xyz, the cross product written out (np.cross's own operations,
@@ -76,10 +76,10 @@ def angle_rad(quat_a: np.ndarray, quat_b: np.ndarray) -> np.ndarray:
     return 2.0 * np.arctan2(np.sqrt(rx * rx + ry * ry + rz * rz), np.abs(r_w))
 
 
-def _angle_of_one_pair(a: list[float], b: list[float]) -> float:
-    """`angle_rad` of one pair through Python floats: the same operations in the same order (atan2 still
-    numpy's, whose results differ from math.atan2's in the last bit), at a fifth of the cost of numpy's calls
-    on 0-d views; the single env's pose step makes one per step."""
+def angle_rad_of_pair(a: list[float], b: list[float]) -> float:
+    """`angle_rad` of one pair of quaternions given as Python floats (qx, qy, qz, qw): the same operations in
+    the same order (atan2 still numpy's, whose results differ from math.atan2's in the last bit), at a fifth
+    of the cost of numpy's calls on 0-d views; the single env's pose step makes one per step."""
     ax, ay, az, aw = a
     bx, by, bz, bw = b
     rx = aw * bx - bw * ax - (ay * bz - az * by)
@@ -91,8 +91,10 @@ def _angle_of_one_pair(a: list[float], b: list[float]) -> float:
 
 def rotation_vector_world(rotation_world_ee: np.ndarray, rotation_world_goal: np.ndarray) -> np.ndarray:
     """The rotation vector [rad] that turns the end-effector frame into the goal's, in world axes:
-    R_ee log3(R_ee^T R_goal) = log3(R_goal R_ee^T), shape (3,); its norm is the geodesic angle."""
-    return pin.log3(rotation_world_goal @ rotation_world_ee.T)
+    R_ee log3(R_ee^T R_goal) = log3(R_goal R_ee^T), shape (3,); its norm is the geodesic angle. The product
+    by `ndarray.dot`: the same BLAS call as `@` (the same bits under every kernel) at a third of its cost on
+    3 x 3 operands."""
+    return pin.log3(rotation_world_goal.dot(rotation_world_ee.T))
 
 
 def rotation_vector_world_rows(rotation_world_ee: np.ndarray, rotation_world_goal: np.ndarray) -> np.ndarray:

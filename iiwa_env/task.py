@@ -141,6 +141,7 @@ class ReachTask:
             self.p_goals_list = self.rows.p_goals[0].tolist()
             if self.is_pose:
                 self.quat_goals_list = self.rows.quat_goals[0].tolist()
+                self.quat_goals_f32_list = self.rows.quat_goals_f32[0].tolist()
 
     def sample_goals(
         self, rng: np.random.Generator, p_world_start: np.ndarray, admits: Callable[[np.ndarray], bool] | None = None
