@@ -454,7 +454,7 @@ class IiwaReachEnv(gym.Env):
         self._state = np.array(q + dq)  # (q, dq) in one array call; _q and _dq are views of it
         self._q, self._step_count = self._state[:n], step
         if self.task.is_pose:
-            p_world_ee, rotation_world_ee = self.model.fk_pose(self._q)
+            p_world_ee, rotation_world_ee, quat_world_ee = self.model.fk_pose_quat(self._q)
         else:
             p_world_ee = self.model.fk(self._q)
         self._p_world_ee = p_world_ee
@@ -467,7 +467,7 @@ class IiwaReachEnv(gym.Env):
             q = [a + b for a, b in zip(q, noise, strict=False)]
             dq = [a + b for a, b in zip(dq, noise[n:], strict=False)]
         layout = self.obs_layout
-        orientation = self._orientation(rotation_world_ee, goal_index) if self.task.is_pose else None
+        orientation = self._orientation(rotation_world_ee, quat_world_ee, goal_index) if self.task.is_pose else None
         self._obs_flat = layout.pack(
             q,
             dq,
@@ -487,10 +487,12 @@ class IiwaReachEnv(gym.Env):
         slots = self.obs_layout.scene_slots
         self._scene_features = scene_features(scene, slots) if slots else None
 
-    def _orientation(self, rotation_world_ee: np.ndarray, goal_index: int) -> tuple[list, list, list]:
+    def _orientation(
+        self, rotation_world_ee: np.ndarray, quat_world_ee: np.ndarray, goal_index: int
+    ) -> tuple[list, list, list]:
         """The observation's orientation parts (pose goals): end-effector and goal quaternions (qw >= 0)
         and the rotation vector from the end-effector frame to the goal's, world axes [rad]."""
-        self._quat_world_ee = rotations.from_matrix(rotation_world_ee)
+        self._quat_world_ee = rotations.canonical(quat_world_ee)
         r_world_goal = rotations.rotation_vector_world(rotation_world_ee, self.task.rows.rotation_goals[0, goal_index])
         return self._quat_world_ee.tolist(), self.task.quat_goals_list[goal_index], r_world_goal.tolist()
 

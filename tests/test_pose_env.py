@@ -51,6 +51,27 @@ def test_angle_and_rotation_vector_match_pinocchio(seed, scale):
     assert canonical[3] >= 0.0 and min(np.abs(canonical - quat_b).max(), np.abs(canonical + quat_b).max()) < 1e-12
 
 
+@pytest.mark.parametrize("arm", ["iiwa14", "panda"])
+def test_fk_pose_quat_is_fk_pose_and_its_quaternion_to_the_bit(arm):
+    """`fk_pose_quat` (one placement through SE3ToXYZQUAT) gives `fk_pose`'s position and rotation and
+    `from_matrix`'s quaternion up to its sign, to the bit, over random configurations in the limits."""
+    model = RobotModel(ROBOTS[arm])
+    seen = {"qw < 0": 0, "qw >= 0": 0}
+
+    @settings(max_examples=200, deadline=None)
+    @given(seed=st.integers(0, 2**31 - 1))
+    def check(seed):
+        q = np.random.default_rng(seed).uniform(model.model.lowerPositionLimit, model.model.upperPositionLimit)
+        p_world_ee, rotation_world_ee, quat_world_ee = model.fk_pose_quat(q)
+        p_expected, rotation_expected = model.fk_pose(q)
+        assert np.array_equal(p_world_ee, p_expected) and np.array_equal(rotation_world_ee, rotation_expected)
+        assert np.array_equal(rotations.canonical(quat_world_ee), rotations.from_matrix(rotation_expected))
+        seen["qw < 0" if quat_world_ee[3] < 0.0 else "qw >= 0"] += 1
+
+    check()
+    assert min(seen.values()) >= 10, seen
+
+
 def test_angle_of_rows_equals_each_row_to_the_bit():
     rng = np.random.default_rng(3)
     a, b = _random_quats(rng, 50), _random_quats(rng, 50)

@@ -105,6 +105,15 @@ class RobotModel:
         placement = pin.updateFramePlacement(self.model, self.data, self.ee_frame_id)
         return placement.translation.copy(), placement.rotation.copy()
 
+    def fk_pose_quat(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`fk_pose` and the orientation as a unit quaternion (qx, qy, qz, qw) of either sign, all from one
+        placement: Pinocchio's SE3ToXYZQUAT, the same Eigen conversion as `pin.Quaternion(R)` at a tenth of
+        its cost from Python."""
+        pin.forwardKinematics(self.model, self.data, q)
+        placement = pin.updateFramePlacement(self.model, self.data, self.ee_frame_id)
+        xyz_quat = pin.SE3ToXYZQUAT(placement)
+        return xyz_quat[:3], placement.rotation.copy(), xyz_quat[3:]
+
     def fk_pose_rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """`fk_pose` of each row of q (batch, n) [rad]: positions (batch, 3) [m], rotations (batch, 3, 3)."""
         poses = [self.fk_pose(q_row) for q_row in q]
