@@ -103,8 +103,3 @@ def rotation_vector_world_rows(rotation_world_ee: np.ndarray, rotation_world_goa
     for row, (rotation_ee, rotation_goal) in enumerate(zip(rotation_world_ee, rotation_world_goal, strict=True)):
         out[row] = rotation_vector_world(rotation_ee, rotation_goal)
     return out
-
-
-def from_matrix_rows(rotations: np.ndarray) -> np.ndarray:
-    """`from_matrix` of rows of rotation matrices (batch, 3, 3): canonical quaternions (batch, 4)."""
-    return np.stack([from_matrix(rotation) for rotation in rotations])

@@ -370,8 +370,8 @@ class IiwaReachVectorEnv(VectorEnv):
         time_left_s = self.task.time_left_s(steps, self._switch_steps)
         orientation = None
         if self.task.is_pose:
-            p_world_ee, rotation_world_ee = self.model.fk_pose_rows(state[:, :n])
-            quat_world_ee = rotations.from_matrix_rows(rotation_world_ee)
+            p_world_ee, rotation_world_ee, quat_world_ee = self.model.fk_pose_quat_rows(state[:, :n])
+            quat_world_ee = rotations.canonical(quat_world_ee)
             r_world_goal = rotations.rotation_vector_world_rows(rotation_world_ee, self._active_rotation)
             orientation = (quat_world_ee, self._active_quat, r_world_goal)
         else:

@@ -114,11 +114,13 @@ class RobotModel:
         xyz_quat = pin.SE3ToXYZQUAT(placement)
         return xyz_quat[:3], placement.rotation.copy(), xyz_quat[3:]
 
-    def fk_pose_rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """`fk_pose` of each row of q (batch, n) [rad]: positions (batch, 3) [m], rotations (batch, 3, 3)."""
-        poses = [self.fk_pose(q_row) for q_row in q]
-        p_world_ee = np.array([p for p, _ in poses]).reshape(len(q), 3)
-        return p_world_ee, np.array([rotation for _, rotation in poses]).reshape(len(q), 3, 3)
+    def fk_pose_quat_rows(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """`fk_pose_quat` of each row of q (batch, n) [rad]: positions (batch, 3) [m], rotations (batch, 3, 3),
+        quaternions (batch, 4)."""
+        poses = [self.fk_pose_quat(q_row) for q_row in q]
+        p_world_ee = np.array([p for p, _, _ in poses]).reshape(len(q), 3)
+        rotation_world_ee = np.array([rotation for _, rotation, _ in poses]).reshape(len(q), 3, 3)
+        return p_world_ee, rotation_world_ee, np.array([quat for _, _, quat in poses]).reshape(len(q), 4)
 
     def jacobian(self, q: np.ndarray) -> np.ndarray:
         """Linear end-effector Jacobian, world-aligned, shape (3, n) [m/rad]."""
