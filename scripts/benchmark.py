@@ -116,7 +116,12 @@ def goal_types(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str,
 
     fig = suite.goal_type_step_us(calls, repeats)
     line = f"IiwaReach-v0 step {fig['position_step_us']:.1f} us, IiwaPoseReach-v0 step {fig['pose_step_us']:.1f} us"
-    return f"{line}, pose / position {fig['pose_over_position']:.2f}", fig
+    vector = (
+        f"per arm of {suite.GOAL_TYPE_VECTOR_ARMS}: {fig['vector_position_arm_step_us']:.1f} and "
+        f"{fig['vector_pose_arm_step_us']:.1f} us"
+    )
+    ratios = f"pose / position {fig['pose_over_position']:.2f} (vector env {fig['vector_pose_over_position']:.2f})"
+    return f"{line}; {vector}; {ratios}", fig
 
 
 def batched(args: argparse.Namespace, calls: int, repeats: int) -> tuple[str, dict]:

@@ -228,16 +228,30 @@ def engine_markdown(figures: dict[str, dict[str, float]]) -> list[str]:
 
 
 GOAL_TYPE_IDS = {"position": "IiwaReach-v0", "pose": "IiwaPoseReach-v0"}
+GOAL_TYPE_VECTOR_ARMS = 16
 
 
 def goal_type_step_us(calls: int, repeats: int) -> dict[str, float]:
     """The 1 kHz env step with zero torques [us, medians measured in alternation] of each goal type on the
-    same arm, and the pose step over the position step."""
+    same arm, one env and per arm of a vector env of 16, and the pose step over the position step."""
+    n_arms = GOAL_TYPE_VECTOR_ARMS
     envs = {goal_type: gym.make(env_id) for goal_type, env_id in GOAL_TYPE_IDS.items()}
     for env in envs.values():
         env.reset(seed=0)
-    rates = median_rates({goal_type: (stepper(env), calls) for goal_type, env in envs.items()}, repeats)
-    for env in envs.values():
+    vectors = {goal_type: make_batched(n_arms, env_id) for goal_type, env_id in GOAL_TYPE_IDS.items()}
+    runs = {goal_type: (stepper(env), calls) for goal_type, env in envs.items()}
+    runs |= {
+        f"vector_{goal_type}": (vector_stepper(vec), max(calls // n_arms, 1)) for goal_type, vec in vectors.items()
+    }
+    rates = median_rates(runs, repeats)
+    for env in [*envs.values(), *vectors.values()]:
         env.close()
-    figures = {f"{goal_type}_step_us": 1e6 / rate for goal_type, rate in rates.items()}
-    return {**figures, "pose_over_position": figures["pose_step_us"] / figures["position_step_us"]}
+    figures = {f"{goal_type}_step_us": 1e6 / rates[goal_type] for goal_type in GOAL_TYPE_IDS}
+    figures |= {
+        f"vector_{goal_type}_arm_step_us": 1e6 / (n_arms * rates[f"vector_{goal_type}"]) for goal_type in GOAL_TYPE_IDS
+    }
+    return {
+        **figures,
+        "pose_over_position": figures["pose_step_us"] / figures["position_step_us"],
+        "vector_pose_over_position": figures["vector_pose_arm_step_us"] / figures["vector_position_arm_step_us"],
+    }
