@@ -9,6 +9,7 @@ import json
 import subprocess
 import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
@@ -388,6 +389,35 @@ def test_the_numpy_actor_gives_predicts_actions_one_at_a_time_and_batched():
             clipped += int(np.sum(np.abs(expected) == 1.0))
     assert clipped > 100  # the clipped branch was compared too
     assert ActorLayers.of(SAC("MlpPolicy", gym.make("IiwaReachRL-v0"), seed=0, device="cpu")) is None
+
+
+def test_the_frozen_normaliser_gives_sb3s_normalised_observations_to_the_bit():
+    """`ObsNormaliser` against the loaded VecNormalize's `normalize_obs` on the shipped agents' statistics, one
+    observation and rows, float32 and float64 inputs, far enough out that the clip acts; a dict normaliser has
+    none (SB3's call stays)."""
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+    from baselines.learning.actor import ObsNormaliser
+
+    rng = np.random.default_rng(4)
+    clipped = 0
+    for name in ("iiwa14-reach-random", "iiwa14-reach-robust", "iiwa14-reach-rl"):
+        agent = load_agent(name)
+        vec_normalize = agent.vec_normalize
+        normaliser = ObsNormaliser.of(vec_normalize)
+        assert isinstance(normaliser, ObsNormaliser) and isinstance(agent.normalise, ObsNormaliser)
+        size = vec_normalize.obs_rms.mean.shape[0]
+        for dtype in (np.float32, np.float64):
+            rows = (vec_normalize.obs_rms.mean + rng.normal(0.0, 40.0, size=(100, size))).astype(dtype)
+            normed = normaliser(rows)
+            assert normed.dtype == np.float32 and np.array_equal(normed, vec_normalize.normalize_obs(rows))
+            assert all(np.array_equal(normaliser(row), vec_normalize.normalize_obs(row)) for row in rows)
+            clipped += int(np.sum(np.abs(normed) == vec_normalize.clip_obs))
+    assert clipped > 100  # the clip was compared too
+    flat, by_key = RunningMeanStd(shape=(3,)), {"observation": RunningMeanStd(shape=(3,))}
+    for norm_obs, obs_rms in ((True, by_key), (False, flat)):
+        stand_in = SimpleNamespace(norm_obs=norm_obs, obs_rms=obs_rms, epsilon=1e-8, clip_obs=10.0)
+        assert ObsNormaliser.of(stand_in) is None
 
 
 def test_the_precise_agent_ends_within_half_a_millimetre_where_the_first_agent_does_not():

@@ -5,10 +5,10 @@ actor's mean, clipped to the action space:
 
     a = clip(W_L act(... act(W_1 x + b_1) ...) + b_L, low, high),
 
-x the normalised flat observation, act the policy's activation (tanh or ReLU). `ActorLayers` holds the W_k
-and b_k as float32 arrays (the network's own precision) and evaluates them for one observation (n,) or a batch
-(N, n) at once: numpy's matrix-vector products cost a fraction of torch's per-call dispatch at these sizes
-(256-wide layers), and their time varies less (`scripts/benchmark.py agent`).
+x the normalised flat observation (`ObsNormaliser`), act the policy's activation (tanh or ReLU). `ActorLayers`
+holds the W_k and b_k as float32 arrays (the network's own precision) and evaluates them for one observation (n,)
+or a batch (N, n) at once: numpy's matrix-vector products cost a fraction of torch's per-call dispatch at these
+sizes (256-wide layers), and their time varies less (`scripts/benchmark.py agent`).
 """
 
 from __future__ import annotations
@@ -62,3 +62,27 @@ class ActorLayers:
         for layer in self.layers:
             h = ACTIVATIONS[layer](h) if isinstance(layer, str) else h @ layer[0] + layer[1]
         return np.clip(h, self.low, self.high)
+
+
+class ObsNormaliser:
+    """A frozen VecNormalize's `normalize_obs` of flat observations, x = clip((o - mean) / sqrt(var + eps), -c, c)
+    as float32: SB3's operations and bits, with the square root taken once and no deep copy of each observation
+    (SB3's call costs several microseconds a step at 1 kHz). `ObsNormaliser.of(vec_normalize)` returns None where
+    SB3's call must stay: dict observations, or observations it does not normalise."""
+
+    def __init__(self, mean: np.ndarray, std: np.ndarray, clip: float) -> None:
+        self.mean, self.std, self.clip = mean, std, clip
+
+    @classmethod
+    def of(cls, vec_normalize: Any) -> ObsNormaliser | None:
+        """The statistics of `vec_normalize` (a loaded VecNormalize, not training), copied."""
+        from stable_baselines3.common.running_mean_std import RunningMeanStd
+
+        rms = vec_normalize.obs_rms
+        if not vec_normalize.norm_obs or not isinstance(rms, RunningMeanStd):
+            return None
+        return cls(rms.mean.copy(), np.sqrt(rms.var + vec_normalize.epsilon), vec_normalize.clip_obs)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        """The normalised observation (n,) or rows (N, n), float32."""
+        return np.clip((obs - self.mean) / self.std, -self.clip, self.clip).astype(np.float32)

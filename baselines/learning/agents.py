@@ -21,7 +21,7 @@ from typing import Any
 
 import numpy as np
 
-from baselines.learning.actor import ActorLayers
+from baselines.learning.actor import ActorLayers, ObsNormaliser
 from baselines.learning.run_folder import BEST_MODEL_NAME, CHECKPOINT_PREFIX, RunFolder, resolve_run, stats_path_for
 from baselines.policies.env_protocol import unwrapped
 from baselines.policies.features import make_feature
@@ -127,6 +127,14 @@ class AgentPolicy:
         """The actor's layers in numpy (`baselines.learning.actor`), or None where the policy acts through SB3."""
         return ActorLayers.of(self.model) if hasattr(self.model, "policy") else None
 
+    @functools.cached_property
+    def normalise(self) -> Any:
+        """The training normaliser as a function of the observation: `ObsNormaliser` where it reproduces
+        `vec_normalize.normalize_obs`, that call otherwise, the identity without a normaliser."""
+        if self.vec_normalize is None:
+            return lambda obs: obs
+        return ObsNormaliser.of(self.vec_normalize) or self.vec_normalize.normalize_obs
+
     @property
     def obs_mode(self) -> str:
         """The observation mode the agent was trained on."""
@@ -207,7 +215,7 @@ class BoundAgent:
             )
             if self._feature is not None:  # computed from the scoring env's own observation
                 seen = np.concatenate([np.asarray(seen, dtype=np.float32), self._feature.extra(obs)])
-            normed = self.agent.vec_normalize.normalize_obs(seen) if self.agent.vec_normalize is not None else seen
+            normed = self.agent.normalise(seen)
             actor = self.agent.actor
             action = actor(normed) if actor is not None else deterministic_action(self.agent.model, normed)
             self._action = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
