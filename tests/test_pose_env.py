@@ -53,8 +53,9 @@ def test_angle_and_rotation_vector_match_pinocchio(seed, scale):
 
 @pytest.mark.parametrize("arm", ["iiwa14", "panda"])
 def test_fk_pose_quat_is_fk_pose_and_its_quaternion_to_the_bit(arm):
-    """`fk_pose_quat` (one placement through SE3ToXYZQUAT) gives `fk_pose`'s position and rotation and
-    `from_matrix`'s quaternion up to its sign, to the bit, over random configurations in the limits."""
+    """`fk_pose_quat` (one placement through SE3ToXYZQUAT) gives the position and rotation of the placement that
+    `pose_and_jacobian` computes with the Jacobian, and `from_matrix`'s quaternion up to its sign, to the bit,
+    over random configurations in the limits."""
     model = RobotModel(ROBOTS[arm])
     seen = {"qw < 0": 0, "qw >= 0": 0}
 
@@ -63,7 +64,8 @@ def test_fk_pose_quat_is_fk_pose_and_its_quaternion_to_the_bit(arm):
     def check(seed):
         q = np.random.default_rng(seed).uniform(model.model.lowerPositionLimit, model.model.upperPositionLimit)
         p_world_ee, rotation_world_ee, quat_world_ee = model.fk_pose_quat(q)
-        p_expected, rotation_expected = model.fk_pose(q)
+        placement, _ = model.pose_and_jacobian(q)
+        p_expected, rotation_expected = placement.translation, placement.rotation
         assert np.array_equal(p_world_ee, p_expected) and np.array_equal(rotation_world_ee, rotation_expected)
         assert np.array_equal(rotations.canonical(quat_world_ee), rotations.from_matrix(rotation_expected))
         seen["qw < 0" if quat_world_ee[3] < 0.0 else "qw >= 0"] += 1

@@ -101,14 +101,13 @@ class RobotModel:
 
     def fk_pose(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """End-effector position p_world_ee [m], (3,), and orientation R_world_ee, (3, 3), at q [rad]."""
-        pin.forwardKinematics(self.model, self.data, q)
-        placement = pin.updateFramePlacement(self.model, self.data, self.ee_frame_id)
-        return placement.translation.copy(), placement.rotation.copy()
+        p_world_ee, rotation_world_ee, _ = self.fk_pose_quat(q)
+        return p_world_ee, rotation_world_ee
 
     def fk_pose_quat(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """`fk_pose` and the orientation as a unit quaternion (qx, qy, qz, qw) of either sign, all from one
-        placement: Pinocchio's SE3ToXYZQUAT, the same Eigen conversion as `pin.Quaternion(R)` at a tenth of
-        its cost from Python."""
+        placement: Pinocchio's SE3ToXYZQUAT (the placement's translation, and the same Eigen conversion as
+        `pin.Quaternion(R)` at a tenth of its cost from Python)."""
         pin.forwardKinematics(self.model, self.data, q)
         placement = pin.updateFramePlacement(self.model, self.data, self.ee_frame_id)
         xyz_quat = pin.SE3ToXYZQUAT(placement)
